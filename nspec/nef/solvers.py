@@ -1,0 +1,140 @@
+"""Decoders by regularised least squares, and full weights from decoders.
+
+A: (m, n) rates at m eval points (Hz); Y: (m, k) targets; sigma = reg * max(A).
+Decoders D: (n, k) minimise |A D - Y|^2 + m sigma^2 |D|^2, i.e.
+
+    primal (m >= n):  (A^T A + m sigma^2 I) D = A^T Y
+    dual   (m <  n):  D = A^T (A A^T + m sigma^2 I)^-1 Y
+
+All k right-hand sides share one factorisation.  The Gram matrix is formed with
+a symmetric rank-k update (BLAS dsyrk on the Fortran-ordered view A.T, no copy).
+Measured on this project's 2-core machine for n = 4096, m = 8192 (A >= 0,
+dense): dsyrk and numpy's A.T @ A (which numpy also routes to syrk) are
+both ~1.7-3 s, same within noise; the Cholesky solve adds ~0.3 s.
+``lsqr`` (scipy.sparse.linalg.lsqr, damp = sqrt(m)*sigma) avoids the Gram
+matrix but needs hundreds of passes over A per column; see tests/nef/test_solvers.py.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.linalg.blas import dsyrk
+from scipy.sparse.linalg import lsqr
+
+METHODS = ("cholesky", "lsqr")
+
+
+@dataclass
+class SolveInfo:
+    """rmse: (k,) RMSE of A @ D against Y per column (NaN when unknown, e.g.
+    a cache hit); method; form ("primal", "dual" or "iterative"); time in s;
+    iterations (lsqr: max over columns); cached: served from a DecoderCache."""
+
+    rmse: np.ndarray
+    method: str
+    form: str = ""
+    time: float = 0.0
+    iterations: int = 0
+    cached: bool = False
+
+
+def _syrk(A: np.ndarray, outer: bool) -> np.ndarray:
+    """Upper triangle of A^T A (outer=False) or A A^T (outer=True) by dsyrk,
+    without copying A (C-order A is passed as its F-order transpose)."""
+    if A.flags.f_contiguous:
+        return dsyrk(1.0, A, trans=0 if outer else 1, lower=0)
+    return dsyrk(1.0, np.ascontiguousarray(A).T, trans=1 if outer else 0, lower=0)
+
+
+def gram(A) -> np.ndarray:
+    """A^T A (n, n) via dsyrk, as a full symmetric matrix."""
+    G = _syrk(np.asarray(A, dtype=np.float64), outer=False)
+    i, j = np.tril_indices_from(G, -1)
+    G[i, j] = G[j, i]
+    return G
+
+
+def _cholesky(A: np.ndarray, Y: np.ndarray, damp2: float) -> tuple[np.ndarray, str]:
+    """Primal solve when m >= n, dual when m < n; one factorisation for all columns."""
+    m, n = A.shape
+    dual = m < n
+    G = _syrk(A, outer=dual)  # only the upper triangle is read by cho_factor
+    G[np.diag_indices_from(G)] += damp2
+    cf = scipy.linalg.cho_factor(G, lower=False, overwrite_a=True, check_finite=False)
+    if dual:
+        return A.T @ scipy.linalg.cho_solve(cf, Y, check_finite=False), "dual"
+    return scipy.linalg.cho_solve(cf, A.T @ Y, check_finite=False), "primal"
+
+
+def _lsqr(A, Y, damp, tol, iter_lim):
+    D = np.empty((A.shape[1], Y.shape[1]))
+    its = 0
+    for j in range(Y.shape[1]):
+        res = lsqr(A, Y[:, j], damp=damp, atol=tol, btol=tol, iter_lim=iter_lim)
+        D[:, j], its = res[0], max(its, int(res[2]))
+    return D, its
+
+
+def solve_lstsq(A, Y, reg: float = 0.1, method: str = "cholesky", tol: float = 1e-6,
+                iter_lim: int | None = None) -> tuple[np.ndarray, SolveInfo]:
+    """Decoders D (n, k) [or (n,) for 1-D Y] for rates A (m, n) and targets Y (m, k).
+
+    Solves (A^T A + m sigma^2 I) D = A^T Y with sigma = reg * max(A) (see the
+    module doc).  ``tol`` and ``iter_lim`` apply to ``method="lsqr"`` only.
+    If sigma is 0 (all-silent A or reg = 0) and the system is singular, falls
+    back to the minimum-norm solution (scipy.linalg.lstsq).
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown solver method {method!r}; expected one of {METHODS}")
+    t0 = time.perf_counter()
+    A = np.asarray(A, dtype=np.float64)
+    Y = np.asarray(Y, dtype=np.float64)
+    vec = Y.ndim == 1
+    Y2 = Y[:, None] if vec else Y
+    if A.ndim != 2 or Y2.ndim != 2 or A.shape[0] != Y2.shape[0]:
+        raise ValueError(f"shape mismatch: A {A.shape}, Y {Y.shape}")
+    m = A.shape[0]
+    sigma = reg * float(A.max()) if A.size else 0.0
+    its = 0
+    if method == "lsqr":
+        D, its = _lsqr(A, Y2, np.sqrt(m) * sigma, tol, iter_lim)
+        form = "iterative"
+    else:
+        try:
+            D, form = _cholesky(A, Y2, m * sigma**2)
+        except np.linalg.LinAlgError:
+            D, form = scipy.linalg.lstsq(A, Y2)[0], "lstsq"
+    rmse = np.sqrt(np.mean((A @ D - Y2) ** 2, axis=0))
+    info = SolveInfo(rmse, method, form, time.perf_counter() - t0, its)
+    return (D[:, 0] if vec else D), info
+
+
+def weights_from_decoders(D, encoders_post, gain_post, radius_post: float = 1.0,
+                          transform=None) -> np.ndarray:
+    """Full weights W (n_post, n_pre) = (gain/radius)[:, None] * E_post @ T @ D^T.
+
+    D: (n_pre, k) decoders; T: (d_post, k) matrix, a scalar, or None (identity,
+    needs k == d_post); E_post: (n_post, d_post); gain_post: (n_post,).
+    Then J_post = W @ a_pre + bias_post equals tuning_currents of T @ (D^T a_pre).
+    """
+    D = np.asarray(D, float)
+    D = D[:, None] if D.ndim == 1 else D
+    E = np.asarray(encoders_post, float)
+    E = E[:, None] if E.ndim == 1 else E
+    if transform is None:
+        T = np.eye(E.shape[1], D.shape[1]) if E.shape[1] == D.shape[1] else None
+        if T is None:
+            raise ValueError(f"transform needed: decoders give {D.shape[1]}-D, "
+                             f"post is {E.shape[1]}-D")
+    else:
+        T = np.asarray(transform, float)
+        T = T * np.eye(E.shape[1], D.shape[1]) if T.ndim == 0 else T
+        if T.shape != (E.shape[1], D.shape[1]):
+            raise ValueError(f"transform shape {T.shape} != (d_post, k) = "
+                             f"{(E.shape[1], D.shape[1])}")
+    scale = np.asarray(gain_post, float) / radius_post
+    return scale[:, None] * ((E @ T) @ D.T)

@@ -1,0 +1,480 @@
+"""Semantic checks of a structurally valid spec.
+
+Resolves every reference, infers the size (and, for images, the shape) of every
+object, checks slices, transforms, functions, learning rules, layer shapes,
+parameter ranges and same-step loops. All findings are collected and reported
+together; the inferred facts are returned for lowering.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import expr
+from ..diagnostics import Collector, did_you_mean, one_of
+from . import models as m
+from .errors import dotted
+from .layers import expected_weights
+from .loader import Loaded
+
+SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
+SINKS = ("ensembles", "nodes", "outputs", "actuators")
+
+
+@dataclass
+class Facts:
+    """What the checks inferred, keyed by object name."""
+
+    kinds: dict[str, str] = field(default_factory=dict)  # name -> section
+    sizes: dict[str, int] = field(default_factory=dict)  # output size of every source
+    in_sizes: dict[str, int] = field(default_factory=dict)  # input size of every sink
+    shapes: dict[str, tuple[int, ...]] = field(default_factory=dict)  # image-like sources, layer outputs
+    layer_shapes: dict[str, list[tuple[int, ...]]] = field(default_factory=dict)  # after each layer
+
+
+def index_length(index: Any, size: int) -> list[int] | None:
+    """The element positions an index selects from a vector of ``size``, or None if out of range."""
+    if index is None:
+        return list(range(size))
+    if isinstance(index, slice):
+        bounds = [b for b in (index.start, index.stop) if b is not None]
+        if index.step == 0 or any(not -size <= b <= size for b in bounds):
+            return None
+        picked = list(range(size))[index]
+        return picked or None
+    items = index if isinstance(index, list) else [index]
+    if any(not -size <= i < size for i in items):
+        return None
+    return [i % size for i in items]
+
+
+class Checker:
+    def __init__(self, spec: m.Spec, loaded: Loaded):
+        self.spec = spec
+        self.loaded = loaded
+        self.base = Path(loaded.file).parent if loaded.file and not loaded.file.startswith("<") else Path.cwd()
+        self.out = Collector()
+        self.facts = Facts()
+        self.params = dict(spec.params)
+
+    # -- helpers ------------------------------------------------------------
+    def err(self, code: str, msg: str, path: tuple, *notes: str | None, key: bool = False) -> None:
+        self.out.add(code, msg, self.loaded.loc(path, key=key), dotted(path), notes)
+
+    def parse_expr(self, text: str, names: set[str], path: tuple) -> expr.Expr | None:
+        try:
+            return expr.parse(text, names | set(self.params))
+        except expr.ExprError as e:
+            self.expr_err(e, path)
+            return None
+
+    def expr_err(self, e: expr.ExprError, path: tuple) -> None:
+        pos = self.loaded.positions.get(path)
+        loc = self.loaded.loc(path)
+        if pos and pos.value.end_line == pos.value.line:
+            loc = pos.value.shifted(e.offset + (1 if pos.quoted else 0))
+        self.out.add(e.code, e.message, loc, dotted(path), e.notes)
+
+    def expr_size(self, f: expr.Expr, sizes: dict[str, int], path: tuple) -> int | None:
+        try:
+            return f.output_size({**sizes, **{p: 1 for p in self.params}})
+        except expr.ExprError as e:
+            self.expr_err(e, path)
+            return None
+
+    def load_array(self, fa: m.FileArray, path: tuple) -> np.ndarray | None:
+        file = self.base / fa.file
+        try:
+            data = np.load(file, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                return np.asarray(data, dtype=float)
+            with data:
+                keys = list(data.keys())
+                key = fa.key or (keys[0] if len(keys) == 1 else None)
+                if key not in keys:
+                    self.err("NS210", f"'{fa.file}' has no array '{fa.key}'", path + ("key",),
+                             did_you_mean(fa.key or "", keys), one_of(keys))
+                    return None
+                return np.asarray(data[key], dtype=float)
+        except FileNotFoundError:
+            self.err("NS210", f"array file '{fa.file}' not found (looked in {self.base})", path + ("file",))
+        except (OSError, ValueError) as e:
+            self.err("NS210", f"cannot read array file '{fa.file}': {e}", path + ("file",))
+        return None
+
+    # -- names and sizes ----------------------------------------------------
+    def sections(self):
+        s = self.spec
+        robot = s.robot or m.Robot(mjcf="")
+        return [
+            ("inputs", s.inputs), ("sensors", robot.sensors), ("ensembles", s.ensembles),
+            ("nodes", s.nodes), ("outputs", s.outputs), ("layers", s.layers),
+            ("actuators", robot.actuators),
+        ]
+
+    def section_path(self, section: str) -> tuple:
+        return ("robot", section) if section in ("sensors", "actuators") else (section,)
+
+    def collect_names(self) -> None:
+        first: dict[str, tuple] = {}
+        for section, objs in self.sections():
+            for name in objs:
+                path = self.section_path(section) + (name,)
+                if not m.NAME_RE.match(name):
+                    self.err("NS117", f"'{name}' is not a valid name", path,
+                             "names start with a letter or _ and hold only letters, digits and _", key=True)
+                if name in first:
+                    where = self.loaded.loc(first[name], key=True)
+                    self.err("NS202", f"'{name}' is defined twice", path, f"first defined at line {where.line}",
+                             key=True)
+                    continue
+                if name in self.params:
+                    self.err("NS202", f"'{name}' is also a param name", path, key=True)
+                first[name] = path
+                self.facts.kinds[name] = section
+
+    def infer_sizes(self) -> None:
+        f = self.facts
+        for name, inp in self.spec.inputs.items():
+            path = ("inputs", name)
+            if isinstance(inp, m.ConstantInput):
+                f.sizes[name] = len(inp.value) if isinstance(inp.value, list) else 1
+            elif isinstance(inp, m.FunctionInput):
+                fn = self.parse_expr(inp.function, {"t"}, path + ("function",))
+                size = fn and self.expr_size(fn, {"t": 1}, path + ("function",))
+                if size:
+                    f.sizes[name] = size
+            else:
+                shape = inp.host if isinstance(inp.host, list) else [inp.host]
+                f.sizes[name] = math.prod(shape)
+                if len(shape) > 1:
+                    f.shapes[name] = tuple(shape)
+        robot = self.spec.robot
+        for name, sensor in (robot.sensors if robot else {}).items():
+            if isinstance(sensor, m.JointSensor):
+                f.sizes[name] = len(sensor.joint) if isinstance(sensor.joint, list) else 1
+            elif isinstance(sensor, m.MujocoSensor):
+                count = len(sensor.sensor) if isinstance(sensor.sensor, list) else 1
+                f.sizes[name] = sensor.dimensions or count
+            elif isinstance(sensor, m.BodySensor):
+                f.sizes[name] = 4 if sensor.quantity == "xquat" else 3
+            else:
+                h, w = sensor.size
+                f.shapes[name] = (h, w * len(sensor.cameras), 3)
+                f.sizes[name] = math.prod(f.shapes[name])
+        for name, act in (robot.actuators if robot else {}).items():
+            f.in_sizes[name] = len(act.actuator) if isinstance(act.actuator, list) else 1
+        for name, ens in self.spec.ensembles.items():
+            f.sizes[name] = f.in_sizes[name] = ens.dimensions
+        for name, node in self.spec.nodes.items():
+            f.in_sizes[name] = node.dimensions
+            if node.function is not None:
+                path = ("nodes", name, "function")
+                fn = self.parse_expr(node.function, {"x", "t"}, path)
+                size = fn and self.expr_size(fn, {"x": node.dimensions, "t": 1}, path)
+                if size:
+                    f.sizes[name] = size
+            else:
+                f.sizes[name] = 1 if node.type == "sum" else node.dimensions
+        for name, out in self.spec.outputs.items():
+            f.in_sizes[name] = out.dimensions
+
+    # -- references ----------------------------------------------------------
+    def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str):
+        """(name, selected positions) of a reference, or None after reporting why."""
+        name, index = m.parse_ref(text)
+        kind = self.facts.kinds.get(name)
+        valid = [n for n, k in self.facts.kinds.items() if k in allowed]
+        if kind is None:
+            self.err("NS201", f"'{name}' is not defined", path, did_you_mean(name, valid), one_of(valid))
+            return None
+        if kind not in allowed:
+            self.err("NS209", f"'{name}' ({kind}) cannot be {role}", path,
+                     f"{role} must be one of: {', '.join(allowed)}")
+            return None
+        size = (self.facts.sizes if role == "a source" else self.facts.in_sizes).get(name)
+        if size is None:
+            return None  # its own definition already failed
+        picked = index_length(index, size)
+        if picked is None:
+            self.err("NS203", f"index [{text.split('[', 1)[1]} is out of range for '{name}' of size {size}", path)
+            return None
+        return name, picked
+
+    # -- layers ----------------------------------------------------------------
+    def check_layers(self) -> None:
+        for name, stack in self.spec.layers.items():
+            path = ("layers", name)
+            src = self.resolve(stack.input, path + ("input",), SOURCES, "a source")
+            if src is None:
+                continue
+            src_name, picked = src
+            if stack.input_shape is not None:
+                shape = tuple(stack.input_shape)
+            elif src_name in self.facts.shapes and len(picked) == self.facts.sizes[src_name]:
+                shape = self.facts.shapes[src_name]
+            else:
+                shape = (len(picked),)
+            if math.prod(shape) != len(picked):
+                self.err("NS212", f"input_shape {list(shape)} holds {math.prod(shape)} values but "
+                         f"'{stack.input}' gives {len(picked)}", path + ("input_shape",))
+                continue
+            shapes = self.layer_shapes(stack, shape, path)
+            if shapes is None:
+                continue
+            self.facts.layer_shapes[name] = shapes
+            self.facts.shapes[name] = shapes[-1]
+            self.facts.sizes[name] = math.prod(shapes[-1])
+            if stack.weights is not None:
+                self.check_weights(stack, shape, shapes, path)
+
+    def layer_shapes(self, stack: m.LayerStack, shape: tuple, path: tuple) -> list[tuple] | None:
+        shapes = [shape]
+        for i, layer in enumerate(stack.stack):
+            lpath = path + ("stack", i)
+            if isinstance(layer, m.Flatten):
+                shape = (math.prod(shape),)
+            elif isinstance(layer, m.Dense):
+                if len(shape) != 1:
+                    self.err("NS212", f"dense needs a flat input, got shape {list(shape)}", lpath,
+                             "add {type: flatten} before it")
+                    return None
+                shape = (layer.units,)
+            else:
+                if len(shape) != 3:
+                    self.err("NS212", f"{layer.type} needs an image (height, width, channels), got shape "
+                             f"{list(shape)}", lpath, "set input_shape on the stack")
+                    return None
+                k = layer.kernel if isinstance(layer, m.Conv2D) else layer.pool
+                s = layer.strides if layer.strides is not None else k
+                kh, kw = (k, k) if isinstance(k, int) else k
+                sh, sw = (s, s) if isinstance(s, int) else s
+                h, w, c = shape
+                if getattr(layer, "padding", "valid") == "same":
+                    oh, ow = -(-h // sh), -(-w // sw)
+                else:
+                    oh, ow = (h - kh) // sh + 1, (w - kw) // sw + 1
+                if oh < 1 or ow < 1:
+                    self.err("NS212", f"kernel {kh}x{kw} does not fit the input of {h}x{w}", lpath)
+                    return None
+                shape = (oh, ow, layer.filters if isinstance(layer, m.Conv2D) else c)
+            shapes.append(shape)
+        return shapes
+
+    def check_weights(self, stack: m.LayerStack, shape: tuple, shapes: list[tuple], path: tuple) -> None:
+        file = self.base / stack.weights
+        try:
+            with np.load(file, allow_pickle=False) as data:
+                found = {k: data[k].shape for k in data.keys()}
+        except FileNotFoundError:
+            self.err("NS210", f"weights file '{stack.weights}' not found (looked in {self.base})",
+                     path + ("weights",))
+            return
+        except (OSError, ValueError) as e:
+            self.err("NS210", f"cannot read weights file '{stack.weights}': {e}", path + ("weights",))
+            return
+        for key, want in expected_weights(stack, shapes).items():
+            if key not in found:
+                self.err("NS212", f"weights file '{stack.weights}' has no array '{key}'", path + ("weights",),
+                         f"expected arrays: {', '.join(expected_weights(stack, shapes))}")
+            elif tuple(found[key]) != want:
+                self.err("NS212", f"'{key}' in '{stack.weights}' has shape {list(found[key])}, "
+                         f"the stack needs {list(want)} ({stack.layout})", path + ("weights",))
+
+    # -- connections ------------------------------------------------------------
+    def check_connections(self) -> None:
+        for i, conn in enumerate(self.spec.connections):
+            path = ("connections", i)
+            pre = self.resolve(conn.from_, path + ("from",), SOURCES, "a source")
+            post = self.resolve(conn.to, path + ("to",), SINKS, "a destination")
+            if pre is None or post is None:
+                continue
+            (pre_name, pre_idx), (post_name, post_idx) = pre, post
+            pre_kind, post_kind = self.facts.kinds[pre_name], self.facts.kinds[post_name]
+            mid = len(pre_idx)
+            if conn.function is not None:
+                fn = self.parse_expr(conn.function, {"x"}, path + ("function",))
+                mid = fn and self.expr_size(fn, {"x": len(pre_idx)}, path + ("function",))
+                if not mid:
+                    continue
+            if not self.check_transform(conn.transform, mid, len(post_idx), path):
+                continue
+            if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
+                self.err("NS214", "solver.weights needs an ensemble on both ends", path + ("solver", "weights"))
+            if conn.learning is not None:
+                self.check_learning(conn, pre_kind, len(post_idx), path)
+
+    def check_transform(self, tr: Any, mid: int, out: int, path: tuple) -> bool:
+        tpath = path + ("transform",)
+        if isinstance(tr, m.FileArray):
+            arr = self.load_array(tr, tpath)
+            if arr is None:
+                return False
+            tr = arr.tolist()
+        if tr is None or isinstance(tr, float):
+            if mid != out:
+                what = "the function gives" if "function" in self.loaded.data["connections"][path[1]] else "from gives"
+                self.err("NS204", f"{what} {mid} values but 'to' takes {out}", path + ("to",),
+                         f"add a transform of shape [{out}, {mid}] or select {mid} elements of 'to'")
+                return False
+            return True
+        arr = np.asarray(tr, dtype=float)
+        if arr.ndim == 1 and not (arr.shape[0] == mid == out):
+            self.err("NS204", f"a vector transform of length {arr.shape[0]} needs {arr.shape[0]} values on "
+                     f"both ends, got {mid} -> {out}", tpath)
+            return False
+        if arr.ndim == 2 and arr.shape != (out, mid):
+            self.err("NS204", f"transform has shape {list(arr.shape)}, the connection needs [{out}, {mid}]",
+                     tpath)
+            return False
+        if arr.ndim > 2 or (arr.ndim == 2 and arr.shape[1] == 0):
+            self.err("NS204", "a transform is a number, a vector or a matrix", tpath)
+            return False
+        return True
+
+    def check_learning(self, conn: m.Connection, pre_kind: str, out: int, path: tuple) -> None:
+        lpath = path + ("learning",)
+        if pre_kind != "ensembles":
+            self.err("NS213", "PES learns decoders, so 'from' must be an ensemble", path + ("from",))
+        error = self.resolve(conn.learning.error, lpath + ("error",), SOURCES, "a source")
+        if error is not None and len(error[1]) != out:
+            self.err("NS206", f"the error '{conn.learning.error}' has {len(error[1])} values but the connection "
+                     f"delivers {out}", lpath + ("error",))
+
+    # -- ensembles --------------------------------------------------------------
+    def check_ensembles(self) -> None:
+        for name, ens in self.spec.ensembles.items():
+            path = ("ensembles", name)
+            neuron = ens.neuron
+            limit = None
+            if isinstance(neuron, m.LIFNeuron) and neuron.tau_ref > 0:
+                limit, why = 1.0 / neuron.tau_ref, f"1/tau_ref = {1.0 / neuron.tau_ref:g} Hz"
+            elif neuron.type == "loihi_spiking_relu":
+                limit, why = 1.0 / self.spec.dt, f"1/dt = {1.0 / self.spec.dt:g} Hz"
+            rates = self.values(ens.max_rates, path + ("max_rates",), scalar=True)
+            if rates is not None:
+                if rates.size and rates.min() <= 0:
+                    self.err("NS207", "max_rates must be above 0 Hz", path + ("max_rates",))
+                elif limit is not None and rates.size and rates.max() >= limit:
+                    self.err("NS207", f"max_rates reach {rates.max():g} Hz; a {neuron.type} neuron fires below "
+                             f"{why}", path + ("max_rates",))
+            icpt = self.values(ens.intercepts, path + ("intercepts",), scalar=True)
+            if icpt is not None and icpt.size and (icpt.min() < -1 or icpt.max() >= 1):
+                self.err("NS208", f"intercepts span [{icpt.min():g}, {icpt.max():g}]; they must lie in [-1, 1)",
+                         path + ("intercepts",))
+            d = ens.dimensions + (1 if ens.input_projection else 0)
+            for fld, rows in (("encoders", ens.n_neurons), ("eval_points", ens.n_eval_points)):
+                self.check_points(getattr(ens, fld), rows, d, path + (fld,))
+            if ens.input_projection:
+                for fld in ("means", "scales"):
+                    v = getattr(ens.input_projection, fld)
+                    if isinstance(v, list) and len(v) != ens.dimensions:
+                        self.err("NS215", f"input_projection.{fld} has {len(v)} values, the ensemble has "
+                                 f"{ens.dimensions} dimensions", path + ("input_projection", fld))
+                s = ens.input_projection.scales
+                if np.any(np.asarray(s, dtype=float) == 0):
+                    self.err("NS215", "input_projection.scales must not be 0", path + ("input_projection", "scales"))
+
+    def values(self, dist: Any, path: tuple, scalar: bool) -> np.ndarray | None:
+        """The range of values a scalar distribution can produce (its bounds or its values)."""
+        if dist is None:
+            return None
+        if isinstance(dist, m.Uniform):
+            lo, hi = dist.uniform
+            if lo > hi:
+                self.err("NS211", f"uniform low {lo:g} is above high {hi:g}", path + ("uniform",))
+                return None
+            return np.array([lo, hi])
+        if isinstance(dist, m.Triangular):
+            a, c, b = dist.triangular
+            if not a <= c <= b or a == b:
+                self.err("NS211", "triangular needs left <= mode <= right with left < right", path + ("triangular",))
+                return None
+            return np.array([a, b])
+        if isinstance(dist, m.Choice):
+            return np.array([v for v in dist.choice if not isinstance(v, list)] or [0.0]) if scalar else None
+        if isinstance(dist, (m.Sphere, m.Ball)):
+            self.err("NS211", "sphere and ball give points, not numbers: use them for encoders or eval_points",
+                     path)
+            return None
+        if isinstance(dist, m.FileArray):
+            arr = self.load_array(dist, path)
+            return None if arr is None else arr.ravel()
+        return np.ravel(np.asarray(dist, dtype=float))
+
+    def check_points(self, dist: Any, rows: int | None, d: int, path: tuple) -> None:
+        if dist is None or isinstance(dist, (m.Sphere, m.Ball)):
+            return
+        if isinstance(dist, (m.Uniform, m.Triangular)):
+            self.values(dist, path, scalar=True)
+            return
+        if isinstance(dist, m.Choice):
+            bad = [v for v in dist.choice if len(v if isinstance(v, list) else [v]) != d]
+            if bad:
+                self.err("NS204", f"choice rows must have {d} values", path + ("choice",))
+            return
+        arr = self.load_array(dist, path) if isinstance(dist, m.FileArray) else np.asarray(dist, dtype=float)
+        if arr is None:
+            return
+        if arr.ndim != 2 or arr.shape[1] != d or (rows is not None and arr.shape[0] != rows):
+            want = f"[{rows if rows is not None else 'n'}, {d}]"
+            self.err("NS204", f"array has shape {list(arr.shape)}, expected {want}", path)
+
+    # -- probes and loops ---------------------------------------------------------
+    def check_probes(self) -> None:
+        everything = SOURCES + ("outputs", "actuators")
+        for name, probe in self.spec.probes.items():
+            path = ("probes", name, "of")
+            target, _ = m.parse_ref(probe.of)
+            kind = self.facts.kinds.get(target)
+            role = "a source" if kind in SOURCES else "a destination"
+            hit = self.resolve(probe.of, path, everything, role)
+            if hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
+                self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
+                         ("probes", name, "kind"))
+
+    def check_loops(self) -> None:
+        """Every cycle of same-step (synapse: null) edges is an algebraic loop."""
+        edges: dict[str, list[tuple[str, tuple]]] = {}
+        for i, conn in enumerate(self.spec.connections):
+            if conn.synapse is None:
+                pre, _ = m.parse_ref(conn.from_)
+                post, _ = m.parse_ref(conn.to)
+                edges.setdefault(pre, []).append((post, ("connections", i, "synapse")))
+        for name, stack in self.spec.layers.items():
+            src, _ = m.parse_ref(stack.input)
+            edges.setdefault(src, []).append((name, ("layers", name, "input")))
+        state: dict[str, int] = {}  # 1 on the stack, 2 done
+        reported: set[tuple] = set()
+
+        def visit(node: str, trail: list[str]) -> None:
+            state[node] = 1
+            for nxt, path in edges.get(node, []):
+                if state.get(nxt) == 1:
+                    cycle = trail[trail.index(nxt):] + [node, nxt] if nxt in trail else [node, nxt]
+                    if path not in reported:
+                        reported.add(path)
+                        self.err("NS205", "same-step loop: " + " -> ".join(dict.fromkeys(cycle)) + f" -> {nxt}",
+                                 path, "give one connection in the loop a synapse")
+                elif state.get(nxt) is None:
+                    visit(nxt, trail + [node])
+            state[node] = 2
+
+        for start in list(edges):
+            if start not in state:
+                visit(start, [])
+
+    def run(self) -> tuple[Facts, Collector]:
+        self.collect_names()
+        self.infer_sizes()
+        self.check_layers()
+        self.check_ensembles()
+        self.check_connections()
+        self.check_probes()
+        self.check_loops()
+        return self.facts, self.out

@@ -1,0 +1,498 @@
+"""Pydantic models that mirror the spec file, one class per kind of object.
+
+Numeric fields accept a number or a string expression over ``params``
+(``radius: "sqrt(2)"``, ``n_neurons: "4 * n"``); the expression is evaluated by
+the safe expression language with only the params in scope.
+
+Objects with several forms are told apart by their single key or by ``type``:
+distributions (``{uniform: [lo, hi]}``, ``{sphere: scattered}``, a number, an
+inline list, ``{file: enc.npy}``), inputs (``value`` / ``function`` / ``host``),
+robot sensors (``joint`` / ``sensor`` / ``body`` / ``cameras``), neurons and
+layers (``type``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationInfo,
+    WithJsonSchema,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from .. import expr
+
+NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*$")
+
+# Bounds that stop absurd sizes before anything is allocated.
+MAX_NEURONS = 10_000_000
+MAX_DIMENSIONS = 100_000
+
+
+# --------------------------------------------------------------------------- numbers
+
+
+def _number(value: Any, info: ValidationInfo) -> Any:
+    if isinstance(value, bool):
+        raise PydanticCustomError("NS112", "expected a number, got a boolean")
+    if isinstance(value, str):
+        params = (info.context or {}).get("params", {})
+        try:
+            out = expr.constant(value, params)
+        except expr.ExprError as e:
+            code = "NS216" if e.code == "NS232" else e.code
+            raise PydanticCustomError(code, e.message, {"offset": e.offset, "notes": e.notes})
+        if not isinstance(out, float):
+            raise PydanticCustomError("NS112", "expected a single number, the expression gives a vector")
+        return out
+    return value
+
+
+def _integer(value: Any, info: ValidationInfo) -> Any:
+    value = _number(value, info)
+    if isinstance(value, float) and math.isfinite(value) and value == int(value):
+        return int(value)
+    return value
+
+
+def _schema(kind: str, **bounds: float) -> WithJsonSchema:
+    """JSON Schema of a numeric field: the number itself or an expression string over params."""
+    expr_string = {"type": "string", "description": "an expression over params, e.g. \"2 * k_p\""}
+    return WithJsonSchema({"anyOf": [{"type": kind, **bounds}, expr_string]})
+
+
+Number = Annotated[float, BeforeValidator(_number), _schema("number")]
+Int = Annotated[int, BeforeValidator(_integer), _schema("integer")]
+PosInt = Annotated[int, BeforeValidator(_integer), Field(gt=0), _schema("integer", exclusiveMinimum=0)]
+Positive = Annotated[float, BeforeValidator(_number), Field(gt=0), _schema("number", exclusiveMinimum=0)]
+NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0), _schema("number", minimum=0)]
+Vector = list[Number]
+Matrix = list[list[Number]]
+
+
+def parse_ref(text: str) -> tuple[str, Any]:
+    """Split ``name[index]`` into (name, index); index is None, an int, a slice or a list of ints."""
+    m = REF_RE.match(text)
+    if not m:
+        raise ValueError(f"'{text}' is not a name or name[index]")
+    name, inner = m.group(1), m.group(2)
+    if inner is None:
+        return name, None
+    inner = inner.strip()
+    try:
+        if ":" in inner:
+            parts = [p.strip() for p in inner.split(":")]
+            if len(parts) > 3:
+                raise ValueError
+            nums = [int(p) if p else None for p in parts]
+            return name, slice(*nums)
+        if "," in inner:
+            return name, [int(p) for p in inner.split(",")]
+        return name, int(inner)
+    except ValueError:
+        raise ValueError(f"'[{inner}]' is not an index, a slice like [1:3] or a list like [0, 2]") from None
+
+
+def _check_ref(value: Any) -> Any:
+    if isinstance(value, str):
+        try:
+            parse_ref(value)
+        except ValueError as e:
+            raise PydanticCustomError("NS116", str(e))
+    return value
+
+
+Ref = Annotated[str, BeforeValidator(_check_ref)]
+
+
+class Base(BaseModel):
+    """Common config: frozen, and unknown keys are an NS110 error with a did-you-mean."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _unknown_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict) and cls.model_config.get("extra") == "forbid":
+            allowed = {f.alias or n for n, f in cls.model_fields.items()}
+            unknown = [k for k in data if k not in allowed]
+            if unknown:
+                raise PydanticCustomError(
+                    "NS110", "unknown key '{key}'", {"key": unknown[0], "keys": unknown, "valid": sorted(allowed)}
+                )
+        return data
+
+
+def _single_key(options: tuple[str, ...], scalar_tag: str | None = None, list_tag: str | None = None):
+    """A discriminator for objects written as ``{kind: ...}`` with one key from options."""
+
+    def pick(v: Any) -> str | None:
+        if isinstance(v, BaseModel):
+            return next(k for k in options if k in type(v).model_fields)
+        if isinstance(v, dict):
+            hits = [k for k in options if k in v]
+            return hits[0] if len(hits) == 1 else None
+        if isinstance(v, (int, float, str)) and not isinstance(v, bool):
+            return scalar_tag
+        if isinstance(v, list):
+            return list_tag
+        return None
+
+    return pick
+
+
+# --------------------------------------------------------------------------- neurons
+
+
+class LIFNeuron(Base):
+    """Leaky integrate-and-fire, spiking (lif), rate (lif_rate) or as on Loihi (loihi_lif)."""
+
+    type: Literal["lif", "lif_rate", "loihi_lif"]
+    tau_rc: Positive = 0.02
+    tau_ref: NonNegative = 0.002
+
+
+class ReLUNeuron(Base):
+    """Rectified linear, rate (relu), spiking (spiking_relu) or as on Loihi (loihi_spiking_relu)."""
+
+    type: Literal["relu", "spiking_relu", "loihi_spiking_relu"]
+
+
+def _neuron_shorthand(v: Any) -> Any:
+    return {"type": v} if isinstance(v, str) else v
+
+
+Neuron = Annotated[
+    Union[LIFNeuron, ReLUNeuron], Field(discriminator="type"), BeforeValidator(_neuron_shorthand)
+]
+NEURON_TYPES = ("lif", "lif_rate", "loihi_lif", "relu", "spiking_relu", "loihi_spiking_relu")
+
+
+# --------------------------------------------------------------------------- distributions
+
+
+class Uniform(Base):
+    uniform: tuple[Number, Number]
+
+
+class Triangular(Base):
+    triangular: tuple[Number, Number, Number]
+
+
+class Choice(Base):
+    choice: Annotated[list[Union[Number, Vector]], Field(min_length=1)]
+
+
+class Sphere(Base):
+    """Points on the surface of the unit hypersphere."""
+
+    sphere: Literal["scattered", "random"] = "scattered"
+
+
+class Ball(Base):
+    """Points filling the unit ball."""
+
+    ball: Literal["scattered", "random"] = "scattered"
+
+
+class FileArray(Base):
+    """An explicit array from a .npy file, or one key of a .npz file (path relative to the spec)."""
+
+    file: str
+    key: str | None = None
+
+
+DIST_KEYS = ("uniform", "triangular", "choice", "sphere", "ball", "file")
+Distribution = Annotated[
+    Union[
+        Annotated[Uniform, Tag("uniform")],
+        Annotated[Triangular, Tag("triangular")],
+        Annotated[Choice, Tag("choice")],
+        Annotated[Sphere, Tag("sphere")],
+        Annotated[Ball, Tag("ball")],
+        Annotated[FileArray, Tag("file")],
+        Annotated[Number, Tag("constant")],
+        Annotated[Union[Vector, Matrix], Tag("array")],
+    ],
+    Discriminator(
+        _single_key(DIST_KEYS, "constant", "array"),
+        custom_error_type="NS211",
+        custom_error_message="a distribution is one of {uniform: [lo, hi]}, {triangular: [left, mode, right]}, "
+        "{choice: [...]}, {sphere: scattered|random}, {ball: scattered|random}, {file: path}, a number or a list",
+    ),
+]
+
+
+class HypersphereProjection(Base):
+    """Normalise (x - means) / scales to [-1, 1] and project D -> D+1 onto the unit sphere."""
+
+    type: Literal["hypersphere"] = "hypersphere"
+    means: Union[Number, Vector] = 0.0
+    scales: Union[Number, Vector] = 1.0
+
+
+# --------------------------------------------------------------------------- objects
+
+
+class Ensemble(Base):
+    n_neurons: Annotated[PosInt, Field(le=MAX_NEURONS)]
+    dimensions: Annotated[PosInt, Field(le=MAX_DIMENSIONS)]
+    radius: Positive = 1.0
+    neuron: Neuron = LIFNeuron(type="lif")
+    max_rates: Distribution | None = None
+    intercepts: Distribution | None = None
+    encoders: Distribution | None = None
+    eval_points: Distribution | None = None
+    n_eval_points: PosInt | None = None
+    input_projection: HypersphereProjection | None = None
+    seed: Int | None = None
+
+
+class ConstantInput(Base):
+    """A constant value (number or vector)."""
+
+    value: Union[Number, Vector]
+
+
+class FunctionInput(Base):
+    """A function of time ``t`` (and params), e.g. ``"sin(2*pi*t)"``."""
+
+    function: str
+
+
+class HostInput(Base):
+    """A value supplied by the host program through ``step()``: a size or a shape."""
+
+    host: Union[PosInt, Annotated[list[PosInt], Field(min_length=1, max_length=4)]]
+
+
+Input = Annotated[
+    Union[
+        Annotated[ConstantInput, Tag("value")],
+        Annotated[FunctionInput, Tag("function")],
+        Annotated[HostInput, Tag("host")],
+    ],
+    Discriminator(
+        _single_key(("value", "function", "host")),
+        custom_error_type="NS117",
+        custom_error_message="an input is one of {value: ...}, {function: \"expr of t\"} or {host: size}",
+    ),
+]
+
+
+class Node(Base):
+    """A host-side node: passthrough (output = summed input), sum (of the components) or a function."""
+
+    type: Literal["passthrough", "sum"] = "passthrough"
+    dimensions: Annotated[PosInt, Field(le=MAX_DIMENSIONS)]
+    function: str | None = None
+
+
+class Output(Base):
+    """A named value returned to the host by ``step()``."""
+
+    dimensions: Annotated[PosInt, Field(le=MAX_DIMENSIONS)]
+
+
+class Lowpass(Base):
+    lowpass: Positive
+
+
+Synapse = Union[Positive, Lowpass, None]
+
+
+class Probe(Base):
+    of: Ref
+    kind: Literal["output", "spikes", "voltage", "input"] = "output"
+    synapse: Synapse = None
+
+
+class Solver(Base):
+    type: Literal["lstsq"] = "lstsq"
+    reg: NonNegative = 0.1
+    weights: bool = False
+    method: Literal["cholesky", "lsqr"] = "cholesky"
+
+
+class PES(Base):
+    rule: Literal["pes"] = "pes"
+    learning_rate: NonNegative = 1e-4
+    error: Ref
+    pre_synapse: Synapse = 0.005
+
+
+Transform = Union[Number, Vector, Matrix, FileArray]
+
+
+class Connection(Base):
+    from_: Ref = Field(alias="from")
+    to: Ref
+    name: str | None = None
+    transform: Transform | None = None
+    function: str | None = None
+    synapse: Synapse = 0.005
+    solver: Solver = Solver()
+    learning: PES | None = None
+
+
+# --------------------------------------------------------------------------- layers
+
+Pair = Union[PosInt, tuple[PosInt, PosInt]]
+
+
+class LayerBase(Base):
+    neuron: Neuron | None = None  # absent: the stack's neuron; null: linear
+    bias: bool | None = None  # absent: the stack's setting
+
+
+class Conv2D(LayerBase):
+    type: Literal["conv2d"]
+    filters: PosInt
+    kernel: Pair
+    strides: Pair = 1
+    padding: Literal["valid", "same"] = "valid"
+
+
+class Dense(LayerBase):
+    type: Literal["dense"]
+    units: PosInt
+
+
+class AvgPool2D(Base):
+    type: Literal["avg_pool2d"]
+    pool: Pair
+    strides: Pair | None = None
+
+
+class Flatten(Base):
+    type: Literal["flatten"]
+
+
+Layer = Annotated[Union[Conv2D, Dense, AvgPool2D, Flatten], Field(discriminator="type")]
+
+
+class LayerStack(Base):
+    """A Keras-like stack of layers fed by one source."""
+
+    input: Ref
+    input_shape: list[PosInt] | None = None
+    weights: str | None = None
+    layout: Literal["channels_last", "channels_first"] = "channels_last"
+    neuron: Neuron = ReLUNeuron(type="relu")
+    scale_firing_rates: Positive = 1.0
+    bias: bool = True
+    stack: Annotated[list[Layer], Field(min_length=1)]
+
+
+# --------------------------------------------------------------------------- robot
+
+
+class JointSensor(Base):
+    joint: Union[str, Annotated[list[str], Field(min_length=1)]]
+    quantity: Literal["qpos", "qvel"] = "qpos"
+
+
+class MujocoSensor(Base):
+    sensor: Union[str, Annotated[list[str], Field(min_length=1)]]
+    dimensions: PosInt | None = None
+
+
+class BodySensor(Base):
+    body: str
+    quantity: Literal["xpos", "xquat", "xvelp"] = "xpos"
+    frame: str | None = None
+
+
+class CameraSensor(Base):
+    cameras: Annotated[list[str], Field(min_length=1)]
+    size: tuple[PosInt, PosInt] = (32, 32)  # height, width of each camera
+
+
+Sensor = Annotated[
+    Union[
+        Annotated[JointSensor, Tag("joint")],
+        Annotated[MujocoSensor, Tag("sensor")],
+        Annotated[BodySensor, Tag("body")],
+        Annotated[CameraSensor, Tag("cameras")],
+    ],
+    Discriminator(
+        _single_key(("joint", "sensor", "body", "cameras")),
+        custom_error_type="NS117",
+        custom_error_message="a sensor is one of {joint: ...}, {sensor: ...}, {body: ...} or {cameras: [...]}",
+    ),
+]
+
+
+class Actuator(Base):
+    actuator: Union[str, Annotated[list[str], Field(min_length=1)]]
+
+
+class Plugin(Base):
+    """A registered task or host controller, by name, with its parameters."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+    type: str
+
+
+class Robot(Base):
+    mjcf: str
+    substeps: PosInt = 1
+    task: Plugin | None = None
+    controller: Plugin | None = None
+    sensors: dict[str, Sensor] = {}
+    actuators: dict[str, Actuator] = {}
+
+
+# --------------------------------------------------------------------------- targets
+
+
+class CpuOptions(Base):
+    dtype: Literal["float64", "float32"] = "float64"
+
+
+class TorchOptions(Base):
+    dtype: Literal["float32", "float64"] = "float32"
+    device: str = "cpu"
+    batch: PosInt = 1
+
+
+class LoihiOptions(Base):
+    profile: str = "loihi1"  # a shipped profile name or a path relative to the spec
+    allocator: Literal["first_fit", "optimal"] = "first_fit"
+    chip_connections: Literal["decode_neurons", "weights"] = "decode_neurons"
+
+
+class Targets(Base):
+    cpu: CpuOptions = CpuOptions()
+    torch: TorchOptions = TorchOptions()
+    loihi: LoihiOptions = LoihiOptions()
+
+
+class Spec(Base):
+    """A whole nspec system."""
+
+    nspec: Literal[1]
+    name: str
+    dt: Positive = 0.001
+    seed: Int = 0
+    params: dict[str, Number] = {}
+    inputs: dict[str, Input] = {}
+    ensembles: dict[str, Ensemble] = {}
+    nodes: dict[str, Node] = {}
+    outputs: dict[str, Output] = {}
+    layers: dict[str, LayerStack] = {}
+    connections: list[Connection] = []
+    probes: dict[str, Probe] = {}
+    robot: Robot | None = None
+    targets: Targets = Targets()

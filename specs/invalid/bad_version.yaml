@@ -1,0 +1,3 @@
+# expect: NS115 line 2
+nspec: 2
+name: future

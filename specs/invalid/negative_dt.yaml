@@ -1,0 +1,4 @@
+# expect: NS114 line 4
+nspec: 1
+name: dt
+dt: -0.001

@@ -1,0 +1,3 @@
+# expect: NS101 line 3
+nspec: 1
+name: café

@@ -1,0 +1,5 @@
+# expect: NS114 line 5
+nspec: 1
+name: zero
+ensembles:
+  a: {n_neurons: 0, dimensions: 1}

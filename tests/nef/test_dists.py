@@ -1,0 +1,93 @@
+import numpy as np
+import pytest
+
+from nspec.nef import dists, neurons as N, solvers
+
+METHODS = ("scattered", "random")
+
+
+def test_scalar_distributions():
+    rng = np.random.default_rng(0)
+    u = dists.uniform(10000, 200, 400, rng)
+    assert u.shape == (10000,) and u.min() >= 200 and u.max() < 400
+    assert abs(u.mean() - 300) < 3
+    t = dists.triangular(10000, -1, 0.5, 1, rng)
+    assert t.min() >= -1 and t.max() <= 1 and abs(t.mean() - 0.5 / 3) < 0.02
+    c = dists.choice(1000, [1.0, -1.0], rng)
+    assert c.shape == (1000,) and set(np.unique(c)) == {-1.0, 1.0}
+    rows = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
+    c2 = dists.choice(50, rows, rng)
+    assert c2.shape == (50, 2) and all(any(np.array_equal(r, o) for o in rows) for r in c2)
+    with pytest.raises(ValueError):
+        dists.choice(3, [], rng)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("d", [1, 2, 3, 13])
+def test_sphere_and_ball(method, d):
+    rng = np.random.default_rng(d)
+    s = dists.sphere_surface(1000, d, rng, method)
+    assert s.shape == (1000, d)
+    np.testing.assert_allclose(np.linalg.norm(s, axis=1), 1.0, atol=1e-12)
+    assert np.abs(s.mean(0)).max() < 0.1
+    b = dists.ball(1000, d, rng, method)
+    assert b.shape == (1000, d)
+    r = np.linalg.norm(b, axis=1)
+    assert r.max() <= 1 + 1e-12 and np.abs(b.mean(0)).max() < 0.1
+    # uniform in the ball: P(r < 0.5) = 0.5**d, E[x_0^2] = 1/(d+2)
+    assert abs(np.mean(r < 0.5) - 0.5**d) < 0.05
+    assert abs(np.mean(b[:, 0] ** 2) - 1 / (d + 2)) < 0.02
+
+
+def test_one_d_cases():
+    rng = np.random.default_rng(0)
+    for m in METHODS:
+        s = dists.sphere_surface(500, 1, rng, m)
+        assert set(np.unique(s)) == {-1.0, 1.0}
+        b = dists.ball(500, 1, rng, m)
+        assert b.min() >= -1 and b.max() <= 1 and abs(b.std() - 1 / np.sqrt(3)) < 0.03
+
+
+def test_reproducible_and_bad_args():
+    a = dists.ball(100, 3, np.random.default_rng(5))
+    assert np.array_equal(a, dists.ball(100, 3, np.random.default_rng(5)))
+    assert not np.array_equal(a, dists.ball(100, 3, np.random.default_rng(6)))
+    with pytest.raises(ValueError, match="method"):
+        dists.ball(10, 2, np.random.default_rng(0), "sobol")
+
+
+def test_n_eval_points():
+    assert dists.n_eval_points(1, 100) == 750
+    assert dists.n_eval_points(2, 100) == 1000
+    assert dists.n_eval_points(13, 100) == 2500
+    assert dists.n_eval_points(2, 4096) == 8192
+
+
+def test_scattered_integrates_better():
+    """Error of E[x_0^2] = 1/(d+2) over 1000 ball points, mean of 10 seeds:
+    measured d=3: scattered 2.2e-4, random 3.5e-3 (16x); d=13: 1.1e-4 vs 1.8e-3."""
+    for d in (3, 13):
+        err = {m: np.mean([abs(np.mean(dists.ball(1000, d, np.random.default_rng(s), m)[:, 0] ** 2)
+                               - 1 / (d + 2)) for s in range(10)]) for m in METHODS}
+        assert err["scattered"] < 0.3 * err["random"], err
+
+
+def test_scattered_eval_points_decode_better():
+    """d=2, 200 LIF (default dists), 1000 eval points, decode f(x)=x, RMSE on
+    20000 held-out random ball points; seeds 0-5 measured: scattered 0.00823
+    vs random 0.00838 on average, scattered lower on every seed; the
+    train/test gap is ~0.0001 scattered vs ~0.0003 random."""
+    d, n, res = 2, 200, {m: [] for m in METHODS}
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        g, b = N.gain_bias("lif", rng.uniform(200, 400, n), rng.uniform(-1, 0.9, n))
+        e = dists.sphere_surface(n, d, rng)
+        test = dists.ball(20000, d, np.random.default_rng(1000 + seed), "random")
+        A_test = N.rates("lif", N.tuning_currents(g, b, e, test))
+        for m in METHODS:
+            X = dists.ball(dists.n_eval_points(d, n), d, np.random.default_rng(50 + seed), m)
+            D, _ = solvers.solve_lstsq(N.rates("lif", N.tuning_currents(g, b, e, X)), X)
+            res[m].append(np.sqrt(np.mean((A_test @ D - test) ** 2)))
+    s, r = np.array(res["scattered"]), np.array(res["random"])
+    print("held-out RMSE scattered", np.round(s, 5), "random", np.round(r, 5))
+    assert s.mean() < r.mean() and np.sum(s < r) >= 5
