@@ -67,11 +67,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
-    from .schema.models import Spec
+    from .schema.models import json_schema
 
-    schema = Spec.model_json_schema()
-    schema = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "nspec spec", **schema}
-    text = json.dumps(schema, indent=2)
+    text = json.dumps(json_schema(), indent=2)
     if args.output:
         Path(args.output).write_text(text + "\n", encoding="utf-8")
         print(f"wrote {args.output}")

@@ -375,6 +375,7 @@ LEAVES = st.one_of(
 )
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the numpy oracle
 @settings(max_examples=300, deadline=None)
 @given(_tree(LEAVES))
 def test_random_expressions_match_numpy(case):

@@ -245,9 +245,18 @@ class HypersphereProjection(Base):
 # --------------------------------------------------------------------------- objects
 
 
+def _bounded(limit: int):
+    return Annotated[int, BeforeValidator(_integer), Field(gt=0, le=limit),
+                     _schema("integer", exclusiveMinimum=0, maximum=limit)]
+
+
+NeuronCount = _bounded(MAX_NEURONS)
+Dimensions = _bounded(MAX_DIMENSIONS)
+
+
 class Ensemble(Base):
-    n_neurons: Annotated[PosInt, Field(le=MAX_NEURONS)]
-    dimensions: Annotated[PosInt, Field(le=MAX_DIMENSIONS)]
+    n_neurons: NeuronCount
+    dimensions: Dimensions
     radius: Positive = 1.0
     neuron: Neuron = LIFNeuron(type="lif")
     max_rates: Distribution | None = None
@@ -295,14 +304,14 @@ class Node(Base):
     """A host-side node: passthrough (output = summed input), sum (of the components) or a function."""
 
     type: Literal["passthrough", "sum"] = "passthrough"
-    dimensions: Annotated[PosInt, Field(le=MAX_DIMENSIONS)]
+    dimensions: Dimensions
     function: str | None = None
 
 
 class Output(Base):
     """A named value returned to the host by ``step()``."""
 
-    dimensions: Annotated[PosInt, Field(le=MAX_DIMENSIONS)]
+    dimensions: Dimensions
 
 
 class Lowpass(Base):
@@ -496,3 +505,21 @@ class Spec(Base):
     probes: dict[str, Probe] = {}
     robot: Robot | None = None
     targets: Targets = Targets()
+
+
+def json_schema() -> dict:
+    """The JSON Schema of the format, for editors and CI (draft 2020-12)."""
+    schema = Spec.model_json_schema()
+
+    def visit(node: Any) -> Any:
+        if isinstance(node, dict):
+            node = {k: visit(v) for k, v in node.items()}
+            mapping = node.get("discriminator", {}).get("mapping", {})
+            if "lif" in mapping:  # neurons may also be written as a bare type name
+                node = {"anyOf": [{"enum": list(NEURON_TYPES)}, node]}
+            return node
+        if isinstance(node, list):
+            return [visit(v) for v in node]
+        return node
+
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "nspec spec", **visit(schema)}

@@ -73,21 +73,26 @@ def test_scattered_integrates_better():
 
 
 def test_scattered_eval_points_decode_better():
-    """d=2, 200 LIF (default dists), 1000 eval points, decode f(x)=x, RMSE on
-    20000 held-out random ball points; seeds 0-5 measured: scattered 0.00823
-    vs random 0.00838 on average, scattered lower on every seed; the
-    train/test gap is ~0.0001 scattered vs ~0.0003 random."""
-    d, n, res = 2, 200, {m: [] for m in METHODS}
-    for seed in range(6):
+    """d=2, 200 LIF (default dists), 1000 eval points, decode f(x)=x; RMSE on
+    20000 held-out points (an independent scramble: randomised QMC is an
+    unbiased, low-variance estimate of the error over the ball), seeds 0-7.
+    Measured: scattered 0.00798 vs random 0.00806 mean RMSE (1 % lower),
+    lower on 7/8 seeds; test-minus-train gap 1.1e-4 vs 2.7e-4."""
+    d, n, res, gap = 2, 200, {m: [] for m in METHODS}, {m: [] for m in METHODS}
+    for seed in range(8):
         rng = np.random.default_rng(seed)
         g, b = N.gain_bias("lif", rng.uniform(200, 400, n), rng.uniform(-1, 0.9, n))
         e = dists.sphere_surface(n, d, rng)
-        test = dists.ball(20000, d, np.random.default_rng(1000 + seed), "random")
+        test = dists.ball(20000, d, np.random.default_rng(1000 + seed))
         A_test = N.rates("lif", N.tuning_currents(g, b, e, test))
         for m in METHODS:
             X = dists.ball(dists.n_eval_points(d, n), d, np.random.default_rng(50 + seed), m)
-            D, _ = solvers.solve_lstsq(N.rates("lif", N.tuning_currents(g, b, e, X)), X)
+            D, info = solvers.solve_lstsq(N.rates("lif", N.tuning_currents(g, b, e, X)), X)
             res[m].append(np.sqrt(np.mean((A_test @ D - test) ** 2)))
+            gap[m].append(res[m][-1] - info.rmse[0])
     s, r = np.array(res["scattered"]), np.array(res["random"])
-    print("held-out RMSE scattered", np.round(s, 5), "random", np.round(r, 5))
-    assert s.mean() < r.mean() and np.sum(s < r) >= 5
+    print(f"held-out RMSE scattered {s.mean():.5f} random {r.mean():.5f}, scattered lower "
+          f"on {np.sum(s < r)}/8; test-train gap {np.mean(gap['scattered']):.1e} vs "
+          f"{np.mean(gap['random']):.1e}")
+    assert s.mean() < r.mean() and np.sum(s < r) >= 6
+    assert np.mean(gap["scattered"]) < 0.6 * np.mean(gap["random"])

@@ -108,7 +108,7 @@ def test_tuning_currents_shapes():
 
 def test_1d_lif_population_decodes_identity():
     """100 LIF, max_rates U(200,400), intercepts U(-1,0.9), encoders +-1:
-    RMSE of f(x) = x over the eval points is ~0.0033-0.0046 (seeds 0-4)."""
+    RMSE of f(x) = x over the 750 eval points measured 0.0049-0.0064 (seeds 0-4)."""
     errs = []
     for seed in range(5):
         rng = np.random.default_rng(seed)
