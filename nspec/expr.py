@@ -21,7 +21,9 @@ of closures over numpy. Grammar (a subset of Python expression syntax)::
 Values are 2-D float64 arrays of shape (B, k): B batch rows, width k. Inputs
 are promoted (scalar -> (1, 1), (k,) -> (1, k)); literals are (1, 1); binary
 operations broadcast numpy-style (widths equal or 1); reductions (norm, sum,
-mean, prod, min, max, dot) act on the last axis and give width 1.
+mean, prod, min, max, dot) act on the last axis and give width 1. A result
+with one row is broadcast to the largest batch among the 2-D array inputs.
+Allowed names shadow the constants pi and e; function names are separate.
 
 Bounds: at most 2000 characters, 1000 nodes and nesting depth 64.
 """
@@ -151,14 +153,14 @@ class _Compiler:
         return ExprError(code, message, self.offset(node), tuple(n for n in notes if n))
 
     def check_size(self, root: ast.AST) -> None:
-        count, stack = 0, [(root, 1, root)]
+        count, stack = 0, [(root, 0, root)]
         while stack:
             node, depth, anchor = stack.pop()
             if hasattr(node, "lineno"):  # operators and contexts are not counted
                 count, depth, anchor = count + 1, depth + 1, node
             if count > MAX_NODES:
                 raise self.error("NS234", f"expression has more than {MAX_NODES} nodes", anchor)
-            if depth > MAX_DEPTH + 1:
+            if depth > MAX_DEPTH:
                 raise self.error("NS234", f"expression is nested deeper than {MAX_DEPTH} levels", anchor)
             stack.extend((c, depth, anchor) for c in ast.iter_child_nodes(node))
 
@@ -377,13 +379,17 @@ def parse(text: str, allowed_names: Iterable[str]) -> Expr:
             warnings.simplefilter("ignore")
             tree = ast.parse(src, mode="eval")
     except SyntaxError as exc:
-        if not exc.offset:  # CPython reports offset 0 when the text ends too early
+        if exc.offset is None or exc.lineno is None:
+            raise ExprError("NS230", f"syntax error: {exc.msg}", 0) from None
+        if exc.offset == 0:  # CPython reports offset 0 when the text ends too early
             raise ExprError("NS230", "syntax error: unexpected end of expression", len(text.rstrip())) from None
         line = min(max(exc.lineno or 1, 1), len(comp.starts))
         offset = min(lead + comp.starts[line - 1] + exc.offset - 1, len(text))
         raise ExprError("NS230", f"syntax error: {exc.msg}", offset) from None
-    except (ValueError, RecursionError, MemoryError) as exc:
+    except ValueError as exc:  # e.g. null bytes or lone surrogates
         raise ExprError("NS230", f"syntax error: {exc}", 0) from None
+    except (RecursionError, MemoryError):
+        raise ExprError("NS234", "expression is too complex to parse", 0) from None
     comp.check_size(tree.body)
     fn = comp.build(tree.body)
     return Expr(text, frozenset(comp.uses), fn, dict(comp.uses))

@@ -189,8 +189,8 @@ class Checker:
         """(name, selected positions) of a reference, or None after reporting why."""
         name, index = m.parse_ref(text)
         kind = self.facts.kinds.get(name)
-        valid = [n for n, k in self.facts.kinds.items() if k in allowed]
         if kind is None:
+            valid = [n for n, k in self.facts.kinds.items() if k in allowed]
             self.err("NS201", f"'{name}' is not defined", path, did_you_mean(name, valid), one_of(valid))
             return None
         if kind not in allowed:

@@ -1,19 +1,19 @@
 """Load a YAML spec into plain data with source positions, under hard limits.
 
-The text is parsed into PyYAML events (libyaml's parser when available) and a
-small composer of our own turns them straight into plain dict/list/str/int/
-float/bool/None, recording a :class:`Pos` for every value. Doing the composing
-here rather than with ``yaml.compose`` means every limit acts while the
-document streams in (a composed node graph of an 8 MB file can take seconds
-and a gigabyte before any count could be checked), aliases are expanded
-explicitly and counted (an alias bomb stops after ``max_alias_nodes``), their
-use site gets its own position, and explicit tags are seen as written. No
-Python object is ever constructed from a tag.
+PyYAML's safe parser (libyaml's when built) turns the text into events, and a
+small composer here turns those straight into plain dict/list/str/int/float/
+bool/None, recording a :class:`Pos` for every value. Composing here rather
+than with ``yaml.compose`` lets every limit act while the document streams in
+(composing the node graph of an 8 MB flat list first takes ~20 s and 1 GB),
+expands and counts aliases explicitly (an alias bomb stops after
+``max_alias_nodes``), gives each alias use its own position, and sees explicit
+tags as written. No Python object is ever constructed from a tag.
 """
 
 from __future__ import annotations
 
 import copy
+import gc
 import os
 import stat
 from dataclasses import dataclass
@@ -30,9 +30,8 @@ _LIBYAML = bool(getattr(yaml, "__with_libyaml__", False))
 _LOADER = yaml.CSafeLoader if _LIBYAML else yaml.SafeLoader
 _T = "tag:yaml.org,2002:"
 _ALLOWED = {_T + t for t in ("str", "int", "float", "bool", "null", "seq", "map")}
-_RESOLVER = Resolver()
-_SAFE = SafeConstructor()
-_CONVERT = {  # tag -> PyYAML's own safe scalar rules (YAML 1.1: 1e-4, .inf, 0x10, yes, ~)
+_RESOLVER, _SAFE, _NOTHING = Resolver(), SafeConstructor(), object()
+_CONVERT = {  # PyYAML's own safe scalar rules, so YAML 1.1 forms come out as safe_load gives them
     _T + "null": lambda node: None,
     _T + "bool": _SAFE.construct_yaml_bool,
     _T + "int": _SAFE.construct_yaml_int,
@@ -42,8 +41,8 @@ _CONVERT = {  # tag -> PyYAML's own safe scalar rules (YAML 1.1: 1e-4, .inf, 0x1
 
 @dataclass(frozen=True)
 class Limits:
-    max_bytes: int = 8 * 1024 * 1024  # file size, in UTF-8 bytes
-    max_nodes: int = 2_000_000  # values produced, alias expansions included (keys not counted)
+    max_bytes: int = 8 * 1024 * 1024  # file size in UTF-8 bytes
+    max_nodes: int = 2_000_000  # values produced, alias expansions included (keys are not counted)
     max_alias_nodes: int = 10_000  # values produced by expanding aliases
     max_depth: int = 64  # the top-level mapping is depth 1, its values depth 2, ...
 
@@ -51,8 +50,8 @@ class Limits:
 @dataclass(frozen=True, slots=True)
 class Pos:
     key: SourceLoc | None  # where the mapping key starts (None for list items and the root)
-    value: SourceLoc  # where the value starts and (end_line/end_col) ends
-    quoted: bool  # single- or double-quoted scalar: col points at the quote
+    value: SourceLoc  # where the value starts, with end_line/end_col where it ends
+    quoted: bool  # a single- or double-quoted scalar: value.col is the opening quote
 
 
 @dataclass
@@ -63,7 +62,7 @@ class Loaded:
     positions: dict[tuple, Pos]
 
     def loc(self, path: tuple, key: bool = False) -> SourceLoc:
-        """Where ``path`` is; for an unknown path, the nearest known ancestor."""
+        """Where ``path`` is (its key with ``key=True``); else its nearest known ancestor's key."""
         path = tuple(path)
         pos = self.positions.get(path)
         if pos is not None:
@@ -80,61 +79,70 @@ def _short(tag: str) -> str:
 
 
 class _Frame:
-    __slots__ = ("data", "path", "seq", "anchor", "start", "mark", "own_key", "key", "key_loc")
+    """An open list or mapping."""
 
-    def __init__(self, data, path, seq, anchor, start, mark, own_key):
-        self.data, self.path, self.seq, self.anchor = data, path, seq, anchor
-        self.start, self.mark, self.own_key = start, mark, own_key  # own_key: where this value's key is
-        self.key = self.key_loc = None  # the pending key of a mapping, awaiting its value
+    __slots__ = ("data", "path", "anchor", "first", "mark", "own_key", "key", "key_loc")
+
+    def __init__(self, data, path, anchor, first, mark, own_key):
+        self.data, self.path, self.anchor, self.first = data, path, anchor, first
+        self.mark, self.own_key = mark, own_key  # where it starts; where its own key is
+        self.key = self.key_loc = None  # a mapping's key that awaits its value
 
 
 class _Composer:
+    """Builds plain data and positions from PyYAML events, enforcing the limits."""
+
     def __init__(self, file: str, text: str, limits: Limits):
         self.file, self.text, self.limits = file, text, limits
-        self.diags = Collector()
-        self.positions: dict[tuple, Pos] = {}
-        self.order: list[tuple] = []  # paths in document order: a subtree is a contiguous run
-        self.anchors: dict[str, tuple] = {}  # name -> (value, path, first, end) into order
+        self.diags = Collector()  # problems that do not stop the load; reported together at the end
+        self.positions: dict[tuple, Pos | None] = {}
+        self.order: list[tuple] = []  # paths in document order: any subtree is a contiguous run
+        self.anchors: dict[str, tuple] = {}  # name -> (value, path, first, end) as indexes into order
         self.stack: list[_Frame] = []
         self.root: dict | None = None
         self.nodes = self.alias_nodes = 0
+        self.plain: dict[str, object] = {}  # plain scalar text -> value (specs repeat a lot)
 
-    def loc(self, start, end=None) -> SourceLoc:
-        if end is None:
-            return SourceLoc(self.file, start.line + 1, start.column + 1)
-        return SourceLoc(self.file, start.line + 1, start.column + 1, end.line + 1, end.column + 1)
+    def loc(self, m, n=None) -> SourceLoc:
+        if n is None:
+            return SourceLoc(self.file, m.line + 1, m.column + 1)
+        return SourceLoc(self.file, m.line + 1, m.column + 1, n.line + 1, n.column + 1)
 
     def fail(self, code: str, message: str, loc: SourceLoc | None, notes=()):
         self.diags.add(code, message, loc, notes=notes)
         raise NSpecError(self.diags.diagnostics, {self.file: self.text}) from None
 
     def run(self) -> dict:
-        documents = 0
-        for e in yaml.parse(self.text, Loader=_LOADER):
-            kind = type(e)
-            if kind is ev.ScalarEvent:
-                self.scalar(e)
-            elif kind is ev.MappingStartEvent or kind is ev.SequenceStartEvent:
-                self.start(e, kind is ev.SequenceStartEvent)
-            elif kind is ev.MappingEndEvent or kind is ev.SequenceEndEvent:
-                self.end(e)
-            elif kind is ev.AliasEvent:
-                self.alias(e)
-            elif kind is ev.DocumentStartEvent:
-                documents += 1
-                if documents > 1:
-                    self.fail("NS108", "the file holds several YAML documents; a spec is one mapping",
-                              self.loc(e.start_mark), ["remove the '---' separators or split the file"])
+        parser, documents = _LOADER(self.text), 0
+        try:
+            while True:
+                e = parser.get_event()
+                kind = type(e)
+                if kind is ev.ScalarEvent:
+                    self.scalar(e)
+                elif kind is ev.MappingStartEvent or kind is ev.SequenceStartEvent:
+                    self.start(e, kind is ev.SequenceStartEvent)
+                elif kind is ev.MappingEndEvent or kind is ev.SequenceEndEvent:
+                    self.end(e)
+                elif kind is ev.AliasEvent:
+                    self.alias(e)
+                elif kind is ev.DocumentStartEvent:
+                    documents += 1
+                    if documents > 1:
+                        self.fail("NS108", "the file holds several YAML documents; a spec is one mapping",
+                                  self.loc(e.start_mark), ["remove the '---' separators or split the file"])
+                elif kind is ev.StreamEndEvent or e is None:
+                    break
+        finally:
+            parser.dispose()
         if self.root is None:
             self.fail("NS108", "the file is empty; a spec is a mapping of keys", SourceLoc(self.file, 1, 1))
         if self.diags.has_errors:
             raise NSpecError(self.diags.diagnostics, {self.file: self.text})
         return self.root
 
-    # -- placing values ------------------------------------------------------------------
-
     def slot(self, e):
-        """(frame, path, key_loc) for a value event, or None when ``e`` was a mapping key."""
+        """(parent frame, path, key loc) for a value event, or None when ``e`` was a mapping key."""
         if not self.stack:
             if type(e) is not ev.MappingStartEvent:
                 what = {ev.SequenceStartEvent: "a list", ev.AliasEvent: "an alias"}.get(type(e), "a scalar")
@@ -144,103 +152,98 @@ class _Composer:
                           self.loc(e.start_mark))
             return None, (), None
         f = self.stack[-1]
-        if f.seq:
+        if f.key_loc is not None:  # a mapping with a key waiting: this is its value
+            slot = f, f.path + (f.key,), f.key_loc
+            f.key_loc = None
+            return slot
+        if type(f.data) is list:
             return f, f.path + (len(f.data),), None
-        if f.key is None:
-            self.key(f, e)
-            return None
-        path, key_loc = f.path + (f.key,), f.key_loc
-        f.key = None
-        return f, path, key_loc
-
-    def key(self, f: _Frame, e) -> None:
         if type(e) is not ev.ScalarEvent:
             what = "an alias" if type(e) is ev.AliasEvent else "a list or mapping"
             self.fail("NS109", f"mapping keys must be plain scalars, not {what}", self.loc(e.start_mark))
         loc = self.loc(e.start_mark, e.end_mark)
-        tag = self.tag(e, loc)
-        if tag == _T + "merge":
+        if e.tag is not None and e.tag != "!":
+            self.check_tag(e.tag, loc)
+        elif e.value == "<<" and e.implicit[0]:
             self.diags.add("NS109", "merge keys ('<<') are not supported; write the keys out", loc)
         if e.anchor:
             self.diags.add("NS109", f"anchors on mapping keys (&{e.anchor}) are not supported", loc)
         if e.value in f.data:
             first = self.positions[f.path + (e.value,)].key
             self.diags.add("NS103", f"duplicate key '{e.value}'", loc,
-                           notes=[f"first defined at line {first.line}, column {first.col}"])
+                           notes=[f"the first one is at line {first.line}, column {first.col}"])
         f.key, f.key_loc = e.value, loc
+        return None
 
-    def record(self, path: tuple, pos: Pos, mark) -> None:
+    def record(self, f: _Frame | None, path: tuple, value, pos: Pos | None, loc: SourceLoc) -> None:
         lim = self.limits
         self.nodes += 1
         if self.nodes > lim.max_nodes:
-            self.fail("NS107", f"the document has more than {lim.max_nodes} YAML nodes", self.loc(mark))
+            self.fail("NS107", f"the document has more than {lim.max_nodes} YAML nodes", loc)
         if len(path) >= lim.max_depth:
-            self.fail("NS106", f"values are nested more than {lim.max_depth} levels deep", self.loc(mark))
+            self.fail("NS106", f"values are nested more than {lim.max_depth} levels deep", loc)
         self.positions[path] = pos
         self.order.append(path)
-
-    @staticmethod
-    def put(f: _Frame | None, path: tuple, value) -> None:
         if f is not None:
-            if f.seq:
+            if type(f.data) is list:
                 f.data.append(value)
             else:
                 f.data[path[-1]] = value
 
-    # -- events ----------------------------------------------------------------------------
-
-    def tag(self, e, loc: SourceLoc) -> str:
-        if e.tag is None or e.tag == "!":
-            return _RESOLVER.resolve(ScalarNode, e.value, e.implicit)
-        if e.tag not in _ALLOWED:
-            self.diags.add("NS109", f"unsupported YAML tag {_short(e.tag)}", loc,
+    def check_tag(self, tag: str, loc: SourceLoc) -> None:
+        if tag not in _ALLOWED:
+            self.diags.add("NS109", f"unsupported YAML tag {_short(tag)}", loc,
                            notes=["only the standard !!str !!int !!float !!bool !!null tags are allowed"])
-        return e.tag
 
     def scalar(self, e) -> None:
         slot = self.slot(e)
         if slot is None:
             return
         f, path, key_loc = slot
-        loc = self.loc(e.start_mark, e.end_mark)
-        tag = self.tag(e, loc)
-        value = e.value  # str, and timestamps or other implicit types kept as their source text
-        if tag in _CONVERT:
-            try:
-                value = _CONVERT[tag](ScalarNode(tag, e.value))
-            except Exception:
-                self.diags.add("NS109", f"'{e.value}' is not a valid {_short(tag)}", loc)
-        self.record(path, Pos(key_loc, loc, e.style in ("'", '"')), e.start_mark)
-        self.put(f, path, value)
+        m, n = e.start_mark, e.end_mark
+        loc = SourceLoc(self.file, m.line + 1, m.column + 1, n.line + 1, n.column + 1)
+        value = e.value  # str; timestamps and other implicit types stay their source text
+        if e.tag is None or e.tag == "!":
+            if e.implicit[0]:  # plain: resolved by PyYAML's (YAML 1.1) rules
+                value = self.plain.get(e.value, _NOTHING)
+                if value is _NOTHING:
+                    tag = _RESOLVER.resolve(ScalarNode, e.value, e.implicit)
+                    value = _CONVERT[tag](ScalarNode(tag, e.value)) if tag in _CONVERT else e.value
+                    self.plain[e.value] = value
+        else:
+            self.check_tag(e.tag, loc)
+            if e.tag in _CONVERT:
+                try:
+                    value = _CONVERT[e.tag](ScalarNode(e.tag, e.value))
+                except Exception:
+                    self.diags.add("NS109", f"'{e.value}' is not a valid {_short(e.tag)}", loc)
+        self.record(f, path, value, Pos(key_loc, loc, e.style in ("'", '"')), loc)
         if e.anchor:
-            self.anchor(e, value, path)
+            self.anchor(e.anchor, value, path, len(self.order) - 1)
 
     def start(self, e, seq: bool) -> None:
         f, path, key_loc = self.slot(e)
-        expected = _T + ("seq" if seq else "map")
-        if e.tag not in (None, "!", expected):
-            self.diags.add("NS109", f"unsupported YAML tag {_short(e.tag)}", self.loc(e.start_mark))
+        loc = self.loc(e.start_mark)
+        if e.tag not in (None, "!", _T + ("seq" if seq else "map")):
+            self.diags.add("NS109", f"unsupported YAML tag {_short(e.tag)}", loc)
         data: list | dict = [] if seq else {}
-        self.record(path, Pos(key_loc, self.loc(e.start_mark, e.end_mark), False), e.start_mark)
-        self.put(f, path, data)
+        self.record(f, path, data, None, loc)  # its Pos is set when it ends
         if f is None:
             self.root = data
-        self.stack.append(_Frame(data, path, seq, e.anchor, len(self.order) - 1, e.start_mark, key_loc))
+        self.stack.append(_Frame(data, path, e.anchor, len(self.order) - 1, e.start_mark, key_loc))
 
     def end(self, e) -> None:
         f = self.stack.pop()
         self.positions[f.path] = Pos(f.own_key, self.loc(f.mark, e.end_mark), False)
         if f.anchor:
-            self.anchor(f, f.data, f.path, first=f.start)
+            self.anchor(f.anchor, f.data, f.path, f.first)
 
-    def anchor(self, e, value, path: tuple, first: int | None = None) -> None:
-        name = e.anchor
+    def anchor(self, name: str, value, path: tuple, first: int) -> None:
         if name in self.anchors:
             where = self.positions[self.anchors[name][1]].value
             self.fail("NS102", f"anchor &{name} is defined twice", self.positions[path].value,
-                      [f"first defined at line {where.line}, column {where.col}"])
-        end = len(self.order)
-        self.anchors[name] = (value, path, end - 1 if first is None else first, end)
+                      [f"the first one is at line {where.line}, column {where.col}"])
+        self.anchors[name] = (value, path, first, len(self.order))
 
     def alias(self, e) -> None:
         slot = self.slot(e)
@@ -253,64 +256,60 @@ class _Composer:
                 self.fail("NS109", f"alias *{e.anchor} refers to a value that contains it", here)
             self.fail("NS102", f"alias *{e.anchor} refers to no anchor defined before it", here)
         value, anchor_path, first, end = self.anchors[e.anchor]
-        lim = self.limits
         self.alias_nodes += end - first
-        if self.alias_nodes > lim.max_alias_nodes:
-            self.fail("NS104", f"aliases expand to more than {lim.max_alias_nodes} YAML nodes", here,
+        if self.alias_nodes > self.limits.max_alias_nodes:
+            self.fail("NS104", f"aliases expand to more than {self.limits.max_alias_nodes} YAML nodes", here,
                       ["nested aliases multiply (a 'billion laughs' document); write the values out"])
+        value = copy.deepcopy(value) if isinstance(value, (list, dict)) else value
+        self.record(f, path, value, Pos(key_loc, here, False), here)
         cut = len(anchor_path)
-        for i in range(first, end):
-            old = self.order[i]
-            pos = Pos(key_loc, here, False) if i == first else self.positions[old]
-            self.record(path + old[cut:], pos, e.start_mark)
-        self.put(f, path, copy.deepcopy(value) if isinstance(value, (list, dict)) else value)
+        for old in self.order[first + 1:end]:  # the copied subtree keeps the anchor's positions
+            self.record(None, path + old[cut:], None, self.positions[old], here)
 
 
-# --------------------------------------------------------------------------- public API
+def _fail(code: str, message: str, loc: SourceLoc | None, sources: dict, notes=()) -> NSpecError:
+    c = Collector()
+    c.add(code, message, loc, notes=notes)
+    return NSpecError(c.diagnostics, sources)
 
 
 def _too_large(file: str, size: int, limits: Limits) -> NSpecError:
-    c = Collector()
-    c.add("NS105", f"the file is {size} bytes; the limit is {limits.max_bytes}", SourceLoc(file, 1, 1))
-    return NSpecError(c.diagnostics, {file: ""})
+    return _fail("NS105", f"the file is {size} bytes; the limit is {limits.max_bytes}",
+                 SourceLoc(file, 1, 1), {file: ""})
 
 
-def _offset_loc(file: str, text: str, index: int) -> SourceLoc:
-    line_start = text.rfind("\n", 0, index) + 1
-    return SourceLoc(file, text.count("\n", 0, index) + 1, index - line_start + 1)
+def _index_loc(file: str, text: str, index: int) -> SourceLoc:
+    return SourceLoc(file, text.count("\n", 0, index) + 1, index - text.rfind("\n", 0, index))
 
 
 def load_text(text: str | bytes, file: str = "<string>", limits: Limits = Limits()) -> Loaded:
-    """Parse a spec held in memory; raises :class:`NSpecError`."""
-    c = Collector()
+    """Parse a spec held in memory (bytes are decoded as UTF-8); raises :class:`NSpecError`."""
     if isinstance(text, (bytes, bytearray)):
-        if len(text) > limits.max_bytes:
-            raise _too_large(file, len(text), limits)
+        raw = bytes(text)
+        if len(raw) > limits.max_bytes:
+            raise _too_large(file, len(raw), limits)
         try:
-            text = bytes(text).decode("utf-8")
+            text = raw.decode("utf-8")
         except UnicodeDecodeError as e:
-            raw = bytes(text)
-            shown = raw.decode("utf-8", "replace")
-            start = raw.rfind(b"\n", 0, e.start) + 1
-            col = len(raw[start:e.start].decode("utf-8", "replace")) + 1
-            loc = SourceLoc(file, raw.count(b"\n", 0, e.start) + 1, col)
-            c.add("NS101", f"the file is not valid UTF-8 (byte 0x{raw[e.start]:02x})", loc,
-                  notes=["save the file as UTF-8"])
-            raise NSpecError(c.diagnostics, {file: shown}) from None
+            line_start = raw.rfind(b"\n", 0, e.start) + 1
+            loc = SourceLoc(file, raw.count(b"\n", 0, e.start) + 1,
+                            len(raw[line_start:e.start].decode("utf-8", "replace")) + 1)
+            raise _fail("NS101", f"the file is not valid UTF-8 (byte 0x{raw[e.start]:02x})", loc,
+                        {file: raw.decode("utf-8", "replace")}, ["save it as UTF-8"]) from None
     elif len(text) > limits.max_bytes or (
-        len(text) * 4 > limits.max_bytes and len(text.encode("utf-8", "surrogatepass")) > limits.max_bytes
-    ):
+            len(text) * 4 > limits.max_bytes and len(text.encode("utf-8", "surrogatepass")) > limits.max_bytes):
         raise _too_large(file, len(text.encode("utf-8", "surrogatepass")), limits)
-    if text.startswith("\ufeff"):
-        text = text[1:]
+    text = text[1:] if text.startswith("\ufeff") else text
     composer = _Composer(file, text, limits)
+    gc_was_on = gc.isenabled()
+    gc.disable()  # the data is acyclic; collecting while ~100k objects appear costs ~25% of the time
     try:
         data = composer.run()
     except RecursionError:
         composer.fail("NS106", f"values are nested more than {limits.max_depth} levels deep", None)
-    except UnicodeEncodeError as e:
-        composer.fail("NS101", "the text holds a character that is not valid UTF-8",
-                      _offset_loc(file, text, e.start))
+    except UnicodeEncodeError as e:  # a lone surrogate in a str
+        composer.fail("NS101", "the text holds a character that UTF-8 cannot encode",
+                      _index_loc(file, text, e.start))
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         loc = composer.loc(mark) if mark else None
@@ -318,36 +317,37 @@ def load_text(text: str | bytes, file: str = "<string>", limits: Limits = Limits
         if "maximum nesting depth" in problem:  # libyaml's own limit (1000), met while scanning ahead
             composer.fail("NS106", f"values are nested more than {limits.max_depth} levels deep", loc,
                           ["the YAML parser stopped at its own nesting limit"])
-        notes = []
-        if e.context and e.problem:
-            cm = e.context_mark
-            notes.append(e.context + (f" at line {cm.line + 1}, column {cm.column + 1}" if cm else ""))
+        cm = e.context_mark
+        notes = [e.context + (f" at line {cm.line + 1}, column {cm.column + 1}" if cm else "")
+                 ] if e.context and e.problem else []
         composer.fail("NS102", problem, loc, notes)
     except yaml.reader.ReaderError as e:
         index = e.position
-        if _LIBYAML:  # libyaml reports a UTF-8 byte offset
-            index = len(text.encode("utf-8")[:index].decode("utf-8", "ignore"))
-        composer.fail("NS102", f"{e.reason} (character {e.character!r})", _offset_loc(file, text, index))
+        if _LIBYAML:  # libyaml counts UTF-8 bytes
+            index = len(text.encode("utf-8", "surrogatepass")[:index].decode("utf-8", "ignore"))
+        char = f"U+{e.character:04X}" if isinstance(e.character, int) else repr(e.character)
+        composer.fail("NS102", f"{e.reason} ({char})", _index_loc(file, text, index))
     except yaml.YAMLError as e:
         composer.fail("NS102", str(e), None)
+    finally:
+        if gc_was_on:
+            gc.enable()
     return Loaded(file, text, data, composer.positions)
 
 
 def load_file(path: str | os.PathLike, limits: Limits = Limits()) -> Loaded:
-    """Read and parse a spec file; raises :class:`NSpecError`. Checks the size before reading."""
+    """Read and parse a spec file; raises :class:`NSpecError`. The size is checked before reading."""
     file = os.fsdecode(path)
     try:
         st = os.stat(file)
         if stat.S_ISDIR(st.st_mode):
-            raise IsADirectoryError(21, "is a directory")
+            raise IsADirectoryError(21, "it is a directory")
         if st.st_size > limits.max_bytes:
             raise _too_large(file, st.st_size, limits)
         with open(file, "rb") as fh:
-            data = fh.read(limits.max_bytes + 1)  # a pipe or a growing file may lie in stat
+            data = fh.read(limits.max_bytes + 1)  # stat can be wrong for pipes and growing files
     except OSError as e:
-        c = Collector()
-        c.add("NS100", f"cannot read '{file}': {e.strerror or e}", None)
-        raise NSpecError(c.diagnostics, {}) from None
+        raise _fail("NS100", f"cannot read '{file}': {e.strerror or e}", None, {}) from None
     if len(data) > limits.max_bytes:
         raise _too_large(file, len(data), limits)
     return load_text(data, file, limits)

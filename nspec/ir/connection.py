@@ -1,0 +1,56 @@
+"""Connections: a linear map, after an optional decoded function, through an optional synapse.
+
+From a signal:    u = T . f(x[pre_index])                     (f the identity when absent)
+From an ensemble: u = T . D . a        D solved so that D.a(x) ~ f(x[pre_index])
+Full weights:     u = W . a  into the post ensemble's neuron currents,
+                  W = diag(gain_post / radius_post) . E_post[post_index] . T . D
+Delivery:         post[post_index] += u                      (synapse: null, same step)
+                  y <- c.y + (1 - c).u, post[post_index] += y (lowpass tau, c = exp(-dt/tau);
+                  the synapse delays by one step)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .core import Op, op
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Solver:
+    reg: float = 0.1
+    weights: bool = False
+    method: str = "cholesky"
+
+
+@op
+class Connection(Op):
+    pre: str  # object name
+    pre_size: int
+    post: str  # sink, node or ensemble name
+    post_size: int
+    mid_size: int  # size of f(x[pre_index]), the input of the transform
+    from_ensemble: bool = False
+    pre_index: tuple[int, ...] | None = None
+    post_index: tuple[int, ...] | None = None
+    function: str | None = None
+    transform: np.ndarray | None = None  # (len(post_index), mid); None: identity
+    synapse: float | None = 0.005
+    solver: Solver = Solver()
+    learned: bool = False  # a PES op updates this connection's decoders
+    decoders: np.ndarray | None = None  # (mid, n_pre) after the NEF build
+    weights: np.ndarray | None = None  # (n_post, n_pre) for solver.weights after the NEF build
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        return (f"{self.pre}.act",) if self.from_ensemble else (self.pre,)
+
+    @property
+    def writes(self) -> tuple[str, ...]:
+        return (f"{self.post}.J",) if self.weights is not None else (f"{self.post}.in",)
+
+    @property
+    def updates(self) -> tuple[str, ...]:
+        return (f"{self.name}.syn",) if self.synapse is not None else ()

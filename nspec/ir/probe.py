@@ -1,0 +1,26 @@
+"""Probes record a signal every step, through an optional lowpass synapse.
+
+y <- c.y + (1 - c).x[index]   (c = exp(-dt/tau)), or y = x[index] with no synapse.
+Decoded ensemble outputs are probed through a decoded connection into a probe sink.
+"""
+
+from __future__ import annotations
+
+from .core import Op, op
+
+
+@op
+class Probe(Op):
+    target: str  # signal name
+    size: int
+    index: tuple[int, ...] | None = None
+    synapse: float | None = None
+    what: str = "output"  # output, spikes, voltage, input
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        return (self.target,)
+
+    @property
+    def updates(self) -> tuple[str, ...]:
+        return (f"{self.name}.filter",) if self.synapse is not None else ()

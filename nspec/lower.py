@@ -1,0 +1,248 @@
+"""Lowering: the only translation from a checked spec to the IR.
+
+Each spec object becomes one or more ops with its source location. Files
+named by the spec (arrays, transforms) are read here, so nothing below this
+layer knows about files or pydantic. Ensemble output probes become a decoded
+connection into a probe sink plus a probe of that sink.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import expr, ir
+from .diagnostics import Collector, NSpecError
+from .schema import LoadedSpec
+from .schema import models as m
+from .schema.check import index_length
+from .schema.errors import dotted
+
+
+class Lowering:
+    def __init__(self, ls: LoadedSpec):
+        self.ls = ls
+        self.spec = ls.spec
+        self.facts = ls.facts
+        self.base: Path = ls.base_dir
+        self.ops: list[ir.Op] = []
+        self.signals: dict[str, ir.Signal] = {}
+        self.out = Collector()
+
+    # -- helpers -------------------------------------------------------------
+    def where(self, path: tuple) -> dict[str, Any]:
+        return {"loc": self.ls.loc(path, key=len(path) == 2), "path": dotted(path)}
+
+    def signal(self, name: str, size: int, shape: tuple[int, ...] = ()) -> None:
+        self.signals[name] = ir.Signal(name=name, size=size, shape=shape)
+
+    def array(self, fa: m.FileArray) -> np.ndarray:
+        data = np.load(self.base / fa.file, allow_pickle=False)
+        if isinstance(data, np.lib.npyio.NpzFile):
+            with data:
+                return np.array(data[fa.key or list(data.keys())[0]], dtype=float)
+        return np.asarray(data, dtype=float)
+
+    def dist(self, d: Any) -> ir.Dist | None:
+        if d is None:
+            return None
+        if isinstance(d, m.Uniform):
+            return ir.Dist("uniform", tuple(d.uniform))
+        if isinstance(d, m.Triangular):
+            return ir.Dist("triangular", tuple(d.triangular))
+        if isinstance(d, m.Choice):
+            return ir.Dist("choice", array=ir.frozen_array(d.choice))
+        if isinstance(d, m.Sphere):
+            return ir.Dist("sphere", (d.sphere,))
+        if isinstance(d, m.Ball):
+            return ir.Dist("ball", (d.ball,))
+        if isinstance(d, m.FileArray):
+            return ir.Dist("array", array=ir.frozen_array(self.array(d)))
+        if isinstance(d, list):
+            return ir.Dist("array", array=ir.frozen_array(d))
+        return ir.Dist("constant", (float(d),))
+
+    def index(self, ref: str, size: int) -> tuple[int, ...] | None:
+        _, idx = m.parse_ref(ref)
+        if idx is None:
+            return None
+        return tuple(index_length(idx, size))
+
+    # -- objects --------------------------------------------------------------
+    def sources(self) -> None:
+        for name, inp in self.spec.inputs.items():
+            size = self.facts.sizes[name]
+            kw = self.where(("inputs", name))
+            if isinstance(inp, m.ConstantInput):
+                value = ir.frozen_array(np.atleast_1d(inp.value))
+                self.ops.append(ir.Source(name=name, size=size, source="constant", value=value, **kw))
+            elif isinstance(inp, m.FunctionInput):
+                self.ops.append(ir.Source(name=name, size=size, source="function", function=inp.function, **kw))
+            else:
+                shape = self.facts.shapes.get(name, ())
+                self.ops.append(ir.Source(name=name, size=size, source="host", shape=shape, **kw))
+            self.signal(name, size, self.facts.shapes.get(name, ()))
+        robot = self.spec.robot
+        for name, sensor in (robot.sensors.items() if robot else ()):
+            size = self.facts.sizes[name]
+            binding = tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
+                                   for k, v in sensor.model_dump().items()))
+            shape = self.facts.shapes.get(name, ())
+            self.ops.append(ir.Source(name=name, size=size, source="sensor", shape=shape, binding=binding,
+                                      **self.where(("robot", "sensors", name))))
+            self.signal(name, size, shape)
+        for name, act in (robot.actuators.items() if robot else ()):
+            size = self.facts.in_sizes[name]
+            binding = (("actuator", tuple(act.actuator) if isinstance(act.actuator, list) else act.actuator),)
+            self.ops.append(ir.Sink(name=name, size=size, sink="actuator", binding=binding,
+                                    **self.where(("robot", "actuators", name))))
+            self.signal(f"{name}.in", size)
+        for name, out in self.spec.outputs.items():
+            self.ops.append(ir.Sink(name=name, size=out.dimensions, sink="output", **self.where(("outputs", name))))
+            self.signal(f"{name}.in", out.dimensions)
+
+    def ensembles(self) -> None:
+        for name, e in self.spec.ensembles.items():
+            neuron = e.neuron
+            kw = {"tau_rc": neuron.tau_rc, "tau_ref": neuron.tau_ref} if isinstance(neuron, m.LIFNeuron) else {}
+            proj = None
+            if e.input_projection is not None:
+                p = e.input_projection
+                proj = ir.Projection(ir.frozen_array(np.broadcast_to(p.means, e.dimensions)),
+                                     ir.frozen_array(np.broadcast_to(p.scales, e.dimensions)))
+            self.ops.append(ir.Ensemble(
+                name=name, n_neurons=e.n_neurons, dimensions=e.dimensions, radius=e.radius,
+                neuron=ir.Neuron(neuron.type, **kw), max_rates=self.dist(e.max_rates),
+                intercepts=self.dist(e.intercepts), encoders_dist=self.dist(e.encoders),
+                eval_points_dist=self.dist(e.eval_points), n_eval_points=e.n_eval_points,
+                projection=proj, seed=e.seed, **self.where(("ensembles", name)),
+            ))
+            self.signal(f"{name}.in", e.dimensions)
+            self.signal(f"{name}.J", e.n_neurons)
+            self.signal(f"{name}.act", e.n_neurons)
+            self.signal(f"{name}.state", e.n_neurons)
+
+    def nodes(self) -> None:
+        for name, n in self.spec.nodes.items():
+            kind = "function" if n.function is not None else n.type
+            size_out = self.facts.sizes[name]
+            self.ops.append(ir.Node(name=name, size_in=n.dimensions, size_out=size_out, node=kind,
+                                    function=n.function, **self.where(("nodes", name))))
+            self.signal(f"{name}.in", n.dimensions)
+            self.signal(name, size_out)
+
+    def transform(self, tr: Any, mid: int, out: int) -> np.ndarray | None:
+        if tr is None:
+            return None
+        if isinstance(tr, m.FileArray):
+            tr = self.array(tr)
+        arr = np.asarray(tr, dtype=float)
+        if arr.ndim == 0:
+            arr = arr * np.eye(out, mid)
+        elif arr.ndim == 1:
+            arr = np.diag(arr)
+        return ir.frozen_array(arr)
+
+    def connections(self) -> None:
+        for i, c in enumerate(self.spec.connections):
+            path = ("connections", i)
+            pre, _ = m.parse_ref(c.from_)
+            post, _ = m.parse_ref(c.to)
+            pre_kind = self.facts.kinds[pre]
+            pre_size = self.facts.sizes[pre]
+            post_size = self.facts.in_sizes[post]
+            pre_index = self.index(c.from_, pre_size)
+            post_index = self.index(c.to, post_size)
+            mid = len(pre_index) if pre_index is not None else pre_size
+            if c.function is not None:
+                mid = expr.parse(c.function, {"x"} | set(self.spec.params)).output_size(
+                    {"x": mid, **{p: 1 for p in self.spec.params}})
+            out = len(post_index) if post_index is not None else post_size
+            name = c.name or f"c{i}_{pre}_{post}"
+            solver = ir.Solver(reg=c.solver.reg, weights=c.solver.weights, method=c.solver.method)
+            self.ops.append(ir.Connection(
+                name=name, pre=pre, pre_size=pre_size, post=post, post_size=post_size, mid_size=mid,
+                from_ensemble=pre_kind == "ensembles", pre_index=pre_index, post_index=post_index,
+                function=c.function, transform=self.transform(c.transform, mid, out),
+                synapse=self.tau(c.synapse), solver=solver, learned=c.learning is not None,
+                **self.where(path),
+            ))
+            if c.learning is not None:
+                self.pes(name, pre, c.learning, path + ("learning",))
+
+    def pes(self, conn: str, pre: str, rule: m.PES, path: tuple) -> None:
+        """A PES op; an error held by an ensemble is decoded into a sink first (lowpass 5 ms)."""
+        err, _ = m.parse_ref(rule.error)
+        err_size = self.facts.sizes[err]
+        index = self.index(rule.error, err_size)
+        kw = self.where(path)
+        if self.facts.kinds[err] == "ensembles":
+            size = len(index) if index is not None else err_size
+            sink = f"{conn}:error"
+            self.ops.append(ir.Sink(name=sink, size=size, sink="error", **kw))
+            self.signal(f"{sink}.in", size)
+            self.ops.append(ir.Connection(name=f"{conn}:error:decode", pre=err, pre_size=err_size, post=sink,
+                                          post_size=size, mid_size=size, from_ensemble=True, pre_index=index,
+                                          synapse=0.005, **kw))
+            err, index = f"{sink}.in", None
+        self.ops.append(ir.PES(
+            name=f"{conn}:pes", connection=conn, pre=pre, n_pre=self.spec.ensembles[pre].n_neurons,
+            error=err, error_index=index, learning_rate=rule.learning_rate,
+            pre_synapse=self.tau(rule.pre_synapse), **kw))
+
+    @staticmethod
+    def tau(s: Any) -> float | None:
+        if s is None:
+            return None
+        return float(s.lowpass) if isinstance(s, m.Lowpass) else float(s)
+
+    def probes(self) -> None:
+        for name, p in self.spec.probes.items():
+            target, _ = m.parse_ref(p.of)
+            kind = self.facts.kinds[target]
+            kw = self.where(("probes", name))
+            tau = self.tau(p.synapse)
+            if kind == "ensembles" and p.kind == "output":
+                d = self.spec.ensembles[target].dimensions
+                idx = self.index(p.of, d)
+                size = len(idx) if idx is not None else d
+                sink = f"probe:{name}:sink"
+                self.ops.append(ir.Sink(name=sink, size=size, sink="probe", **kw))
+                self.signal(f"{sink}.in", size)
+                self.ops.append(ir.Connection(name=f"probe:{name}:decode", pre=target, pre_size=d, post=sink,
+                                              post_size=size, mid_size=size, from_ensemble=True, pre_index=idx, synapse=None,
+                                              **kw))
+                self.ops.append(ir.Probe(name=f"probe:{name}", target=f"{sink}.in", size=size, synapse=tau, **kw))
+                continue
+            if kind == "ensembles":
+                signal = {"spikes": f"{target}.act", "voltage": f"{target}.state", "input": f"{target}.in"}[p.kind]
+            elif kind in ("outputs", "actuators") or (p.kind == "input" and f"{target}.in" in self.signals):
+                signal = f"{target}.in"
+            else:
+                signal = target
+            size = self.signals[signal].size
+            idx = self.index(p.of, size) if kind != "ensembles" or p.kind == "input" else None
+            self.ops.append(ir.Probe(name=f"probe:{name}", target=signal, size=size, index=idx, synapse=tau, what=p.kind,
+                                     **kw))
+
+    def run(self) -> ir.Graph:
+        if self.spec.layers:
+            first = next(iter(self.spec.layers))
+            self.out.add("NS401", "layer stacks are checked but cannot be compiled yet",
+                         self.ls.loc(("layers", first), key=True), f"layers.{first}",
+                         ["compile the NEF part alone, or remove 'layers' for now"])
+            raise NSpecError(self.out.diagnostics, {self.ls.source.file: self.ls.source.text})
+        self.sources()
+        self.ensembles()
+        self.nodes()
+        self.connections()
+        self.probes()
+        meta = (("spec", self.ls.source.file), ("spec_sha256", self.ls.sha256))
+        return ir.Graph(name=self.spec.name, dt=self.spec.dt, seed=self.spec.seed, ops=tuple(self.ops),
+                        signals=tuple(self.signals.values()), params=tuple(self.spec.params.items()), meta=meta)
+
+
+def lower(ls: LoadedSpec) -> ir.Graph:
+    return Lowering(ls).run()
