@@ -1,7 +1,7 @@
 """Benchmark nspec.schema.loader: a large legitimate spec, an alias bomb, a 50 MB file.
 
-Run with ``python bench/bench_loader.py``. Prints wall time (best of several runs,
-without tracing), peak traced Python memory (tracemalloc) and the growth of the
+Run with ``python bench/bench_loader.py``. Prints wall time and process CPU time
+(each the best of several runs, without tracing), peak traced Python memory (tracemalloc) and the growth of the
 process's peak resident set (getrusage maxrss) for each case, then PASS/FAIL
 against the goals. Exits 1 if any goal is missed.
 """
@@ -73,17 +73,17 @@ def measure(name: str, fn, max_s: float, max_mb: float, expect: str, repeat: int
     rss0 = maxrss_mb()
     outcome = run(fn)  # warm-up, and the outcome to report
     rss = maxrss_mb() - rss0
-    best = float("inf")
+    best = cpu = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         run(fn)
-        best = min(best, time.perf_counter() - t)
+        best, cpu = min(best, time.perf_counter() - t), min(cpu, time.process_time() - c)
     tracemalloc.start()
     run(fn)
     peak = tracemalloc.get_traced_memory()[1] / MB
     tracemalloc.stop()
     ok = best < max_s and peak < max_mb and rss < max_mb and outcome.startswith(expect)
-    print(f"{name:<34} {outcome:<22} {best * 1000:8.1f} ms  peak {peak:7.2f} MB  "
+    print(f"{name:<32} {outcome:<20} {best * 1000:6.1f} ms (cpu {cpu * 1000:6.1f})  peak {peak:6.2f} MB  "
           f"maxrss +{rss:6.1f} MB   goal < {max_s * 1000:.0f} ms, < {max_mb:.0f} MB: "
           f"{'PASS' if ok else 'FAIL'}")
     return ok
@@ -107,13 +107,17 @@ def main() -> int:
         print(f"spec: {len(text) / 1024:.0f} KiB, 2000 ensembles + 2000 connections; "
               f"big file: {os.path.getsize(big) / MB:.0f} MB")
 
-        results.append(measure("alias bomb (9 x 9 levels)", lambda: load_text(bomb), 0.5, 100, "rejected NS104"))
-        results.append(measure("50 MB file on disk", lambda: load_file(big), 0.5, 100, "rejected NS105"))
-        results.append(measure("spec, 2000+2000 objects (file)", lambda: load_file(spec), 0.5, 100, "ok"))
-        results.append(measure("spec, 2000+2000 objects (text)", lambda: load_text(text), 0.5, 100, "ok"))
+        results += [
+            measure("alias bomb (9 x 9 levels)", lambda: load_text(bomb), 0.5, 100, "rejected NS104"),
+            measure("50 MB file on disk", lambda: load_file(big), 0.5, 100, "rejected NS105"),
+            measure("spec, 2000+2000 objects (file)", lambda: load_file(spec), 0.5, 100, "ok"),
+            measure("spec, 2000+2000 objects (text)", lambda: load_text(text), 0.5, 100, "ok"),
+        ]
+        loader = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
         t = time.perf_counter()
-        yaml.load(text, Loader=yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader)
-        print(f"{'(reference: yaml safe load, spec)':<34} {'':<22} {(time.perf_counter() - t) * 1000:8.1f} ms")
+        yaml.load(text, Loader=loader)
+        ref = (time.perf_counter() - t) * 1000
+        print(f"{'(reference: PyYAML safe load)':<32} {'':<20} {ref:6.1f} ms")
     print("ALL PASS" if all(results) else "SOME FAILED")
     return 0 if all(results) else 1
 

@@ -59,6 +59,8 @@ block: |
     loaded = load_text(text)
     expected = yaml.safe_load(text)
     expected["strs"][3] = "2001-01-01"  # timestamps stay source text
+    assert expected["floats"][0] == "1e-4"  # YAML 1.1 leaves this as text;
+    expected["floats"][0] = 1e-4  # nspec reads YAML 1.2 floats
     assert loaded.data == expected
     assert type(loaded.data["ints"][0]) is int and type(loaded.data["floats"][1]) is float
     assert isinstance(loaded, Loaded) and loaded.file == "<string>"
@@ -151,6 +153,30 @@ def test_loc_falls_back_to_nearest_ancestor():
     assert lc(ld.loc(("nothing",))) == (1, 1)
 
 
+def test_same_data_as_safe_load_on_a_spec():
+    text = """\
+defaults: &lif {neuron: lif, tau_rc: 0.02, max_rates: [200, 400]}
+ensembles:
+  a: {n_neurons: 50, dimensions: 1, params: *lif}
+  b:
+    n_neurons: 0x20
+    params: *lif
+connections:
+  - {from: a, to: b, synapse: 0.005, transform: [[1.5]]}
+  - from: b
+    to: a
+    learning: {rule: pes, rate: 1.0e-4}
+"""
+    assert load_text(text).data == yaml.safe_load(text)
+
+
+def test_path_like_and_list_paths(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("a:\n  - x\n", encoding="utf-8")
+    ld = load_file(f)
+    assert lc(ld.loc(["a", 0])) == (2, 5)
+
+
 def test_aliases_expand_with_positions():
     ld = load_text("base: &b {tau: 0.1, k: [1, 2]}\nother: *b\n")
     assert ld.data["other"] == {"tau": 0.1, "k": [1, 2]}
@@ -208,6 +234,16 @@ def test_ns102_syntax_error():
     assert e.codes == ["NS102"] and lc(e.diagnostics[0].loc) == (1, 4)
 
 
+def test_ns102_anchor_defined_twice():
+    e = error("a: &x 1\nb: &x 2\n")
+    assert e.codes == ["NS102"] and lc(e.diagnostics[0].loc) == (2, 4) and "line 1" in e.diagnostics[0].notes[0]
+
+
+def test_ns101_lone_surrogate_in_str():
+    e = error("a: 1\nb: \ud800\n")
+    assert e.codes[0] in ("NS101", "NS102") and lc(e.diagnostics[0].loc) == (2, 4)
+
+
 def test_ns103_duplicate_key():
     e = error("a: 1\nb:\n  x: 1\n  y: 2\n  x: 3\n")
     assert e.codes == ["NS103"]
@@ -228,7 +264,9 @@ def test_ns104_billion_laughs_fast():
 def test_ns105_size(tmp_path):
     big = tmp_path / "big.yaml"
     with open(big, "wb") as fh:
-        fh.write(b"a: " + b"x" * (50 * 1024 * 1024) + b"\n")
+        fh.write(b"a: ")
+        for _ in range(50):
+            fh.write(b"x" * (1024 * 1024))
     t = time.perf_counter()
     with pytest.raises(NSpecError) as info:
         load_file(big)

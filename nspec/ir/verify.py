@@ -55,7 +55,7 @@ def verify(g: Graph) -> None:
 def _check_connection(c: Connection, g: Graph) -> None:
     mid = c.mid_size
     out = _select(c.post_index, c.post_size)
-    if c.function is None and mid != _select(c.pre_index, c.pre_size):
+    if c.function is None and c.decoders is None and mid != _select(c.pre_index, c.pre_size):
         raise VerifyError(f"{c.name}: mid_size {mid} without a function")
     if c.decoders is not None and c.decoders.shape[0] != mid:
         raise VerifyError(f"{c.name}: decoders {c.decoders.shape} do not give {mid} values")

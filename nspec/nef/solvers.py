@@ -7,12 +7,15 @@ Decoders D: (n, k) minimise |A D - Y|^2 + m sigma^2 |D|^2, i.e.
     dual   (m <  n):  D = A^T (A A^T + m sigma^2 I)^-1 Y
 
 All k right-hand sides share one factorisation.  The Gram matrix is formed with
-a symmetric rank-k update (BLAS dsyrk on the Fortran-ordered view A.T, no copy).
-Measured on this project's 2-core machine for n = 4096, m = 8192 (A >= 0,
-dense): dsyrk and numpy's A.T @ A (which numpy also routes to syrk) are
-both ~1.7-3 s, same within noise; the Cholesky solve adds ~0.3 s.
-``lsqr`` (scipy.sparse.linalg.lsqr, damp = sqrt(m)*sigma) avoids the Gram
-matrix but needs hundreds of passes over A per column; see tests/nef/test_solvers.py.
+a symmetric rank-k update (BLAS dsyrk on the Fortran-ordered view A.T, no copy),
+filling only the upper triangle that cho_factor reads.  On this project's
+2-core machine, n = 4096, m = 8192 (LIF rates): dsyrk best 1.06-1.13 s vs
+numpy A.T @ A best 1.16-1.28 s (numpy also calls syrk, then mirrors the
+triangle); single-threaded both 2.1 s.  The whole cholesky solve is ~1.8 s.
+``lsqr`` (scipy.sparse.linalg.lsqr, damp = sqrt(m)*sigma, one column at a time)
+never forms the Gram matrix: 62 iterations at tol 1e-6, ~1.2 s per column,
+RMSE within 6e-6 (relative) of cholesky.  So lsqr wins for k = 1, cholesky
+for k >= 2, at this size.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ METHODS = ("cholesky", "lsqr")
 @dataclass
 class SolveInfo:
     """rmse: (k,) RMSE of A @ D against Y per column (NaN when unknown, e.g.
-    a cache hit); method; form ("primal", "dual" or "iterative"); time in s;
+    a cache hit); method; form ("primal", "dual", "iterative", "lstsq"
+    fallback or "cache"); time in s;
     iterations (lsqr: max over columns); cached: served from a DecoderCache."""
 
     rmse: np.ndarray

@@ -12,6 +12,8 @@ tags as written. No Python object is ever constructed from a tag.
 
 from __future__ import annotations
 
+import re
+
 import copy
 import gc
 import os
@@ -30,6 +32,7 @@ _LIBYAML = bool(getattr(yaml, "__with_libyaml__", False))
 _LOADER = yaml.CSafeLoader if _LIBYAML else yaml.SafeLoader
 _T = "tag:yaml.org,2002:"
 _ALLOWED = {_T + t for t in ("str", "int", "float", "bool", "null", "seq", "map")}
+_FLOAT_12 = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$")
 _RESOLVER, _SAFE, _NOTHING = Resolver(), SafeConstructor(), object()
 _CONVERT = {  # PyYAML's own safe scalar rules, so YAML 1.1 forms come out as safe_load gives them
     _T + "null": lambda node: None,
@@ -42,7 +45,7 @@ _CONVERT = {  # PyYAML's own safe scalar rules, so YAML 1.1 forms come out as sa
 @dataclass(frozen=True)
 class Limits:
     max_bytes: int = 8 * 1024 * 1024  # file size in UTF-8 bytes
-    max_nodes: int = 2_000_000  # values produced, alias expansions included (keys are not counted)
+    max_nodes: int = 500_000  # values produced, alias expansions included (keys are not counted)
     max_alias_nodes: int = 10_000  # values produced by expanding aliases
     max_depth: int = 64  # the top-level mapping is depth 1, its values depth 2, ...
 
@@ -209,6 +212,8 @@ class _Composer:
                 if value is _NOTHING:
                     tag = _RESOLVER.resolve(ScalarNode, e.value, e.implicit)
                     value = _CONVERT[tag](ScalarNode(tag, e.value)) if tag in _CONVERT else e.value
+                    if isinstance(value, str) and _FLOAT_12.match(value):
+                        value = float(value)  # YAML 1.2 floats such as 1e-4, which YAML 1.1 leaves as text
                     self.plain[e.value] = value
         else:
             self.check_tag(e.tag, loc)
@@ -296,9 +301,12 @@ def load_text(text: str | bytes, file: str = "<string>", limits: Limits = Limits
                             len(raw[line_start:e.start].decode("utf-8", "replace")) + 1)
             raise _fail("NS101", f"the file is not valid UTF-8 (byte 0x{raw[e.start]:02x})", loc,
                         {file: raw.decode("utf-8", "replace")}, ["save it as UTF-8"]) from None
-    elif len(text) > limits.max_bytes or (
-            len(text) * 4 > limits.max_bytes and len(text.encode("utf-8", "surrogatepass")) > limits.max_bytes):
-        raise _too_large(file, len(text.encode("utf-8", "surrogatepass")), limits)
+    else:
+        size = len(text)
+        if size <= limits.max_bytes < size * 4:  # only then can the UTF-8 width of characters matter
+            size = len(text.encode("utf-8", "surrogatepass"))
+        if size > limits.max_bytes:
+            raise _too_large(file, size, limits)
     text = text[1:] if text.startswith("\ufeff") else text
     composer = _Composer(file, text, limits)
     gc_was_on = gc.isenabled()

@@ -90,17 +90,19 @@ def test_weights_from_decoders():
 @pytest.mark.slow
 def test_large_timings():
     """n = 4096 LIF, m = 8192 eval points, 2-D, Y = (x0, x1, |x|).  Measured on
-    the 2-core dev machine (noisy, shared): Gram dsyrk 1.4-1.9 s vs A.T @ A
-    2.0-2.3 s; cholesky total 1.9 s; lsqr (tol 1e-6) 4.1 s, 62 iterations per
-    column, relative RMSE difference 6e-6."""
+    the 2-core dev machine (shared; medians when quiet): Gram dsyrk best 1.06-1.13 s vs
+    A.T @ A best 1.16-1.28 s (2 threads; 2.1 s each single-threaded); cholesky 1.8 s total (k = 1 or 3); lsqr tol 1e-6: 62
+    iterations and ~1.2 s per column (3.8-4.2 s for k = 3), relative RMSE
+    difference 6e-6.  Run with: pytest tests/nef -m slow -s"""
     A, X = _population(4096, 8192, 2)
     Y = np.column_stack([X, np.linalg.norm(X, axis=1)])
-    t = {}
-    for name, fn in [("A.T@A", lambda: A.T @ A), ("dsyrk", lambda: solvers.gram(A))]:
-        fn()
-        t0 = time.perf_counter()
-        fn()
-        t[name] = time.perf_counter() - t0
+    t = {"A.T@A": [], "dsyrk": []}
+    for _ in range(3):  # interleaved, medians: the machine is shared
+        for name, fn in [("A.T@A", lambda: A.T @ A), ("dsyrk", lambda: solvers.gram(A))]:
+            t0 = time.perf_counter()
+            fn()
+            t[name].append(time.perf_counter() - t0)
+    t = {k: float(np.median(v)) for k, v in t.items()}
     Dc, ic = solvers.solve_lstsq(A, Y)
     Dl, il = solvers.solve_lstsq(A, Y, method="lsqr")
     rel = np.abs(il.rmse / ic.rmse - 1).max()

@@ -1,0 +1,95 @@
+"""Linear folding: remove pass-through and sum nodes by composing the linear maps around them.
+
+Requires: a verified graph before the NEF build (connections carry functions
+and transforms, not decoders). Ensures: no passthrough or sum node remains
+whose inputs and outputs can be composed. A node N with linear map L
+(identity, or a row of ones for sum) is removed when nothing but connections
+reads it and no connection out of it has a function or learns; each pair
+(c_in into N, c_out out of N) becomes one connection
+
+    pre --f_in--> T = T_out . S_out . L . P_in . T_in --> post
+
+where P_in places c_in's values at its indices of N's input and S_out selects
+c_out's indices of N's output. At most one of the pair may have a synapse
+(two lowpass filters in series are not one filter); the folded connection
+keeps it. Outputs are unchanged up to floating-point rounding.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..ir import PES, Connection, Graph, Node, Probe, frozen_array
+
+
+def _matrix(c: Connection) -> np.ndarray:
+    out = len(c.post_index) if c.post_index is not None else c.post_size
+    return np.asarray(c.transform) if c.transform is not None else np.eye(out, c.mid_size)
+
+
+def _place(c: Connection) -> np.ndarray:
+    """(post_size, len(post_index)) matrix putting c's output at its indices."""
+    idx = c.post_index if c.post_index is not None else range(c.post_size)
+    P = np.zeros((c.post_size, len(idx)))
+    P[list(idx), np.arange(len(idx))] = 1.0
+    return P
+
+
+def _select(c: Connection, size: int) -> np.ndarray:
+    idx = c.pre_index if c.pre_index is not None else range(size)
+    S = np.zeros((len(idx), size))
+    S[np.arange(len(idx)), list(idx)] = 1.0
+    return S
+
+
+def _node_map(n: Node) -> np.ndarray:
+    return np.ones((1, n.size_in)) if n.node == "sum" else np.eye(n.size_in)
+
+
+def _foldable(n: Node, ins: list[Connection], outs: list[Connection], other_readers: bool) -> bool:
+    if n.node not in ("passthrough", "sum") or other_readers or not ins or not outs:
+        return False
+    if any(c.learned or c.function is not None or c.solver.weights for c in outs):
+        return False
+    if any(c.learned for c in ins):
+        return False
+    return all(a.synapse is None or b.synapse is None for a in ins for b in outs)
+
+
+def fold_once(graph: Graph) -> Graph | None:
+    conns = graph.of_type(Connection)
+    readers = {}
+    for o in graph.ops:
+        for s in o.reads:
+            readers.setdefault(s, []).append(o)
+    errors = {o.error for o in graph.ops if isinstance(o, PES)}
+    for n in graph.of_type(Node):
+        ins = [c for c in conns if c.post == n.name]
+        outs = [c for c in conns if c.pre == n.name]
+        others = any(not isinstance(o, Connection) for o in readers.get(n.name, ())) or n.name in errors
+        others |= any(isinstance(o, Probe) for o in readers.get(f"{n.name}.in", ()))
+        if not _foldable(n, ins, outs, others):
+            continue
+        L = _node_map(n)
+        new = []
+        for b in outs:
+            for a in ins:
+                T = _matrix(b) @ _select(b, n.size_out) @ L @ _place(a) @ _matrix(a)
+                new.append(dataclasses.replace(
+                    a, name=f"{a.name}+{b.name}", post=b.post, post_size=b.post_size, post_index=b.post_index,
+                    transform=frozen_array(T), synapse=a.synapse if a.synapse is not None else b.synapse,
+                    loc=b.loc, path=b.path))
+        gone = {n.name} | {c.name for c in ins + outs}
+        ops = [o for o in graph.ops if o.name not in gone] + new
+        dropped = {f"{n.name}.in", n.name}
+        return dataclasses.replace(graph, ops=tuple(ops), signals=tuple(s for s in graph.signals
+                                                                      if s.name not in dropped))
+    return None
+
+
+def run(graph: Graph, ctx) -> Graph:
+    while (folded := fold_once(graph)) is not None:
+        graph = folded
+    return graph

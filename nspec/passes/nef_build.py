@@ -1,0 +1,157 @@
+"""NEF build: neuron parameters for every ensemble, decoders for every decoded connection.
+
+Requires: seeded graph (every Ensemble has a seed). Ensures: every Ensemble
+has gain, bias and unit-norm encoders; every connection from an ensemble has
+decoders (mid, n_pre), or full weights (n_post, n_pre) when its solver asks
+for them; a learned connection's transform is folded into its decoders (PES
+errors live in the post space).
+
+Draws come from four independent streams of each ensemble's seed (max_rates,
+intercepts, encoders, eval points), so changing one distribution never moves
+the others. Eval points fill the ball of the ensemble's radius (the sphere
+surface for a hypersphere-projected ensemble, where targets are computed on
+the inverse projection). Decoders solve the regularised least squares of
+REFERENCE section 1 with the rate curve of the ensemble's neuron type
+(exact Loihi curves for loihi_*), through the on-disk decoder cache.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .. import expr
+from ..diagnostics import Diagnostic, NSpecError
+from ..ir import Connection, Dist, Ensemble, Graph, frozen_array
+from ..nef import dists, neurons, projection, solvers
+from ..nef.cache import cached_solve
+
+DEFAULT_RATES = {"loihi": Dist("uniform", (100.0, 120.0)), "other": Dist("uniform", (200.0, 400.0))}
+DEFAULT_INTERCEPTS = {"loihi": Dist("uniform", (-1.0, 0.5)), "other": Dist("uniform", (-1.0, 0.9))}
+
+
+def _family(e: Ensemble) -> str:
+    return "loihi" if e.neuron.kind.startswith("loihi") else "other"
+
+
+def draw_scalars(d: Dist, n: int, rng: np.random.Generator) -> np.ndarray:
+    if d.kind == "uniform":
+        return dists.uniform(n, *d.args, rng)
+    if d.kind == "triangular":
+        return dists.triangular(n, *d.args, rng)
+    if d.kind == "choice":
+        return dists.choice(n, d.array, rng)
+    if d.kind == "constant":
+        return np.full(n, d.args[0])
+    return np.broadcast_to(np.ravel(d.array), (n,)).astype(float) if np.size(d.array) == 1 else np.ravel(d.array)
+
+
+def draw_points(d: Dist, n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
+    if d.kind == "sphere":
+        return dists.sphere_surface(n, dim, rng, d.args[0])
+    if d.kind == "ball":
+        return dists.ball(n, dim, rng, d.args[0])
+    if d.kind == "choice":
+        return np.asarray(dists.choice(n, d.array, rng), dtype=float).reshape(n, dim)
+    if d.kind == "array":
+        return np.asarray(d.array, dtype=float).reshape(-1, dim)
+    if d.kind == "constant":
+        return np.full((n, dim), d.args[0])
+    draw = dists.uniform if d.kind == "uniform" else dists.triangular
+    return draw(n * dim, *d.args, rng).reshape(n, dim)
+
+
+@dataclasses.dataclass
+class Built:
+    """Per-ensemble facts the decoder solves need (not kept in the graph)."""
+
+    eval_points: np.ndarray  # (m, represented), in units of the radius
+    inputs: np.ndarray  # (m, dimensions): x the eval points stand for
+
+
+def build_ensemble(e: Ensemble, dt: float) -> tuple[Ensemble, Built]:
+    rates_rng, icpt_rng, enc_rng, eval_rng = (np.random.default_rng(s)
+                                              for s in np.random.SeedSequence(e.seed).spawn(4))
+    fam = _family(e)
+    n, dim = e.n_neurons, e.represented
+    max_rates = draw_scalars(e.max_rates or DEFAULT_RATES[fam], n, rates_rng)
+    intercepts = draw_scalars(e.intercepts or DEFAULT_INTERCEPTS[fam], n, icpt_rng)
+    gain, bias = neurons.gain_bias(e.neuron.kind, max_rates, intercepts, e.neuron.params(), dt)
+    enc = draw_points(e.encoders_dist or Dist("sphere", ("scattered",)), n, dim, enc_rng)
+    enc = enc / np.maximum(np.linalg.norm(enc, axis=1, keepdims=True), 1e-300)
+    default_eval = Dist("sphere" if e.projection is not None else "ball", ("scattered",))
+    m = e.n_eval_points or dists.n_eval_points(dim, n)
+    pts = draw_points(e.eval_points_dist or default_eval, m, dim, eval_rng)
+    if e.projection is not None:
+        inputs = projection.from_sphere(pts, e.projection.means, e.projection.scales)
+    else:
+        inputs = pts * e.radius
+    built = dataclasses.replace(e, gain=frozen_array(gain), bias=frozen_array(bias), encoders=frozen_array(enc))
+    return built, Built(eval_points=pts, inputs=inputs)
+
+
+def targets(c: Connection, inputs: np.ndarray, params: dict[str, float]) -> np.ndarray:
+    x = inputs if c.pre_index is None else inputs[:, list(c.pre_index)]
+    if c.function is None:
+        return x
+    f = expr.parse(c.function, {"x"} | set(params))
+    y = f({"x": x, **params})
+    return np.broadcast_to(y, (x.shape[0], y.shape[1]))
+
+
+def solve(c: Connection, e: Ensemble, b: Built, dt: float, params: dict[str, float], cache) -> np.ndarray:
+    """Decoders (mid, n_pre) of connection c from ensemble e."""
+    Y = targets(c, b.inputs, params)
+    if c.learned and c.transform is not None:
+        Y = Y @ np.asarray(c.transform).T
+
+    def activities() -> np.ndarray:
+        J = neurons.tuning_currents(e.gain, e.bias, e.encoders, b.eval_points, 1.0)
+        return neurons.rates(e.neuron.kind, J, e.neuron.params(), dt)
+
+    D, _ = cached_solve(cache, activities, Y, reg=c.solver.reg, method=c.solver.method,
+                        kind=e.neuron.kind, params=e.neuron.params(), dt=dt, gain=e.gain, bias=e.bias,
+                        encoders=e.encoders, eval_points=b.eval_points)
+    return np.asarray(D).reshape(e.n_neurons, -1).T
+
+
+def run(graph: Graph, ctx) -> Graph:
+    params = dict(graph.params)
+    ens: dict[str, Ensemble] = {}
+    built: dict[str, Built] = {}
+    for o in graph.of_type(Ensemble):
+        if o.gain is None:
+            try:
+                ens[o.name], built[o.name] = build_ensemble(o, graph.dt)
+            except ValueError as err:
+                raise NSpecError([Diagnostic("NS301", f"cannot build ensemble '{o.name}': {err}", o.loc, o.path)],
+                                 ctx.source) from err
+        else:
+            ens[o.name] = o
+    ops = []
+    for o in graph.ops:
+        if isinstance(o, Ensemble):
+            ops.append(ens[o.name])
+        elif isinstance(o, Connection) and o.from_ensemble and o.decoders is None and o.weights is None:
+            if o.pre not in built:
+                ops.append(o)
+                continue
+            e = ens[o.pre]
+            D = solve(o, e, built[o.pre], graph.dt, params, ctx.cache)
+            if o.learned:
+                ops.append(dataclasses.replace(o, decoders=frozen_array(D), transform=None,
+                                               mid_size=D.shape[0]))
+            elif o.solver.weights:
+                post = ens[o.post]
+                E = np.asarray(post.encoders)
+                if o.post_index is not None:
+                    E = E[:, list(o.post_index)]
+                T = np.asarray(o.transform) if o.transform is not None else np.eye(E.shape[1], D.shape[0])
+                W = (post.gain / post.radius)[:, None] * (E @ (T @ D))
+                ops.append(dataclasses.replace(o, weights=frozen_array(W)))
+            else:
+                ops.append(dataclasses.replace(o, decoders=frozen_array(D)))
+        else:
+            ops.append(o)
+    return graph.replace_ops(ops)

@@ -1,0 +1,36 @@
+"""Dead-node pruning: drop what no output depends on.
+
+Requires: a verified graph. Ensures: every remaining ensemble, node and
+connection feeds, through some chain, a probe or an output or actuator sink.
+Sources and output/actuator sinks are kept: they are the artifact's interface.
+A learned connection keeps its PES op, and the PES op what it reads.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ..ir import PES, Connection, Graph, Probe, Sink, Source
+
+
+def run(graph: Graph, ctx) -> Graph:
+    writers: dict[str, list] = {}
+    for o in graph.ops:
+        for s in o.writes:
+            writers.setdefault(s, []).append(o)
+    rules = {o.connection: o for o in graph.ops if isinstance(o, PES)}
+    todo = [o for o in graph.ops if isinstance(o, (Probe, Source)) or (isinstance(o, Sink) and o.sink in
+                                                                         ("output", "actuator"))]
+    keep: set[str] = set()
+    while todo:
+        o = todo.pop()
+        if o.name in keep:
+            continue
+        keep.add(o.name)
+        for s in o.reads:
+            todo.extend(writers.get(s, ()))
+        if isinstance(o, Connection) and o.name in rules:
+            todo.append(rules[o.name])
+    ops = tuple(o for o in graph.ops if o.name in keep)
+    used = {s for o in ops for s in o.reads + o.writes + o.updates}
+    return dataclasses.replace(graph, ops=ops, signals=tuple(s for s in graph.signals if s.name in used))
