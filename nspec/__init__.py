@@ -11,4 +11,19 @@ except PackageNotFoundError:  # running from a source tree without an install
 from .diagnostics import NSpecError  # noqa: E402
 from .schema import LoadedSpec, load, loads  # noqa: E402
 
-__all__ = ["NSpecError", "LoadedSpec", "load", "loads", "__version__"]
+
+def compile(spec, target: str = "cpu", **kwargs):  # noqa: A001 - the natural name for users
+    """Compile a spec (a path or a loaded spec) for a target; returns an Artifact."""
+    from .artifact import compile_spec
+
+    return compile_spec(spec, target, **kwargs)
+
+
+def open(directory):  # noqa: A001
+    """Open a compiled artifact directory."""
+    from .artifact import open_artifact
+
+    return open_artifact(directory)
+
+
+__all__ = ["NSpecError", "LoadedSpec", "compile", "load", "loads", "open", "__version__"]

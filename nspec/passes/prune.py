@@ -18,6 +18,8 @@ def run(graph: Graph, ctx) -> Graph:
     for o in graph.ops:
         for s in o.writes:
             writers.setdefault(s, []).append(o)
+    for o in graph.of_type(Sink):  # a sink goes with its input: kept when that is read
+        writers.setdefault(f"{o.name}.in", []).append(o)
     rules = {o.connection: o for o in graph.ops if isinstance(o, PES)}
     todo = [o for o in graph.ops if isinstance(o, (Probe, Source)) or (isinstance(o, Sink) and o.sink in
                                                                          ("output", "actuator"))]

@@ -75,7 +75,8 @@ def test_weights_from_decoders():
     a = rng.uniform(0, 300, n_pre)
     bias = rng.standard_normal(n_post)
     x_hat = T @ (D.T @ a)
-    np.testing.assert_allclose(W @ a + bias, N.tuning_currents(gain, bias, E, x_hat[None], radius)[0])
+    J = N.tuning_currents(gain, bias, E, x_hat[None], radius)[0]
+    np.testing.assert_allclose(W @ a + bias, J)
     D2 = D[:, :2]
     np.testing.assert_allclose(solvers.weights_from_decoders(D2, E, gain, 1.0),
                                gain[:, None] * E @ D2.T)
@@ -90,10 +91,11 @@ def test_weights_from_decoders():
 @pytest.mark.slow
 def test_large_timings():
     """n = 4096 LIF, m = 8192 eval points, 2-D, Y = (x0, x1, |x|).  Measured on
-    the 2-core dev machine (shared; medians when quiet): Gram dsyrk best 1.06-1.13 s vs
-    A.T @ A best 1.16-1.28 s (2 threads; 2.1 s each single-threaded); cholesky 1.8 s total (k = 1 or 3); lsqr tol 1e-6: 62
-    iterations and ~1.2 s per column (3.8-4.2 s for k = 3), relative RMSE
-    difference 6e-6.  Run with: pytest tests/nef -m slow -s"""
+    the shared 2-core dev machine: Gram dsyrk best 1.06-1.13 s vs A.T @ A best
+    1.16-1.28 s (2 threads; both 2.1 s single-threaded); cholesky 1.8 s total
+    (k = 1 or 3); lsqr tol 1e-6: 62 iterations, ~1.2 s per column (3.8-4.2 s
+    for k = 3); relative RMSE difference 6e-6.  Run: pytest tests/nef -m slow -s
+    """
     A, X = _population(4096, 8192, 2)
     Y = np.column_stack([X, np.linalg.norm(X, axis=1)])
     t = {"A.T@A": [], "dsyrk": []}

@@ -1,0 +1,181 @@
+"""Compiling a spec for a target, and compile artifacts on disk.
+
+An artifact directory holds ``manifest.json`` (format version, nspec version,
+spec hash, dt, target, I/O map, probes, capabilities used, and the built graph
+with its arrays referenced by key), ``params.npz`` (the arrays) and
+``report.txt``. It is written to a temporary directory next to the
+destination and renamed into place, so a reader never sees half an artifact.
+``nspec run DIR`` needs nothing but the directory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__, ir
+from .diagnostics import Collector, NSpecError
+from .ir.serialize import graph_from_data, graph_to_data
+from .passes import Context, PassLog, run_pipeline
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Artifact:
+    graph: ir.Graph
+    target: str
+    options: dict[str, Any]
+    log: PassLog = field(default_factory=PassLog)
+
+    # -- what the artifact offers --------------------------------------------------
+    def simulator(self, **options):
+        from . import targets
+
+        return targets.get(self.target).simulator(self.graph, {**self.options, **options})
+
+    def io(self) -> dict[str, Any]:
+        g = self.graph
+        return {
+            "inputs": {o.name: {"size": o.size, "kind": o.source, **({"shape": list(o.shape)} if o.shape else {})}
+                       for o in g.of_type(ir.Source) if o.source in ("host", "sensor")},
+            "outputs": {o.name: {"size": o.size, "kind": o.sink} for o in g.of_type(ir.Sink)
+                        if o.sink in ("output", "actuator")},
+            "probes": {o.name.removeprefix("probe:"): {"size": len(o.index) if o.index else o.size,
+                                                       "what": o.what, "synapse": o.synapse}
+                       for o in g.of_type(ir.Probe)},
+        }
+
+    def capabilities_used(self) -> dict[str, Any]:
+        g = self.graph
+        return {
+            "neuron_types": sorted({e.neuron.kind for e in g.of_type(ir.Ensemble)}),
+            "learning_rules": ["pes"] if g.of_type(ir.PES) else [],
+            "full_weights": any(c.weights is not None for c in g.of_type(ir.Connection)),
+            "input_projection": any(e.projection is not None for e in g.of_type(ir.Ensemble)),
+        }
+
+    def manifest(self, graph_data: dict) -> dict[str, Any]:
+        meta = self.graph.meta_dict()
+        return {
+            "format_version": FORMAT_VERSION,
+            "nspec_version": __version__,
+            "name": self.graph.name,
+            "target": self.target,
+            "options": self.options,
+            "dt": self.graph.dt,
+            "seed": self.graph.seed,
+            "spec": meta.get("spec"),
+            "spec_sha256": meta.get("spec_sha256"),
+            "io": self.io(),
+            "capabilities_used": self.capabilities_used(),
+            "graph": graph_data,
+        }
+
+    def report(self) -> str:
+        g = self.graph
+        ens = g.of_type(ir.Ensemble)
+        conns = g.of_type(ir.Connection)
+        lines = [
+            f"nspec {__version__} artifact: {g.name} for target '{self.target}'",
+            f"dt {g.dt:g} s, seed {g.seed}",
+            f"{len(ens)} ensembles, {sum(e.n_neurons for e in ens)} neurons, {len(conns)} connections, "
+            f"{len(g.of_type(ir.PES))} learning rules, {len(g.of_type(ir.Probe))} probes",
+        ]
+        for e in ens:
+            lines.append(f"  ensemble {e.name}: {e.n_neurons} x {e.neuron.kind}, {e.dimensions}-D"
+                         + (" (+1 projected)" if e.projection is not None else ""))
+        if self.log.timings:
+            lines.append("passes: " + ", ".join(f"{n} {t * 1e3:.1f} ms" for n, t in self.log.timings))
+        return "\n".join(lines) + "\n"
+
+    # -- disk -------------------------------------------------------------------------
+    def save(self, directory: str | os.PathLike) -> Path:
+        dest = Path(directory)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
+        try:
+            data, arrays = graph_to_data(self.graph)
+            (tmp / "manifest.json").write_text(json.dumps(self.manifest(data), indent=1) + "\n")
+            np.savez(tmp / "params.npz", **arrays)
+            (tmp / "report.txt").write_text(self.report())
+            if dest.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old.", dir=dest.parent))
+                os.replace(dest, old / "artifact")
+                os.replace(tmp, dest)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, dest)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return dest
+
+
+def is_artifact(path: str | os.PathLike) -> bool:
+    return (Path(path) / "manifest.json").is_file()
+
+
+def open_artifact(directory: str | os.PathLike) -> Artifact:
+    d = Path(directory)
+    out = Collector()
+    try:
+        manifest = json.loads((d / "manifest.json").read_text())
+        if manifest.get("format_version") != FORMAT_VERSION:
+            out.add("NS302", f"{d} has artifact format {manifest.get('format_version')}; this nspec reads "
+                    f"format {FORMAT_VERSION}", notes=["compile the spec again"])
+            raise NSpecError(out.diagnostics)
+        with np.load(d / "params.npz", allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        graph = graph_from_data(manifest["graph"], arrays)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        out.add("NS302", f"{d} is not a readable nspec artifact: {e}")
+        raise NSpecError(out.diagnostics) from e
+    return Artifact(graph=graph, target=manifest["target"], options=manifest.get("options", {}))
+
+
+def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,
+                 print_after_each: bool = False, log: PassLog | None = None) -> Artifact:
+    """Check (if given a path), lower and run the target's pipeline; returns the artifact."""
+    from . import targets
+    from .lower import lower
+    from .nef.cache import DecoderCache
+    from .schema import LoadedSpec, load
+
+    ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec)
+    sources = {ls.source.file: ls.source.text}
+    try:
+        module = targets.get(target)
+    except KeyError:
+        out = Collector()
+        out.add("NS400", f"unknown target '{target}'", notes=["valid: " + ", ".join(targets.TARGETS)])
+        raise NSpecError(out.diagnostics) from None
+    opts = {**getattr(ls.spec.targets, target).model_dump(), **(options or {})} \
+        if hasattr(ls.spec.targets, target) else dict(options or {})
+    graph = lower(ls)
+    _check_capabilities(graph, target, module.CAPABILITIES, sources)
+    ctx = Context(target=target, capabilities=module.CAPABILITIES, options=opts,
+                  cache=DecoderCache() if cache else None, source=sources)
+    log = log if log is not None else PassLog()
+    built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
+    return Artifact(graph=built, target=target, options=opts, log=log)
+
+
+def _check_capabilities(graph: ir.Graph, target: str, caps, sources: dict[str, str]) -> None:
+    out = Collector()
+    for e in graph.of_type(ir.Ensemble):
+        if e.neuron.kind not in caps.neuron_types:
+            out.add("NS401", f"target '{target}' has no {e.neuron.kind} neurons", e.loc, e.path,
+                    ["valid: " + ", ".join(sorted(caps.neuron_types))])
+    if graph.of_type(ir.PES) and "pes" not in caps.learning_rules:
+        r = graph.of_type(ir.PES)[0]
+        out.add("NS401", f"target '{target}' cannot learn with PES", r.loc, r.path)
+    if out.diagnostics:
+        raise NSpecError(out.diagnostics, sources)

@@ -1,0 +1,498 @@
+"""The ``cpu`` engine: the executable definition of nspec's semantics.
+
+Planning (once, at build time) lays every signal out in one flat buffer and
+groups the work of a step into a few compiled kernel calls:
+
+1. sources write their values (host values, a precomputed table for functions of t);
+2. every synapse delivers last step's state into its post accumulator
+   (accumulators are zeroed first): the one-step delay of a synapse;
+3. level by level through the same-step graph (``synapse: null`` links):
+   input projections, encoding and neuron updates (one kernel per neuron
+   kind), host nodes and functions, then the level's same-step connections
+   as one column-compressed matrix over the buffer;
+4. synapse states take this step's inputs: y <- c y + (1 - c) u;
+5. PES moves learned decoders (after this step read them);
+6. probes filter and record.
+
+The first step has t = dt. Initial voltages are U(0, 1) from each ensemble's
+seed, so runs are bit-identical for a fixed seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ... import expr
+from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
+from ...nef import neurons as nef_neurons
+from ...nef.projection import to_sphere
+from . import kernels as K
+
+INT = np.int64
+TABLE_STEPS = 1024  # function-of-t sources are evaluated this many steps at a time
+
+
+class Layout:
+    """Buffer positions of every signal; accumulators (.in, .J) are contiguous."""
+
+    def __init__(self) -> None:
+        self.offsets: dict[str, tuple[int, int]] = {}
+        self.size = 1  # position 0 always holds 0.0 (the 'no direct current' slot)
+
+    def add(self, name: str, size: int) -> int:
+        lo = self.size
+        self.offsets[name] = (lo, lo + size)
+        self.size += size
+        return lo
+
+    def pos(self, name: str, index=None) -> np.ndarray:
+        lo, hi = self.offsets[name]
+        p = np.arange(lo, hi, dtype=INT)
+        return p if index is None else p[list(index)]
+
+    def slice(self, name: str) -> slice:
+        lo, hi = self.offsets[name]
+        return slice(lo, hi)
+
+
+@dataclass
+class Group:
+    """Ensembles of one neuron kind at one level, stepped by one kernel call."""
+
+    kind: int
+    names: list[str]
+    act: slice
+    volt: slice
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    bias: np.ndarray
+    jdirect: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+    p3: np.ndarray
+    ref: np.ndarray
+    J: np.ndarray
+
+
+@dataclass
+class Sparse:
+    """Column-compressed contributions: target[rows] += data * buf[cols]."""
+
+    cols: np.ndarray
+    colptr: np.ndarray
+    rows: np.ndarray
+    data: np.ndarray
+
+    @staticmethod
+    def build(entries: list[tuple[np.ndarray, np.ndarray, np.ndarray]], n_target: int, n_buf: int,
+              dtype) -> "Sparse | None":
+        entries = [e for e in entries if e[0].size]
+        if not entries:
+            return None
+        rows = np.concatenate([e[0] for e in entries])
+        cols = np.concatenate([e[1] for e in entries])
+        vals = np.concatenate([e[2] for e in entries])
+        m = sp.csc_array((vals, (rows, cols)), shape=(n_target, n_buf))
+        m.sum_duplicates()
+        m.eliminate_zeros()
+        used = np.flatnonzero(np.diff(m.indptr))
+        colptr = np.concatenate([[0], np.cumsum(np.diff(m.indptr)[used])]).astype(INT)
+        return Sparse(used.astype(INT), colptr, m.indices.astype(INT), m.data.astype(dtype))
+
+
+@dataclass
+class Level:
+    projections: list[tuple[slice, slice, np.ndarray, np.ndarray]] = field(default_factory=list)
+    groups: list[Group] = field(default_factory=list)
+    nodes: list[tuple] = field(default_factory=list)  # (kind, in slice, out slice, expr or None)
+    functions: list[tuple] = field(default_factory=list)  # (pre positions, out slice, expr)
+    links: Sparse | None = None
+    learned: list[tuple] = field(default_factory=list)  # (D, pre_lo, tpos)
+
+
+@dataclass
+class Learner:
+    D: np.ndarray
+    trace: np.ndarray
+    pre_lo: int
+    err: np.ndarray
+    decay: float
+    scale: float
+
+
+class Plan:
+    """Everything a step needs, computed once from a built graph."""
+
+    def __init__(self, graph: Graph, dtype=np.float64):
+        self.graph = graph
+        self.dt = graph.dt
+        self.dtype = np.dtype(dtype)
+        self.params = dict(graph.params)
+        self.layout = Layout()
+        self.ops = graph.by_name()
+        self._lay_out()
+        self.levels = self._levels()
+        self._plan_ensembles()  # finishes the layout and allocates the buffer
+        self._plan_sources()
+        self._plan_nodes_and_functions()
+        self._plan_connections()
+        self._plan_learning()
+        self._plan_probes()
+
+    # -- layout ----------------------------------------------------------------
+    def _lay_out(self) -> None:
+        L = self.layout
+        g = self.graph
+        for o in g.of_type(Source):
+            L.add(o.name, o.size)
+        for o in g.of_type(Node):
+            L.add(o.name, o.size_out)
+        self.fx_conns = [c for c in g.of_type(Connection) if c.function is not None and not c.from_ensemble]
+        for c in self.fx_conns:
+            L.add(f"{c.name}.fx", c.mid_size)
+        for e in g.of_type(Ensemble):
+            if e.projection is not None:
+                L.add(f"{e.name}.proj", e.represented)
+        # activities and voltages (contiguous per group) and accumulators: laid out in _plan_ensembles
+
+    def _levels(self) -> dict[str, int]:
+        """Same-step depth of every computing object (sources, ensembles, nodes, .fx values)."""
+        g = self.graph
+        deps: dict[str, set[str]] = {o.name: set() for o in g.ops if isinstance(o, (Source, Ensemble, Node, Sink))}
+        for c in self.fx_conns:
+            deps[f"{c.name}.fx"] = {c.pre}
+        for c in g.of_type(Connection):
+            if c.synapse is None:
+                deps[c.post].add(f"{c.name}.fx" if c in self.fx_conns else c.pre)
+        level: dict[str, int] = {}
+
+        def depth(n: str) -> int:
+            if n not in level:
+                level[n] = -1  # verified acyclic; guards recursion anyway
+                level[n] = 1 + max((depth(d) for d in deps[n]), default=-1)
+            return level[n]
+
+        for n in deps:
+            depth(n)
+        self.n_levels = 1 + max(level.values(), default=0)
+        return level
+
+    # -- sources ------------------------------------------------------------------
+    def _plan_sources(self) -> None:
+        self.host: dict[str, slice] = {}
+        self.timed: list[tuple[slice, expr.Expr, int]] = []
+        for o in self.graph.of_type(Source):
+            s = self.layout.slice(o.name)
+            if o.source == "constant":
+                self.buf[s] = np.broadcast_to(np.asarray(o.value, dtype=self.dtype), (o.size,))
+            elif o.source == "function":
+                self.timed.append((s, expr.parse(o.function, {"t"} | set(self.params)), o.size))
+            else:
+                self.host[o.name] = s
+
+    # -- ensembles ----------------------------------------------------------------
+    def _plan_ensembles(self) -> None:
+        L = self.layout
+        ens = self.graph.of_type(Ensemble)
+        by_group: dict[tuple[int, str], list[Ensemble]] = {}
+        for e in ens:
+            by_group.setdefault((self.levels[e.name], e.neuron.kind), []).append(e)
+        self.init_voltage: list[tuple[slice, np.ndarray]] = []
+        planned = []
+        for (lvl, kind), members in sorted(by_group.items()):
+            n = sum(e.n_neurons for e in members)
+            act_lo = L.size
+            for e in members:
+                L.add(f"{e.name}.act", e.n_neurons)
+            volt_lo = L.size
+            for e in members:
+                L.add(f"{e.name}.state", e.n_neurons)
+            planned.append((lvl, kind, members, slice(act_lo, act_lo + n), slice(volt_lo, volt_lo + n)))
+        self.acc_lo = L.size
+        for o in self.graph.ops:
+            if isinstance(o, Sink):
+                L.add(f"{o.name}.in", o.size)
+            elif isinstance(o, Node):
+                L.add(f"{o.name}.in", o.size_in)
+            elif isinstance(o, Ensemble):
+                L.add(f"{o.name}.in", o.dimensions)
+        self.direct = {c.post for c in self.graph.of_type(Connection) if c.weights is not None}
+        for e in ens:
+            if e.name in self.direct:
+                L.add(f"{e.name}.J", e.n_neurons)
+        self.acc_hi = L.size
+        self.buf = np.zeros(L.size, dtype=self.dtype)
+        self.level_plans = [Level() for _ in range(self.n_levels)]
+        for lvl, kind, members, act, volt in planned:
+            self.level_plans[lvl].groups.append(self._group(kind, members, act, volt))
+            for e in members:
+                if e.projection is not None:
+                    self.level_plans[lvl].projections.append(
+                        (L.slice(f"{e.name}.in"), L.slice(f"{e.name}.proj"),
+                         np.asarray(e.projection.means), np.asarray(e.projection.scales)))
+
+    def _group(self, kind: str, members: list[Ensemble], act: slice, volt: slice) -> Group:
+        L, dt, dtype = self.layout, self.dt, self.dtype
+        indptr, indices, data, bias, jdirect, p1, p2, p3 = [0], [], [], [], [], [], [], []
+        for e in members:
+            src = L.pos(f"{e.name}.proj" if e.projection is not None else f"{e.name}.in")
+            scaled = np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]
+            for row in scaled:
+                nz = np.flatnonzero(row)
+                indices.extend(src[nz])
+                data.extend(row[nz])
+                indptr.append(indptr[-1] + nz.size)
+            bias.append(e.bias)
+            jdirect.append(L.pos(f"{e.name}.J") if e.name in self.direct else np.zeros(e.n_neurons, INT))
+            n = e.n_neurons
+            tau_rc, tau_ref = e.neuron.tau_rc, e.neuron.tau_ref
+            if kind == "lif":
+                p1.append(np.full(n, -math.expm1(-dt / tau_rc)))
+                p2.append(np.full(n, tau_rc))
+                p3.append(np.full(n, tau_ref))
+            elif kind == "lif_rate":
+                p1.append(np.full(n, tau_rc))
+                p2.append(np.full(n, tau_ref))
+                p3.append(np.zeros(n))
+            elif kind == "loihi_lif":
+                p1.append(np.full(n, 1.0 - nef_neurons.loihi_decay(tau_rc, dt) / 4095.0))
+                p2.append(np.full(n, float(round(tau_ref / dt))))
+                p3.append(np.zeros(n))
+            else:
+                p1.append(np.zeros(n))
+                p2.append(np.zeros(n))
+                p3.append(np.zeros(n))
+            if e.neuron.spiking:
+                rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
+                lo, hi = L.offsets[f"{e.name}.state"]
+                start = rng.uniform(0.0, 1.0, size=n)
+                self.init_voltage.append((slice(lo, hi), start))
+                self.buf[lo:hi] = start
+        total = act.stop - act.start
+        f = lambda parts: np.concatenate(parts).astype(dtype)  # noqa: E731
+        return Group(K.KIND_IDS[kind], [e.name for e in members], act, volt, np.asarray(indptr, INT),
+                     np.asarray(indices, INT), np.asarray(data, dtype), f(bias),
+                     np.concatenate(jdirect).astype(INT), f(p1), f(p2), f(p3),
+                     np.zeros(total, dtype), np.zeros(total, dtype))
+
+    # -- nodes and host functions ----------------------------------------------------
+    def _plan_nodes_and_functions(self) -> None:
+        L = self.layout
+        names = {"x", "t"} | set(self.params)
+        for n in self.graph.of_type(Node):
+            fn = expr.parse(n.function, names) if n.function else None
+            self.level_plans[self.levels[n.name]].nodes.append(
+                (n.node, L.slice(f"{n.name}.in"), L.slice(n.name), fn))
+        for c in self.fx_conns:
+            fn = expr.parse(c.function, {"x"} | set(self.params))
+            pre = L.pos(c.pre, c.pre_index)
+            self.level_plans[self.levels[f"{c.name}.fx"]].functions.append((pre, L.slice(f"{c.name}.fx"), fn))
+
+    # -- connections ----------------------------------------------------------------------
+    def _matrix(self, c: Connection) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(M, provider positions, target positions): u = M . buf[provider] goes to target."""
+        L = self.layout
+        if c.weights is not None:
+            return np.asarray(c.weights), L.pos(f"{c.pre}.act"), L.pos(f"{c.post}.J")
+        out = len(c.post_index) if c.post_index is not None else c.post_size
+        T = np.asarray(c.transform) if c.transform is not None else np.eye(out, c.mid_size)
+        target = L.pos(f"{c.post}.in", c.post_index)
+        if c.from_ensemble:
+            return T @ np.asarray(c.decoders), L.pos(f"{c.pre}.act"), target
+        if c.function is not None:
+            return T, L.pos(f"{c.name}.fx"), target
+        return T, L.pos(c.pre, c.pre_index), target
+
+    def _provider_level(self, c: Connection) -> int:
+        return self.levels[f"{c.name}.fx"] if c in self.fx_conns else self.levels[c.pre]
+
+    def _plan_connections(self) -> None:
+        n_buf = self.layout.size
+        links: list[list] = [[] for _ in range(self.n_levels)]
+        syn_entries, y_pos, decay = [], [], []
+        self.syn_learned: list[tuple] = []
+        self.learned_D: dict[str, tuple[np.ndarray, int]] = {}
+        for c in self.graph.of_type(Connection):
+            if c.learned:  # the NEF build folded any transform into these decoders
+                D = np.array(c.decoders, dtype=self.dtype)  # the one writable copy PES updates
+                pre_lo = self.layout.offsets[f"{c.pre}.act"][0]
+                target = self.layout.pos(f"{c.post}.in", c.post_index)
+                self.learned_D[c.name] = (D, pre_lo)
+            else:
+                M, cols, target = self._matrix(c)
+            if c.synapse is None:
+                if c.learned:
+                    self.level_plans[self._provider_level(c)].learned.append((D, pre_lo, target))
+                else:
+                    r, k = np.nonzero(M)
+                    links[self._provider_level(c)].append((target[r], cols[k], M[r, k]))
+                continue
+            base = len(y_pos)
+            y_pos.extend(target)
+            decay.extend([math.exp(-self.dt / c.synapse)] * len(target))
+            if c.learned:
+                self.syn_learned.append((D, pre_lo, np.arange(base, base + len(target), dtype=INT)))
+            else:
+                r, k = np.nonzero(M)
+                syn_entries.append((base + r, cols[k], M[r, k]))
+        for lvl, entries in enumerate(links):
+            self.level_plans[lvl].links = Sparse.build(entries, n_buf, n_buf, self.dtype)
+        self.y = np.zeros(len(y_pos), self.dtype)
+        self.u = np.zeros(len(y_pos), self.dtype)
+        self.y_pos = np.asarray(y_pos, INT)
+        self.y_decay = np.asarray(decay, self.dtype)
+        self.syn = Sparse.build(syn_entries, len(y_pos), n_buf, self.dtype)
+
+    def _plan_learning(self) -> None:
+        self.learners: list[Learner] = []
+        for r in self.graph.of_type(PES):
+            D, pre_lo = self.learned_D[r.connection]
+            err = self.layout.pos(r.error, r.error_index)
+            decay = math.exp(-self.dt / r.pre_synapse) if r.pre_synapse else 0.0
+            self.learners.append(Learner(D, np.zeros(r.n_pre, self.dtype), pre_lo, err, decay,
+                                         r.learning_rate * self.dt / r.n_pre))
+
+    def _plan_probes(self) -> None:
+        pos, decay = [], []
+        self.probe_slices: dict[str, slice] = {}
+        for p in self.graph.of_type(Probe):
+            at = self.layout.pos(p.target, p.index)
+            self.probe_slices[p.name.removeprefix("probe:")] = slice(len(pos), len(pos) + len(at))
+            pos.extend(at)
+            decay.extend([math.exp(-self.dt / p.synapse) if p.synapse else 0.0] * len(at))
+        self.probe_pos = np.asarray(pos, INT)
+        self.probe_decay = np.asarray(decay, self.dtype)
+        self.outputs = {o.name: self.layout.slice(f"{o.name}.in") for o in self.graph.of_type(Sink)
+                        if o.sink in ("output", "actuator")}
+
+
+class Simulator:
+    """Runs a built graph on the cpu: ``step(inputs) -> outputs`` and ``run(duration) -> probes``."""
+
+    def __init__(self, graph: Graph, dtype=np.float64):
+        self.plan = Plan(graph, dtype)
+        self.dt = graph.dt
+        self.n_steps = 0
+        p = self.plan
+        self._probe_state = np.zeros(len(p.probe_pos), p.dtype)
+        self._probe_row = np.zeros(len(p.probe_pos), p.dtype)
+        self._table: list[np.ndarray] = []
+        self._table_start = 0
+        self.probe_names = list(p.probe_slices)
+        self.input_names = list(p.host)
+        self.output_names = list(p.outputs)
+
+    @property
+    def time(self) -> float:
+        return self.n_steps * self.dt
+
+    # -- inputs ------------------------------------------------------------------------
+    def _fill_table(self, first_step: int, count: int) -> None:
+        t = (np.arange(first_step, first_step + count) * self.dt)[:, None]
+        env = {"t": t, **self.plan.params}
+        self._table = [np.broadcast_to(fn(env), (count, size)).astype(self.plan.dtype)
+                       for _, fn, size in self.plan.timed]
+        self._table_start = first_step
+
+    def _set_inputs(self, inputs: dict | None) -> None:
+        p = self.plan
+        if inputs:
+            for name, value in inputs.items():
+                s = p.host.get(name)
+                if s is None:
+                    raise KeyError(f"'{name}' is not a host input of this network; inputs: "
+                                   f"{', '.join(p.host) or 'none'}")
+                p.buf[s] = value
+        if p.timed:
+            k = self.n_steps + 1 - self._table_start
+            if not self._table or k >= len(self._table[0]) or k < 0:
+                self._fill_table(self.n_steps + 1, TABLE_STEPS)
+                k = 0
+            for (s, _, _), col in zip(p.timed, self._table):
+                p.buf[s] = col[k]
+
+    # -- the step --------------------------------------------------------------------------
+    def _advance(self) -> None:
+        p = self.plan
+        buf = p.buf
+        K.deliver(buf, p.acc_lo, p.acc_hi, p.y, p.y_pos)
+        t = (self.n_steps + 1) * self.dt
+        for level in p.level_plans:
+            for src, dst, means, scales in level.projections:
+                buf[dst] = to_sphere(buf[src][None, :], means, scales)[0]
+            for g in level.groups:
+                K.encode(buf, g.J.shape[0], g.indptr, g.indices, g.data, g.bias, g.jdirect, g.J)
+                K.neurons(g.kind, g.J, buf[g.act], buf[g.volt], g.ref, g.p1, g.p2, g.p3, self.dt)
+            for kind, src, dst, fn in level.nodes:
+                if fn is not None:
+                    buf[dst] = fn({"x": buf[src], "t": t, **p.params})[0]
+                elif kind == "sum":
+                    buf[dst] = buf[src].sum()
+                else:
+                    buf[dst] = buf[src]
+            for pre, dst, fn in level.functions:
+                buf[dst] = fn({"x": buf[pre], **p.params})[0]
+            if level.links is not None:
+                s = level.links
+                K.accumulate(buf, s.cols, s.colptr, s.rows, s.data, buf)
+            for D, pre_lo, tpos in level.learned:
+                K.dense_out(buf, D, pre_lo, buf, tpos)
+        if p.syn is not None:
+            s = p.syn
+            K.accumulate(buf, s.cols, s.colptr, s.rows, s.data, p.u)
+        for D, pre_lo, upos in p.syn_learned:
+            K.dense_out(buf, D, pre_lo, p.u, upos)
+        if p.y.size:
+            K.lowpass(p.y, p.u, p.y_decay)
+        for r in p.learners:
+            K.pes(buf, r.D, r.trace, r.pre_lo, r.err, r.decay, r.scale)
+        self.n_steps += 1
+
+    def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
+        """Advance one dt with the given host values; returns every output and actuator by name."""
+        self._set_inputs(inputs)
+        self._advance()
+        p = self.plan
+        if p.probe_pos.size:
+            K.probe(p.buf, p.probe_pos, p.probe_decay, self._probe_state, self._probe_row)
+        return {name: p.buf[s].copy() for name, s in p.outputs.items()}
+
+    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
+        """Run for ``duration`` seconds (constant host inputs); returns probe data and 't'."""
+        steps = int(round(duration / self.dt))
+        p = self.plan
+        record = np.zeros((steps, len(p.probe_pos)), p.dtype)
+        if inputs:
+            self._set_inputs(inputs)
+        if p.timed:
+            self._fill_table(self.n_steps + 1, steps)
+        first = self.n_steps
+        bar = _progress(steps, progress)
+        for i in range(steps):
+            if p.timed:
+                for (s, _, _), col in zip(p.timed, self._table):
+                    p.buf[s] = col[i]
+            self._advance()
+            if p.probe_pos.size:
+                K.probe(p.buf, p.probe_pos, p.probe_decay, self._probe_state, record[i])
+            if bar is not None and i % 500 == 499:
+                bar.update(500)
+        if bar is not None:
+            bar.close()
+        self._table = []
+        out = {name: record[:, s] for name, s in p.probe_slices.items()}
+        out["t"] = (np.arange(first + 1, first + steps + 1) * self.dt)
+        return out
+
+
+def _progress(steps: int, enabled: bool):
+    if not enabled or steps < 2000:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=steps, unit="step", unit_scale=True, leave=False)
