@@ -78,6 +78,101 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _compile(spec_path: str, target: str, args: argparse.Namespace):
+    from .artifact import compile_spec
+    from .passes import PassLog
+
+    log = PassLog()
+    art = compile_spec(spec_path, target, cache=not getattr(args, "no_cache", False),
+                       print_after_each=getattr(args, "print_after_each", False), log=log)
+    for name, dump in log.dumps:
+        print(f"// after {name}\n{dump}", end="")
+    if getattr(args, "time_passes", False):
+        total = sum(t for _, t in log.timings)
+        for name, t in log.timings:
+            print(f"{t * 1e3:10.1f} ms  {name}", file=sys.stderr)
+        print(f"{total * 1e3:10.1f} ms  total", file=sys.stderr)
+    return art
+
+
+def cmd_compile(args: argparse.Namespace) -> int:
+    art = _compile(args.spec, args.target, args)
+    out = art.save(args.output)
+    print(art.report(), end="")
+    print(f"wrote {out}/ (manifest.json, params.npz, report.txt)")
+    return EXIT_OK
+
+
+def _artifact_or_spec(path: str, target: str, args: argparse.Namespace):
+    from .artifact import is_artifact, open_artifact
+
+    if is_artifact(path):
+        return open_artifact(path)
+    if Path(path).is_dir():
+        raise UsageError(f"{path} is a directory without manifest.json: not an nspec artifact")
+    return _compile(path, target, args)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .plots import probe_plot
+
+    art = _artifact_or_spec(args.spec, args.target, args)
+    sim = art.simulator()
+    data = sim.run(args.duration, progress=not args.quiet)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / "probes.npz", **data)
+    kinds = art.io()["probes"]
+    written = []
+    if not args.no_plots:
+        for name, values in data.items():
+            if name != "t":
+                written.append(probe_plot(name, data["t"], values, kinds[name]["what"], out / f"{name}.png"))
+    print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
+    print(f"wrote {out / 'probes.npz'}" + (f" and {len(written)} plot(s)" if written else ""))
+    if len(data) == 1:
+        print("note: the spec has no probes, so nothing was recorded", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    path = Path(args.artifact) / "report.txt"
+    if not path.is_file():
+        raise UsageError(f"{args.artifact} is not an nspec artifact (no report.txt)")
+    print(path.read_text(), end="")
+    return EXIT_OK
+
+
+def cmd_plot_tuning(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from . import ir
+    from .nef import neurons
+    from .plots import tuning_plot
+
+    art = _artifact_or_spec(args.spec, "cpu", args)
+    ens = {e.name: e for e in art.graph.of_type(ir.Ensemble)}
+    if args.ensemble not in ens:
+        from .diagnostics import did_you_mean
+
+        hint = did_you_mean(args.ensemble, ens)
+        raise UsageError(f"no ensemble '{args.ensemble}'" + (f"; {hint}" if hint else "")
+                         + f" (ensembles: {', '.join(ens) or 'none'})")
+    e = ens[args.ensemble]
+    x = np.linspace(-1.0, 1.0, 401)
+    J = np.asarray(e.gain)[None, :] * x[:, None] + np.asarray(e.bias)[None, :]
+    if e.represented == 1:
+        J = np.asarray(e.gain)[None, :] * (x[:, None] * np.asarray(e.encoders)[:, 0]) + np.asarray(e.bias)
+    rates = neurons.rates(e.neuron.kind, J, e.neuron.params(), art.graph.dt)
+    out = Path(args.output or f"{args.ensemble}_tuning.png")
+    tuning_plot(e.name, x * e.radius, rates, e.neuron.kind, out,
+                "x" if e.represented == 1 else "x along each neuron's encoder")
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="nspec",
@@ -97,6 +192,42 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Print the JSON Schema of the spec format.")
     s.add_argument("-o", "--output", metavar="FILE", help="write the schema to FILE instead of stdout")
     s.set_defaults(func=cmd_schema)
+
+    def compile_flags(c: argparse.ArgumentParser) -> None:
+        c.add_argument("--target", default="cpu", help="target to compile for (default: cpu)")
+        c.add_argument("--no-cache", action="store_true", help="solve decoders again instead of using the cache")
+        c.add_argument("--print-after-each", action="store_true", help="print the IR after every pass")
+        c.add_argument("--time-passes", action="store_true", help="print how long each pass took")
+
+    c = sub.add_parser("compile", help="compile a spec for a target into an artifact directory",
+                       description="Check, lower and optimise a spec, and write an artifact directory.")
+    c.add_argument("spec", metavar="SPEC")
+    c.add_argument("-o", "--output", required=True, metavar="DIR", help="artifact directory to write")
+    compile_flags(c)
+    c.set_defaults(func=cmd_compile)
+
+    r = sub.add_parser("run", help="run a spec or artifact and write its probes and plots",
+                       description="Run a spec (compiled on the fly) or an artifact directory.")
+    r.add_argument("spec", metavar="SPEC|DIR")
+    r.add_argument("--duration", type=float, default=1.0, help="simulated seconds (default 1)")
+    r.add_argument("-o", "--output", default="out", metavar="DIR", help="where to write probes.npz and PNGs")
+    r.add_argument("--no-plots", action="store_true", help="write probes.npz only")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    compile_flags(r)
+    r.set_defaults(func=cmd_run)
+
+    rep = sub.add_parser("report", help="print an artifact's report again")
+    rep.add_argument("artifact", metavar="DIR")
+    rep.set_defaults(func=cmd_report)
+
+    pl = sub.add_parser("plot", help="draw figures of a spec or artifact")
+    plots = pl.add_subparsers(dest="plot", metavar="PLOT")
+    plots.required = True
+    t = plots.add_parser("tuning", help="tuning curves of an ensemble's neurons")
+    t.add_argument("spec", metavar="SPEC|DIR")
+    t.add_argument("ensemble", metavar="ENSEMBLE")
+    t.add_argument("-o", "--output", metavar="FILE.png")
+    t.set_defaults(func=cmd_plot_tuning)
     return p
 
 

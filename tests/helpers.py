@@ -1,0 +1,21 @@
+"""Shared measurement helpers for the numerical tests."""
+
+import numpy as np
+from scipy.signal import lfilter
+
+DT = 0.001
+
+
+def lowpass(x: np.ndarray, tau: float, dt: float = DT) -> np.ndarray:
+    """Zero-order-hold lowpass y <- a y + (1 - a) x along axis 0."""
+    a = np.exp(-dt / tau)
+    return lfilter([1 - a], [1, -a], x, axis=0)
+
+
+def best_lag_rmse(y: np.ndarray, ref: np.ndarray, mask: np.ndarray, max_lag: int = 30) -> tuple[float, int]:
+    """Smallest RMSE of y against ref delayed by 0..max_lag whole steps, over mask."""
+    best = (np.inf, 0)
+    for lag in range(max_lag + 1):
+        shifted = np.concatenate([np.zeros((lag,) + ref.shape[1:]), ref[: len(ref) - lag]]) if lag else ref
+        best = min(best, (float(np.sqrt(np.mean((y[mask] - shifted[mask]) ** 2))), lag))
+    return best

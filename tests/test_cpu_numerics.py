@@ -1,0 +1,167 @@
+"""Numbers the cpu target must meet (REFERENCE.md sections 1 and 4)."""
+
+import numpy as np
+import pytest
+
+import nspec
+from nspec import ir
+from nspec.nef import neurons
+from nspec.passes import nef_build
+from nspec.targets.cpu import kernels as K
+
+from .helpers import best_lag_rmse, lowpass
+
+CHANNEL = """
+nspec: 1
+name: channel
+seed: {seed}
+inputs:
+  u: {{function: "sin(2 * pi * t)"}}
+ensembles:
+  a: {{n_neurons: {n}, dimensions: 1}}
+  b: {{n_neurons: {n}, dimensions: 1}}
+connections:
+  - {{from: u, to: a}}
+  - {{from: a, to: b}}
+probes:
+  b: {{of: b, synapse: 0.01}}
+"""
+
+
+def channel_rmse(n: int, seed: int) -> float:
+    spec = nspec.loads(CHANNEL.format(n=n, seed=seed), path="channel.yaml")
+    data = nspec.compile(spec).simulator().run(5.2)
+    t = data["t"]
+    ref = lowpass(lowpass(lowpass(np.sin(2 * np.pi * t), 0.005), 0.005), 0.01)
+    return best_lag_rmse(data["b"][:, 0], ref, (t > 0.1) & (t <= 5.1))[0]
+
+
+@pytest.mark.parametrize("kind", ["lif", "lif_rate", "relu", "spiking_relu"])
+def test_tuning_rates_equal_closed_forms(kind):
+    rng = np.random.default_rng(0)
+    m = rng.uniform(200, 400, 500)
+    c = rng.uniform(-1, 0.9, 500)
+    params = {"tau_rc": 0.02, "tau_ref": 0.002} if "lif" in kind else {}
+    gain, bias = neurons.gain_bias(kind, m, c, params)
+    assert np.max(np.abs(neurons.rates(kind, gain + bias, params) - m)) < 1e-12 * 400
+    assert np.all(neurons.rates(kind, gain * c + bias, params) == 0)
+    x = np.linspace(-1, 1, 201)[:, None]
+    J = gain * x + bias
+    if "lif" in kind:
+        closed = np.where(J > 1, 1 / (0.002 + 0.02 * np.log1p(1 / np.where(J > 1, J - 1, 1))), 0)
+    else:
+        closed = np.maximum(J, 0)
+    np.testing.assert_allclose(neurons.rates(kind, J, params), closed, rtol=1e-12, atol=1e-12)
+
+
+def test_built_ensemble_hits_its_max_rates_and_intercepts():
+    e = ir.Ensemble(name="e", n_neurons=40, dimensions=1, seed=3,
+                    max_rates=ir.Dist("array", array=np.linspace(150, 350, 40)),
+                    intercepts=ir.Dist("array", array=np.linspace(-0.8, 0.8, 40)))
+    built, _ = nef_build.build_ensemble(e, 0.001)
+    rates = neurons.rates("lif", built.gain + built.bias, {"tau_rc": 0.02, "tau_ref": 0.002})
+    np.testing.assert_allclose(rates, np.linspace(150, 350, 40), rtol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["lif", "spiking_relu", "loihi_lif", "loihi_spiking_relu"])
+def test_spiking_kernels_fire_at_their_rate_curves(kind):
+    dt = 0.001
+    J = np.linspace(1.5, 12, 8) if "lif" in kind else np.linspace(20, 400, 8)
+    n = J.size
+    v, ref, out = np.zeros(n), np.zeros(n), np.zeros(n)
+    if kind == "lif":
+        p = (np.full(n, -np.expm1(-dt / 0.02)), np.full(n, 0.02), np.full(n, 0.002))
+    elif kind == "loihi_lif":
+        p = (np.full(n, 1 - neurons.loihi_decay(0.02, dt) / 4095), np.full(n, 2.0), np.zeros(n))
+    else:
+        p = (np.zeros(n),) * 3
+    total = np.zeros(n)
+    steps = 20000
+    for _ in range(steps):
+        K.neurons(K.KIND_IDS[kind], J, out, v, ref, *p, dt)
+        total += out
+    params = {"tau_rc": 0.02, "tau_ref": 0.002} if "lif" in kind else {}
+    # spike counts over 20 s are integers: the rate agrees to within one spike
+    np.testing.assert_allclose(total / steps, neurons.rates(kind, J, params, dt), atol=1 / (steps * dt) + 1e-9)
+
+
+def test_channel_100_neurons_matches_the_peer():
+    """Peer: RMSE 0.0201 (one seed). Median over seeds 0-5 must be <= 0.021; measured 0.0204."""
+    rmse = sorted(channel_rmse(100, seed) for seed in range(6))
+    assert np.median(rmse) <= 0.021, rmse
+
+
+def test_channel_1000_neurons_matches_the_peer():
+    """Peer: RMSE 0.0085. Measured 0.0088 at seed 0, mean 0.0085 over seeds 0-5."""
+    assert channel_rmse(1000, 0) <= 0.009
+
+
+FUNCTIONS = """
+nspec: 1
+name: functions
+seed: 0
+inputs:
+  xy: {function: "[0.7 * sin(2 * pi * 0.5 * t), 0.7 * cos(2 * pi * 0.3 * t)]"}
+ensembles:
+  pair: {n_neurons: 800, dimensions: 2, radius: 1}
+  square: {n_neurons: 400, dimensions: 1}
+  product: {n_neurons: 400, dimensions: 1}
+  angle: {n_neurons: 400, dimensions: 1, radius: 3.2}
+connections:
+  - {from: xy, to: pair}
+  - {from: "pair[0]", to: square, function: "x ** 2"}
+  - {from: pair, to: product, function: "x[0] * x[1]"}
+  - {from: pair, to: angle, function: "arctan2(x[1], x[0])"}
+probes:
+  square: {of: square, synapse: 0.02}
+  product: {of: product, synapse: 0.02}
+  angle: {of: angle, synapse: 0.02}
+"""
+
+
+def test_function_decoding():
+    """x^2 (RMSE 0.015 measured), x0*x1 (0.016) and arctan2 (0.09 on a radius of 3.2) within stated bounds."""
+    data = nspec.compile(nspec.loads(FUNCTIONS, path="f.yaml")).simulator().run(4.0)
+    t = data["t"]
+    x = np.stack([0.7 * np.sin(2 * np.pi * 0.5 * t), 0.7 * np.cos(2 * np.pi * 0.3 * t)], axis=1)
+    xf = lowpass(x, 0.005)  # the input synapse into 'pair'
+    mask = t > 0.2
+    bounds = {"square": (xf[:, 0] ** 2, 0.03), "product": (xf[:, 0] * xf[:, 1], 0.03),
+              "angle": (np.arctan2(xf[:, 1], xf[:, 0]), 0.2)}
+    for name, (f, bound) in bounds.items():
+        ref = lowpass(lowpass(f, 0.005), 0.02)
+        rmse, _ = best_lag_rmse(data[name][:, 0], ref, mask)
+        assert rmse <= bound, (name, rmse)
+
+
+PES = """
+nspec: 1
+name: pes
+seed: 0
+inputs:
+  stim: {function: "[0.6 * sin(2 * pi * t), 0.6 * cos(2 * pi * 0.7 * t)]"}
+nodes:
+  error: {dimensions: 2}
+ensembles:
+  pre: {n_neurons: 200, dimensions: 2}
+  post: {n_neurons: 400, dimensions: 2}
+connections:
+  - {from: stim, to: pre}
+  - {from: pre, to: post, function: "[0, 0]", learning: {learning_rate: 2e-4, error: error}}
+  - {from: post, to: error}
+  - {from: stim, to: error}
+probes:
+  post: {of: post, synapse: 0.05}
+"""
+
+
+def test_pes_learns_a_linear_map():
+    """post should come to equal -stim: the decoded error falls at least 10x within 10 s."""
+    data = nspec.compile(nspec.loads(PES, path="pes.yaml")).simulator().run(10.0)
+    t = data["t"]
+    stim = np.stack([0.6 * np.sin(2 * np.pi * t), 0.6 * np.cos(2 * np.pi * 0.7 * t)], axis=1)
+    target = lowpass(lowpass(lowpass(-stim, 0.005), 0.005), 0.05)
+    err = np.linalg.norm(data["post"] - target, axis=1)
+    early = np.sqrt(np.mean(err[(t > 0.05) & (t < 0.5)] ** 2))
+    late = np.sqrt(np.mean(err[t > 9.0] ** 2))
+    assert late * 10 <= early, (early, late)
