@@ -16,7 +16,7 @@ from ..ir import PES, Connection, Graph, Probe, Sink, Source
 def run(graph: Graph, ctx) -> Graph:
     writers: dict[str, list] = {}
     for o in graph.ops:
-        for s in o.writes:
+        for s in o.writes + o.updates:  # a probe of an ensemble's state keeps the ensemble
             writers.setdefault(s, []).append(o)
     for o in graph.of_type(Sink):  # a sink goes with its input: kept when that is read
         writers.setdefault(f"{o.name}.in", []).append(o)

@@ -214,13 +214,9 @@ class Plan:
                 L.add(f"{e.name}.state", e.n_neurons)
             planned.append((lvl, kind, members, slice(act_lo, act_lo + n), slice(volt_lo, volt_lo + n)))
         self.acc_lo = L.size
-        for o in self.graph.ops:
-            if isinstance(o, Sink):
-                L.add(f"{o.name}.in", o.size)
-            elif isinstance(o, Node):
-                L.add(f"{o.name}.in", o.size_in)
-            elif isinstance(o, Ensemble):
-                L.add(f"{o.name}.in", o.dimensions)
+        for sig in self.graph.signals:  # every summed input, also of a pruned object that is probed
+            if sig.name.endswith(".in"):
+                L.add(sig.name, sig.size)
         self.direct = {c.post for c in self.graph.of_type(Connection) if c.weights is not None}
         for e in ens:
             if e.name in self.direct:
