@@ -37,9 +37,7 @@ class Artifact:
 
     # -- what the artifact offers --------------------------------------------------
     def simulator(self, **options):
-        from . import targets
-
-        return targets.get(self.target).simulator(self.graph, {**self.options, **options})
+        return self.target_module().simulator(self.graph, {**self.options, **options})
 
     def io(self) -> dict[str, Any]:
         g = self.graph
@@ -79,7 +77,17 @@ class Artifact:
             "graph": graph_data,
         }
 
+    def target_module(self):
+        from . import targets
+
+        return targets.get(self.target)
+
     def report(self) -> str:
+        """The text report: the common summary, then the target's own section if it has one."""
+        extra = getattr(self.target_module(), "report", None)
+        return self._summary() + (extra(self) if extra else "")
+
+    def _summary(self) -> str:
         g = self.graph
         ens = g.of_type(ir.Ensemble)
         conns = g.of_type(ir.Connection)
@@ -106,6 +114,11 @@ class Artifact:
             (tmp / "manifest.json").write_text(json.dumps(self.manifest(data), indent=1) + "\n")
             np.savez(tmp / "params.npz", **arrays)
             (tmp / "report.txt").write_text(self.report())
+            files = getattr(self.target_module(), "artifact_files", None)
+            for name, content in (files(self) if files else {}).items():  # e.g. board.json, report.html
+                mode = "wb" if isinstance(content, bytes) else "w"
+                with open(tmp / name, mode) as f:
+                    f.write(content)
             if dest.exists():
                 old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old.", dir=dest.parent))
                 os.replace(dest, old / "artifact")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import importlib
 import json
 import os
 import sys
@@ -16,6 +17,9 @@ from . import __version__
 from .diagnostics import Diagnostic, NSpecError, render_json, render_sarif, render_text
 
 EXIT_OK, EXIT_FINDINGS, EXIT_USAGE = 0, 1, 2
+
+# Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...).
+COMMAND_MODULES: list[str] = []
 
 
 def _expand(patterns: list[str]) -> list[str]:
@@ -228,6 +232,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("ensemble", metavar="ENSEMBLE")
     t.add_argument("-o", "--output", metavar="FILE.png")
     t.set_defaults(func=cmd_plot_tuning)
+
+    for module in COMMAND_MODULES:  # commands that live beside their feature
+        try:
+            importlib.import_module(module).register(sub)
+        except ImportError:  # an optional feature whose extra is not installed
+            continue
     return p
 
 

@@ -1,7 +1,10 @@
 """Targets: each declares its capabilities, its pass pipeline and how to simulate a built graph.
 
 A target module exposes ``CAPABILITIES`` (a :class:`Capabilities`),
-``pipeline(options) -> list[str]`` and ``simulator(graph, options)``.
+``pipeline(options) -> list[str]`` and ``simulator(graph, options)``; optionally
+``report(artifact) -> str`` (appended to the artifact's text report) and
+``artifact_files(artifact) -> dict[name, str | bytes]`` (extra files written
+into the artifact directory, atomically with the rest).
 """
 
 from __future__ import annotations
