@@ -66,15 +66,22 @@ CODES: dict[str, str] = {
     "NS234": "expression exceeds a size bound",
     "NS235": "expression cannot be evaluated",
     "NS236": "function called with the wrong arguments",
+    # NS24x: experiment files
+    "NS240": "unknown override path",
+    "NS241": "invalid sweep",
+    "NS242": "unknown metric",
     # NS3xx: lowering and passes
     "NS300": "internal IR verification failure",
     "NS301": "decoder solve failed",
     "NS302": "artifact problem",
+    "NS303": "training data problem",
+    "NS304": "layer weights problem",
     # NS4xx: targets and hardware fit
     "NS400": "unknown target",
     "NS401": "feature not supported by the target",
     "NS402": "model does not fit the hardware",
     "NS403": "hardware profile problem",
+    "NS404": "allocation failed",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",
