@@ -136,9 +136,12 @@ def test_plan_touches_only_declared_signals(artifacts, name):
     for level in plan.level_plans:
         for g in level.groups:
             reads = [s for e in g.names for s in graph.by_name()[e].reads + (f"{e}.proj",)]
-            assert inside(g.indices, reads)
+            encoded = [lo + k for lo, d in zip(g.seg_in, g.seg_dim) for k in range(d)]
+            assert inside(encoded, reads)
             writes = [s for e in g.names for s in graph.by_name()[e].writes]
-            assert inside(range(g.act.start, g.act.stop), writes)
+            act_lo = np.shares_memory(g.act, plan.buf) and g.act.__array_interface__["data"][0]
+            start = (act_lo - plan.buf.__array_interface__["data"][0]) // plan.buf.itemsize
+            assert inside(range(start, start + g.act.size), writes)
     for p in graph.of_type(ir.Probe):
         assert inside(plan.layout.pos(p.target, p.index), p.reads)
     for r, learner in zip(graph.of_type(ir.PES), plan.learners):

@@ -65,11 +65,12 @@ class Group:
 
     kind: int
     names: list[str]
-    act: slice
-    volt: slice
-    indptr: np.ndarray
-    indices: np.ndarray
-    data: np.ndarray
+    act: np.ndarray  # a view of the buffer
+    volt: np.ndarray  # a view of the buffer
+    seg_in: np.ndarray
+    seg_dim: np.ndarray
+    seg_row: np.ndarray
+    enc: np.ndarray
     bias: np.ndarray
     jdirect: np.ndarray
     p1: np.ndarray
@@ -202,7 +203,6 @@ class Plan:
         by_group: dict[tuple[int, str], list[Ensemble]] = {}
         for e in ens:
             by_group.setdefault((self.levels[e.name], e.neuron.kind), []).append(e)
-        self.init_voltage: list[tuple[slice, np.ndarray]] = []
         planned = []
         for (lvl, kind), members in sorted(by_group.items()):
             n = sum(e.n_neurons for e in members)
@@ -234,15 +234,12 @@ class Plan:
 
     def _group(self, kind: str, members: list[Ensemble], act: slice, volt: slice) -> Group:
         L, dt, dtype = self.layout, self.dt, self.dtype
-        indptr, indices, data, bias, jdirect, p1, p2, p3 = [0], [], [], [], [], [], [], []
+        seg_in, seg_dim, seg_row, enc, bias, jdirect, p1, p2, p3 = [], [], [0], [], [], [], [], [], []
         for e in members:
-            src = L.pos(f"{e.name}.proj" if e.projection is not None else f"{e.name}.in")
-            scaled = np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]
-            for row in scaled:
-                nz = np.flatnonzero(row)
-                indices.extend(src[nz])
-                data.extend(row[nz])
-                indptr.append(indptr[-1] + nz.size)
+            seg_in.append(L.offsets[f"{e.name}.proj" if e.projection is not None else f"{e.name}.in"][0])
+            seg_dim.append(e.represented)
+            seg_row.append(seg_row[-1] + e.n_neurons)
+            enc.append((np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]).ravel())
             bias.append(e.bias)
             jdirect.append(L.pos(f"{e.name}.J") if e.name in self.direct else np.zeros(e.n_neurons, INT))
             n = e.n_neurons
@@ -266,13 +263,12 @@ class Plan:
             if e.neuron.spiking:
                 rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
                 lo, hi = L.offsets[f"{e.name}.state"]
-                start = rng.uniform(0.0, 1.0, size=n)
-                self.init_voltage.append((slice(lo, hi), start))
-                self.buf[lo:hi] = start
+                self.buf[lo:hi] = rng.uniform(0.0, 1.0, size=n)
         total = act.stop - act.start
         f = lambda parts: np.concatenate(parts).astype(dtype)  # noqa: E731
-        return Group(K.KIND_IDS[kind], [e.name for e in members], act, volt, np.asarray(indptr, INT),
-                     np.asarray(indices, INT), np.asarray(data, dtype), f(bias),
+        ints = lambda parts: np.asarray(parts, INT)  # noqa: E731
+        return Group(K.KIND_IDS[kind], [e.name for e in members], self.buf[act], self.buf[volt],
+                     ints(seg_in), ints(seg_dim), ints(seg_row), f(enc), f(bias),
                      np.concatenate(jdirect).astype(INT), f(p1), f(p2), f(p3),
                      np.zeros(total, dtype), np.zeros(total, dtype))
 
@@ -422,8 +418,8 @@ class Simulator:
             for src, dst, means, scales in level.projections:
                 buf[dst] = to_sphere(buf[src][None, :], means, scales)[0]
             for g in level.groups:
-                K.encode(buf, g.J.shape[0], g.indptr, g.indices, g.data, g.bias, g.jdirect, g.J)
-                K.neurons(g.kind, g.J, buf[g.act], buf[g.volt], g.ref, g.p1, g.p2, g.p3, self.dt)
+                K.encode(buf, g.seg_in, g.seg_dim, g.seg_row, g.enc, g.bias, g.jdirect, g.J)
+                K.neurons(g.kind, g.J, g.act, g.volt, g.ref, g.p1, g.p2, g.p3, self.dt)
             for kind, src, dst, fn in level.nodes:
                 if fn is not None:
                     buf[dst] = fn({"x": buf[src], "t": t, **p.params})[0]

@@ -32,13 +32,23 @@ KIND_IDS = {"lif": 0, "lif_rate": 1, "relu": 2, "spiking_relu": 3, "loihi_lif": 
 
 
 @njit(cache=True, nogil=True)
-def encode(buf, rows, indptr, indices, data, bias, jdirect, J):
-    """J[i] = bias[i] + buf[jdirect[i]] + sum_p data[p] buf[indices[p]] (row-compressed encoders)."""
-    for i in range(rows):
-        acc = bias[i] + buf[jdirect[i]]
-        for p in range(indptr[i], indptr[i + 1]):
-            acc += data[p] * buf[indices[p]]
-        J[i] = acc
+def encode(buf, seg_in, seg_dim, seg_row, enc, bias, jdirect, J):
+    """J[i] = bias[i] + buf[jdirect[i]] + enc[i] . buf[x_lo : x_lo + d] for each ensemble's rows.
+
+    Ensemble s owns rows seg_row[s]:seg_row[s+1] and reads its d = seg_dim[s]
+    inputs from buf[seg_in[s]:]; ``enc`` holds its rows (gain/radius folded in)
+    one after another, row-major.
+    """
+    e = 0
+    for s in range(seg_in.shape[0]):
+        lo = seg_in[s]
+        d = seg_dim[s]
+        for i in range(seg_row[s], seg_row[s + 1]):
+            acc = bias[i] + buf[jdirect[i]]
+            for k in range(d):
+                acc += enc[e + k] * buf[lo + k]
+            e += d
+            J[i] = acc
 
 
 @njit(cache=True, nogil=True)
