@@ -224,10 +224,11 @@ def render_json(diags: Sequence[Diagnostic], files: Sequence[str] = ()) -> str:
     )
 
 
-def render_sarif(diags: Sequence[Diagnostic], tool_version: str) -> str:
+def render_sarif(diags: Sequence[Diagnostic], tool_version: str, titles: dict[str, str] | None = None) -> str:
     used = sorted({d.code for d in diags})
+    titles = {**CODES, **(titles or {})}
     rules = [
-        {"id": code, "shortDescription": {"text": CODES.get(code, code)}} for code in used
+        {"id": code, "shortDescription": {"text": titles.get(code, code)}} for code in used
     ]
     level = {Severity.ERROR: "error", Severity.WARNING: "warning", Severity.NOTE: "note"}
     results = []
@@ -269,6 +270,21 @@ def render_sarif(diags: Sequence[Diagnostic], tool_version: str) -> str:
         ],
     }
     return json.dumps(doc, indent=2)
+
+
+def render_github(diags: Sequence[Diagnostic]) -> str:
+    """GitHub Actions workflow commands: one annotation per diagnostic."""
+    level = {Severity.ERROR: "error", Severity.WARNING: "warning", Severity.NOTE: "notice"}
+
+    def esc(text: str) -> str:
+        return text.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
+
+    lines = []
+    for d in diags:
+        where = f" file={d.loc.file},line={d.loc.line},col={d.loc.col}," if d.loc else " "
+        msg = d.message + (f" [{d.path}]" if d.path else "") + "".join(f"; {n}" for n in d.notes)
+        lines.append(f"::{level[d.severity]}{where}title={d.code}::{esc(msg)}".replace(" ,title", " title"))
+    return "\n".join(lines)
 
 
 @dataclass

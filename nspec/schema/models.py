@@ -344,6 +344,12 @@ class PES(Base):
 Transform = Union[Number, Vector, Matrix, FileArray]
 
 
+class ConnectionLint(Base):
+    """Per-connection settings for ``nspec lint``."""
+
+    max_rmse: Positive | None = None  # warn when the predicted decoding error is above this
+
+
 class Connection(Base):
     from_: Ref = Field(alias="from")
     to: Ref
@@ -353,6 +359,7 @@ class Connection(Base):
     synapse: Synapse = 0.005
     solver: Solver = Solver()
     learning: PES | None = None
+    lint: ConnectionLint | None = None
 
 
 # --------------------------------------------------------------------------- layers

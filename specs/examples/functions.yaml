@@ -11,15 +11,16 @@ ensembles:
   pair:
     n_neurons: "2 * n"
     dimensions: 2
-    radius: "sqrt(2)"
-  square: {n_neurons: n, dimensions: 1}
-  product: {n_neurons: n, dimensions: 1}
-  angle: {n_neurons: n, dimensions: 1, radius: pi}
+    radius: 1.2                  # the input reaches 0.8 on each axis
+  square: {n_neurons: n, dimensions: 1, radius: 0.7}
+  product: {n_neurons: n, dimensions: 1, radius: 0.7}
+  angle: {n_neurons: n, dimensions: 1, radius: "gain * pi"}
 connections:
   - {from: xy, to: pair}
   - {from: "pair[0]", to: square, function: "x ** 2"}
   - {from: pair, to: product, function: "x[0] * x[1]"}
-  - {from: pair, to: angle, function: "arctan2(x[1], x[0])", transform: gain}
+  # arctan2 jumps from pi to -pi on the negative x axis, which no smooth decoder follows
+  - {from: pair, to: angle, function: "arctan2(x[1], x[0])", transform: gain}  # nspec: ignore[W101]
 probes:
   square: {of: square, synapse: 0.02}
   product: {of: product, synapse: 0.02}

@@ -30,7 +30,7 @@ ensembles:
     max_rates: {choice: [100, 150, 200]}
     intercepts: [-0.5, -0.1, 0.1, 0.5]
     encoders: [[1], [-1], [1], [-1]]
-  spiking_relu:
+  spiking_relu:  # nspec: ignore[W102,W103]  five eval points: each neuron is on or off at all of them
     n_neurons: 30
     dimensions: 2
     neuron: spiking_relu

@@ -12,7 +12,7 @@ nodes:
   total: {type: sum, dimensions: 3}
   shaped: {dimensions: 2, function: "tanh(2 * x)"}
 ensembles:
-  a: {n_neurons: 120, dimensions: 3, radius: 1.5}
+  a: {n_neurons: 300, dimensions: 3, radius: 1.5}
   b: {n_neurons: 120, dimensions: 2}
   c: {n_neurons: 80, dimensions: 2}
 outputs:

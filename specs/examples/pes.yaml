@@ -8,7 +8,7 @@ inputs:
 ensembles:
   pre: {n_neurons: 200, dimensions: 2}
   post: {n_neurons: 200, dimensions: 2}
-  error: {n_neurons: 200, dimensions: 2}
+  error: {n_neurons: 200, dimensions: 2}  # nspec: ignore[W106]  post learns -stim, so post + stim stays small
 connections:
   - {from: stim, to: pre}
   - from: pre

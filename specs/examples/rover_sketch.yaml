@@ -43,7 +43,8 @@ connections:
   - {from: vision, to: "steer[1:3]", synapse: 0.05}
   - {from: steer_q, to: "steer[0]", synapse: null}
   - {from: accel, to: drive_motor, function: "k_a * minimum(norm(x), 1)", synapse: 0.1}
-  - {from: steer, to: steer_motor, function: "k_p * (arctan2(-x[1], x[2]) - x[0])", synapse: 0.025}
+  # targets lie ahead, so arctan2 never meets its jump at +-pi behind the rover
+  - {from: steer, to: steer_motor, function: "k_p * (arctan2(-x[1], x[2]) - x[0])", synapse: 0.025}  # nspec: ignore[W101]
 probes:
   vision: {of: vision, synapse: 0.05}
   steer_cmd: {of: steer_motor}

@@ -1,0 +1,178 @@
+"""``nspec lint``: will this spec work? Rules that predict accuracy and fit before anything runs.
+
+Each rule has a stable code (``W1xx``), a name and a docs entry (docs/lint.md).
+A rule gets a :class:`Context` holding the checked spec, its IR after the NEF
+build, and each ensemble's eval points, and yields diagnostics. Findings on a
+line carrying ``# nspec: ignore`` (all rules) or ``# nspec: ignore[W101,W108]``
+are suppressed. Settings come from ``[tool.nspec.lint]`` in pyproject.toml or
+``[lint]`` in nspec.toml (the nearest one above the spec), then the command line.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+from ..diagnostics import Diagnostic, NSpecError, Severity
+from ..schema import LoadedSpec
+
+SUPPRESS = re.compile(r"#\s*nspec:\s*ignore(?:\[([A-Z0-9,\s]+)\])?")
+
+
+@dataclass(frozen=True)
+class Settings:
+    select: frozenset[str] | None = None  # None: every rule
+    ignore: frozenset[str] = frozenset()
+    max_rmse: float = 0.05  # W101 threshold, in the units of the decoded value
+    min_rate: float = 50.0  # W104: below this spiking neurons barely fire
+    max_quantisation: float = 0.05  # W105: relative error of Loihi's snapped rates
+
+    def enabled(self, code: str) -> bool:
+        return (self.select is None or code in self.select) and code not in self.ignore
+
+
+@dataclass(frozen=True)
+class Rule:
+    code: str
+    name: str
+    summary: str
+    check: Callable[["Context"], Iterable[Diagnostic]]
+
+
+RULES: dict[str, Rule] = {}
+
+
+def rule(code: str, name: str, summary: str):
+    def register(fn):
+        RULES[code] = Rule(code, name, summary, fn)
+        return fn
+
+    return register
+
+
+@dataclass
+class Context:
+    ls: LoadedSpec
+    settings: Settings
+    graph: object = None  # the IR after the NEF build (cpu pipeline, without pruning)
+    points: dict = field(default_factory=dict)  # ensemble name -> nef_build.Built
+    cache: object = None  # the decoder cache the build used
+
+    def warn(self, code: str, message: str, path: tuple, *notes: str) -> Diagnostic:
+        from ..schema.errors import dotted
+
+        return Diagnostic(code, message, self.ls.loc(path, key=len(path) == 2), dotted(path), tuple(notes),
+                          Severity.WARNING)
+
+
+def load_settings(start: Path) -> Settings:
+    """Settings from the nearest pyproject.toml ([tool.nspec.lint]) or nspec.toml ([lint])."""
+    for d in [start, *start.parents]:
+        for name, keys in (("nspec.toml", ("lint",)), ("pyproject.toml", ("tool", "nspec", "lint"))):
+            f = d / name
+            if not f.is_file():
+                continue
+            try:
+                table = tomllib.loads(f.read_text(encoding="utf-8"))
+            except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+                continue
+            for k in keys:
+                table = table.get(k, {}) if isinstance(table, dict) else {}
+            if table:
+                return settings_from(table)
+    return Settings()
+
+
+def settings_from(table: dict) -> Settings:
+    s = Settings()
+    if "select" in table:
+        s = replace(s, select=frozenset(table["select"]))
+    if "ignore" in table:
+        s = replace(s, ignore=frozenset(table["ignore"]))
+    for key in ("max_rmse", "min_rate", "max_quantisation"):
+        for spelled in (key, key.replace("_", "-")):
+            if spelled in table:
+                s = replace(s, **{key: float(table[spelled])})
+    return s
+
+
+def suppressed(text: str) -> dict[int, frozenset[str] | None]:
+    """Line -> codes ignored on it (None: every code)."""
+    out: dict[int, frozenset[str] | None] = {}
+    for i, line in enumerate(text.splitlines(), start=1):
+        m = SUPPRESS.search(line)
+        if m:
+            out[i] = frozenset(c.strip() for c in m.group(1).split(",")) if m.group(1) else None
+    return out
+
+
+def build_context(ls: LoadedSpec, settings: Settings) -> Context:
+    from ..lower import lower
+    from ..nef.cache import DecoderCache
+    from ..passes import Context as PassContext
+    from ..passes import nef_build, run_pipeline
+
+    from ..ir import Ensemble
+
+    ctx = Context(ls, settings)
+    sources = {ls.source.file: ls.source.text}
+    seeded = run_pipeline(lower(ls), ["seed"], PassContext(source=sources))
+    for o in seeded.of_type(Ensemble):  # the same draws the NEF build makes
+        ctx.points[o.name] = nef_build.build_ensemble(o, seeded.dt)[1]
+    ctx.cache = DecoderCache()
+    ctx.graph = nef_build.run(seeded, PassContext(cache=ctx.cache, source=sources))
+    return ctx
+
+
+def lint_spec(ls: LoadedSpec, settings: Settings) -> list[Diagnostic]:
+    from . import rules  # noqa: F401  (registers the rules)
+
+    ctx = build_context(ls, settings)
+    quiet = suppressed(ls.source.text)
+    out: list[Diagnostic] = []
+    for code in sorted(RULES):
+        if not settings.enabled(code):
+            continue
+        for d in RULES[code].check(ctx):
+            ignored = quiet.get(d.loc.line if d.loc else -1, frozenset())
+            if ignored is None or d.code in ignored:
+                continue
+            out.append(d)
+    return out
+
+
+def lint_files(files: list[str], settings: Settings | None = None) -> tuple[list[Diagnostic], dict[str, str]]:
+    """Validate, then lint, every file; returns all diagnostics and the sources read."""
+    from ..schema import check
+    from ..schema.loader import load_file
+
+    diags: list[Diagnostic] = []
+    sources: dict[str, str] = {}
+    for f in files:
+        try:
+            loaded = load_file(f)
+        except NSpecError as e:
+            diags.extend(e.diagnostics)
+            continue
+        sources[f] = loaded.text
+        ls, found = check(loaded)
+        diags.extend(found)
+        if ls is None:
+            continue
+        try:
+            diags.extend(lint_spec(ls, settings or load_settings(Path(f).resolve().parent)))
+        except NSpecError as e:
+            diags.extend(e.diagnostics)
+    return diags, sources
+
+
+def iter_rules() -> Iterator[Rule]:
+    from . import rules  # noqa: F401
+
+    return iter(sorted(RULES.values(), key=lambda r: r.code))
+
+
+__all__ = ["RULES", "Rule", "Settings", "lint_files", "lint_spec", "load_settings", "iter_rules"]

@@ -1,0 +1,181 @@
+"""Lint rules: each has a positive and a negative case; predictions match measurements; output formats."""
+
+import glob
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nspec
+from nspec import expr, ir
+from nspec.cli import main
+from nspec.lint import RULES, Settings, iter_rules, lint_spec, load_settings
+from nspec.lint.predict import predicted_rmse
+from nspec.nef import neurons
+from nspec.passes import nef_build
+
+from .helpers import best_lag_rmse, lowpass
+from .test_cli import sarif_schema
+
+ROOT = Path(__file__).resolve().parents[1]
+
+BASE = """
+nspec: 1
+name: lint
+dt: 0.001
+inputs:
+  u: {{function: "sin(2 * pi * t)"}}
+ensembles:
+  a: {{{ens}}}
+outputs:
+  y: {{dimensions: 1}}
+connections:
+  - {{from: u, to: a{conn_in}}}
+  - {{from: a, to: y{conn_out}}}
+{extra}
+"""
+
+
+def findings(ens="n_neurons: 200, dimensions: 1", conn_in="", conn_out="", extra="", settings=Settings()):
+    text = BASE.format(ens=ens, conn_in=conn_in, conn_out=conn_out, extra=extra)
+    return [d.code for d in lint_spec(nspec.loads(text, path="lint.yaml"), settings)]
+
+
+def test_every_rule_is_documented():
+    docs = (ROOT / "docs" / "lint.md").read_text()
+    for r in iter_rules():
+        assert f"## {r.code}" in docs and r.name in docs
+
+
+def test_clean_spec_has_no_findings():
+    assert findings() == []
+
+
+@pytest.mark.parametrize("code, kwargs", [
+    ("W101", {"conn_out": ', function: "sign(x)", synapse: 0.002'}),
+    ("W102", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [0.6, 0.9]}", "conn_in": ", transform: 0.5"}),
+    ("W103", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [-0.9, -0.6]}", "conn_in": ", transform: 0.5"}),
+    ("W104", {"ens": "n_neurons: 50, dimensions: 1, max_rates: {uniform: [20, 40]}"}),
+    ("W105", {"ens": "n_neurons: 50, dimensions: 1, neuron: loihi_lif, max_rates: {uniform: [300, 400]}"}),
+    ("W106", {"conn_in": ", transform: 1.5"}),
+    ("W108", {"extra": "nodes:\n  unused: {dimensions: 1}"}),
+    ("W109", {"conn_out": ", function: '0', learning: {learning_rate: 0, error: u}"}),
+    ("W110", {"conn_out": ", synapse: 0.0005"}),
+])
+def test_rule_fires(code, kwargs):
+    assert code in findings(**kwargs)
+
+
+@pytest.mark.parametrize("code, kwargs", [
+    ("W101", {"conn_out": ', function: "x ** 2", synapse: 0.02'}),
+    ("W102", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [-0.4, 0.4]}", "conn_in": ", transform: 0.5"}),
+    ("W103", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [-0.4, 0.4]}", "conn_in": ", transform: 0.5"}),
+    ("W104", {"ens": "n_neurons: 50, dimensions: 1, max_rates: {uniform: [100, 200]}"}),
+    ("W105", {"ens": "n_neurons: 50, dimensions: 1, neuron: loihi_lif, max_rates: {uniform: [100, 120]}"}),
+    ("W106", {"conn_in": ", transform: 1.0"}),
+    ("W108", {"extra": "nodes:\n  used: {dimensions: 1}\nprobes:\n  p: {of: used}"}),
+    ("W109", {"conn_out": ", function: '0', learning: {learning_rate: 1e-4, error: u}"}),
+    ("W110", {"conn_out": ", synapse: 0.005"}),
+])
+def test_rule_stays_quiet(code, kwargs):
+    assert code not in findings(**kwargs)
+
+
+def test_per_connection_threshold_and_settings():
+    noisy = ', function: "sign(x)", synapse: 0.002'
+    assert "W101" in findings(conn_out=noisy)
+    assert "W101" not in findings(conn_out=noisy + ", lint: {max_rmse: 0.5}")
+    assert "W101" not in findings(conn_out=noisy, settings=Settings(max_rmse=0.5))
+    assert "W101" not in findings(conn_out=noisy, settings=Settings(ignore=frozenset({"W101"})))
+    assert findings(conn_out=noisy, extra="nodes:\n  unused: {dimensions: 1}",
+                    settings=Settings(select=frozenset({"W108"}))) == ["W108"]
+
+
+def test_inline_suppression():
+    text = BASE.format(ens="n_neurons: 200, dimensions: 1", conn_in="", conn_out="",
+                       extra="nodes:\n  unused: {dimensions: 1}  # nspec: ignore[W108]\n  other: {dimensions: 1}")
+    found = lint_spec(nspec.loads(text, path="s.yaml"), Settings())
+    assert [(d.code, d.loc.line) for d in found] == [("W108", text.splitlines().index("  other: {dimensions: 1}") + 1)]
+
+
+def test_settings_from_pyproject(tmp_path):
+    (tmp_path / "pyproject.toml").write_text('[tool.nspec.lint]\nignore = ["W108"]\nmax-rmse = 0.2\n')
+    (tmp_path / "sub").mkdir()
+    s = load_settings(tmp_path / "sub")
+    assert s.ignore == {"W108"} and s.max_rmse == 0.2
+    (tmp_path / "sub" / "nspec.toml").write_text('[lint]\nselect = ["W101"]\n')
+    assert load_settings(tmp_path / "sub").select == {"W101"}
+
+
+FUNCTIONS = ["x", "x ** 2", "sin(3 * x)", "abs(x)", "x ** 3", "exp(x) / 3", "tanh(4 * x)", "maximum(x, 0)",
+             "cos(2 * x)", "sign(x) * x ** 2"]
+MEASURE = """
+nspec: 1
+name: predict
+seed: 1
+inputs:
+  u: {{function: "4 * abs((0.1 * t) % 1 - 0.5) - 1"}}
+ensembles:
+  a: {{n_neurons: 100, dimensions: 1}}
+outputs:
+  y: {{dimensions: 1}}
+connections:
+  - {{from: u, to: a, synapse: null}}
+  - {{from: a, to: y, function: "{f}", synapse: 0.02}}
+probes:
+  y: {{of: y}}
+"""
+
+
+@pytest.mark.parametrize("f", FUNCTIONS)
+def test_predicted_rmse_within_25_percent_of_measured(f):
+    """A triangle wave sweeps x evenly over [-1, 1]; measured on cpu against f(x) through the same synapse.
+    Measured ratios predicted/measured: 1.00-1.07 with 100 neurons."""
+    art = nspec.compile(nspec.loads(MEASURE.format(f=f), path="p.yaml"))
+    data = art.simulator().run(10.0)
+    t = data["t"]
+    x = 4 * np.abs((0.1 * t) % 1 - 0.5) - 1
+    ref = lowpass(expr.parse(f, {"x"})({"x": x[:, None]})[:, 0], 0.02)
+    measured, _ = best_lag_rmse(data["y"][:, 0], ref, t > 0.2)
+    e = art.graph.by_name()["a"]
+    c = next(c for c in art.graph.of_type(ir.Connection) if c.post == "y")
+    pts = nef_build.build_ensemble(e, 0.001)[1]
+    A = neurons.rates("lif", neurons.tuning_currents(e.gain, e.bias, e.encoders, pts.eval_points), e.neuron.params())
+    static, noise = predicted_rmse(A, c.decoders.T, nef_build.targets(c, pts.inputs, {}), True, 0.02)
+    assert abs(np.hypot(static, noise) / measured - 1) <= 0.25
+
+
+def test_cli_formats_and_exit_codes(capsys, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(BASE.format(ens="n_neurons: 200, dimensions: 1", conn_in="", conn_out="",
+                               extra="nodes:\n  unused: {dimensions: 1}"))
+    assert main(["lint", str(bad)]) == 1
+    assert "W108" in capsys.readouterr().out
+    assert main(["lint", "--format", "github", str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith("::warning file=") and "title=W108" in out
+    assert main(["lint", "--format", "sarif", str(bad)]) == 1
+    import jsonschema
+
+    doc = json.loads(capsys.readouterr().out)
+    jsonschema.Draft4Validator(sarif_schema()).validate(doc)
+    assert doc["runs"][0]["results"][0]["level"] == "warning"
+    assert main(["lint", "--ignore", "W108", str(bad)]) == 0
+    with pytest.raises(SystemExit) as e:
+        main(["lint", "--select", "W999", str(bad)])
+    assert e.value.code == 2
+
+
+def test_lint_of_all_examples_is_fast_and_clean():
+    files = sorted(glob.glob(str(ROOT / "specs" / "examples" / "*.yaml")))
+    from nspec.lint import lint_files
+
+    lint_files(files[:1])  # imports and compiled kernels out of the timing
+    t0 = time.perf_counter()
+    diags, _ = lint_files(files)
+    took = time.perf_counter() - t0
+    assert took < 5.0, took
+    assert not [d for d in diags if d.code.startswith("W")], [(d.code, d.loc) for d in diags]
+    assert set(RULES) >= {"W101", "W102", "W103", "W104", "W105", "W106", "W108", "W109", "W110"}
