@@ -14,12 +14,12 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .diagnostics import Diagnostic, NSpecError, render_json, render_sarif, render_text
+from .diagnostics import Diagnostic, NSpecError, render_github, render_json, render_sarif, render_text
 
 EXIT_OK, EXIT_FINDINGS, EXIT_USAGE = 0, 1, 2
 
 # Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...).
-COMMAND_MODULES: list[str] = []
+COMMAND_MODULES: list[str] = ["nspec.experiments.cli"]
 
 
 def _expand(patterns: list[str]) -> list[str]:
@@ -37,11 +37,15 @@ class UsageError(Exception):
     pass
 
 
-def _emit(diags: list[Diagnostic], fmt: str, files: list[str], sources: dict[str, str]) -> None:
+def _emit(diags: list[Diagnostic], fmt: str, files: list[str], sources: dict[str, str],
+          titles: dict[str, str] | None = None) -> None:
     if fmt == "json":
         print(render_json(diags, files))
     elif fmt == "sarif":
-        print(render_sarif(diags, __version__))
+        print(render_sarif(diags, __version__, titles))
+    elif fmt == "github":
+        if diags:
+            print(render_github(diags))
     elif diags:
         print(render_text(diags, sources, color=sys.stdout.isatty() and not os.environ.get("NO_COLOR")))
 
@@ -68,6 +72,42 @@ def cmd_validate(args: argparse.Namespace) -> int:
         summary = f"{len(files)} file(s) checked: " + (f"{errors} error(s) in {bad} file(s)" if errors else "all valid")
         print(summary, file=sys.stderr if errors else sys.stdout)
     return EXIT_FINDINGS if errors else EXIT_OK
+
+
+def cmd_lint(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from .lint import RULES, iter_rules, lint_files, load_settings
+
+    if args.list_rules:
+        for r in iter_rules():
+            print(f"{r.code}  {r.name:20s} {r.summary}")
+        return EXIT_OK
+    if not args.files:
+        raise UsageError("give at least one spec file (or --list-rules)")
+    files = _expand(args.files)
+    known = {r.code for r in iter_rules()}
+    for opt in ("select", "ignore"):
+        bad = [c for c in getattr(args, opt) or [] if c not in known]
+        if bad:
+            raise UsageError(f"--{opt}: unknown rule(s) {', '.join(bad)}; see nspec lint --list-rules")
+    settings = load_settings(Path(files[0]).resolve().parent)
+    if args.select:
+        settings = replace(settings, select=frozenset(args.select))
+    if args.ignore:
+        settings = replace(settings, ignore=settings.ignore | frozenset(args.ignore))
+    if args.max_rmse is not None:
+        settings = replace(settings, max_rmse=args.max_rmse)
+    diags, sources = lint_files(files, settings)
+    _emit(diags, args.format, files, sources, {c: r.summary for c, r in RULES.items()})
+    if args.format == "text":
+        print(f"{len(files)} file(s) linted: {len(diags)} finding(s)" if diags else f"{len(files)} file(s) linted: clean",
+              file=sys.stderr if diags else sys.stdout)
+    return EXIT_FINDINGS if diags else EXIT_OK
+
+
+def _codes(text: str) -> list[str]:
+    return [c.strip() for c in text.split(",") if c.strip()]
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
@@ -191,6 +231,16 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("files", nargs="+", metavar="FILE", help="spec files or globs such as 'specs/**/*.yaml'")
     v.add_argument("--format", choices=("text", "json", "sarif"), default="text", help="output format")
     v.set_defaults(func=cmd_validate)
+
+    li = sub.add_parser("lint", help="predict accuracy and fit: warnings about specs that validate but may not work",
+                        description="Validate, then run the lint rules (nspec lint --list-rules).")
+    li.add_argument("files", nargs="*", metavar="FILE", help="spec files or globs")
+    li.add_argument("--format", choices=("text", "json", "sarif", "github"), default="text")
+    li.add_argument("--select", type=_codes, metavar="CODES", help="only these rules, e.g. W101,W108")
+    li.add_argument("--ignore", type=_codes, metavar="CODES", help="skip these rules")
+    li.add_argument("--max-rmse", type=float, metavar="X", help="W101 threshold (default 0.05)")
+    li.add_argument("--list-rules", action="store_true", help="list the rules and exit")
+    li.set_defaults(func=cmd_lint)
 
     s = sub.add_parser("schema", help="print the JSON Schema of the spec format (for editors and CI)",
                        description="Print the JSON Schema of the spec format.")
