@@ -19,7 +19,7 @@ from .diagnostics import Diagnostic, NSpecError, render_github, render_json, ren
 EXIT_OK, EXIT_FINDINGS, EXIT_USAGE = 0, 1, 2
 
 # Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...).
-COMMAND_MODULES: list[str] = ["nspec.experiments.cli"]
+COMMAND_MODULES: list[str] = ["nspec.experiments.cli", "nspec.targets.torch.train"]
 
 
 def _expand(patterns: list[str]) -> list[str]:
@@ -51,20 +51,10 @@ def _emit(diags: list[Diagnostic], fmt: str, files: list[str], sources: dict[str
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .schema import check
-    from .schema.loader import load_file
+    from .schema import check_files
 
     files = _expand(args.files)
-    diags: list[Diagnostic] = []
-    sources: dict[str, str] = {}
-    for f in files:
-        try:
-            loaded = load_file(f)
-        except NSpecError as e:
-            diags.extend(e.diagnostics)
-            continue
-        sources[f] = loaded.text
-        diags.extend(check(loaded)[1])
+    _, diags, sources = check_files(files)
     _emit(diags, args.format, files, sources)
     errors = sum(d.is_error for d in diags)
     if args.format == "text":
@@ -175,6 +165,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             if name != "t":
                 written.append(probe_plot(name, data["t"], values, kinds[name]["what"], out / f"{name}.png"))
     print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
+    rates = sim.layer_rates() if hasattr(sim, "layer_rates") else {}
+    if rates:
+        print("mean firing rate per layer: " + ", ".join(f"{k} {v:.1f} Hz" for k, v in rates.items()))
     print(f"wrote {out / 'probes.npz'}" + (f" and {len(written)} plot(s)" if written else ""))
     if len(data) == 1:
         print("note: the spec has no probes, so nothing was recorded", file=sys.stderr)

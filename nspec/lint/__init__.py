@@ -146,24 +146,12 @@ def lint_spec(ls: LoadedSpec, settings: Settings) -> list[Diagnostic]:
 
 def lint_files(files: list[str], settings: Settings | None = None) -> tuple[list[Diagnostic], dict[str, str]]:
     """Validate, then lint, every file; returns all diagnostics and the sources read."""
-    from ..schema import check
-    from ..schema.loader import load_file
+    from ..schema import check_files
 
-    diags: list[Diagnostic] = []
-    sources: dict[str, str] = {}
-    for f in files:
+    specs, diags, sources = check_files(files)
+    for ls in specs:
         try:
-            loaded = load_file(f)
-        except NSpecError as e:
-            diags.extend(e.diagnostics)
-            continue
-        sources[f] = loaded.text
-        ls, found = check(loaded)
-        diags.extend(found)
-        if ls is None:
-            continue
-        try:
-            diags.extend(lint_spec(ls, settings or load_settings(Path(f).resolve().parent)))
+            diags.extend(lint_spec(ls, settings or load_settings(ls.base_dir.resolve())))
         except NSpecError as e:
             diags.extend(e.diagnostics)
     return diags, sources

@@ -16,7 +16,7 @@ from .errors import from_validation_error
 from .loader import Limits, Loaded, load_file, load_text
 from .models import Spec
 
-__all__ = ["LoadedSpec", "Spec", "check", "load", "loads", "Limits"]
+__all__ = ["LoadedSpec", "Spec", "check", "check_files", "load", "loads", "Limits"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,25 @@ def check(loaded: Loaded) -> tuple[LoadedSpec | None, list[Diagnostic]]:
     if found.has_errors:
         return None, found.diagnostics
     return LoadedSpec(spec, loaded, facts, tuple(found.diagnostics)), found.diagnostics
+
+
+def check_files(files: list[str]) -> tuple[list[LoadedSpec], list[Diagnostic], dict[str, str]]:
+    """Read and check several files: the valid specs, every diagnostic, and the sources read."""
+    specs: list[LoadedSpec] = []
+    diags: list[Diagnostic] = []
+    sources: dict[str, str] = {}
+    for f in files:
+        try:
+            loaded = load_file(f)
+        except NSpecError as e:
+            diags.extend(e.diagnostics)
+            continue
+        sources[f] = loaded.text
+        ls, found = check(loaded)
+        diags.extend(found)
+        if ls is not None:
+            specs.append(ls)
+    return specs, diags, sources
 
 
 def _finish(loaded: Loaded) -> LoadedSpec:
