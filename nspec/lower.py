@@ -14,11 +14,14 @@ from typing import Any
 import numpy as np
 
 from . import expr, ir
-from .diagnostics import Collector, NSpecError
+from .diagnostics import Collector
 from .schema import LoadedSpec
 from .schema import models as m
+from .ir import layers as ir_layers
+from .passes.seed import derive
 from .schema.check import index_length
 from .schema.errors import dotted
+from .schema.layers import has_bias, kernel_size, layer_neuron
 
 
 class Lowering:
@@ -227,16 +230,100 @@ class Lowering:
             self.ops.append(ir.Probe(name=f"probe:{name}", target=signal, size=size, index=idx, synapse=tau, what=p.kind,
                                      **kw))
 
+    # -- layer stacks ------------------------------------------------------------
+    def layers(self) -> None:
+        """One op per layer (see nspec/ir/layers.py); weights in the internal layout (see load_stack_weights)."""
+        for name in self._stack_order():
+            stack = self.spec.layers[name]
+            path = ("layers", name)
+            shapes = self.facts.layer_shapes[name]
+            kernels = load_stack_weights(self.base, stack, shapes, self.spec.seed, name)
+            src, _ = m.parse_ref(stack.input)
+            src_size = self.facts.sizes[src]
+            index = self.index(stack.input, src_size)
+            signal = src
+            if self.facts.kinds[src] == "ensembles":  # decoded into a sink first, in the same step
+                d = self.spec.ensembles[src].dimensions
+                size = len(index) if index is not None else d
+                sink = f"{name}:input"
+                kw = self.where(path + ("input",))
+                self.ops.append(ir.Sink(name=sink, size=size, sink="layer_input", **kw))
+                self.signal(f"{sink}.in", size)
+                self.ops.append(ir.Connection(name=f"{sink}:decode", pre=src, pre_size=d, post=sink,
+                                              post_size=size, mid_size=size, from_ensemble=True,
+                                              pre_index=index, synapse=None, **kw))
+                signal, index, src_size = f"{sink}.in", None, size
+            if index is not None:  # storage is flat row-major: only a selection needs an op
+                out = f"{name}.input"
+                self.ops.append(ir_layers.Reshape(name=f"{name}:input", input=signal, output=out, in_size=src_size,
+                                                  out_shape=tuple(shapes[0]), index=index, stack=name,
+                                                  **self.where(path + ("input",))))
+                self.signal(out, int(np.prod(shapes[0])), tuple(shapes[0]))
+                signal = out
+            last = len(stack.stack) - 1
+            for i, layer in enumerate(stack.stack):
+                signal = self.layer(name, stack, i, layer, signal, shapes, kernels, i == last)
+
+    def _stack_order(self) -> list[str]:
+        """Stacks after the stacks they read (the checks ruled out same-step loops)."""
+        order: list[str] = []
+
+        def visit(n: str) -> None:
+            if n in order:
+                return
+            src, _ = m.parse_ref(self.spec.layers[n].input)
+            if src in self.spec.layers:
+                visit(src)
+            order.append(n)
+
+        for n in self.spec.layers:
+            visit(n)
+        return order
+
+    def layer(self, name: str, stack: m.LayerStack, i: int, layer: Any, x: str, shapes: list, kernels: dict,
+              last: bool) -> str:
+        kw = {**self.where(("layers", name, "stack", i)), "stack": name, "layer": i}
+        out = name if last else f"{name}.layer{i}"
+        in_shape, out_shape = tuple(shapes[i]), tuple(shapes[i + 1])
+        neuron = layer_neuron(stack, layer)
+        pre = f"{name}.layer{i}.pre" if neuron is not None else out
+        op_name = f"{name}:layer{i}"
+        bias = kernels.get(f"layer{i}.bias")
+        bias = ir.frozen_array(bias) if bias is not None else None
+        if isinstance(layer, m.Conv2D):
+            kh, kw_ = _pair(layer.kernel)
+            sh, sw = _pair(layer.strides)
+            _, top, bottom = ir_layers.conv_pads(in_shape[0], kh, sh, layer.padding)
+            _, left, right = ir_layers.conv_pads(in_shape[1], kw_, sw, layer.padding)
+            self.ops.append(ir_layers.Conv2D(name=op_name, input=x, output=pre, in_shape=in_shape, out_shape=out_shape,
+                                             kernel=ir.frozen_array(kernels[f"layer{i}.kernel"]), strides=(sh, sw),
+                                             pads=(top, bottom, left, right), bias=bias, **kw))
+        elif isinstance(layer, m.Dense):
+            self.ops.append(ir_layers.Dense(name=op_name, input=x, output=pre,
+                                            kernel=ir.frozen_array(kernels[f"layer{i}.kernel"]), bias=bias, **kw))
+        elif isinstance(layer, m.AvgPool2D):
+            pool = _pair(layer.pool)
+            strides = _pair(layer.strides) if layer.strides is not None else pool
+            self.ops.append(ir_layers.AvgPool2D(name=op_name, input=x, output=pre, in_shape=in_shape,
+                                                out_shape=out_shape, pool=pool, strides=strides, **kw))
+        else:
+            self.ops.append(ir_layers.Reshape(name=op_name, input=x, output=pre, in_size=int(np.prod(in_shape)),
+                                              out_shape=out_shape, **kw))
+        size = int(np.prod(out_shape))
+        self.signal(pre, size, out_shape if len(out_shape) > 1 else ())
+        if neuron is not None:
+            params = {"tau_rc": neuron.tau_rc, "tau_ref": neuron.tau_ref} if isinstance(neuron, m.LIFNeuron) else {}
+            self.ops.append(ir_layers.LayerNeuron(
+                name=f"{op_name}:neuron", input=pre, output=out, size=size, neuron=ir.Neuron(neuron.type, **params),
+                scale=float(stack.scale_firing_rates), seed=derive(self.spec.seed, f"{op_name}:neuron"), **kw))
+            self.signal(out, size, out_shape if len(out_shape) > 1 else ())
+        return out
+
     def run(self) -> ir.Graph:
-        if self.spec.layers:
-            first = next(iter(self.spec.layers))
-            self.out.add("NS401", "layer stacks are checked but cannot be compiled yet",
-                         self.ls.loc(("layers", first), key=True), f"layers.{first}",
-                         ["compile the NEF part alone, or remove 'layers' for now"])
-            raise NSpecError(self.out.diagnostics, {self.ls.source.file: self.ls.source.text})
         self.sources()
         self.ensembles()
         self.nodes()
+        self.layers()
         self.connections()
         self.probes()
         meta = (("spec", self.ls.source.file), ("spec_sha256", self.ls.sha256))
@@ -246,3 +333,97 @@ class Lowering:
 
 def lower(ls: LoadedSpec) -> ir.Graph:
     return Lowering(ls).run()
+
+
+# --------------------------------------------------------------------------- layer weights
+#
+# Internally conv kernels are (kh, kw, in, out) and dense kernels (in, out), and every
+# image signal is channels-last (H, W, C), whatever the stack's ``layout``. The layout
+# names the weights file's convention: channels_first files hold OIHW / (out, in)
+# kernels as PyTorch does, and a dense layer right after a flatten of an image reads the
+# image flattened channel-major (C, H, W), as PyTorch's flatten gives; its rows are
+# permuted into the (H, W, C) order of the internal flatten. Without a weights file
+# every kernel is Glorot-uniform, U(-l, l) with l = sqrt(6 / (fan_in + fan_out)) (conv:
+# fan = kh kw in, kh kw out), drawn from a seed derived from the spec seed and
+# "<stack>/layer<i>" (so each layer's draw is independent of the others); biases are 0.
+
+
+def _pair(v: Any) -> tuple[int, int]:
+    return (v, v) if isinstance(v, int) else (int(v[0]), int(v[1]))
+
+
+def _flatten_perm(stack: m.LayerStack, shapes: list, i: int) -> np.ndarray | None:
+    """For dense layer i of a channels_first stack fed by a flatten of an image: internal row -> file row."""
+    if stack.layout != "channels_first" or i == 0 or not isinstance(stack.stack[i - 1], m.Flatten):
+        return None
+    image = shapes[i - 1]
+    if len(image) != 3:
+        return None
+    h, w, c = image
+    return np.arange(h * w * c).reshape(c, h, w).transpose(1, 2, 0).ravel()
+
+
+def glorot_kernels(stack: m.LayerStack, shapes: list, seed: int, name: str) -> dict[str, np.ndarray]:
+    """Seeded Glorot-uniform kernels (internal layout) and zero biases for every layer that has weights."""
+    out: dict[str, np.ndarray] = {}
+    for i, layer in enumerate(stack.stack):
+        if isinstance(layer, m.Conv2D):
+            kh, kw = kernel_size(layer)
+            shape = (kh, kw, shapes[i][2], layer.filters)
+            fan_in, fan_out = kh * kw * shapes[i][2], kh * kw * layer.filters
+        elif isinstance(layer, m.Dense):
+            shape = (shapes[i][0], layer.units)
+            fan_in, fan_out = shape
+        else:
+            continue
+        rng = np.random.default_rng(derive(seed, f"{name}/layer{i}"))
+        limit = np.sqrt(6.0 / (fan_in + fan_out))
+        out[f"layer{i}.kernel"] = rng.uniform(-limit, limit, size=shape)
+        if has_bias(stack, layer):
+            out[f"layer{i}.bias"] = np.zeros(shape[-1])
+    return out
+
+
+def kernels_from_file(stack: m.LayerStack, shapes: list, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Weights-file arrays (in the stack's layout) -> internal layout."""
+    out: dict[str, np.ndarray] = {}
+    first = stack.layout == "channels_first"
+    for i, layer in enumerate(stack.stack):
+        if not isinstance(layer, (m.Conv2D, m.Dense)):
+            continue
+        k = np.asarray(arrays[f"layer{i}.kernel"], dtype=float)
+        if first:
+            k = k.transpose(2, 3, 1, 0) if isinstance(layer, m.Conv2D) else k.T
+        perm = _flatten_perm(stack, shapes, i) if isinstance(layer, m.Dense) else None
+        out[f"layer{i}.kernel"] = k[perm] if perm is not None else k
+        if has_bias(stack, layer):
+            out[f"layer{i}.bias"] = np.asarray(arrays[f"layer{i}.bias"], dtype=float)
+    return out
+
+
+def kernels_to_file(stack: m.LayerStack, shapes: list, kernels: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Internal layout -> the arrays of the stack's weights file (inverse of kernels_from_file)."""
+    out: dict[str, np.ndarray] = {}
+    first = stack.layout == "channels_first"
+    for i, layer in enumerate(stack.stack):
+        if not isinstance(layer, (m.Conv2D, m.Dense)):
+            continue
+        k = np.asarray(kernels[f"layer{i}.kernel"], dtype=float)
+        perm = _flatten_perm(stack, shapes, i) if isinstance(layer, m.Dense) else None
+        if perm is not None:
+            k = k[np.argsort(perm)]
+        if first:
+            k = k.transpose(3, 2, 0, 1) if isinstance(layer, m.Conv2D) else k.T
+        out[f"layer{i}.kernel"] = k
+        if f"layer{i}.bias" in kernels:
+            out[f"layer{i}.bias"] = np.asarray(kernels[f"layer{i}.bias"], dtype=float)
+    return out
+
+
+def load_stack_weights(base: Path, stack: m.LayerStack, shapes: list, seed: int, name: str) -> dict[str, np.ndarray]:
+    """A stack's kernels in the internal layout: from its weights file (relative to the spec) or seeded Glorot."""
+    if stack.weights is None:
+        return glorot_kernels(stack, shapes, seed, name)
+    with np.load(base / stack.weights, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    return kernels_from_file(stack, shapes, arrays)

@@ -5,6 +5,7 @@ from .core import OP_TYPES, Graph, Op, Signal, frozen_array, op_fields
 from .ensemble import Dist, Ensemble, Neuron, Projection
 from .io import Sink, Source
 from .learning import PES
+from . import layers  # noqa: F401  (registers the layer ops)
 from .node import Node
 from .probe import Probe
 

@@ -13,7 +13,7 @@ import importlib
 from dataclasses import dataclass
 from types import ModuleType
 
-TARGETS = {"cpu": "nspec.targets.cpu"}
+TARGETS = {"cpu": "nspec.targets.cpu", "torch": "nspec.targets.torch", "loihi": "nspec.targets.loihi"}
 
 
 @dataclass(frozen=True)

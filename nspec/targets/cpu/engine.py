@@ -8,7 +8,8 @@ groups the work of a step into a few compiled kernel calls:
    (accumulators are zeroed first): the one-step delay of a synapse;
 3. level by level through the same-step graph (``synapse: null`` links):
    input projections, encoding and neuron updates (one kernel per neuron
-   kind), host nodes and functions, then the level's same-step connections
+   kind), layer ops (one call per layer, nspec/targets/cpu/layers.py), host
+   nodes and functions, then the level's same-step connections
    as one column-compressed matrix over the buffer;
 4. synapse states take this step's inputs: y <- c y + (1 - c) u;
 5. PES moves learned decoders (after this step read them);
@@ -28,9 +29,11 @@ import scipy.sparse as sp
 
 from ... import expr
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
+from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
 from ...nef.projection import to_sphere
 from . import kernels as K
+from . import layers as layer_kernels
 
 INT = np.int64
 TABLE_STEPS = 1024  # function-of-t sources are evaluated this many steps at a time
@@ -114,6 +117,7 @@ class Level:
     functions: list[tuple] = field(default_factory=list)  # (pre positions, out slice, expr)
     links: Sparse | None = None
     learned: list[tuple] = field(default_factory=list)  # (D, pre_lo, tpos)
+    layers: list = field(default_factory=list)  # planned layer ops, each called with the buffer
 
 
 @dataclass
@@ -143,6 +147,7 @@ class Plan:
         self._plan_nodes_and_functions()
         self._plan_connections()
         self._plan_learning()
+        self._plan_layers()
         self._plan_probes()
 
     # -- layout ----------------------------------------------------------------
@@ -159,6 +164,10 @@ class Plan:
         for e in g.of_type(Ensemble):
             if e.projection is not None:
                 L.add(f"{e.name}.proj", e.represented)
+        self.layer_ops = [o for o in g.ops if isinstance(o, LAYER_OPS)]
+        sizes = g.signal_sizes()
+        for o in self.layer_ops:
+            L.add(o.output, sizes[o.output])
         # activities and voltages (contiguous per group) and accumulators: laid out in _plan_ensembles
 
     def _levels(self) -> dict[str, int]:
@@ -170,6 +179,8 @@ class Plan:
         for c in g.of_type(Connection):
             if c.synapse is None:
                 deps[c.post].add(f"{c.name}.fx" if c in self.fx_conns else c.pre)
+        for o in self.layer_ops:  # keyed by the signal each writes; a sink's input by the sink
+            deps[o.output] = {o.input.removesuffix(".in")}
         level: dict[str, int] = {}
 
         def depth(n: str) -> int:
@@ -349,6 +360,14 @@ class Plan:
             self.learners.append(Learner(D, np.zeros(r.n_pre, self.dtype), pre_lo, err, decay,
                                          r.learning_rate * self.dt / r.n_pre))
 
+    def _plan_layers(self) -> None:
+        self.neuron_layers: list[layer_kernels.NeuronStep] = []
+        for o in self.layer_ops:
+            step = layer_kernels.plan(o, self.layout, self.dtype, self.dt)
+            self.level_plans[self.levels[o.output]].layers.append(step)
+            if isinstance(o, LayerNeuron):
+                self.neuron_layers.append(step)
+
     def _plan_probes(self) -> None:
         pos, decay = [], []
         self.probe_slices: dict[str, slice] = {}
@@ -382,6 +401,11 @@ class Simulator:
     @property
     def time(self) -> float:
         return self.n_steps * self.dt
+
+    def layer_rates(self) -> dict[str, float]:
+        """Mean firing rate (Hz, over neurons and steps so far) of every neuron layer, by op name."""
+        steps = max(self.n_steps, 1)
+        return {s.op.name: s.total / (steps * s.op.size) for s in self.plan.neuron_layers}
 
     # -- inputs ------------------------------------------------------------------------
     def _fill_table(self, first_step: int, count: int) -> None:
@@ -420,6 +444,8 @@ class Simulator:
             for g in level.groups:
                 K.encode(buf, g.seg_in, g.seg_dim, g.seg_row, g.enc, g.bias, g.jdirect, g.J)
                 K.neurons(g.kind, g.J, g.act, g.volt, g.ref, g.p1, g.p2, g.p3, self.dt)
+            for run_layer in level.layers:
+                run_layer(buf)
             for kind, src, dst, fn in level.nodes:
                 if fn is not None:
                     buf[dst] = fn({"x": buf[src], "t": t, **p.params})[0]

@@ -1,0 +1,158 @@
+"""Layer kernels of the ``cpu`` target: one call per layer op on the engine's flat buffer.
+
+Each layer op (nspec/ir/layers.py) is planned once into a small callable that
+reads its input from ``buf`` and writes its output into ``buf``:
+
+- conv2d: im2col through a planned gather of buffer positions (padding reads
+  position 0, which always holds 0.0), then one BLAS matmul with the
+  (kh kw in, out) kernel; a 1x1 stride-1 conv is a plain (H W, C) matmul;
+- dense: one matmul; avg_pool2d: a planned gather and one sum;
+- reshape: a copy (a gather when it selects);
+- neurons: one numba call that scales the input by s, steps the neuron model
+  (the same kernels as ensembles, nspec/targets/cpu/kernels.py) and scales the
+  output by 1/s; it returns the step's summed rate (Hz), for mean firing rates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ...ir import layers as L
+from ...nef import neurons as nef_neurons
+from . import kernels as K
+
+
+def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np.ndarray:
+    """Buffer positions (OH OW, kh kw C) of every input a conv/pool output reads; 0 where padded."""
+    H, W, C = in_shape
+    OH, OW = out_shape[:2]
+    kh, kw = kernel
+    (sh, sw), (top, _, left, _) = strides, pads
+    r = (np.arange(OH)[:, None] * sh + np.arange(kh)[None, :] - top)[:, None, :, None, None]
+    c = (np.arange(OW)[:, None] * sw + np.arange(kw)[None, :] - left)[None, :, None, :, None]
+    ch = np.arange(C)[None, None, None, None, :]
+    valid = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+    pos = np.where(valid, lo + (r * W + c) * C + ch, 0)
+    return np.ascontiguousarray(pos.reshape(OH * OW, kh * kw * C).astype(np.int64))
+
+
+class Conv:
+    def __init__(self, o: L.Conv2D, layout, dtype):
+        kh, kw, cin, f = o.kernel.shape
+        lo = layout.offsets[o.input][0]
+        self.out = layout.slice(o.output)
+        n_out = o.out_shape[0] * o.out_shape[1]
+        self.K = np.ascontiguousarray(np.asarray(o.kernel).reshape(kh * kw * cin, f), dtype=dtype)
+        self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
+        self.tmp = np.empty((n_out, f), dtype)
+        self.pointwise = (kh, kw) == (1, 1) and o.strides == (1, 1) and o.pads == (0, 0, 0, 0)
+        self.src = slice(lo, lo + o.in_shape[0] * o.in_shape[1] * cin)
+        self.shape = (n_out, cin)
+        self.idx = None if self.pointwise else _gather_positions(lo, o.in_shape, o.out_shape, (kh, kw),
+                                                                 o.strides, o.pads)
+
+    def __call__(self, buf):
+        x = buf[self.src].reshape(self.shape) if self.pointwise else buf[self.idx]
+        np.matmul(x, self.K, out=self.tmp)
+        if self.bias is not None:
+            self.tmp += self.bias
+        buf[self.out] = self.tmp.reshape(-1)
+
+
+class DenseStep:
+    def __init__(self, o: L.Dense, layout, dtype):
+        self.src, self.out = layout.slice(o.input), layout.slice(o.output)
+        self.W = np.ascontiguousarray(o.kernel, dtype=dtype)
+        self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
+        self.tmp = np.empty(self.W.shape[1], dtype)
+
+    def __call__(self, buf):
+        np.matmul(buf[self.src], self.W, out=self.tmp)
+        if self.bias is not None:
+            self.tmp += self.bias
+        buf[self.out] = self.tmp
+
+
+class Pool:
+    def __init__(self, o: L.AvgPool2D, layout, dtype):
+        lo = layout.offsets[o.input][0]
+        C = o.in_shape[2]
+        idx = _gather_positions(lo, o.in_shape, o.out_shape, o.pool, o.strides, (0, 0, 0, 0))
+        n = o.pool[0] * o.pool[1]
+        # (OH OW, ph pw C) -> (OH OW C, ph pw): each output channel averages its own window
+        self.idx = np.ascontiguousarray(idx.reshape(-1, n, C).transpose(0, 2, 1).reshape(-1, n))
+        self.inv = 1.0 / n
+        self.out = layout.slice(o.output)
+        self.tmp = np.empty(self.idx.shape[0], dtype)
+
+    def __call__(self, buf):
+        np.sum(buf[self.idx], axis=1, out=self.tmp)
+        self.tmp *= self.inv
+        buf[self.out] = self.tmp
+
+
+class Copy:
+    def __init__(self, o: L.Reshape, layout, dtype):
+        self.out = layout.slice(o.output)
+        self.src = layout.pos(o.input, o.index) if o.index is not None else layout.slice(o.input)
+
+    def __call__(self, buf):
+        buf[self.out] = buf[self.src]
+
+
+@njit(cache=True, nogil=True)
+def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, ref, p1, p2, p3, dt):
+    """out = G(scale * in) / scale on buf[lo_out:], G one step of the neuron kind; returns sum of G (Hz)."""
+    n = J.shape[0]
+    for i in range(n):
+        J[i] = scale * buf[lo_in + i]
+    out = buf[lo_out:lo_out + n]
+    K.neurons(kind, J, out, v, ref, p1, p2, p3, dt)
+    total = 0.0
+    inv = 1.0 / scale
+    for i in range(n):
+        total += out[i]
+        out[i] *= inv
+    return total
+
+
+class NeuronStep:
+    def __init__(self, o: L.LayerNeuron, layout, dtype, dt):
+        n, kind, nrn = o.size, o.neuron.kind, o.neuron
+        self.op = o
+        self.kind = K.KIND_IDS[kind]
+        self.lo_in, self.lo_out = layout.offsets[o.input][0], layout.offsets[o.output][0]
+        self.scale, self.dt = float(o.scale), dt
+        self.J = np.zeros(n, dtype)
+        self.v0 = L.initial_voltage(o).astype(dtype)
+        self.v = self.v0.copy()
+        self.ref = np.zeros(n, dtype)
+        p = np.zeros((3, n), dtype)
+        if kind == "lif":
+            p[:] = [[-math.expm1(-dt / nrn.tau_rc)], [nrn.tau_rc], [nrn.tau_ref]]
+        elif kind == "lif_rate":
+            p[:2] = [[nrn.tau_rc], [nrn.tau_ref]]
+        elif kind == "loihi_lif":
+            p[:2] = [[1.0 - nef_neurons.loihi_decay(nrn.tau_rc, dt) / 4095.0], [float(round(nrn.tau_ref / dt))]]
+        self.p1, self.p2, self.p3 = (np.ascontiguousarray(r) for r in p)
+        self.total = 0.0  # sum over steps and neurons of G (Hz)
+
+    def __call__(self, buf):
+        self.total += neuron_layer(self.kind, buf, self.lo_in, self.lo_out, self.scale, self.J, self.v, self.ref,
+                                   self.p1, self.p2, self.p3, self.dt)
+
+
+def plan(o, layout, dtype, dt):
+    """The callable that runs layer op ``o`` on the buffer."""
+    if isinstance(o, L.Conv2D):
+        return Conv(o, layout, dtype)
+    if isinstance(o, L.Dense):
+        return DenseStep(o, layout, dtype)
+    if isinstance(o, L.AvgPool2D):
+        return Pool(o, layout, dtype)
+    if isinstance(o, L.Reshape):
+        return Copy(o, layout, dtype)
+    return NeuronStep(o, layout, dtype, dt)

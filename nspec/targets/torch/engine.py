@@ -1,0 +1,372 @@
+"""The ``torch`` engine: a built graph as a torch module running B independent copies at once.
+
+Every signal is a (B, size) tensor; the copies share the network (weights,
+gains, initial voltages) and differ in their host inputs and, with PES, in
+their learned decoders, which are (B, out, n) per copy. A step follows the
+cpu engine's semantics (nspec/targets/cpu/engine.py) op by op:
+
+1. sources write their values (host values persist until set again);
+2. accumulators (``.in``, direct ``.J``) are zeroed and every synapse delivers
+   last step's state into its post: the one-step delay of a synapse;
+3. the same-step ops run in a topological order of the same-step graph
+   (nspec.ir.verify.same_step_edges): input projections, encoding and neuron
+   steps, layer ops, host nodes and functions, ``synapse: null`` connections;
+4. synapse states take this step's inputs: y <- c y + (1 - c) u;
+5. PES moves learned decoders (after this step read them);
+6. probes filter and record.
+
+Host functions (nodes, connection functions, functions of t) are evaluated by
+the expression language on numpy, batched over the copies, and copied to the
+device. Options: ``device`` (cpu, cuda, cuda:1, ...), ``dtype`` (float32 by
+default, float64), ``batch`` B, and ``layer_mode``: ``spiking`` (each layer
+neuron steps its own model) or ``rate`` (each layer neuron is its exact rate
+curve, as in training).
+"""
+
+from __future__ import annotations
+
+import math
+from graphlib import TopologicalSorter
+
+import numpy as np
+import torch
+
+from ... import expr
+from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
+from ...ir import layers as L
+from ...ir.verify import same_step_edges
+from . import layers as TL
+from . import neurons as N
+
+TABLE_STEPS = 1024
+
+
+def to_sphere(x: torch.Tensor, means: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+    """Hypersphere projection D -> D+1 (nspec/nef/projection.py), batched over rows."""
+    z = torch.clamp((x - means) / scales, -1.0, 1.0)
+    theta = 0.5 * math.pi * (z + 1.0)
+    cols, prod = [], torch.ones_like(x[:, 0])
+    for k in range(x.shape[1]):
+        cols.append(prod * torch.cos(theta[:, k]))
+        prod = prod * torch.sin(theta[:, k])
+    cols.append(prod)
+    return torch.stack(cols, dim=1)
+
+
+class Network(torch.nn.Module):
+    """The graph as a module; ``forward()`` advances every copy by one step."""
+
+    def __init__(self, graph: Graph, batch: int = 1, device="cpu", dtype=torch.float32, layer_mode: str = "spiking"):
+        super().__init__()
+        if layer_mode not in ("spiking", "rate"):
+            raise ValueError(f"layer_mode is 'spiking' or 'rate', not {layer_mode!r}")
+        self.graph, self.B, self.device, self.dtype = graph, int(batch), torch.device(device), dtype
+        self.dt = graph.dt
+        self.layer_mode = layer_mode
+        self.params = dict(graph.params)
+        self.sizes = graph.signal_sizes()
+        self.n_steps = 0
+        self._plan()
+        self.reset()
+
+    # -- planning ------------------------------------------------------------------
+    def T(self, a) -> torch.Tensor:
+        return torch.as_tensor(np.array(a, dtype=float), dtype=self.dtype, device=self.device)
+
+    def _idx(self, index) -> torch.Tensor | None:
+        return None if index is None else torch.as_tensor(list(index), dtype=torch.long, device=self.device)
+
+    def _plan(self) -> None:
+        g = self.graph
+        self.direct = {c.post for c in g.of_type(Connection) if c.weights is not None}
+        self.acc = [s.name for s in g.signals if s.name.endswith(".in")] + \
+                   [f"{e.name}.J" for e in g.of_type(Ensemble) if e.name in self.direct]
+        self.host = [o.name for o in g.of_type(Source) if o.source not in ("constant", "function")]
+        self.constants = [(o.name, self.T(np.broadcast_to(o.value, (o.size,)))) for o in g.of_type(Source)
+                          if o.source == "constant"]
+        self.timed = [(o.name, expr.parse(o.function, {"t"} | set(self.params)), o.size)
+                      for o in g.of_type(Source) if o.source == "function"]
+        self.ens = {e.name: self._plan_ensemble(e) for e in g.of_type(Ensemble)}
+        self.conns = {c.name: self._plan_connection(c) for c in g.of_type(Connection)}
+        self.node_fns = {n.name: expr.parse(n.function, {"x", "t"} | set(self.params)) if n.function else None
+                         for n in g.of_type(Node)}
+        self.layer_w = {}
+        for o in g.ops:
+            if isinstance(o, (L.Conv2D, L.Dense)):
+                self.layer_w[o.name] = (self.T(o.kernel), None if o.bias is None else self.T(o.bias))
+        self.pes = g.of_type(PES)
+        self.probes = g.of_type(Probe)
+        self.probe_idx = {p.name: self._idx(p.index) for p in self.probes}
+        self.outputs = [o.name for o in g.of_type(Sink) if o.sink in ("output", "actuator")]
+        # same-step order; synaptic connections, sources, sinks, probes and PES have no same-step work
+        edges = same_step_edges(g)
+        preds: dict[str, set[str]] = {o.name: set() for o in g.ops}
+        for a, bs in edges.items():
+            for b in bs:
+                preds[b].add(a)
+        ops = g.by_name()
+        self.order = [ops[n] for n in TopologicalSorter(preds).static_order()
+                      if not isinstance(ops[n], (Source, Sink, Probe, PES))
+                      and not (isinstance(ops[n], Connection) and ops[n].synapse is not None)]
+        self.synaptic = [c for c in g.of_type(Connection) if c.synapse is not None]
+
+    def _plan_ensemble(self, e: Ensemble) -> dict:
+        enc = np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]
+        plan = {"enc": self.T(enc.T.copy()), "bias": self.T(e.bias),
+                "p": N.params(e.neuron.kind, e.neuron.tau_rc, e.neuron.tau_ref, self.dt), "v0": np.zeros(e.n_neurons)}
+        if e.projection is not None:
+            plan["proj"] = (self.T(e.projection.means), self.T(e.projection.scales))
+        if e.neuron.spiking:  # the cpu engine's initial voltages: stream 4 of the ensemble's seed
+            rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
+            plan["v0"] = rng.uniform(0.0, 1.0, size=e.n_neurons)
+        return plan
+
+    def _plan_connection(self, c: Connection) -> dict:
+        out = len(c.post_index) if c.post_index is not None else c.post_size
+        plan = {"target": f"{c.post}.J" if c.weights is not None else f"{c.post}.in",
+                "tidx": None if c.weights is not None else self._idx(c.post_index), "pidx": None, "fx": None}
+        if c.weights is not None:
+            plan.update(provider=f"{c.pre}.act", M=self.T(np.asarray(c.weights).T.copy()))
+        elif c.learned:
+            plan.update(provider=f"{c.pre}.act", D0=np.asarray(c.decoders))
+        else:
+            T = np.asarray(c.transform) if c.transform is not None else np.eye(out, c.mid_size)
+            if c.from_ensemble:
+                plan.update(provider=f"{c.pre}.act", M=self.T((T @ np.asarray(c.decoders)).T.copy()))
+            else:
+                plan.update(provider=c.pre, M=self.T(T.T.copy()), pidx=self._idx(c.pre_index))
+                if c.function is not None:
+                    plan["fx"] = expr.parse(c.function, {"x"} | set(self.params))
+        if c.synapse is not None:
+            plan["decay"] = math.exp(-self.dt / c.synapse)
+        return plan
+
+    # -- state ------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to t = 0: signals, neuron and synapse states, learned decoders, probe filters."""
+        B = self.B
+        z = lambda n: torch.zeros((B, n), dtype=self.dtype, device=self.device)  # noqa: E731
+        self.sig = {name: z(size) for name, size in self.sizes.items()}
+        for name, value in self.constants:
+            self.sig[name][:] = value
+        self.v, self.ref = {}, {}
+        for name, p in self.ens.items():
+            self.v[name] = self.T(p["v0"]).expand(B, -1).clone()
+            self.ref[name] = torch.zeros_like(self.v[name])
+        self.layer_rate_sum: dict[str, float] = {}
+        for o in self.graph.ops:
+            if isinstance(o, L.LayerNeuron):
+                self.v[o.name] = self.T(L.initial_voltage(o)).expand(B, -1).clone()
+                self.ref[o.name] = torch.zeros_like(self.v[o.name])
+                self.layer_rate_sum[o.name] = 0.0
+        self.y = {c.name: z(self._out_size(c)) for c in self.synaptic}
+        self.D = {name: self.T(p["D0"]).expand(B, -1, -1).clone() for name, p in self.conns.items() if "D0" in p}
+        self.trace = {r.name: z(r.n_pre) for r in self.pes}
+        self.probe_state = {p.name: z(self._probe_size(p)) for p in self.probes}
+        self.n_steps = 0
+        self._table, self._table_start = [], 0
+
+    def _out_size(self, c: Connection) -> int:
+        if c.weights is not None:
+            return c.weights.shape[0]
+        return len(c.post_index) if c.post_index is not None else c.post_size
+
+    def _probe_size(self, p: Probe) -> int:
+        return len(p.index) if p.index is not None else p.size
+
+    # -- host values ------------------------------------------------------------------
+    def set_inputs(self, inputs: dict | None) -> None:
+        for name, value in (inputs or {}).items():
+            if name not in self.host:
+                raise KeyError(f"'{name}' is not a host input of this network; inputs: {', '.join(self.host) or 'none'}")
+            v = torch.as_tensor(np.array(value) if isinstance(value, np.ndarray) else value, dtype=self.dtype,
+                                device=self.device)
+            size = self.sizes[name]
+            v = v.reshape(size) if v.numel() == size else v.reshape(v.shape[0], size)
+            self.sig[name][:] = v
+
+    def _numpy(self, t: torch.Tensor) -> np.ndarray:
+        return t.detach().to("cpu", torch.float64, copy=True).numpy()
+
+    def _host(self, fn, env: dict, size: int) -> torch.Tensor:
+        out = np.broadcast_to(fn({**env, **self.params}), (self.B, size))
+        return self.T(out)
+
+    def _timed(self) -> None:
+        if not self.timed:
+            return
+        k = self.n_steps + 1 - self._table_start
+        if not self._table or k >= self._table[0].shape[0] or k < 0:
+            self._table_start, k = self.n_steps + 1, 0
+            t = (np.arange(self._table_start, self._table_start + TABLE_STEPS) * self.dt)[:, None]
+            self._table = [self.T(np.broadcast_to(fn({"t": t, **self.params}), (TABLE_STEPS, size)))
+                           for _, fn, size in self.timed]
+        for (name, _, _), col in zip(self.timed, self._table):
+            self.sig[name][:] = col[k]
+
+    # -- one step -------------------------------------------------------------------------
+    def _provide(self, c: Connection, p: dict) -> torch.Tensor:
+        x = self.sig[p["provider"]]
+        if p["pidx"] is not None:
+            x = x[:, p["pidx"]]
+        if p["fx"] is not None:
+            x = self._host(p["fx"], {"x": self._numpy(x)}, c.mid_size)
+        if "D0" in p:
+            return (self.D[c.name] * x.unsqueeze(1)).sum(dim=2)  # (torch's float64 bmm is slow on CPU)
+        return x @ p["M"]
+
+    def _deliver(self, p: dict, u: torch.Tensor) -> None:
+        target = self.sig[p["target"]]
+        if p["tidx"] is None:
+            target += u
+        else:
+            target.index_add_(1, p["tidx"], u)
+
+    def _ensemble(self, e: Ensemble) -> None:
+        p = self.ens[e.name]
+        x = self.sig[f"{e.name}.in"]
+        if "proj" in p:
+            x = to_sphere(x, *p["proj"])
+        J = x @ p["enc"] + p["bias"]
+        if e.name in self.direct:
+            J = J + self.sig[f"{e.name}.J"]
+        out, self.v[e.name], self.ref[e.name] = N.step(e.neuron.kind, J, self.v[e.name], self.ref[e.name], p["p"],
+                                                       self.dt)
+        self.sig[f"{e.name}.act"] = out
+        if f"{e.name}.state" in self.sig:
+            self.sig[f"{e.name}.state"] = self.v[e.name]
+
+    def _node(self, n: Node) -> None:
+        x = self.sig[f"{n.name}.in"]
+        fn = self.node_fns[n.name]
+        if fn is not None:
+            t = (self.n_steps + 1) * self.dt
+            self.sig[n.name] = self._host(fn, {"x": self._numpy(x), "t": t}, n.size_out)
+        elif n.node == "sum":
+            self.sig[n.name] = x.sum(dim=1, keepdim=True)
+        else:
+            self.sig[n.name] = x.clone()
+
+    def _layer(self, o) -> None:
+        x = self.sig[o.input]
+        if isinstance(o, L.Conv2D):
+            y = TL.conv2d(x, o, *self.layer_w[o.name])
+        elif isinstance(o, L.Dense):
+            y = TL.dense(x, *self.layer_w[o.name])
+        elif isinstance(o, L.AvgPool2D):
+            y = TL.avg_pool2d(x, o)
+        elif isinstance(o, L.Reshape):
+            y = TL.reshape(x, o).clone()
+        elif self.layer_mode == "rate":
+            y, r = TL.neuron_rate(x, o, self.dt)
+            self.layer_rate_sum[o.name] += float(r.sum())
+        else:
+            kind = o.neuron.kind
+            p = N.params(kind, o.neuron.tau_rc, o.neuron.tau_ref, self.dt)
+            r, self.v[o.name], self.ref[o.name] = N.step(kind, o.scale * x, self.v[o.name], self.ref[o.name], p,
+                                                         self.dt)
+            self.layer_rate_sum[o.name] += float(r.sum())
+            y = r / o.scale
+        self.sig[o.output] = y
+
+    @torch.no_grad()
+    def forward(self) -> None:
+        self._timed()
+        for name in self.acc:
+            self.sig[name].zero_()
+        for c in self.synaptic:
+            self._deliver(self.conns[c.name], self.y[c.name])
+        for o in self.order:
+            if isinstance(o, Ensemble):
+                self._ensemble(o)
+            elif isinstance(o, Connection):
+                self._deliver(self.conns[o.name], self._provide(o, self.conns[o.name]))
+            elif isinstance(o, Node):
+                self._node(o)
+            else:
+                self._layer(o)
+        for c in self.synaptic:
+            p = self.conns[c.name]
+            y = self.y[c.name]
+            y.mul_(p["decay"]).add_(self._provide(c, p), alpha=1.0 - p["decay"])
+        for r in self.pes:
+            decay = math.exp(-self.dt / r.pre_synapse) if r.pre_synapse else 0.0
+            tr = self.trace[r.name]
+            tr.mul_(decay).add_(self.sig[f"{r.pre}.act"], alpha=1.0 - decay)
+            err = self.sig[r.error]
+            if r.error_index is not None:
+                err = err[:, list(r.error_index)]
+            scale = r.learning_rate * self.dt / r.n_pre
+            self.D[r.connection].sub_(scale * err.unsqueeze(2) * tr.unsqueeze(1))
+        for p in self.probes:
+            x = self.sig[p.target]
+            if self.probe_idx[p.name] is not None:
+                x = x[:, self.probe_idx[p.name]]
+            s = self.probe_state[p.name]
+            if p.synapse:
+                c = math.exp(-self.dt / p.synapse)
+                s.mul_(c).add_(x, alpha=1.0 - c)
+            else:
+                s.copy_(x)
+        self.n_steps += 1
+
+
+class Simulator:
+    """``step(inputs) -> outputs`` and ``run(duration) -> probes`` for B copies; arrays lead with the batch."""
+
+    def __init__(self, graph: Graph, batch: int = 1, device="cpu", dtype="float32", layer_mode: str = "spiking"):
+        dt = {"float32": torch.float32, "float64": torch.float64}[str(dtype)]
+        self.net = Network(graph, batch, device, dt, layer_mode)
+        self.dt = graph.dt
+        self.batch = self.net.B
+        self.probe_names = [p.name.removeprefix("probe:") for p in self.net.probes]
+        self.input_names = list(self.net.host)
+        self.output_names = list(self.net.outputs)
+
+    @property
+    def n_steps(self) -> int:
+        return self.net.n_steps
+
+    @property
+    def time(self) -> float:
+        return self.net.n_steps * self.dt
+
+    def reset(self) -> None:
+        self.net.reset()
+
+    def layer_rates(self) -> dict[str, float]:
+        """Mean firing rate (Hz, over neurons, copies and steps so far) of every neuron layer, by op name."""
+        n = {o.name: o.size for o in self.net.graph.ops if isinstance(o, L.LayerNeuron)}
+        steps = max(self.net.n_steps, 1)
+        return {k: v / (steps * self.batch * n[k]) for k, v in self.net.layer_rate_sum.items()}
+
+    def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
+        """Advance one dt; inputs are (B, size) or (size,) for all copies; returns (B, size) outputs."""
+        self.net.set_inputs(inputs)
+        self.net()
+        return {name: self.net._numpy(self.net.sig[f"{name}.in"]) for name in self.net.outputs}
+
+    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
+        """Run for ``duration`` seconds with constant host inputs; probe data (B, steps, size) and 't' (steps,)."""
+        steps = int(round(duration / self.dt))
+        net = self.net
+        net.set_inputs(inputs)
+        record = {p.name: torch.zeros((steps, net.B, net._probe_size(p)), dtype=net.dtype, device=net.device)
+                  for p in net.probes}
+        first = net.n_steps
+        bar = None
+        if progress and steps >= 2000:
+            from tqdm import tqdm
+
+            bar = tqdm(total=steps, unit="step", unit_scale=True, leave=False)
+        for i in range(steps):
+            net()
+            for p in net.probes:
+                record[p.name][i] = net.probe_state[p.name]
+            if bar is not None and i % 500 == 499:
+                bar.update(500)
+        if bar is not None:
+            bar.close()
+        out = {name.removeprefix("probe:"): net._numpy(r.transpose(0, 1)) for name, r in record.items()}
+        out["t"] = np.arange(first + 1, first + steps + 1) * self.dt
+        return out

@@ -1,0 +1,106 @@
+"""The torch target against the cpu target on every example spec, and its batch of independent copies.
+
+Tolerances (float64): rate mode (every spiking neuron kind swapped for its rate kind, on the
+same built graph for both targets) 1e-5 absolute on every probe, measured <= 2e-12; spiking
+mode (the specs as written) 1e-6 absolute, measured <= 2e-14 (the same spikes on every example).
+float32 torch against float64 cpu, rate mode: 1e-3 relative to each probe's range.
+"""
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nspec
+from nspec import ir
+from nspec.ir import layers as L
+from nspec.targets.cpu.engine import Simulator as CpuSimulator
+
+torch = pytest.importorskip("torch")
+from nspec.targets.torch.engine import Simulator as TorchSimulator  # noqa: E402
+
+pytestmark = pytest.mark.torch
+torch.set_num_threads(1)
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "specs" / "examples"
+SUPPORTED = ["channel", "functions", "pes", "neurons", "nodes", "arm_adapt", "rover_sketch"]
+UNSUPPORTED: dict[str, str] = {}  # every example compiles and runs on torch
+RATE = {"lif": "lif_rate", "spiking_relu": "relu", "loihi_lif": "lif_rate", "loihi_spiking_relu": "relu"}
+
+
+def rate_graph(g: ir.Graph) -> ir.Graph:
+    ops = []
+    for o in g.ops:
+        if isinstance(o, (ir.Ensemble, L.LayerNeuron)) and o.neuron.kind in RATE:
+            o = dataclasses.replace(o, neuron=dataclasses.replace(o.neuron, kind=RATE[o.neuron.kind]))
+        ops.append(o)
+    return g.replace_ops(ops)
+
+
+def host_inputs(g: ir.Graph, seed: int = 1) -> dict:
+    rng = np.random.default_rng(seed)
+    return {o.name: rng.uniform(0, 1, o.size) * (0.3 if o.size < 100 else 1.0)
+            for o in g.of_type(ir.Source) if o.source in ("host", "sensor")}
+
+
+@pytest.fixture(scope="module")
+def built():
+    return {name: nspec.compile(EXAMPLES / f"{name}.yaml", "torch") for name in SUPPORTED}
+
+
+def test_every_example_is_listed():
+    assert sorted(SUPPORTED + list(UNSUPPORTED)) == sorted(p.stem for p in EXAMPLES.glob("*.yaml"))
+
+
+@pytest.mark.parametrize("mode,tol", [("rate", 1e-5), ("spiking", 1e-6)])
+@pytest.mark.parametrize("name", SUPPORTED)
+def test_torch_matches_cpu(built, name, mode, tol):
+    g = built[name].graph
+    g = rate_graph(g) if mode == "rate" else g
+    inputs = host_inputs(g)
+    a = CpuSimulator(g).run(0.3, inputs=inputs)
+    b = TorchSimulator(g, batch=2, dtype="float64").run(0.3, inputs=inputs)
+    assert set(a) == set(b)
+    for key in a:
+        if key == "t":
+            np.testing.assert_allclose(b[key], a[key])
+            continue
+        assert b[key].shape == (2,) + a[key].shape
+        for copy in range(2):
+            np.testing.assert_allclose(b[key][copy], a[key], rtol=0, atol=tol, err_msg=f"{name} {key}")
+
+
+def test_float32_default_is_close(built):
+    g = rate_graph(built["functions"].graph)
+    a = CpuSimulator(g).run(0.3)
+    b = TorchSimulator(g).run(0.3)
+    for key in ("square", "product", "angle"):
+        assert b[key].dtype == np.float64  # returned as float64 numpy, computed in float32
+        span = np.ptp(a[key]) + 1e-12
+        assert np.max(np.abs(b[key][0] - a[key])) / span < 1e-3
+
+
+def test_copies_are_independent_and_learn_separately(built):
+    """B = 3 copies with their own host inputs equal 3 separate cpu runs, PES included."""
+    g = built["arm_adapt"].graph
+    rng = np.random.default_rng(4)
+    states, errors = rng.uniform(-0.5, 0.5, (3, 12)), rng.uniform(-1, 1, (3, 6))
+    sim = TorchSimulator(g, batch=3, dtype="float64")
+    outs = [sim.step({"state": states, "ctrl_error": errors})["u_adapt"] for _ in range(200)]
+    assert outs[-1].shape == (3, 6)
+    for k in range(3):
+        cpu = CpuSimulator(g)
+        ref = [cpu.step({"state": states[k], "ctrl_error": errors[k]})["u_adapt"] for _ in range(200)]
+        np.testing.assert_allclose(np.array(outs)[:, k], np.array(ref), atol=1e-9)
+    assert np.abs(outs[-1][0] - outs[-1][1]).max() > 1e-4  # different errors, different learning
+
+
+def test_api_names_and_errors(built):
+    sim = nspec.compile(EXAMPLES / "arm_adapt.yaml", "torch", options={"batch": 4}).simulator()
+    assert isinstance(sim, TorchSimulator) and sim.batch == 4
+    assert sim.input_names == ["state", "ctrl_error"] and sim.output_names == ["u_adapt"]
+    with pytest.raises(KeyError, match="not a host input"):
+        sim.step({"nope": 1.0})
+    out = sim.step({"state": np.zeros(12)})  # (size,) is broadcast to every copy
+    assert out["u_adapt"].shape == (4, 6)
