@@ -17,18 +17,23 @@ def _pyplot():
 
 
 def probe_plot(name: str, t: np.ndarray, data: np.ndarray, what: str, path: Path) -> Path:
+    """One probe over time; batched data (B, steps, size) from the torch target shows copy 0."""
     plt = _pyplot()
+    batch = ""
+    if data.ndim == 3:
+        batch = f" (copy 0 of {data.shape[0]})"
+        data = data[0]
     fig, ax = plt.subplots(figsize=(8, 3.2), dpi=100)
     if what == "spikes":
         n = min(data.shape[1], 100)
         rows, cols = np.nonzero(data[:, :n])
         ax.scatter(t[rows], cols, s=1, marker="|", color="k")
         ax.set_ylabel("neuron")
-        ax.set_title(f"{name}: spikes of {n} of {data.shape[1]} neurons")
+        ax.set_title(f"{name}: spikes of {n} of {data.shape[1]} neurons{batch}")
     else:
         ax.plot(t, data, lw=1)
         ax.set_ylabel(what)
-        ax.set_title(name)
+        ax.set_title(name + batch)
         if data.shape[1] <= 8 and data.shape[1] > 1:
             ax.legend([f"[{i}]" for i in range(data.shape[1])], loc="upper right", fontsize=7, ncol=4)
     ax.set_xlabel("time (s)")
