@@ -1,0 +1,115 @@
+"""``nspec sweep`` and ``nspec summarize``: argument parsing and output only."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FINDINGS = 0, 1
+
+
+def _usage(message: str):
+    from ..cli import UsageError
+
+    return UsageError(message)
+
+
+def _results_dir(args, exp) -> Path:
+    return Path(args.output) if args.output else Path("results") / exp.name
+
+
+def _fmt(v) -> str:
+    return json.dumps(v) if isinstance(v, (list, dict)) else str(v)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from ..diagnostics import render_text
+    from . import experiment, sweep
+    from .results import Store, StoreBusy
+
+    if args.workers is not None and args.workers < 1:
+        raise _usage("--workers must be at least 1")
+    if args.workers is not None and args.scheduler:
+        raise _usage("--workers sizes the local cluster; it cannot be used with --scheduler")
+    exp = experiment.load(args.experiment)
+    if exp.warnings:
+        print(render_text(exp.warnings, exp.sources, color=sys.stderr.isatty()), file=sys.stderr)
+    out = _results_dir(args, exp)
+    if args.dry_run:
+        return _dry_run(exp, sweep.plan(exp, Store(out), args.retry_failed), out)
+    try:
+        stats = sweep.run(exp, out, scheduler=args.scheduler, workers=args.workers,
+                          retry_failed=args.retry_failed, progress=not args.quiet)
+    except StoreBusy as e:
+        raise _usage(str(e)) from None
+    counts = sweep.plan(exp, Store(out)).counts()
+    print(f"{exp.name}: ran {stats.ran} trial(s) in {stats.wall_s:.1f} s ({stats.ok} ok, {stats.failed} failed), "
+          f"skipped {stats.skipped} finished earlier")
+    print(f"{stats.total} trials: {counts['ok']} ok, {counts['failed']} failed, {counts['pending']} pending; "
+          f"wrote {out / 'results.csv'}")
+    if counts["failed"]:
+        print(f"rerun the failed ones with: nspec sweep {args.experiment} --retry-failed"
+              + (f" -o {args.output}" if args.output else ""), file=sys.stderr)
+    return EXIT_FINDINGS if counts["failed"] else EXIT_OK
+
+
+def _dry_run(exp, plan, out: Path) -> int:
+    names = exp.param_names
+    header = ["#", "key", "status", "target", "seed", *names]
+    rows = [header]
+    todo = {t.key for t in plan.todo}
+    for t in plan.trials:
+        status = plan.status(t) + (" (will run)" if t.key in todo and plan.status(t) != "pending" else "")
+        rows.append([str(t.index), t.key[:12], status, t.target, "-" if t.seed is None else str(t.seed),
+                     *(_fmt(t.params.get(n, "-")) for n in names)])
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
+    seeds = len(exp.model.seed_list() or [None])
+    print(f"{exp.name}: {len(plan.trials)} trials = {len(exp.combos)} combination(s) x {seeds} seed(s) "
+          f"x {len(exp.model.targets)} target(s), {exp.model.duration:g} s each; results in {out}")
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    c = plan.counts()
+    print(f"{c['ok']} ok, {c['failed']} failed, {c['pending']} pending: {len(plan.todo)} would run")
+    return EXIT_OK
+
+
+def cmd_summarize(args: argparse.Namespace) -> int:
+    from .summary import render, summarize, to_json
+
+    path = Path(args.results)
+    if not (path / "results.csv").is_file() and not path.is_file():
+        raise _usage(f"{path} holds no results.csv (give a results directory written by nspec sweep)")
+    s = summarize(path, args.output, plots=not args.no_plots)
+    if args.format == "json":
+        print(to_json(s))
+    else:
+        print(render(s))
+        if s["plots"]:
+            print(f"wrote {len(s['plots'])} plot(s) to {Path(s['plots'][0]).parent}")
+    return EXIT_OK
+
+
+def register(sub) -> None:
+    s = sub.add_parser("sweep", help="run an experiment's trials on Dask, resuming where a previous run stopped",
+                       description="Run every trial of an experiment file (overrides x seeds x targets) on a "
+                       "Dask cluster; finished trials in the results directory are skipped.")
+    s.add_argument("experiment", metavar="EXPERIMENT.yaml")
+    s.add_argument("--dry-run", action="store_true", help="check the experiment and list its trials; run nothing")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786) "
+                   "instead of a local cluster")
+    s.add_argument("--workers", type=int, metavar="N", help="local cluster size (default: one per core)")
+    s.add_argument("--retry-failed", action="store_true", help="rerun only the trials recorded as failed")
+    s.add_argument("-o", "--output", metavar="DIR", help="results directory (default: results/NAME)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_sweep)
+
+    m = sub.add_parser("summarize", help="means with bootstrap 95%% CIs of a sweep's results, and plots",
+                       description="Group a sweep's results by target and swept parameters; print means with "
+                       "bootstrap 95%% confidence intervals and draw one comparison PNG per metric.")
+    m.add_argument("results", metavar="RESULTS", help="results directory (or its results.csv)")
+    m.add_argument("-o", "--output", metavar="DIR", help="where to write the plots (default: RESULTS/plots)")
+    m.add_argument("--no-plots", action="store_true", help="print the table only")
+    m.add_argument("--format", choices=("text", "json"), default="text", help="output format")
+    m.set_defaults(func=cmd_summarize)

@@ -1,0 +1,189 @@
+"""Summaries of a results table: means with bootstrap 95% confidence intervals, and comparison plots.
+
+Rows are grouped by target and the swept parameters (so seeds are the
+replicates); each metric's mean over a group's ok rows gets a percentile
+bootstrap interval (2000 resamples of the rows, a fixed generator seed, so a
+summary is reproducible). A group of one row has the interval [x, x].
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .results import FIRST, LAST, Store, read_table
+
+RESAMPLES = 2000
+
+
+@dataclass
+class Group:
+    target: str
+    params: dict[str, Any]
+    n_ok: int = 0
+    n_failed: int = 0
+    stats: dict[str, tuple[float, float, float, int]] = field(default_factory=dict)  # mean, lo, hi, n
+
+    def label(self) -> str:
+        parts = [f"{k.split('.')[-1] if _unique_tail(k, self.params) else k}={_fmt(v)}" for k, v in self.params.items()]
+        return ", ".join([self.target, *parts])
+
+
+def _unique_tail(key: str, params: dict) -> bool:
+    tail = key.split(".")[-1]
+    return sum(k.split(".")[-1] == tail for k in params) == 1
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float) and v.is_integer():
+        return str(int(v))
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def bootstrap_ci(values, level: float = 0.95, resamples: int = RESAMPLES, seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high): percentile bootstrap interval of the mean."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return math.nan, math.nan, math.nan
+    mean = float(x.mean())
+    if len(x) == 1:
+        return mean, mean, mean
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), size=(resamples, len(x)))].mean(axis=1)
+    alpha = (1 - level) / 2
+    lo, hi = np.quantile(means, [alpha, 1 - alpha])
+    return mean, float(lo), float(hi)
+
+
+def _columns(rows: list[dict], meta: dict) -> tuple[list[str], list[str]]:
+    if meta.get("params") is not None and meta.get("metrics") is not None:
+        return list(meta["params"]), list(meta["metrics"])
+    cols = [c for c in (rows[0] if rows else {}) if c not in FIRST and c not in LAST]
+    numeric = [c for c in cols if all(isinstance(r.get(c), float) or r.get(c) is None for r in rows)]
+    return [c for c in cols if c not in numeric], numeric  # a guess without sweep.json
+
+
+def summarize(results, plots_dir=None, plots: bool = True) -> dict:
+    """Group the results in RESULTS (a directory or its results.csv); draw plots unless plots=False."""
+    path = Path(results)
+    directory = path if path.is_dir() else path.parent
+    rows = read_table(path)
+    meta = Store(directory).meta()
+    params, metrics = _columns(rows, meta)
+    groups: dict[tuple, Group] = {}
+    values: dict[tuple, dict[str, list[float]]] = {}
+    for r in rows:
+        key = (str(r.get("target")), *(json.dumps(r.get(p)) for p in params))
+        g = groups.setdefault(key, Group(str(r.get("target")), {p: r.get(p) for p in params}))
+        if r.get("status") == "ok":
+            g.n_ok += 1
+            for m in metrics:
+                if isinstance(r.get(m), float):
+                    values.setdefault(key, {}).setdefault(m, []).append(r[m])
+        else:
+            g.n_failed += 1
+    for key, g in groups.items():
+        for m in metrics:
+            xs = values.get(key, {}).get(m, [])
+            if xs:
+                g.stats[m] = (*bootstrap_ci(xs), len(xs))
+    out = {"name": meta.get("name", directory.name), "params": params, "metrics": metrics,
+           "trials": len(rows), "ok": sum(g.n_ok for g in groups.values()),
+           "failed": sum(g.n_failed for g in groups.values()), "groups": list(groups.values()), "plots": []}
+    if plots and rows and metrics:
+        out["plots"] = draw(out, Path(plots_dir) if plots_dir else directory / "plots")
+    return out
+
+
+def render(summary: dict) -> str:
+    """The summary as an aligned text table."""
+    metrics, params = summary["metrics"], summary["params"]
+    head = [f"{summary['name']}: {summary['trials']} trials, {summary['ok']} ok, {summary['failed']} failed",
+            "means with bootstrap 95% confidence intervals over seeds"]
+    header = ["target", *params, "ok", "failed", *metrics]
+    table = [header]
+    for g in summary["groups"]:
+        cells = [g.target, *(_fmt(g.params[p]) for p in params), str(g.n_ok), str(g.n_failed)]
+        for m in metrics:
+            if m in g.stats:
+                mean, lo, hi, _ = g.stats[m]
+                cells.append(f"{mean:.4g} [{lo:.4g}, {hi:.4g}]")
+            else:
+                cells.append("-")
+        table.append(cells)
+    widths = [max(len(row[i]) for row in table) for i in range(len(header))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in table]
+    return "\n".join(head + lines)
+
+
+def to_json(summary: dict) -> str:
+    groups = [{"target": g.target, "params": g.params, "ok": g.n_ok, "failed": g.n_failed,
+               "metrics": {m: {"mean": s[0], "ci95": [s[1], s[2]], "n": s[3]} for m, s in g.stats.items()}}
+              for g in summary["groups"]]
+    return json.dumps({**summary, "groups": groups, "plots": [str(p) for p in summary["plots"]]}, indent=2)
+
+
+def _x_axis(summary: dict) -> str | None:
+    """The one swept parameter with several numeric values, if there is exactly one such."""
+    numeric = []
+    for p in summary["params"]:
+        vals = {g.params[p] for g in summary["groups"] if g.params[p] is not None}
+        if len(vals) > 1 and all(isinstance(v, float) for v in vals):
+            numeric.append(p)
+    return numeric[0] if len(numeric) == 1 else None
+
+
+def draw(summary: dict, directory: Path) -> list[Path]:
+    """One PNG per metric: mean and 95% CI against the swept parameter, or as bars per group."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory.mkdir(parents=True, exist_ok=True)
+    x_param = _x_axis(summary)
+    written = []
+    for m in summary["metrics"]:
+        groups = [g for g in summary["groups"] if m in g.stats]
+        if not groups:
+            continue
+        fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+        if x_param is not None:
+            lines: dict[str, list[Group]] = {}
+            for g in groups:
+                rest = {k: v for k, v in g.params.items() if k != x_param}
+                label = ", ".join([g.target, *(f"{k}={_fmt(v)}" for k, v in rest.items())])
+                lines.setdefault(label, []).append(g)
+            for label, gs in lines.items():
+                gs.sort(key=lambda g: g.params[x_param])
+                x = np.array([g.params[x_param] for g in gs])
+                mean, lo, hi = (np.array([g.stats[m][i] for g in gs]) for i in range(3))
+                ax.errorbar(x, mean, yerr=[mean - lo, hi - mean], marker="o", capsize=3, label=label)
+            ax.set_xlabel(x_param)
+            if all(g.params[x_param] > 0 for g in groups) and max(g.params[x_param] for g in groups) / \
+                    min(g.params[x_param] for g in groups) >= 10:
+                ax.set_xscale("log")
+            if len(lines) > 1:
+                ax.legend(fontsize="small")
+        else:
+            mean, lo, hi = (np.array([g.stats[m][i] for g in groups]) for i in range(3))
+            pos = np.arange(len(groups))
+            ax.bar(pos, mean, yerr=[mean - lo, hi - mean], capsize=3, color="tab:blue", alpha=0.8)
+            ax.set_xticks(pos, [g.label() for g in groups], rotation=30, ha="right", fontsize="small")
+        ax.set_ylabel(m)
+        ax.set_title(f"{summary['name']}: {m} (mean, 95% CI)")
+        ax.grid(alpha=0.3)
+        path = directory / f"{re.sub(r'[^A-Za-z0-9_.-]', '_', m)}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
