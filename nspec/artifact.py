@@ -34,6 +34,7 @@ class Artifact:
     target: str
     options: dict[str, Any]
     log: PassLog = field(default_factory=PassLog)
+    robot: Any = None  # nspec.robots.artifact.RobotSection for specs with a robot block; see _robot_* below
 
     # -- what the artifact offers --------------------------------------------------
     def simulator(self, **options):
@@ -75,6 +76,7 @@ class Artifact:
             "io": self.io(),
             "capabilities_used": self.capabilities_used(),
             "graph": graph_data,
+            **({"robot": self.robot.manifest} if self.robot is not None else {}),
         }
 
     def target_module(self):
@@ -119,6 +121,7 @@ class Artifact:
                 mode = "wb" if isinstance(content, bytes) else "w"
                 with open(tmp / name, mode) as f:
                     f.write(content)
+            _robot_write(self, tmp)
             if dest.exists():
                 old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old.", dir=dest.parent))
                 os.replace(dest, old / "artifact")
@@ -151,7 +154,8 @@ def open_artifact(directory: str | os.PathLike) -> Artifact:
     except (OSError, ValueError, KeyError, TypeError) as e:
         out.add("NS302", f"{d} is not a readable nspec artifact: {e}")
         raise NSpecError(out.diagnostics) from e
-    return Artifact(graph=graph, target=manifest["target"], options=manifest.get("options", {}))
+    return Artifact(graph=graph, target=manifest["target"], options=manifest.get("options", {}),
+                    robot=_robot_read(d, manifest))
 
 
 def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,
@@ -178,7 +182,7 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
                   cache=DecoderCache() if cache else None, source=sources)
     log = log if log is not None else PassLog()
     built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
-    return Artifact(graph=built, target=target, options=opts, log=log)
+    return Artifact(graph=built, target=target, options=opts, log=log, robot=_robot_section(ls))
 
 
 def _check_capabilities(graph: ir.Graph, target: str, caps, sources: dict[str, str]) -> None:
@@ -192,3 +196,31 @@ def _check_capabilities(graph: ir.Graph, target: str, caps, sources: dict[str, s
         out.add("NS401", f"target '{target}' cannot learn with PES", r.loc, r.path)
     if out.diagnostics:
         raise NSpecError(out.diagnostics, sources)
+
+
+# --------------------------------------------------------------------------- robot
+# A spec with a robot block: the artifact carries the MJCF under robot/ and the
+# robot block in the manifest (nspec.robots.artifact), so that ``nspec run DIR``
+# can run it closed-loop.
+
+
+def _robot_section(ls):
+    if ls.spec.robot is None:
+        return None
+    from .robots.artifact import from_spec
+
+    return from_spec(ls)
+
+
+def _robot_write(art: Artifact, tmp: Path) -> None:
+    for name, content in (art.robot.files.items() if art.robot is not None else ()):
+        (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp / name).write_bytes(content)
+
+
+def _robot_read(d: Path, manifest: dict):
+    if "robot" not in manifest:
+        return None
+    from .robots.artifact import from_artifact
+
+    return from_artifact(d, manifest["robot"])

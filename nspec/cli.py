@@ -19,7 +19,7 @@ from .diagnostics import Diagnostic, NSpecError, render_github, render_json, ren
 EXIT_OK, EXIT_FINDINGS, EXIT_USAGE = 0, 1, 2
 
 # Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...).
-COMMAND_MODULES: list[str] = ["nspec.experiments.cli", "nspec.targets.torch.train"]
+COMMAND_MODULES: list[str] = ["nspec.experiments.cli", "nspec.targets.torch.train", "nspec.robots.cli"]
 
 
 def _expand(patterns: list[str]) -> list[str]:
@@ -54,7 +54,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from .schema import check_files
 
     files = _expand(args.files)
-    _, diags, sources = check_files(files)
+    specs, diags, sources = check_files(files)
+    if any(ls.spec.robot is not None for ls in specs):  # robot names against the MJCF (needs mujoco)
+        from . import robots
+
+        diags.extend(d for ls in specs for d in robots.check(ls))
     _emit(diags, args.format, files, sources)
     errors = sum(d.is_error for d in diags)
     if args.format == "text":
@@ -153,6 +157,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .plots import probe_plot
 
     art = _artifact_or_spec(args.spec, args.target, args)
+    if art.robot is not None:  # closed loop with MuJoCo
+        from .robots.cli import run_robot
+
+        return run_robot(art, args)
     sim = art.simulator()
     data = sim.run(args.duration, progress=not args.quiet)
     out = Path(args.output)
@@ -260,6 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", default="out", metavar="DIR", help="where to write probes.npz and PNGs")
     r.add_argument("--no-plots", action="store_true", help="write probes.npz only")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--video", action="store_true", help="robot specs: an mp4 of the tracking camera")
+    r.add_argument("--video-camera", metavar="CAMERA", help="robot specs: the camera to film (default: track)")
+    r.add_argument("--seed", type=int, help="robot specs: seed of the task (default: the spec's)")
     compile_flags(r)
     r.set_defaults(func=cmd_run)
 

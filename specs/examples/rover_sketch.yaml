@@ -8,8 +8,10 @@ params: {k_a: 1.0, k_p: 1.0}
 robot:
   mjcf: data/cart.xml
   substeps: 2
-  task: {type: rover_target, reach_distance: 0.2, min_distance: 1.0, max_distance: 2.5}
-  controller: {type: ideal_rover, k_a: 1.0, k_p: 1.0}
+  task: {type: rover_target, reach_distance: 0.2, min_distance: 1.0, max_distance: 2.5,
+         steering_joint: steer, steer_actuator: steer_motor, drive_actuator: drive_motor}
+  controller: {type: ideal_rover, k_a: 1.0, k_p: 1.0,
+               steering_joint: steer, steer_actuator: steer_motor, drive_actuator: drive_motor}
   sensors:
     steer_q: {joint: steer, quantity: qpos}
     speed: {joint: [left_wheel, right_wheel], quantity: qvel}

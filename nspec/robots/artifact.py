@@ -1,0 +1,84 @@
+"""What an artifact carries for its robot: the MJCF (and files it names) and the robot block.
+
+In the artifact directory the model lives under ``robot/`` and the manifest's
+``robot`` entry holds ``mjcf`` (its path inside the artifact), ``block`` (the
+spec's robot block: sensors, actuators, substeps, task and controller with
+their parameters) and ``seed``; ``nspec run DIR`` needs nothing else.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+from ..diagnostics import Diagnostic, NSpecError
+from ..schema import models as m
+
+FOLDER = "robot"
+
+
+@dataclass
+class RobotSection:
+    manifest: dict
+    mjcf_path: Path  # where the model is read from now (the spec's folder, or the artifact's)
+    files: dict[str, bytes] = field(default_factory=dict)  # artifact-relative path -> content
+
+    @property
+    def robot(self) -> m.Robot:
+        return m.Robot.model_validate(self.manifest["block"])
+
+    @property
+    def seed(self) -> int:
+        return int(self.manifest.get("seed", 0))
+
+
+def _referenced(path: Path) -> list[str]:
+    """Relative paths of the files an MJCF file names (includes, meshes, textures, ...)."""
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return []
+    compiler = root.find("compiler")
+    dirs = {k: (compiler.get(k) if compiler is not None else None) for k in ("assetdir", "meshdir", "texturedir")}
+    out = []
+    for el in root.iter():
+        f = el.get("file") or (el.get("filename") if el.tag == "model" else None)
+        if not f or Path(f).is_absolute():
+            continue
+        base = dirs["meshdir"] if el.tag in ("mesh", "hfield", "skin") else \
+            dirs["texturedir"] if el.tag == "texture" else None
+        base = base or (dirs["assetdir"] if el.tag != "include" else None)
+        out.append(str(PurePosixPath(base, f)) if base else f)
+        if el.tag == "include":
+            out.extend(_referenced(path.parent / f))
+    return out
+
+
+def from_spec(loaded) -> RobotSection | None:
+    """The section for a checked spec (None without a robot); raises NSpecError on robot errors."""
+    from . import check
+
+    robot = loaded.spec.robot
+    if robot is None:
+        return None
+    diags = [d for d in check(loaded) if d.is_error]
+    if diags:
+        raise NSpecError(diags, {loaded.source.file: loaded.source.text})
+    src = (loaded.base_dir / robot.mjcf).resolve()
+    files = {f"{FOLDER}/{src.name}": src.read_bytes()}
+    for rel in _referenced(src):
+        p = (src.parent / rel).resolve()
+        if p.is_file() and p.is_relative_to(src.parent):
+            files[f"{FOLDER}/{PurePosixPath(rel)}"] = p.read_bytes()
+    manifest = {"mjcf": f"{FOLDER}/{src.name}", "block": robot.model_dump(mode="json"),
+                "seed": loaded.spec.seed}
+    return RobotSection(manifest, src, files)
+
+
+def from_artifact(directory: Path, manifest: dict) -> RobotSection:
+    path = Path(directory) / manifest["mjcf"]
+    if not path.is_file():
+        raise NSpecError([Diagnostic("NS302", f"{directory} names the robot model {manifest['mjcf']} but lacks it",
+                                     notes=("compile the spec again",))])
+    return RobotSection(manifest, path)

@@ -1,0 +1,131 @@
+"""``nspec run`` for specs with a robot block (closed loop), and ``nspec dataset``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+EXIT_OK = 0
+VISION_SCALE = 1 / np.pi  # vision nets predict the target's rover-frame (x, y) / pi
+
+
+def run_robot(art, args: argparse.Namespace) -> int:
+    """Closed loop: the artifact's network with its robot; writes metrics.json, data.npz and PNGs."""
+    from . import loop, plots
+
+    section = art.robot
+    s = loop.setup(section.robot, section.mjcf_path, art.graph.dt,
+                   seed=args.seed if getattr(args, "seed", None) is not None else section.seed)
+    sim = art.simulator()
+    video = getattr(args, "video", False)
+    cam = getattr(args, "video_camera", None) or "track"
+    res = loop.run(s, sim, args.duration, progress=not args.quiet, video_camera=cam if video else None)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = {"name": art.graph.name, "target": art.target, "seed": s.seed, **res.metrics}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    np.savez(out / "data.npz", **res.data)
+    written = []
+    if not args.no_plots:
+        if "rover_xy" in res.data:
+            written.append(plots.trajectory(res.data, res.metrics, out / "trajectory.png", art.graph.name))
+        if "ctrl" in res.data and len(res.data["actuators"]):
+            written.append(plots.controls(res.data, out / "controls.png"))
+        vis = getattr(args, "vision_probe", None) or "vision"
+        if f"probe:{vis}" in res.data and "target_rel" in res.data:
+            written.append(plots.vision(res.data["t"], res.data[f"probe:{vis}"], res.data["target_rel"] * VISION_SCALE,
+                                        out / "vision.png", f"probe {vis}"))
+    if video and res.frames:
+        from .video import write
+
+        written.append(write(res.frames, out / "tracking.mp4", 30.0))
+    s.world.close()
+    reached = res.metrics.get("targets_reached")
+    print(f"ran {art.graph.name} on {art.target} closed-loop for {res.metrics['simulated_s']:g} s simulated in "
+          f"{res.wall_s:.1f} s" + (f": {reached} targets reached" if reached is not None else ""))
+    print(f"wrote {out / 'metrics.json'}, {out / 'data.npz'}" + "".join(f", {p.name}" for p in written))
+    return EXIT_OK
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    """Record camera frames and ground truth while the ideal controller drives."""
+    from .. import load
+    from ..cli import UsageError
+    from ..diagnostics import NSpecError
+    from ..schema import models as m
+    from . import loop, plugins
+    from .artifact import from_spec
+    from .binding import CameraReader
+
+    ls = load(args.spec)
+    if ls.spec.robot is None:
+        raise UsageError(f"{args.spec} has no robot block")
+    section = from_spec(ls)  # checks every robot name
+    robot = section.robot
+    cams = [n for n, sn in robot.sensors.items() if isinstance(sn, m.CameraSensor)]
+    name = args.sensor or (cams[0] if len(cams) == 1 else None)
+    if name is None or name not in cams:
+        raise UsageError(f"say which camera sensor with --sensor ({', '.join(cams) or 'the spec has none'})")
+    if args.frames < 1 or args.every < 1:
+        raise UsageError("--frames and --every must be at least 1")
+    seed = args.seed if args.seed is not None else ls.spec.seed
+    s = loop.setup(robot, section.mjcf_path, ls.spec.dt, seed=seed)
+    if s.task is None or not hasattr(s.task, "truth"):
+        raise UsageError("the spec's task gives no ground truth to record (rover_target does)")
+    controller = s.controller
+    if controller is None:  # the ideal law drives, with the task's MJCF names
+        cls = plugins.get("controller", "ideal_rover")
+        keep = {k: v for k, v in s.task.p.model_dump().items() if k in cls.Params.model_fields}
+        controller = cls(cls.Params(**keep), s.model)
+    reader: CameraReader = s.bindings.sensors[name]
+    x = np.empty((args.frames, reader.size[0], reader.size[1] * len(reader.cameras), 3), np.float32)
+    y = np.empty((args.frames, 2), np.float32)
+    t = np.empty(args.frames)
+    rover_xy = np.empty((args.frames, 2))
+    rng = np.random.default_rng(seed + 1)
+    try:
+        for i in range(args.frames):
+            for _ in range(args.every):
+                for act, value in controller.control(s.world, s.task).items():
+                    if args.steer_noise:
+                        value += rng.normal(0, args.steer_noise)
+                    s.ctrl[act](s.world.data, value)
+                s.world.step()
+                s.task.update(s.world)
+            x[i] = reader(s.world).reshape(x.shape[1:])
+            y[i] = s.task.truth(s.world) * VISION_SCALE
+            t[i] = s.world.time
+            rover_xy[i] = s.task.xy(s.world)
+            if not args.quiet and i % 1000 == 999:
+                print(f"  {i + 1} frames", file=sys.stderr)
+    except NSpecError:
+        raise
+    finally:
+        s.world.close()
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out, x=x, y=y, t=t, rover_xy=rover_xy, sensor=np.array(name),
+                        y_scale=np.array(VISION_SCALE))
+    print(f"wrote {out}: {args.frames} frames of {name} {x.shape[1:]} every {args.every} step(s), "
+          f"{s.task.metrics(s.world)['targets_reached']} targets reached while recording")
+    return EXIT_OK
+
+
+def register(sub) -> None:
+    d = sub.add_parser("dataset", help="record camera frames and ground truth while the ideal controller drives",
+                       description="Drive a robot spec with its host controller (or the ideal rover law) and "
+                                   "record one camera sensor's frames with the task's ground truth: arrays x "
+                                   "(N, h, w * cameras, 3) in [0, 1] and y (N, 2) = target (x, y) / pi.")
+    d.add_argument("spec", metavar="SPEC")
+    d.add_argument("--frames", type=int, required=True, metavar="N")
+    d.add_argument("-o", "--output", required=True, metavar="DATA.npz")
+    d.add_argument("--every", type=int, default=20, help="network steps between frames (default 20)")
+    d.add_argument("--sensor", help="which camera sensor (needed when the spec has several)")
+    d.add_argument("--seed", type=int, help="seed of the target sequence (default: the spec's)")
+    d.add_argument("--steer-noise", type=float, default=0.0, help="noise added to the commands (varied views)")
+    d.add_argument("--quiet", action="store_true")
+    d.set_defaults(func=cmd_dataset)
