@@ -51,9 +51,8 @@ def test_step_and_run_agree(artifacts):
     stepped = []
     for _ in range(300):
         sim.step()
-        stepped.append(sim._probe_row.copy())
-    stepped = np.array(stepped)
-    np.testing.assert_array_equal(stepped[:, :1], ran["a_out"])
+        stepped.append(sim.probes()["a_out"])
+    np.testing.assert_array_equal(np.array(stepped), ran["a_out"])
 
 
 def test_artifact_round_trip_is_bit_identical(artifacts, tmp_path):

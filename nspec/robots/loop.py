@@ -90,12 +90,8 @@ class Result:
 
 
 def _probe_reader(sim):
-    """Probe values after a step, where the target exposes them (cpu); else None."""
-    slices = getattr(getattr(sim, "plan", None), "probe_slices", None)
-    row = getattr(sim, "_probe_row", None)
-    if slices and row is not None:
-        return lambda: {name: row[s].copy() for name, s in slices.items()}
-    return None
+    """Probe values after a step, where the target exposes them; else None."""
+    return getattr(sim, "probes", None)
 
 
 def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera: str | None = None,

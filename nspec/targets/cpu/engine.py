@@ -480,6 +480,10 @@ class Simulator:
             K.probe(p.buf, p.probe_pos, p.probe_decay, self._probe_state, self._probe_row)
         return {name: p.buf[s].copy() for name, s in p.outputs.items()}
 
+    def probes(self) -> dict[str, np.ndarray]:
+        """Every probe's value after the last step()."""
+        return {name: self._probe_row[s].copy() for name, s in self.plan.probe_slices.items()}
+
     def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
         """Run for ``duration`` seconds (constant host inputs); returns probe data and 't'."""
         steps = int(round(duration / self.dt))

@@ -346,6 +346,10 @@ class Simulator:
         self.net()
         return {name: self.net._numpy(self.net.sig[f"{name}.in"]) for name in self.net.outputs}
 
+    def probes(self) -> dict[str, np.ndarray]:
+        """Every probe's value after the last step(), (B, size) each."""
+        return {name.removeprefix("probe:"): self.net._numpy(s) for name, s in self.net.probe_state.items()}
+
     def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
         """Run for ``duration`` seconds with constant host inputs; probe data (B, steps, size) and 't' (steps,)."""
         steps = int(round(duration / self.dt))
