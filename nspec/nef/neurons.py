@@ -88,10 +88,18 @@ def _params(kind: str, params: dict | None) -> dict:
 
 
 def _lif_period(J: np.ndarray, tau_rc: float, tau_ref: float) -> np.ndarray:
-    """ISI tau_ref + tau_rc*log1p(1/(J-1)) where J > 1, inf elsewhere (no warnings)."""
-    period = np.full(J.shape, np.inf)
+    """ISI tau_ref + tau_rc*log1p(1/(J-1)) where J > 1, inf elsewhere (no warnings).
+
+    Computed in place with ``where=`` masks: no boolean-indexed copies, which
+    matters for the (eval points x neurons) matrices of large ensembles.
+    """
     on = J > 1
-    period[on] = tau_ref + tau_rc * np.log1p(1.0 / (J[on] - 1.0))
+    period = np.subtract(J, 1.0, out=np.empty(J.shape))
+    np.reciprocal(period, out=period, where=on)
+    np.log1p(period, out=period, where=on)
+    period *= tau_rc
+    period += tau_ref
+    period[~on] = np.inf
     return period
 
 
@@ -100,7 +108,8 @@ def rates(kind: str, J, params: dict | None = None, dt: float = 0.001) -> np.nda
     p = _params(kind, params)
     J = np.asarray(J, dtype=float)
     if kind in ("lif", "lif_rate"):
-        return 1.0 / _lif_period(J, p["tau_rc"], p["tau_ref"])
+        period = _lif_period(J, p["tau_rc"], p["tau_ref"])
+        return np.reciprocal(period, out=period)
     if kind in ("relu", "spiking_relu"):
         return np.maximum(J, 0.0)
     if kind == "loihi_lif":
@@ -189,4 +198,24 @@ def tuning_currents(gain, bias, encoders, x, radius: float = 1.0) -> np.ndarray:
     e = e[:, None] if e.ndim == 1 else e
     x = np.asarray(x, float)
     x = x.reshape(-1, e.shape[1]) if x.ndim < 2 else x
-    return np.asarray(gain) * (x @ e.T) / radius + np.asarray(bias)
+    J = x @ e.T
+    J *= np.asarray(gain) / radius
+    J += np.asarray(bias)
+    return J
+
+
+def activities(kind: str, gain, bias, encoders, x, params: dict | None = None, dt: float = 0.001,
+               radius: float = 1.0, block: int = 32) -> np.ndarray:
+    """Rates (m, n) of every neuron at every point x (m, d), computed a block of rows at a time.
+
+    The same numbers as rates(kind, tuning_currents(...)), without the passes over
+    a full (m, n) temporary that make large ensembles memory-bound.
+    """
+    x = np.asarray(x, float)
+    e = np.asarray(encoders, float)
+    e = e[:, None] if e.ndim == 1 else e
+    x = x.reshape(-1, e.shape[1]) if x.ndim < 2 else x
+    out = np.empty((x.shape[0], e.shape[0]))
+    for i in range(0, x.shape[0], block):
+        out[i:i + block] = rates(kind, tuning_currents(gain, bias, e, x[i:i + block], radius), params, dt)
+    return out

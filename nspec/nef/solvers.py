@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg.blas import dsyrk
+from scipy.linalg.blas import dsyrk, ssyrk
 from scipy.sparse.linalg import lsqr
 
 METHODS = ("cholesky", "lsqr")
@@ -47,11 +47,42 @@ class SolveInfo:
 
 
 def _syrk(A: np.ndarray, outer: bool) -> np.ndarray:
-    """Upper triangle of A^T A (outer=False) or A A^T (outer=True) by dsyrk,
-    without copying A (C-order A is passed as its F-order transpose)."""
+    """Upper triangle of A^T A (outer=False) or A A^T (outer=True) by dsyrk (ssyrk for
+    float32 A), without copying A (C-order A is passed as its F-order transpose)."""
+    syrk = ssyrk if A.dtype == np.float32 else dsyrk
     if A.flags.f_contiguous:
-        return dsyrk(1.0, A, trans=0 if outer else 1, lower=0)
-    return dsyrk(1.0, np.ascontiguousarray(A).T, trans=1 if outer else 0, lower=0)
+        return syrk(1.0, A, trans=0 if outer else 1, lower=0)
+    return syrk(1.0, np.ascontiguousarray(A).T, trans=1 if outer else 0, lower=0)
+
+
+MIXED_MIN = 1024  # from this many unknowns the Gram matrix is formed in float32 and refined
+
+
+def _mixed(A: np.ndarray, Y: np.ndarray, damp2: float, dual: bool) -> np.ndarray:
+    """Factor the Gram matrix in float32 (half the time of float64), then refine in float64.
+
+    Iterative refinement: x <- x + G32^-1 r with the residual r = b - G x computed
+    from A in float64 without forming G, until the correction is below 1e-12 of x.
+    The float32 Gram differs from the exact one by ~1e-7 of its entries while the
+    regulariser m sigma^2 bounds its smallest eigenvalue, so each step gains
+    several digits; the result matches the float64 solve to ~1e-10.
+    """
+    A32 = A.astype(np.float32)
+    G = _syrk(A32, outer=dual)
+    G[np.diag_indices_from(G)] += damp2
+    cf = scipy.linalg.cho_factor(G, lower=False, overwrite_a=True, check_finite=False)
+
+    def apply(x):  # G x in float64
+        return (A @ (A.T @ x) if dual else A.T @ (A @ x)) + damp2 * x
+
+    b = Y if dual else A.T @ Y
+    x = scipy.linalg.cho_solve(cf, b.astype(np.float32), check_finite=False).astype(np.float64)
+    for _ in range(8):
+        dx = scipy.linalg.cho_solve(cf, (b - apply(x)).astype(np.float32), check_finite=False)
+        x += dx
+        if np.max(np.abs(dx)) <= 1e-12 * max(np.max(np.abs(x)), 1e-300):
+            break
+    return A.T @ x if dual else x
 
 
 def gram(A) -> np.ndarray:
@@ -66,6 +97,8 @@ def _cholesky(A: np.ndarray, Y: np.ndarray, damp2: float) -> tuple[np.ndarray, s
     """Primal solve when m >= n, dual when m < n; one factorisation for all columns."""
     m, n = A.shape
     dual = m < n
+    if min(m, n) >= MIXED_MIN:
+        return _mixed(A, Y, damp2, dual), "dual" if dual else "primal"
     G = _syrk(A, outer=dual)  # only the upper triangle is read by cho_factor
     G[np.diag_indices_from(G)] += damp2
     cf = scipy.linalg.cho_factor(G, lower=False, overwrite_a=True, check_finite=False)

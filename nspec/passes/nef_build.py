@@ -107,8 +107,7 @@ def solve(c: Connection, e: Ensemble, b: Built, dt: float, params: dict[str, flo
         Y = Y @ np.asarray(c.transform).T
 
     def activities() -> np.ndarray:
-        J = neurons.tuning_currents(e.gain, e.bias, e.encoders, b.eval_points, 1.0)
-        return neurons.rates(e.neuron.kind, J, e.neuron.params(), dt)
+        return neurons.activities(e.neuron.kind, e.gain, e.bias, e.encoders, b.eval_points, e.neuron.params(), dt)
 
     D, _ = cached_solve(cache, activities, Y, reg=c.solver.reg, method=c.solver.method,
                         kind=e.neuron.kind, params=e.neuron.params(), dt=dt, gain=e.gain, bias=e.bias,
