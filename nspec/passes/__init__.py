@@ -23,6 +23,10 @@ PASSES = {
     "fold_linear": "nspec.passes.fold_linear",
     "prune": "nspec.passes.prune",
     "nef_build": "nspec.passes.nef_build",
+    "loihi_neurons": "nspec.targets.loihi.passes.loihi_neurons",
+    "loihi_split": "nspec.targets.loihi.passes.loihi_split",
+    "loihi_chip": "nspec.targets.loihi.passes.loihi_chip",
+    "loihi_allocate": "nspec.targets.loihi.passes.loihi_allocate",
 }
 
 

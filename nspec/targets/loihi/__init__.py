@@ -1,0 +1,52 @@
+"""The ``loihi`` target: host/chip split, fixed point, core allocation, and an integer-exact emulator.
+
+No chip is reachable, so ``simulator`` returns the emulator (:mod:`.emulator`),
+which runs the chip part with the chip's integer arithmetic and the host part
+on the ``cpu`` engine in the same step loop. Hardware limits and number
+formats come from a profile file (:mod:`.profile`), selected under
+``targets: loihi: profile:``. The compile output describes what would be
+loaded onto the board: ``board.json``, ``report.html`` and ``resources.json``.
+"""
+
+from __future__ import annotations
+
+from .. import Capabilities
+
+CAPABILITIES = Capabilities(
+    # lif and spiking_relu run as their chip versions (pass loihi_neurons)
+    neuron_types=frozenset({"lif", "loihi_lif", "spiking_relu", "loihi_spiking_relu"}),
+    learning_rules=frozenset({"pes"}),
+    dtypes=("int",),
+    features=frozenset({"host_nodes", "full_weights"}),
+)
+
+
+def pipeline(options: dict) -> list[str]:
+    return [
+        "seed",            # every ensemble gets its own seed, derived from its name
+        "loihi_neurons",   # lif -> loihi_lif, spiking_relu -> loihi_spiking_relu (chip rate curves)
+        "fold_linear",     # remove pass-through/sum nodes between linear maps
+        "prune",           # drop what no probe or output depends on
+        "loihi_split",     # host/chip partition; read the hardware profile; chip feature checks
+        "nef_build",       # gains, biases, encoders; decoders solved with the Loihi rate curves
+        "loihi_chip",      # on/off inputs, decode neurons, readouts; blocks; fixed-point tables
+        "loihi_allocate",  # pack blocks into cores and chips (first_fit or optimal)
+    ]
+
+
+def simulator(graph, options: dict):
+    from .emulator import Emulator
+
+    return Emulator(graph, seed=options.get("emulator_seed"))
+
+
+def report(artifact) -> str:
+    from .board import text_report
+
+    return text_report(artifact.graph)
+
+
+def artifact_files(artifact) -> dict:
+    from .board import artifact_files as files
+
+    return files(artifact.graph)

@@ -1,0 +1,140 @@
+"""What would be loaded onto the board, and the resource report.
+
+``board.json``: chips -> cores -> blocks; per block its compartment
+configuration (du, dv, refractory delay, vmin, vth mantissa/exponent) and bias
+mantissas with their exponent; synapse tables (pre, post block, weight
+mantissas and exponent; tables over 65,536 weights are stored in
+``board.npz`` under their name); axon maps (each source population's targets
+with their cores); host inputs and readouts. ``resources.json`` and the text
+report give per-core use against the profile; ``report.html`` draws it.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+
+from . import meta
+from .profile import RESOURCES
+
+INLINE_WEIGHTS = 65536
+
+
+def _tables(graph):
+    return meta.get(graph, "loihi.chip"), meta.get(graph, "loihi.placement"), meta.get(graph, "loihi.split")
+
+
+def resources(graph) -> dict:
+    chip, place, split = _tables(graph)
+    total = {r: sum(c["use"][r] for c in place["cores"]) for r in RESOURCES}
+    return {
+        "profile": meta.get(graph, "loihi.profile")["name"],
+        "allocator": place["allocator"], "status": place["status"],
+        "cores": place["n_cores"], "chips": place["n_chips"], "lower_bound_cores": place["lower_bound"],
+        "blocks": len(chip["blocks"]), "compartments": chip["n_compartments"], "total": total,
+        "capacity_per_core": place["capacity"],
+        "per_core": [{"chip": c["chip"], "core": c["core"], "blocks": c["blocks"], "use": c["use"]}
+                     for c in place["cores"]],
+        "host": split["host"], "chip": split["chip"],
+        "host_to_chip": split["host_to_chip"], "chip_to_host": split["chip_to_host"],
+        "chip_to_chip": split["chip_to_chip"],
+    }
+
+
+def text_report(graph) -> str:
+    r = resources(graph)
+    chip = meta.get(graph, "loihi.chip")
+    cap = r["capacity_per_core"]
+    lines = [f"loihi: profile {r['profile']}, {r['cores']} core(s) on {r['chips']} chip(s) "
+             f"(lower bound {r['lower_bound_cores']}), {r['blocks']} block(s), {r['compartments']} compartments; "
+             f"allocator {r['allocator']}: {r['status']}"]
+    lines.append("  on chip: " + (", ".join(r["chip"]) or "nothing"))
+    lines.append("  on host: " + (", ".join(r["host"]) or "nothing"))
+    kinds = {}
+    for g in chip["groups"]:
+        kinds.setdefault(g["kind"], []).append(g["n"])
+    lines.append("  interface: " + f"{len(r['host_to_chip'])} host->chip (on/off spike inputs, "
+                 f"{sum(i['n'] for i in chip['inputs'])} generators), {len(r['chip_to_host'])} chip->host "
+                 f"({sum(kinds.get('readout', []))} readout compartments), {len(r['chip_to_chip'])} chip->chip "
+                 f"({sum(kinds.get('decode', []))} decode neurons)")
+    short = {"compartments": "cx", "input_axons": "in-ax", "output_axons": "out-ax", "synapse_words": "syn-w"}
+    lines.append("  core      " + "  ".join(f"{short[k]:>12}" for k in short) + "  blocks")
+    for c in r["per_core"]:
+        cells = "  ".join(f"{c['use'][k]:>5}/{cap[k]:<5}"[:12].rjust(12) for k in short)
+        lines.append(f"  {c['chip']}.{c['core']:<6} {cells}  {', '.join(c['blocks'])}")
+    slim = {k: v for k, v in r.items() if k not in ("per_core", "host", "chip")}
+    lines.append("resources (JSON): " + json.dumps(slim, separators=(",", ":")))
+    return "\n".join(lines) + "\n"
+
+
+def board(graph) -> tuple[dict, dict[str, np.ndarray]]:
+    chip, place, _ = _tables(graph)
+    prof = meta.get(graph, "loihi.profile")
+    groups = {g["name"]: g for g in chip["groups"]}
+    where = {b: (c["chip"], c["core"]) for c in place["cores"] for b in c["blocks"]}
+    arrays: dict[str, np.ndarray] = {}
+    blocks = []
+    for b in chip["blocks"]:
+        g = groups[b["group"]]
+        cfg = {"du": g["du"], "dv": g["dv"], "refractory_delay": g["ref"], "vmin": g["vmin"], "spiking": g["spiking"]}
+        if b.get("vth") is not None:
+            cfg["vth"] = {"mantissa": int(b["vth_mant"]), "exp": prof["formats"]["vth_exp"]}
+        entry = {"name": b["name"], "group": b["group"], "kind": g["kind"], "chip": where[b["name"]][0],
+                 "core": where[b["name"]][1], "compartments": [g["offset"] + b["lo"], g["offset"] + b["hi"]],
+                 "compartment_config": cfg}
+        if b.get("vth") is not None:
+            entry["bias"] = {"mantissas": np.asarray(b["bias_mant"]).tolist(), "exp": int(b["bias_exp"])}
+        else:
+            entry["readout_scale"] = b["scale"]
+        blocks.append(entry)
+    tables, axons = [], {}
+    for t in chip["tables"]:
+        w = np.asarray(t["w"])
+        e = {"name": t["name"], "connection": t["conn"], "pre": t["pre"], "post_block": t["block"],
+             "learned": t["learned"], "format": {"mantissa_limit": prof["formats"]["weight_mantissa"],
+                                                 "exp": int(t["exp"]), "acc_weight": "m * 2^(7 + exp)"},
+             "shape": list(w.shape)}
+        if w.size <= INLINE_WEIGHTS:
+            e["mantissas"] = w.tolist()
+        else:
+            arrays[t["name"]] = w
+            e["mantissas"] = {"npz": "board.npz", "key": t["name"]}
+        tables.append(e)
+        ax = axons.setdefault(t["pre"], {"source": t["pre"], "kind": t["pre_kind"], "targets": []})
+        ax["targets"].append({"table": t["name"], "block": t["block"], "chip": where[t["block"]][0],
+                              "core": where[t["block"]][1]})
+    chips = {}
+    for c in place["cores"]:
+        chips.setdefault(c["chip"], []).append({"core": c["core"], "blocks": c["blocks"], "use": c["use"]})
+    doc = {"format": "nspec-loihi-board/1", "profile": prof["name"], "dt": chip["dt"],
+           "chips": [{"chip": k, "cores": v} for k, v in sorted(chips.items())], "blocks": blocks,
+           "synapse_tables": tables, "axon_maps": list(axons.values()), "host_inputs": chip["inputs"],
+           "readouts": chip["readouts"],
+           "learning": [{k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in L.items()}
+                        for L in chip["learning"]]}
+    return doc, arrays
+
+
+def html_report(graph) -> str:
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.PackageLoader("nspec.targets.loihi", "templates"),
+                             autoescape=jinja2.select_autoescape(["html"]))
+    r = resources(graph)
+    return env.get_template("report.html").render(r=r, name=graph.name, resources=RESOURCES)
+
+
+def artifact_files(graph) -> dict[str, str | bytes]:
+    doc, arrays = board(graph)
+    files: dict[str, str | bytes] = {
+        "board.json": json.dumps(doc, indent=1, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)),
+        "resources.json": json.dumps(resources(graph), indent=1),
+        "report.html": html_report(graph),
+    }
+    if arrays:
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        files["board.npz"] = buf.getvalue()
+    return files

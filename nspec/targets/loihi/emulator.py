@@ -1,0 +1,291 @@
+"""The Loihi emulator: the chip part in integers, the host part on the ``cpu`` engine, one step loop.
+
+A step (t = n dt, the first step has t = dt):
+
+1. the host graph (sources, nodes, sinks, host connections, probes) runs one
+   ``cpu`` step, reading the readout values the chip produced last step
+   (``<conn>:fromchip`` sources) and producing the values it sends to the chip
+   (``<conn>:tochip`` outputs) and the PES errors;
+2. host values become on/off spikes, and every spike of the chip's last step
+   and the host's spikes of this step are delivered through the synapse tables
+   into the input accumulators; learned tables deliver from their current
+   weights;
+3. all compartments step with the chip's integer arithmetic (see
+   :mod:`.kernels` for the equations);
+4. readout compartments give y = u / S (the block scale) to the host for the
+   next step; PES updates traces and weights on its epochs.
+
+Integer state and a splitmix64 stream seeded from the graph seed (or
+``seed``) make runs bit-identical across processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from ...ir import Connection, Graph, Probe, Sink, Source
+from ...ir.verify import verify
+from ..cpu.engine import Simulator as CpuSimulator
+from . import kernels as K
+from . import meta
+from . import profile as profiles
+
+INT = np.int64
+
+
+def host_graph(graph: Graph, split: dict, chip: dict) -> tuple[Graph, dict]:
+    """The host part as a cpu graph, plus how its I/O meets the chip."""
+    ops = graph.by_name()
+    sizes = graph.signal_sizes()
+    new = [ops[n] for n in split["host"]]
+    signals = {}
+    io = {"tochip": [], "fromchip": [], "errors": {}}
+    for name in split["host_to_chip"]:
+        c: Connection = ops[name]
+        out = len(c.post_index) if c.post_index is not None else c.post_size
+        sink = f"{name}:tochip"
+        new.append(Sink(name=sink, size=out, sink="output", loc=c.loc, path=c.path))
+        new.append(dataclasses.replace(c, post=sink, post_size=out, post_index=None, synapse=None))
+        signals[f"{sink}.in"] = out
+        io["tochip"].append((sink, out))
+    for r in chip["readouts"]:
+        c: Connection = ops[r["conn"]]
+        d = r["size"]
+        new.append(Source(name=r["source"], size=d, source="host", loc=c.loc, path=c.path))
+        new.append(Connection(name=c.name, pre=r["source"], pre_size=d, post=c.post, post_size=c.post_size,
+                              post_index=c.post_index, mid_size=d, synapse=None, loc=c.loc, path=c.path))
+        signals[r["source"]] = d
+        io["fromchip"].append((r["source"], d))
+    for rule in chip["learning"]:
+        err = rule["error"]
+        owner = ops.get(err.removesuffix(".in"))
+        if err.endswith(".in") and isinstance(owner, Sink):
+            if owner.sink not in ("output", "actuator"):
+                new = [dataclasses.replace(o, sink="output") if o.name == owner.name else o for o in new]
+            io["errors"][rule["pes"]] = (owner.name, rule["error_index"])
+        else:
+            size = sizes[err]
+            idx = rule["error_index"]
+            n = len(idx) if idx else size
+            sink = f"{rule['pes']}:error"
+            new.append(Sink(name=sink, size=n, sink="output"))
+            new.append(Connection(name=f"{sink}:from", pre=err, pre_size=size, post=sink, post_size=n, mid_size=n,
+                                  pre_index=tuple(idx) if idx else None, synapse=None))
+            signals[f"{sink}.in"] = n
+            io["errors"][rule["pes"]] = (sink, None)
+    used = {s for o in new for s in o.reads + o.writes + o.updates}
+    sigs = [s for s in graph.signals if s.name in used and s.name not in signals]
+    sigs += [dataclasses.replace(graph.signals[0], name=k, size=v, shape=()) if graph.signals else None
+             for k, v in signals.items()]
+    hg = Graph(name=f"{graph.name}:host", dt=graph.dt, seed=graph.seed, ops=tuple(new), signals=tuple(sigs),
+               params=graph.params)
+    verify(hg)
+    return hg, io
+
+
+class Emulator:
+    """``step(inputs) -> outputs`` and ``run(duration) -> probes``, as every target's simulator."""
+
+    def __init__(self, graph: Graph, seed: int | None = None):
+        self.graph = graph
+        self.dt = graph.dt
+        self.prof = profiles.from_data(meta.get(graph, "loihi.profile"))
+        self.chip = chip = meta.get(graph, "loihi.chip")
+        split = meta.get(graph, "loihi.split")
+        self.n_steps = 0
+        hg, self.io = host_graph(graph, split, chip)
+        self.host = CpuSimulator(hg)
+        self.user_outputs = [o.name for o in graph.of_type(Sink) if o.sink in ("output", "actuator")]
+        self.input_names = [n for n in self.host.input_names if not n.endswith(":fromchip")]
+        self.output_names = list(self.user_outputs)
+        self._plan_compartments()
+        self._plan_synapses()
+        self._plan_inputs()
+        self._plan_learning(graph.seed if seed is None else seed)
+        self._plan_probes(split)
+
+    # -- planning ----------------------------------------------------------------
+    def _plan_compartments(self) -> None:
+        c, fmt = self.chip, self.prof["formats"]
+        N = c["n_compartments"]
+        self.N = N
+        self.ukeep, self.vkeep = np.zeros(N, INT), np.full(N, 4096, INT)
+        self.bias, self.vth = np.zeros(N, INT), np.full(N, 2 ** 62, INT)
+        self.ref, self.vmin = np.ones(N, INT), np.zeros(N, INT)
+        self.spiking = np.zeros(N, np.uint8)
+        self.vth_of = np.ones(N)  # float threshold, for voltage probes
+        groups = {g["name"]: g for g in c["groups"]}
+        self.groups = groups
+        for g in c["groups"]:
+            s = slice(g["offset"], g["offset"] + g["n"])
+            self.ukeep[s] = 4095 - g["du"]
+            self.vkeep[s] = 4096 - g["dv"]
+            self.ref[s] = g["ref"]
+            self.vmin[s] = g["vmin"]
+            self.spiking[s] = g["spiking"]
+        for b in c["blocks"]:
+            off = groups[b["group"]]["offset"]
+            s = slice(off + b["lo"], off + b["hi"])
+            if b.get("vth") is not None:
+                self.vth[s] = b["vth"]
+                self.vth_of[s] = b["vth"]
+                self.bias[s] = np.asarray(b["bias_mant"], INT) << b["bias_exp"]
+        self.u, self.v, self.cnt = np.zeros(N, INT), np.zeros(N, INT), np.zeros(N, INT)
+        self.acc = np.zeros(N, INT)
+        self.sv = np.zeros(c["n_sources"], INT)
+        self.acc_bits, self.state_bits = int(fmt["accumulator_bits"]), int(fmt["state_bits"])
+
+    def _pre_offset(self, t: dict) -> int:
+        if t["pre_kind"] == "group":
+            return self.groups[t["pre"]]["offset"]
+        return next(i["offset"] for i in self.chip["inputs"] if i["name"] == t["pre"])
+
+    def _plan_synapses(self) -> None:
+        rows, cols, vals = [], [], []
+        self.learned_tables: dict[str, dict] = {}
+        for t in self.chip["tables"]:
+            w = np.asarray(t["w"], INT)
+            post = self.groups[t["post"]]["offset"] + t["lo"]
+            pre = self._pre_offset(t)
+            if t["learned"]:
+                self.learned_tables[t["name"]] = dict(
+                    w=w.copy(), pre_off=pre, rows=np.arange(post, post + w.shape[0], dtype=INT),
+                    shift=np.full(w.shape[0], 7 + t["exp"], INT))
+                continue
+            r, k = np.nonzero(w)
+            rows.append(post + r)
+            cols.append(pre + k)
+            vals.append(w[r, k] << (7 + t["exp"]))
+        S = self.chip["n_sources"]
+        if rows:
+            m = sp.csc_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(self.N, S), dtype=np.float64)
+            m.sum_duplicates()
+            self.colptr = m.indptr.astype(INT)
+            self.rows = m.indices.astype(INT)
+            self.wacc = np.rint(m.data).astype(INT)
+        else:
+            self.colptr, self.rows, self.wacc = np.zeros(S + 1, INT), np.zeros(0, INT), np.zeros(0, INT)
+
+    def _plan_inputs(self) -> None:
+        dim, sign, inv_r, inc = [], [], [], []
+        self.y = np.zeros(sum(d for _, d in self.io["tochip"]))
+        self.y_slices = []
+        lo = 0
+        by_conn = {i["conn"]: i for i in self.chip["inputs"]}
+        for sink, d in self.io["tochip"]:
+            inp = by_conn[sink.removesuffix(":tochip")]
+            self.y_slices.append((sink, slice(lo, lo + d)))
+            for k in range(d):
+                dim += [lo + k, lo + k]
+                sign += [1.0, -1.0]
+                inv_r += [inp["inv_radius"]] * 2
+                inc += [inp["rate"] * self.dt] * 2
+            lo += d
+        self.gen_dim, self.gen_sign = np.asarray(dim, INT), np.asarray(sign, float)
+        self.gen_inv_r, self.gen_inc = np.asarray(inv_r, float), np.asarray(inc, float)
+        self.gen_v = np.zeros(len(dim))
+        self.gen_offset = self.N
+        self.readouts = []
+        for r in self.chip["readouts"]:
+            g = self.groups[r["group"]]
+            b = next(b for b in self.chip["blocks"] if b["group"] == r["group"])
+            self.readouts.append((r["source"], slice(g["offset"], g["offset"] + g["n"]), 1.0 / b["scale"]))
+        self.fromchip = {name: np.zeros(d) for name, d in self.io["fromchip"]}
+
+    def _plan_learning(self, seed: int) -> None:
+        lf = self.prof["learning"]
+        self.lf = lf
+        self.learners = []
+        for i, rule in enumerate(self.chip["learning"]):
+            t = self.learned_tables[rule["table"]]
+            n_pre = t["w"].shape[1]
+            sink, idx = self.io["errors"][rule["pes"]]
+            ss = np.random.SeedSequence([int(seed) & 0xFFFFFFFF, i, 0x10141])
+            rng = np.array([ss.generate_state(1, np.uint64)[0]], dtype=np.uint64)
+            self.learners.append(dict(
+                t=t, sink=sink, idx=np.asarray(idx, INT) if idx else None, err=np.zeros(0),
+                err_row=np.asarray(rule["err_row"], INT), F=np.asarray(rule["F"], float),
+                trace=np.zeros(n_pre), count=np.zeros(n_pre), a2=float(rule["a2"]), imp=float(rule["imp"]), rng=rng))
+
+    def _plan_probes(self, split: dict) -> None:
+        ops = self.graph.by_name()
+        self.chip_probes = []
+        for name in split["chip_probes"]:
+            p: Probe = ops[name]
+            ens, what = p.target.split(".")[0], p.what
+            g = self.groups[ens]
+            idx = np.arange(g["offset"], g["offset"] + g["n"], dtype=INT)
+            if p.index is not None:
+                idx = idx[list(p.index)]
+            decay = math.exp(-self.dt / p.synapse) if p.synapse else 0.0
+            self.chip_probes.append((name.removeprefix("probe:"), what, idx, decay, np.zeros(idx.size)))
+        self.probe_names = list(self.host.probe_names) + [p[0] for p in self.chip_probes]
+
+    @property
+    def time(self) -> float:
+        return self.n_steps * self.dt
+
+    # -- the step ------------------------------------------------------------------------
+    def _advance(self, inputs: dict | None) -> dict:
+        feed = dict(inputs) if inputs else {}
+        feed.update(self.fromchip)
+        outs = self.host.step(feed)
+        for sink, s in self.y_slices:
+            self.y[s] = outs[sink]
+        K.inputs_and_deliver(self.sv, self.y, self.gen_dim, self.gen_sign, self.gen_inv_r, self.gen_inc, self.gen_v,
+                             self.gen_offset, self.colptr, self.rows, self.wacc, self.acc)
+        for t in self.learned_tables.values():
+            K.deliver_dense(self.sv, t["pre_off"], t["w"], t["shift"], t["rows"], self.acc)
+        K.compartments(self.sv, self.acc, self.u, self.v, self.cnt, self.ukeep, self.vkeep, self.bias, self.vth,
+                       self.ref, self.vmin, self.spiking, self.acc_bits, self.state_bits)
+        self.n_steps += 1
+        lf = self.lf
+        for L in self.learners:
+            err = outs[L["sink"]]
+            if L["idx"] is not None:
+                err = err[L["idx"]]
+            t = L["t"]
+            K.learn(self.sv, t["pre_off"], self.n_steps, t["w"], np.ascontiguousarray(err, dtype=float),
+                    L["err_row"], L["F"], L["trace"], L["count"], L["a2"], L["imp"], float(lf["trace_max"]),
+                    int(lf["trace_every"]), int(lf["weight_every"]), float(lf["error_scale"]),
+                    float(lf["error_clip"]), int(self.prof["formats"]["weight_mantissa"]), L["rng"])
+        for name, s, inv in self.readouts:
+            self.fromchip[name] = self.u[s] * inv
+        return outs
+
+    def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
+        """Advance one dt with the given host values; returns every output and actuator by name."""
+        outs = self._advance(inputs)
+        self._chip_probe_row()
+        return {n: outs[n] for n in self.user_outputs}
+
+    def _chip_probe_row(self) -> list[np.ndarray]:
+        rows = []
+        for _, what, idx, decay, state in self.chip_probes:
+            x = self.sv[idx] / self.dt if what == "spikes" else self.v[idx] / self.vth_of[idx]
+            state *= decay
+            state += (1 - decay) * x
+            rows.append(state)
+        return rows
+
+    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
+        steps = int(round(duration / self.dt))
+        hp = self.host.plan
+        record = {name: np.zeros((steps, s.stop - s.start)) for name, s in hp.probe_slices.items()}
+        chip_rec = {p[0]: np.zeros((steps, p[2].size)) for p in self.chip_probes}
+        first = self.n_steps
+        for i in range(steps):
+            self._advance(inputs)
+            row = self.host._probe_row
+            for name, s in hp.probe_slices.items():
+                record[name][i] = row[s]
+            for (name, *_), state in zip(self.chip_probes, self._chip_probe_row()):
+                chip_rec[name][i] = state
+        out = {**record, **chip_rec}
+        out["t"] = np.arange(first + 1, first + steps + 1) * self.dt
+        return out

@@ -1,0 +1,1 @@
+"""Passes of the ``loihi`` target (registered in nspec.passes.PASSES)."""
