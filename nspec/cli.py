@@ -137,7 +137,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
     art = _compile(args.spec, args.target, args)
     out = art.save(args.output)
     print(art.report(), end="")
-    print(f"wrote {out}/ (manifest.json, params.npz, report.txt)")
+    print(f"wrote {out}/ ({', '.join(sorted(p.name for p in out.iterdir()))})")
     return EXIT_OK
 
 

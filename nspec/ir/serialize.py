@@ -17,9 +17,12 @@ from .connection import Solver
 from .core import OP_TYPES, Graph, Signal
 from .ensemble import Dist, Neuron, Projection
 
-TYPES: dict[str, type] = {
-    **OP_TYPES, **{c.__name__: c for c in (Graph, Signal, Neuron, Dist, Projection, Solver, SourceLoc)}
-}
+VALUE_TYPES: dict[str, type] = {c.__name__: c for c in (Graph, Signal, Neuron, Dist, Projection, Solver, SourceLoc)}
+
+
+def _type(name: str) -> type:
+    """An op class (looked up when needed, so ops registered later are found) or a value type."""
+    return OP_TYPES.get(name) or VALUE_TYPES[name]
 
 
 def encode(value: Any, arrays: dict[str, np.ndarray], key: str) -> Any:
@@ -49,7 +52,7 @@ def decode(value: Any, arrays: dict[str, np.ndarray]) -> Any:
         if "$tuple" in value:
             return tuple(decode(v, arrays) for v in value["$tuple"])
         if "$type" in value:
-            cls = TYPES[value["$type"]]
+            cls = _type(value["$type"])
             return cls(**{k: decode(v, arrays) for k, v in value.items() if k != "$type"})
         return {k: decode(v, arrays) for k, v in value.items()}
     if isinstance(value, list):

@@ -42,7 +42,7 @@ def blocks(draw, max_blocks=60):
     return out
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)  # a fixed, stated suite of 300 models
 @given(blocks())
 def test_first_fit_never_breaks_a_limit_and_is_near_the_bound(use):
     cores, _ = alloc.first_fit(use, CAP)
@@ -56,7 +56,7 @@ def test_first_fit_never_breaks_a_limit_and_is_near_the_bound(use):
     assert len(cores) <= 1.05 * lb + 1, (len(cores), lb)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(blocks(max_blocks=12))
 def test_optimal_never_breaks_a_limit_and_never_loses_to_first_fit(use):
     ffd, _ = alloc.first_fit(use, CAP)

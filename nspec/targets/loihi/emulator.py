@@ -264,6 +264,11 @@ class Emulator:
         self._chip_probe_row()
         return {n: outs[n] for n in self.user_outputs}
 
+    def probes(self) -> dict[str, np.ndarray]:
+        """Every probe's value after the last step(), host and chip ones alike."""
+        chip = {name: state.copy() for name, _, _, _, state in self.chip_probes}
+        return {**self.host.probes(), **chip}
+
     def _chip_probe_row(self) -> list[np.ndarray]:
         rows = []
         for _, what, idx, decay, state in self.chip_probes:
@@ -281,9 +286,8 @@ class Emulator:
         first = self.n_steps
         for i in range(steps):
             self._advance(inputs)
-            row = self.host._probe_row
-            for name, s in hp.probe_slices.items():
-                record[name][i] = row[s]
+            for name, value in self.host.probes().items():
+                record[name][i] = value
             for (name, *_), state in zip(self.chip_probes, self._chip_probe_row()):
                 chip_rec[name][i] = state
         out = {**record, **chip_rec}
