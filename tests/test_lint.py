@@ -38,9 +38,12 @@ connections:
 """
 
 
+TINY = ROOT / "tests" / "data" / "tiny.yaml"  # a loihi profile of 2 cores of 512 compartments, 1 chip
+
+
 def findings(ens="n_neurons: 200, dimensions: 1", conn_in="", conn_out="", extra="", settings=Settings()):
     text = BASE.format(ens=ens, conn_in=conn_in, conn_out=conn_out, extra=extra)
-    return [d.code for d in lint_spec(nspec.loads(text, path="lint.yaml"), settings)]
+    return [d.code for d in lint_spec(nspec.loads(text, path=str(TINY.parent / "lint.yaml")), settings)]
 
 
 def test_every_rule_is_documented():
@@ -60,6 +63,7 @@ def test_clean_spec_has_no_findings():
     ("W104", {"ens": "n_neurons: 50, dimensions: 1, max_rates: {uniform: [20, 40]}"}),
     ("W105", {"ens": "n_neurons: 50, dimensions: 1, neuron: loihi_lif, max_rates: {uniform: [300, 400]}"}),
     ("W106", {"conn_in": ", transform: 1.5"}),
+    ("W107", {"ens": "n_neurons: 2000, dimensions: 1", "extra": "targets:\n  loihi: {profile: tiny.yaml}"}),
     ("W108", {"extra": "nodes:\n  unused: {dimensions: 1}"}),
     ("W109", {"conn_out": ", function: '0', learning: {learning_rate: 0, error: u}"}),
     ("W110", {"conn_out": ", synapse: 0.0005"}),
@@ -75,6 +79,7 @@ def test_rule_fires(code, kwargs):
     ("W104", {"ens": "n_neurons: 50, dimensions: 1, max_rates: {uniform: [100, 200]}"}),
     ("W105", {"ens": "n_neurons: 50, dimensions: 1, neuron: loihi_lif, max_rates: {uniform: [100, 120]}"}),
     ("W106", {"conn_in": ", transform: 1.0"}),
+    ("W107", {"ens": "n_neurons: 200, dimensions: 1", "extra": "targets:\n  loihi: {profile: tiny.yaml}"}),
     ("W108", {"extra": "nodes:\n  used: {dimensions: 1}\nprobes:\n  p: {of: used}"}),
     ("W109", {"conn_out": ", function: '0', learning: {learning_rate: 1e-4, error: u}"}),
     ("W110", {"conn_out": ", synapse: 0.005"}),
@@ -178,4 +183,4 @@ def test_lint_of_all_examples_is_fast_and_clean():
     took = time.perf_counter() - t0
     assert took < 5.0, took
     assert not [d for d in diags if d.code.startswith("W")], [(d.code, d.loc) for d in diags]
-    assert set(RULES) >= {"W101", "W102", "W103", "W104", "W105", "W106", "W108", "W109", "W110"}
+    assert set(RULES) >= {"W101", "W102", "W103", "W104", "W105", "W106", "W107", "W108", "W109", "W110"}

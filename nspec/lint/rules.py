@@ -230,3 +230,20 @@ def short_synapse(ctx: Context):
         if t is not None and t < dt:
             yield ctx.warn("W110", f"synapse {t:g} s is shorter than dt = {dt:g} s", path,
                            "it passes almost all spike noise: use null for no filter, or a tau of several dt")
+
+
+@rule("W107", "hardware-fit", "the spec names a hardware target whose profile it does not fit (as the allocator sees it)")
+def hardware_fit(ctx: Context):
+    from ..artifact import compile_spec
+    from ..diagnostics import NSpecError
+
+    if "loihi" not in ctx.ls.spec.targets.model_fields_set:
+        return
+    try:
+        compile_spec(ctx.ls, "loihi")
+    except NSpecError as e:
+        for d in e.diagnostics:
+            if d.code in ("NS401", "NS402", "NS403", "NS404"):
+                yield Diagnostic("W107", f"does not fit target 'loihi': {d.message}", d.loc, d.path,
+                                 d.notes + (f"from {d.code}; nspec compile --target loihi reports it as an error",),
+                                 Severity.WARNING)

@@ -43,7 +43,8 @@ ensembles:
 connections:
   - {from: vision, to: accel, synapse: 0.05}
   - {from: vision, to: "steer[1:3]", synapse: 0.05}
-  - {from: steer_q, to: "steer[0]", synapse: null}
+  # the same synapse as the vision input: a Loihi block has one input filter
+  - {from: steer_q, to: "steer[0]", synapse: 0.05}
   - {from: accel, to: drive_motor, function: "k_a * minimum(norm(x), 1)", synapse: 0.1}
   # targets lie ahead, so arctan2 never meets its jump at +-pi behind the rover
   - {from: steer, to: steer_motor, function: "k_p * (arctan2(-x[1], x[2]) - x[0])", synapse: 0.025}  # nspec: ignore[W101]
