@@ -18,6 +18,7 @@ from typing import Any, Protocol
 
 TASKS: dict[str, str] = {
     "host_adapt": "nspec.experiments.host_tasks:HostAdapt",
+    "arm_reach": "nspec.robots.arm:ArmExperiment",  # the adaptive arm's reaches (specs/arm/README.md)
 }
 
 

@@ -31,9 +31,12 @@ from . import model as mjcf
 
 TASKS: dict[str, str] = {
     "rover_target": "nspec.robots.rover:RoverTarget",
+    "arm_reach": "nspec.robots.arm:ArmReach",
 }
 CONTROLLERS: dict[str, str] = {
     "ideal_rover": "nspec.robots.rover:IdealRover",
+    "osc_pd": "nspec.robots.arm:OSCPD",
+    "osc_pid": "nspec.robots.arm:OSCPID",
 }
 REGISTRIES = {"task": TASKS, "controller": CONTROLLERS}
 
