@@ -145,3 +145,15 @@ def test_plan_touches_only_declared_signals(artifacts, name):
         assert inside(plan.layout.pos(p.target, p.index), p.reads)
     for r, learner in zip(graph.of_type(ir.PES), plan.learners):
         assert inside(learner.err, r.reads)
+
+
+def test_compiled_projection_equals_the_reference():
+    from nspec.nef.projection import to_sphere
+    from nspec.targets.cpu import kernels as K
+
+    rng = np.random.default_rng(0)
+    x, means, scales = rng.uniform(-2, 2, 12), rng.uniform(-0.5, 0.5, 12), rng.uniform(1, 3, 12)
+    buf = np.zeros(40)
+    buf[1:13] = x
+    K.project(buf, 1, 20, 12, means, scales)
+    np.testing.assert_allclose(buf[20:33], to_sphere(x, means, scales), rtol=0, atol=1e-15)

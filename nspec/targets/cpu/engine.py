@@ -31,7 +31,6 @@ from ... import expr
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
-from ...nef.projection import to_sphere
 from . import kernels as K
 from . import layers as layer_kernels
 
@@ -241,7 +240,7 @@ class Plan:
                 if e.projection is not None:
                     self.level_plans[lvl].projections.append(
                         (L.slice(f"{e.name}.in"), L.slice(f"{e.name}.proj"),
-                         np.asarray(e.projection.means), np.asarray(e.projection.scales)))
+                         np.asarray(e.projection.means, float), np.asarray(e.projection.scales, float)))
 
     def _group(self, kind: str, members: list[Ensemble], act: slice, volt: slice) -> Group:
         L, dt, dtype = self.layout, self.dt, self.dtype
@@ -440,7 +439,7 @@ class Simulator:
         t = (self.n_steps + 1) * self.dt
         for level in p.level_plans:
             for src, dst, means, scales in level.projections:
-                buf[dst] = to_sphere(buf[src][None, :], means, scales)[0]
+                K.project(buf, src.start, dst.start, src.stop - src.start, means, scales)
             for g in level.groups:
                 K.encode(buf, g.seg_in, g.seg_dim, g.seg_row, g.enc, g.bias, g.jdirect, g.J)
                 K.neurons(g.kind, g.J, g.act, g.volt, g.ref, g.p1, g.p2, g.p3, self.dt)

@@ -179,3 +179,18 @@ def probe(buf, pos, decay, state, row):
     for k in range(pos.shape[0]):
         state[k] = decay[k] * state[k] + (1.0 - decay[k]) * buf[pos[k]]
         row[k] = state[k]
+
+
+@njit(cache=True, nogil=True)
+def project(buf, src, dst, d, means, scales):
+    """The hypersphere projection of buf[src:src+d] into buf[dst:dst+d+1] (nspec.nef.projection):
+    z = clip((x - means) / scales, -1, 1), theta = pi (z + 1) / 2,
+    y_k = prod_{j<k} sin(theta_j) cos(theta_k), y_d = prod_{j<d} sin(theta_j)."""
+    prod = 1.0
+    for k in range(d):
+        z = (buf[src + k] - means[k]) / scales[k]
+        z = -1.0 if z < -1.0 else (1.0 if z > 1.0 else z)
+        theta = 0.5 * math.pi * (z + 1.0)
+        buf[dst + k] = prod * math.cos(theta)
+        prod *= math.sin(theta)
+    buf[dst + d] = prod
