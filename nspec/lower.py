@@ -256,7 +256,7 @@ class Lowering:
             if index is not None:  # storage is flat row-major: only a selection needs an op
                 out = f"{name}.input"
                 self.ops.append(ir_layers.Reshape(name=f"{name}:input", input=signal, output=out, in_size=src_size,
-                                                  out_shape=tuple(shapes[0]), index=index, stack=name,
+                                                  out_shape=tuple(shapes[0]), index=index, stack=name, layer=-1,
                                                   **self.where(path + ("input",))))
                 self.signal(out, int(np.prod(shapes[0])), tuple(shapes[0]))
                 signal = out

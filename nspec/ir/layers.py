@@ -20,109 +20,69 @@ LayerNeuron     y = G(s u) / s, G the neuron model stepped with dt (rate curve o
 
 from __future__ import annotations
 
-from .core import Op, op
-from .ensemble import Neuron
+from dataclasses import dataclass
 
 import numpy as np
 
+from .core import Op, op
+from .ensemble import Neuron
 
-@op
-class Conv2D(Op):
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class LayerOp(Op):
+    """A layer of stack ``stack``: reads signal ``input``, writes signal ``output``."""
+
     input: str
     output: str
+    stack: str = ""
+    layer: int = 0  # index in the stack: weights-file keys layer{layer}.kernel / .bias; -1: its input
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        return (self.input,)
+
+    @property
+    def writes(self) -> tuple[str, ...]:
+        return (self.output,)
+
+
+@op
+class Conv2D(LayerOp):
     in_shape: tuple[int, int, int]
     out_shape: tuple[int, int, int]
     kernel: np.ndarray  # (kh, kw, in, out)
     strides: tuple[int, int] = (1, 1)
     pads: tuple[int, int, int, int] = (0, 0, 0, 0)  # top, bottom, left, right
     bias: np.ndarray | None = None  # (out,)
-    stack: str = ""
-    layer: int = 0  # index in the stack: weights-file keys layer{layer}.kernel / .bias
-
-    @property
-    def reads(self) -> tuple[str, ...]:
-        return (self.input,)
-
-    @property
-    def writes(self) -> tuple[str, ...]:
-        return (self.output,)
 
 
 @op
-class Dense(Op):
-    input: str
-    output: str
+class Dense(LayerOp):
     kernel: np.ndarray  # (in, out)
     bias: np.ndarray | None = None  # (out,)
-    stack: str = ""
-    layer: int = 0
-
-    @property
-    def reads(self) -> tuple[str, ...]:
-        return (self.input,)
-
-    @property
-    def writes(self) -> tuple[str, ...]:
-        return (self.output,)
 
 
 @op
-class AvgPool2D(Op):
-    input: str
-    output: str
+class AvgPool2D(LayerOp):
     in_shape: tuple[int, int, int]
     out_shape: tuple[int, int, int]
     pool: tuple[int, int]
     strides: tuple[int, int]
-    stack: str = ""
-    layer: int = 0
-
-    @property
-    def reads(self) -> tuple[str, ...]:
-        return (self.input,)
-
-    @property
-    def writes(self) -> tuple[str, ...]:
-        return (self.output,)
 
 
 @op
-class Reshape(Op):
-    input: str
-    output: str
+class Reshape(LayerOp):
     in_size: int
     out_shape: tuple[int, ...]
     index: tuple[int, ...] | None = None  # positions of the input to take, in order
-    stack: str = ""
-    layer: int = -1  # -1: the stack's input selection
-
-    @property
-    def reads(self) -> tuple[str, ...]:
-        return (self.input,)
-
-    @property
-    def writes(self) -> tuple[str, ...]:
-        return (self.output,)
 
 
 @op
-class LayerNeuron(Op):
-    input: str
-    output: str
+class LayerNeuron(LayerOp):
     size: int
     neuron: Neuron
     scale: float = 1.0  # scale_firing_rates
     seed: int = 0  # initial voltages U(0, 1) of spiking kinds come from this seed
-    stack: str = ""
-    layer: int = 0
-
-    @property
-    def reads(self) -> tuple[str, ...]:
-        return (self.input,)
-
-    @property
-    def writes(self) -> tuple[str, ...]:
-        return (self.output,)
 
     @property
     def updates(self) -> tuple[str, ...]:
