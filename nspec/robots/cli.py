@@ -51,15 +51,64 @@ def run_robot(art, args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_dataset(args: argparse.Namespace) -> int:
-    """Record camera frames and ground truth while the ideal controller drives."""
-    from .. import load
+def _record(robot, mjcf_path, dt: float, name: str, seed: int, frames: int, every: int, steer_noise: float,
+            quiet: bool) -> tuple[dict, int]:
+    """Drive one trial with the host controller (or the ideal law); (arrays, targets reached while recording)."""
     from ..cli import UsageError
     from ..diagnostics import NSpecError
-    from ..schema import models as m
     from . import loop, plugins
-    from .artifact import from_spec
     from .binding import CameraReader
+
+    s = loop.setup(robot, mjcf_path, dt, seed=seed)
+    if s.task is None or not hasattr(s.task, "truth"):
+        s.world.close()
+        raise UsageError("the spec's task gives no ground truth to record (rover_target does)")
+    controller = s.controller
+    if controller is None:  # the ideal law drives, with the task's MJCF names
+        cls = plugins.get("controller", "ideal_rover")
+        keep = {k: v for k, v in s.task.p.model_dump().items() if k in cls.Params.model_fields}
+        controller = cls(cls.Params(**keep), s.model)
+    reader: CameraReader = s.bindings.sensors[name]
+    x = np.empty((frames, reader.size[0], reader.size[1] * len(reader.cameras), 3), np.float32)
+    y = np.empty((frames, 2), np.float32)
+    t = np.empty(frames)
+    rover_xy = np.empty((frames, 2))
+    rng = np.random.default_rng(seed + 1)
+    try:
+        for i in range(frames):
+            for _ in range(every):
+                for act, value in controller.control(s.world, s.task).items():
+                    if steer_noise:
+                        value += rng.normal(0, steer_noise)
+                    s.ctrl[act](s.world.data, value)
+                s.world.step()
+                s.task.update(s.world)
+            x[i] = reader(s.world).reshape(x.shape[1:])
+            y[i] = s.task.truth(s.world) * VISION_SCALE
+            t[i] = s.world.time
+            rover_xy[i] = s.task.xy(s.world)
+            if not quiet and i % 1000 == 999:
+                print(f"  {i + 1} frames (seed {seed})", file=sys.stderr)
+        reached = s.task.metrics(s.world)["targets_reached"]
+    except NSpecError:
+        raise
+    finally:
+        s.world.close()
+    return {"x": x, "y": y, "t": t, "rover_xy": rover_xy}, reached
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    """Record camera frames and ground truth while the ideal controller drives.
+
+    Every array is numeric (``nspec train`` reads them all as numbers): x, y, t,
+    rover_xy, y_scale, seed; with ``--val-frames`` also a held-out trial on its own
+    seed as x_val, y_val, t_val, rover_xy_val, val_seed, which ``nspec train``
+    uses instead of splitting the training frames.
+    """
+    from .. import load
+    from ..cli import UsageError
+    from ..schema import models as m
+    from .artifact import from_spec
 
     ls = load(args.spec)
     if ls.spec.robot is None:
@@ -70,48 +119,26 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     name = args.sensor or (cams[0] if len(cams) == 1 else None)
     if name is None or name not in cams:
         raise UsageError(f"say which camera sensor with --sensor ({', '.join(cams) or 'the spec has none'})")
-    if args.frames < 1 or args.every < 1:
-        raise UsageError("--frames and --every must be at least 1")
+    if args.frames < 1 or args.every < 1 or args.val_frames < 0:
+        raise UsageError("--frames and --every must be at least 1, --val-frames at least 0")
     seed = args.seed if args.seed is not None else ls.spec.seed
-    s = loop.setup(robot, section.mjcf_path, ls.spec.dt, seed=seed)
-    if s.task is None or not hasattr(s.task, "truth"):
-        raise UsageError("the spec's task gives no ground truth to record (rover_target does)")
-    controller = s.controller
-    if controller is None:  # the ideal law drives, with the task's MJCF names
-        cls = plugins.get("controller", "ideal_rover")
-        keep = {k: v for k, v in s.task.p.model_dump().items() if k in cls.Params.model_fields}
-        controller = cls(cls.Params(**keep), s.model)
-    reader: CameraReader = s.bindings.sensors[name]
-    x = np.empty((args.frames, reader.size[0], reader.size[1] * len(reader.cameras), 3), np.float32)
-    y = np.empty((args.frames, 2), np.float32)
-    t = np.empty(args.frames)
-    rover_xy = np.empty((args.frames, 2))
-    rng = np.random.default_rng(seed + 1)
-    try:
-        for i in range(args.frames):
-            for _ in range(args.every):
-                for act, value in controller.control(s.world, s.task).items():
-                    if args.steer_noise:
-                        value += rng.normal(0, args.steer_noise)
-                    s.ctrl[act](s.world.data, value)
-                s.world.step()
-                s.task.update(s.world)
-            x[i] = reader(s.world).reshape(x.shape[1:])
-            y[i] = s.task.truth(s.world) * VISION_SCALE
-            t[i] = s.world.time
-            rover_xy[i] = s.task.xy(s.world)
-            if not args.quiet and i % 1000 == 999:
-                print(f"  {i + 1} frames", file=sys.stderr)
-    except NSpecError:
-        raise
-    finally:
-        s.world.close()
+    val_seed = args.val_seed if args.val_seed is not None else seed + 1
+    if args.val_frames and val_seed == seed:
+        raise UsageError("--val-seed must differ from the training seed")
+    arrays, reached = _record(robot, section.mjcf_path, ls.spec.dt, name, seed, args.frames, args.every,
+                              args.steer_noise, args.quiet)
+    arrays.update(y_scale=np.array(VISION_SCALE), seed=np.array(seed))
+    note = ""
+    if args.val_frames:
+        val, val_reached = _record(robot, section.mjcf_path, ls.spec.dt, name, val_seed, args.val_frames,
+                                   args.every, args.steer_noise, args.quiet)
+        arrays.update({f"{k}_val": v for k, v in val.items()}, val_seed=np.array(val_seed))
+        note = f"; held out: {args.val_frames} frames on seed {val_seed}, {val_reached} targets reached"
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out, x=x, y=y, t=t, rover_xy=rover_xy, sensor=np.array(name),
-                        y_scale=np.array(VISION_SCALE))
-    print(f"wrote {out}: {args.frames} frames of {name} {x.shape[1:]} every {args.every} step(s), "
-          f"{s.task.metrics(s.world)['targets_reached']} targets reached while recording")
+    np.savez_compressed(out, **arrays)
+    print(f"wrote {out}: {args.frames} frames of {name} {arrays['x'].shape[1:]} every {args.every} step(s), "
+          f"{reached} targets reached while recording (seed {seed}){note}")
     return EXIT_OK
 
 
@@ -126,6 +153,9 @@ def register(sub) -> None:
     d.add_argument("--every", type=int, default=20, help="network steps between frames (default 20)")
     d.add_argument("--sensor", help="which camera sensor (needed when the spec has several)")
     d.add_argument("--seed", type=int, help="seed of the target sequence (default: the spec's)")
+    d.add_argument("--val-frames", type=int, default=0, metavar="M",
+                   help="also record M held-out frames on --val-seed, as x_val / y_val")
+    d.add_argument("--val-seed", type=int, help="seed of the held-out trial (default: the training seed + 1)")
     d.add_argument("--steer-noise", type=float, default=0.0, help="noise added to the commands (varied views)")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=cmd_dataset)
