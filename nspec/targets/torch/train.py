@@ -69,7 +69,7 @@ def _data(path: str, in_size: int, out_size: int, val_split: float, seed: int):
     out = Collector()
     try:
         with np.load(path, allow_pickle=False) as d:
-            arrays = {k: np.asarray(d[k], dtype=float) for k in d.files}
+            arrays = {k: np.asarray(d[k], dtype=float) for k in ("x", "y", "x_val", "y_val") if k in d.files}
     except (OSError, ValueError) as e:
         out.add("NS303", f"cannot read training data '{path}': {e}")
         raise NSpecError(out.diagnostics) from None
