@@ -182,7 +182,8 @@ def render_one(d: Diagnostic, sources: dict[str, str], color: bool = False) -> s
     )
     sev_color = red if d.severity == Severity.ERROR else yellow if d.severity == Severity.WARNING else cyan
     where = f"{d.loc}: " if d.loc else ""
-    head = f"{bold}{where}{sev_color}{d.code}{reset}{bold} {d.message}{reset}"
+    label = "" if d.severity == Severity.ERROR else f" ({d.severity})"
+    head = f"{bold}{where}{sev_color}{d.code}{label}{reset}{bold} {d.message}{reset}"
     if d.path:
         head += f" [{d.path}]"
     out = [head]
