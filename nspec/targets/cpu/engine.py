@@ -249,7 +249,7 @@ class Plan:
             seg_in.append(L.offsets[f"{e.name}.proj" if e.projection is not None else f"{e.name}.in"][0])
             seg_dim.append(e.represented)
             seg_row.append(seg_row[-1] + e.n_neurons)
-            enc.append((np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]).ravel())
+            enc.append((np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]).T.ravel())
             bias.append(e.bias)
             jdirect.append(L.pos(f"{e.name}.J") if e.name in self.direct else np.zeros(e.n_neurons, INT))
             n = e.n_neurons

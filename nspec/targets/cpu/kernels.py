@@ -28,27 +28,35 @@ import math
 import numpy as np
 from numba import njit
 
+# Reassociation lets numba vectorise the sums (no NaN/inf shortcuts are taken:
+# only the reassociation and contraction flags are on). Results stay
+# deterministic for a given machine, which is all bit-identical reruns need.
+FAST = {"reassoc", "contract"}
+
 KIND_IDS = {"lif": 0, "lif_rate": 1, "relu": 2, "spiking_relu": 3, "loihi_lif": 4, "loihi_spiking_relu": 5}
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=FAST)
 def encode(buf, seg_in, seg_dim, seg_row, enc, bias, jdirect, J):
-    """J[i] = bias[i] + buf[jdirect[i]] + enc[i] . buf[x_lo : x_lo + d] for each ensemble's rows.
+    """J[i] = bias[i] + buf[jdirect[i]] + enc_i . buf[x_lo : x_lo + d] for each ensemble's rows.
 
     Ensemble s owns rows seg_row[s]:seg_row[s+1] and reads its d = seg_dim[s]
-    inputs from buf[seg_in[s]:]; ``enc`` holds its rows (gain/radius folded in)
-    one after another, row-major.
+    inputs from buf[seg_in[s]:]. ``enc`` holds each ensemble's encoders (gain/radius
+    folded in) transposed, (d, rows) row-major, one ensemble after another, so the
+    inner loop runs along neurons.
     """
+    for i in range(J.shape[0]):
+        J[i] = bias[i] + buf[jdirect[i]]
     e = 0
     for s in range(seg_in.shape[0]):
         lo = seg_in[s]
-        d = seg_dim[s]
-        for i in range(seg_row[s], seg_row[s + 1]):
-            acc = bias[i] + buf[jdirect[i]]
-            for k in range(d):
-                acc += enc[e + k] * buf[lo + k]
-            e += d
-            J[i] = acc
+        r0 = seg_row[s]
+        n = seg_row[s + 1] - r0
+        for k in range(seg_dim[s]):
+            x = buf[lo + k]
+            for i in range(n):
+                J[r0 + i] += enc[e + i] * x
+            e += n
 
 
 @njit(cache=True, nogil=True)
@@ -120,7 +128,7 @@ def neurons(kind, J, out, v, ref, p1, p2, p3, dt):
             v[i] = x
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=FAST)
 def accumulate(buf, cols, colptr, rows, data, target):
     """target[rows[p]] += data[p] * buf[cols[j]] for each column j (column-compressed)."""
     for j in range(cols.shape[0]):
@@ -147,20 +155,18 @@ def lowpass(y, u, decay):
         u[k] = 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=FAST)
 def dense_out(buf, D, pre_lo, target, tpos):
     """target[tpos[k]] += sum_j D[k, j] buf[pre_lo + j] (a learned connection's decoders)."""
     n = D.shape[1]
     for k in range(D.shape[0]):
         acc = 0.0
         for j in range(n):
-            x = buf[pre_lo + j]
-            if x != 0.0:
-                acc += D[k, j] * x
+            acc += D[k, j] * buf[pre_lo + j]
         target[tpos[k]] += acc
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=FAST)
 def pes(buf, D, trace, pre_lo, err, decay, scale):
     """trace <- decay trace + (1 - decay) a_pre;  D <- D - scale outer(error, trace)."""
     n = trace.shape[0]
