@@ -1,6 +1,6 @@
 """A 40-trial sweep on a 2-worker local Dask cluster against the same trials run one after another.
 
-    python bench/bench_sweep.py [--workers 2] [--duration 2.0]
+    python bench/bench_sweep.py [--workers 2] [--duration 40] [--repeat 2]
 
 Both sides run the same Trial objects through the same function
 (``nspec.experiments.trial.run_trial``) with the decoder cache off, so neither
@@ -48,7 +48,8 @@ GOAL = 0.6
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--duration", type=float, default=6.0, help="simulated seconds per trial (default 6)")
+    ap.add_argument("--duration", type=float, default=40.0,
+                    help="simulated seconds per trial (default 40: trials of ~1 s, so the cluster's start is amortised)")
     ap.add_argument("--repeat", type=int, default=2, help="rounds of (sequential, sweep); the best of each counts")
     args = ap.parse_args()
     seq_times, sweep_times = [], []
