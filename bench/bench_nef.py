@@ -1,10 +1,12 @@
 """Benchmark nspec's ``cpu`` target against Nengo 4.1.0 on the models (a)-(e) of REFERENCE.md section 4.
 
-Run with ``python bench/bench_nef.py [--models a,b,c,d,e] [--quick] [--reps 3] [--json out.json]``.
+Run with ``python bench/bench_nef.py [--models a,b,c,d,e] [--quick] [--reps 3] [--json out.json]
+[--blas-threads N] [--no-nengo]``.
 Nengo (``pip install nengo==4.1.0``) is an optional oracle imported only here; without it
 the script measures nspec alone and says so.
 
-For each model and peer, ``reps`` times (default 3; the median is reported):
+For each model and peer, ``reps`` times (default 3; the median is reported; the repetitions
+alternate between the peers, so that both see similar machine load):
 
 - build time: compile + simulator construction with no decoder cache (cold). nspec:
   ``nspec.compile(spec, "cpu", cache=False)`` then ``art.simulator()``; Nengo:
@@ -37,7 +39,21 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-import numpy as np
+
+def _early_blas_threads(argv):
+    """--blas-threads N must take effect before numpy (and its BLAS) is imported."""
+    for i, a in enumerate(argv):
+        n = a.split("=", 1)[1] if a.startswith("--blas-threads=") else (
+            argv[i + 1] if a == "--blas-threads" and i + 1 < len(argv) else None)
+        if n is not None:
+            for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+                os.environ[var] = n
+
+
+if __name__ == "__main__":
+    _early_blas_threads(sys.argv[1:])
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -73,8 +89,8 @@ class NspecPeer:
         sim = art.simulator()
         return sim, time.perf_counter() - t0
 
-    def run(self, sim, seconds):
-        """Run and return the probe data of this call: {name: (steps, size)} plus 't'."""
+    def run(self, sim, seconds, collect=True):
+        """Run; the probe data of this call, {name: (steps, size)} plus 't' (nspec always returns it)."""
         return sim.run(seconds)
 
     def step(self, sim):
@@ -102,15 +118,15 @@ class NengoPeer:
         sim = self.nengo.Simulator(net, dt=DT, progress_bar=False)
         elapsed = time.perf_counter() - t0
         sim._bench_probes = probes
-        sim._bench_seen = 0
         return sim, elapsed
 
-    def run(self, sim, seconds):
+    def run(self, sim, seconds, collect=True):
+        n0 = sim.n_steps  # probes record every step
         sim.run(seconds)
-        n0 = sim._bench_seen
+        if not collect:  # reading sim.data copies every recorded step: keep it out of timed runs
+            return None
         out = {name: np.asarray(sim.data[p][n0:]) for name, p in sim._bench_probes.items()}
         out["t"] = np.asarray(sim.trange()[n0:])
-        sim._bench_seen = len(out["t"]) + n0
         return out
 
     def step(self, sim):
@@ -118,6 +134,31 @@ class NengoPeer:
 
     def close(self, sim):
         sim.close()
+
+
+def source_fingerprint():
+    """git HEAD and the sha256 (12 hex digits) of the cpu engine's sources, to tie numbers to code."""
+    import hashlib
+    import subprocess
+
+    root = HERE.parent
+    env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}  # read-only: never refresh the index
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=10, env=env).stdout.strip() or "?"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "nspec"], cwd=root, capture_output=True,
+                               text=True, timeout=10, env=env).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        head, dirty = "?", ""
+    files = ["nspec/targets/cpu/engine.py", "nspec/targets/cpu/kernels.py", "nspec/nef/solvers.py",
+             "nspec/nef/neurons.py", "nspec/passes/nef_build.py"]
+    sums = []
+    for f in files:
+        try:
+            sums.append(f"{Path(f).name} {hashlib.sha256((root / f).read_bytes()).hexdigest()[:12]}")
+        except OSError:
+            pass
+    return f"git {head}" + (" + uncommitted changes under nspec/" if dirty else "") + "; " + ", ".join(sums)
 
 
 def warm_up_process(peer):
@@ -153,10 +194,11 @@ def timed_run(peer, sim, min_sim_s, min_wall_s, keep_s=0.0):
     wall = 0.0
     chunk = min_sim_s
     while True:
+        collect = bool(keep_s) and sum(len(d["t"]) for d in kept) * DT < keep_s
         t0 = time.perf_counter()
-        data = peer.run(sim, chunk)
+        data = peer.run(sim, chunk, collect)
         dt_wall = time.perf_counter() - t0
-        if keep_s and sum(len(d["t"]) for d in kept) * DT < keep_s:
+        if collect:
             kept.append(data)
         steps = int(round(chunk / DT))
         peer_run_steps += steps
@@ -185,43 +227,63 @@ def step_latency(peer, sim, n):
     return float(np.median(times) / 1e3), float(np.percentile(times, 99) / 1e3)
 
 
-def measure(peer, model, reps, quick):
+def measure_rep(peer, model, rep, quick):
+    """One repetition for one peer: build, warm-up, timed run, (c) step() latency, (a)/(b) RMSE."""
     min_sim = 0.5 if quick else MIN_SIM_S
     min_wall = 0.0 if quick else MIN_WALL_S
     n_lat = 300 if quick else LATENCY_STEPS
-    builds, speeds, lat_med, lat_p99, rmse = [], [], [], [], []
+    gc.collect()
+    sim, build_s = peer.build(model)
+    out = {"build_s": build_s}
+    keep = 5.2 if (model in ("a", "b") and rep == 0) else 0.0
+    if keep:
+        # the warm-up (0.1 s) and the first 5.1 s are kept for the accuracy window 0.1-5.1 s
+        us, steps, data = timed_run(peer, sim, max(min_sim, 5.1), min_wall, keep_s=keep)
+        out["rmse"] = channel_rmse(data["t"], data["b"])
+        del data
+    else:
+        peer.run(sim, WARMUP_S, collect=False)
+        us, steps, _ = timed_run(peer, sim, min_sim, min_wall)
+    out["us_per_step"] = us
+    if model == "c":
+        out["step_median_us"], out["step_p99_us"] = step_latency(peer, sim, n_lat)
+    peer.close(sim)
+    del sim
+    gc.collect()
+    print(f"    {peer.name} rep {rep + 1}: build {build_s:.3f} s, {us:.1f} us/step ({steps} steps)"
+          + (f", step() median {out['step_median_us']:.1f} us p99 {out['step_p99_us']:.1f} us"
+             if model == "c" else "")
+          + (f", RMSE {out['rmse'][0]:.4f} at lag {out['rmse'][1]}" if keep else "")
+          + f"  [load {os.getloadavg()[0]:.1f}]", flush=True)
+    return out
+
+
+def measure(peers, model, reps, quick):
+    """Repetitions interleaved across peers (nspec, nengo, nspec, ...), so both see similar load."""
+    runs = {p.name: [] for p in peers}
     for rep in range(reps):
-        gc.collect()
-        sim, build_s = peer.build(model)
-        builds.append(build_s)
-        keep = 5.2 if (model in ("a", "b") and rep == 0) else 0.0
-        if keep:
-            min_sim_rep = max(min_sim, 5.1)
-            # warm-up is part of the kept record here: timed_run does it itself
-            us, steps, data = timed_run(peer, sim, min_sim_rep, min_wall, keep_s=keep)
-            rmse.append(channel_rmse(data["t"], data["b"]))
-        else:
-            peer.run(sim, WARMUP_S)
-            us, steps, _ = timed_run(peer, sim, min_sim, min_wall)
-        speeds.append(us)
+        for p in peers:
+            runs[p.name].append(measure_rep(p, model, rep, quick))
+    results = {}
+    for name, rs in runs.items():
+        res = {"build_s": statistics.median(r["build_s"] for r in rs),
+               "us_per_step": statistics.median(r["us_per_step"] for r in rs),
+               "builds": [r["build_s"] for r in rs], "speeds": [r["us_per_step"] for r in rs]}
         if model == "c":
-            med, p99 = step_latency(peer, sim, n_lat)
-            lat_med.append(med)
-            lat_p99.append(p99)
-        peer.close(sim)
-        del sim
-        gc.collect()
-        print(f"    {peer.name} rep {rep + 1}: build {build_s:.3f} s, {us:.1f} us/step ({steps} steps)"
-              + (f", step() median {lat_med[-1]:.1f} us p99 {lat_p99[-1]:.1f} us" if model == "c" else "")
-              + (f", RMSE {rmse[-1][0]:.4f} at lag {rmse[-1][1]}" if keep else ""), flush=True)
-    res = {"build_s": statistics.median(builds), "us_per_step": statistics.median(speeds),
-           "builds": builds, "speeds": speeds}
-    if lat_med:
-        res["step_median_us"] = statistics.median(lat_med)
-        res["step_p99_us"] = statistics.median(lat_p99)
-    if rmse:
-        res["rmse"], res["rmse_lag"] = rmse[0]
-    return res
+            res["step_median_us"] = statistics.median(r["step_median_us"] for r in rs)
+            res["step_p99_us"] = statistics.median(r["step_p99_us"] for r in rs)
+            res["step_medians"] = [r["step_median_us"] for r in rs]
+            res["step_p99s"] = [r["step_p99_us"] for r in rs]
+        if "rmse" in rs[0]:
+            res["rmse"], res["rmse_lag"] = rs[0]["rmse"]
+        results[name] = res
+    if "nspec" in runs and "nengo" in runs:
+        paired = {}
+        for key in ("build_s", "us_per_step", "step_median_us", "step_p99_us"):
+            if key in runs["nspec"][0]:
+                paired[key] = statistics.median(g[key] / n[key] for n, g in zip(runs["nspec"], runs["nengo"]))
+        results["paired"] = paired
+    return results
 
 
 def warm_build(peer, model, reps):
@@ -257,55 +319,70 @@ def print_model(model, res):
         rows += [("step() median (us)", "step_median_us", "{:.1f}"), ("step() p99 (us)", "step_p99_us", "{:.1f}")]
     if model in ("a", "b"):
         rows += [("RMSE", "rmse", "{:.4f}")]
-    print(f"  {'':22s} {'nspec':>10s} {'nengo':>10s} {'nengo/nspec':>12s}")
+    paired = res.get("paired", {})
+    print(f"  {'':22s} {'nspec':>10s} {'nengo':>10s} {'nengo/nspec':>12s} {'paired':>8s}")
     for label, key, spec in rows:
         a = ns.get(key) if ns else None
         b = ng.get(key) if ng else None
         r = None if key == "rmse" else ratio(b, a)
-        print(f"  {label:22s} {fmt(a, spec):>10s} {fmt(b, spec):>10s} {fmt(r, '{:.2f}x'):>12s}")
+        rp = paired.get(key)
+        print(f"  {label:22s} {fmt(a, spec):>10s} {fmt(b, spec):>10s} {fmt(r, '{:.2f}x'):>12s} "
+              f"{fmt(rp, '{:.2f}x'):>8s}")
     if ns and "warm_build_s" in ns:
         print(f"  {'warm build (s)':22s} {ns['warm_build_s']:>10.3f}")
 
 
 def goals(results):
-    """[(description, value text, PASS/FAIL or None when not measured)]."""
+    """[(description, value text, PASS/FAIL or None when not measured)].
+
+    A speed-up goal passes only if both the ratio of the medians and the median of the
+    paired (same repetition) ratios meet it: on a shared machine the two can differ a lot.
+    """
     out = []
 
     def get(model, peer, key):
         return results.get(model, {}).get(peer, {}).get(key)
 
-    r = ratio(get("c", "nengo", "step_median_us"), get("c", "nspec", "step_median_us"))
-    out.append(("(c) step() median >= 8x faster than Nengo", fmt(r, "{:.2f}x"), None if r is None else r >= 8))
-    r = ratio(get("e", "nengo", "us_per_step"), get("e", "nspec", "us_per_step"))
-    out.append(("(e) >= 8x faster per step than Nengo", fmt(r, "{:.2f}x"), None if r is None else r >= 8))
-    r = ratio(get("d", "nengo", "build_s"), get("d", "nspec", "build_s"))
-    out.append(("(d) cold build >= 4x faster than Nengo", fmt(r, "{:.2f}x"), None if r is None else r >= 4))
+    def speedup(model, key, threshold, desc):
+        r = ratio(get(model, "nengo", key), get(model, "nspec", key))
+        rp = results.get(model, {}).get("paired", {}).get(key)
+        text = f"{fmt(r, '{:.2f}x')} (paired {fmt(rp, '{:.2f}x')})"
+        out.append((desc, text, None if r is None or rp is None else min(r, rp) >= threshold))
+
+    speedup("c", "step_median_us", 8, "(c) step() median >= 8x faster than Nengo")
+    speedup("e", "us_per_step", 8, "(e) >= 8x faster per step than Nengo")
+    speedup("d", "build_s", 4, "(d) cold build >= 4x faster than Nengo")
     w = get("d", "nspec", "warm_build_s")
     out.append(("(d) warm (cached) nspec build < 0.3 s", fmt(w, "{:.3f} s"), None if w is None else w < 0.3))
     return out
 
 
 def markdown(results, goal_rows):
-    lines = ["| model | nspec build (s) | nengo build (s) | build ratio | nspec µs/step | nengo µs/step "
-             "| step ratio | other |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| model | nspec build (s) | nengo build (s) | build ratio (paired) | nspec µs/step | nengo µs/step "
+             "| step ratio (paired) | other |", "|---|---|---|---|---|---|---|---|"]
     for m, res in results.items():
         ns, ng = res.get("nspec", {}), res.get("nengo", {})
+        pr = res.get("paired", {})
+
+        def both(key):
+            return (f"{fmt(ratio(ng.get(key), ns.get(key)), '{:.2f}x')} "
+                    f"({fmt(pr.get(key), '{:.2f}x')})")
         other = []
         if m == "c":
-            other.append(f"step() median {fmt(ns.get('step_median_us'), '{:.1f}')} / "
+            other.append(f"step() nspec / nengo: median {fmt(ns.get('step_median_us'), '{:.1f}')} / "
                          f"{fmt(ng.get('step_median_us'), '{:.1f}')} µs "
-                         f"({fmt(ratio(ng.get('step_median_us'), ns.get('step_median_us')), '{:.2f}x')}), "
+                         f"= {both('step_median_us')}; "
                          f"p99 {fmt(ns.get('step_p99_us'), '{:.1f}')} / {fmt(ng.get('step_p99_us'), '{:.1f}')} µs "
-                         f"({fmt(ratio(ng.get('step_p99_us'), ns.get('step_p99_us')), '{:.2f}x')})")
+                         f"= {both('step_p99_us')}")
         if m in ("a", "b"):
-            other.append(f"RMSE {fmt(ns.get('rmse'), '{:.4f}')} (lag {ns.get('rmse_lag', '-')}) / "
+            other.append(f"RMSE nspec / nengo: {fmt(ns.get('rmse'), '{:.4f}')} (lag {ns.get('rmse_lag', '-')}) / "
                          f"{fmt(ng.get('rmse'), '{:.4f}')} (lag {ng.get('rmse_lag', '-')})")
         if "warm_build_s" in ns:
             other.append(f"nspec warm build {ns['warm_build_s']:.3f} s")
         lines.append(f"| {TITLES[m]} | {fmt(ns.get('build_s'))} | {fmt(ng.get('build_s'))} | "
-                     f"{fmt(ratio(ng.get('build_s'), ns.get('build_s')), '{:.2f}x')} | "
+                     f"{both('build_s')} | "
                      f"{fmt(ns.get('us_per_step'), '{:.1f}')} | {fmt(ng.get('us_per_step'), '{:.1f}')} | "
-                     f"{fmt(ratio(ng.get('us_per_step'), ns.get('us_per_step')), '{:.2f}x')} | "
+                     f"{both('us_per_step')} | "
                      f"{'; '.join(other)} |")
     lines += ["", "| goal | measured | result |", "|---|---|---|"]
     for desc, val, ok in goal_rows:
@@ -320,6 +397,8 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=None, help="repetitions per measurement (default 3; 1 with --quick)")
     ap.add_argument("--no-nengo", action="store_true", help="measure nspec alone")
     ap.add_argument("--json", help="also write the results to this JSON file")
+    ap.add_argument("--blas-threads", type=int, default=None,
+                    help="set OPENBLAS/OMP/MKL_NUM_THREADS for both peers (default: the libraries' own)")
     args = ap.parse_args(argv)
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     bad = [m for m in models if m not in MODELS]
@@ -344,7 +423,12 @@ def main(argv=None):
     print(f"nspec {peers[0].version}" + (f", nengo {peers[1].version}" if len(peers) > 1 else "")
           + f"; python {platform.python_version()}, numpy {np.__version__}; {os.cpu_count()} CPUs, "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; reps {reps}"
+          + (f"; BLAS threads {args.blas_threads}" if args.blas_threads else "; BLAS threads: library default")
           + (" (quick)" if args.quick else ""), flush=True)
+    fingerprint = source_fingerprint()
+    print(f"nspec sources: {fingerprint}")
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    print(f"started {started}")
     for p in peers:
         t0 = time.perf_counter()
         warm_up_process(p)
@@ -353,9 +437,7 @@ def main(argv=None):
     results: dict = {}
     for m in models:
         print(f"\n== {TITLES[m]}", flush=True)
-        results[m] = {}
-        for p in peers:
-            results[m][p.name] = measure(p, m, reps, args.quick)
+        results[m] = measure(peers, m, reps, args.quick)
         if m == "d":
             w, ws = warm_build(peers[0], m, reps)
             results[m]["nspec"]["warm_build_s"] = w
@@ -375,7 +457,8 @@ def main(argv=None):
     print("\nMarkdown:\n")
     print(markdown(results, goal_rows))
     if args.json:
-        meta = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        meta = {"started": started, "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                "sources": fingerprint, "load_average_end": list(load),
                 "versions": {p.name: p.version for p in peers}, "reps": reps, "quick": args.quick,
                 "cpus": os.cpu_count()}
         Path(args.json).write_text(json.dumps({"meta": meta, "results": results,

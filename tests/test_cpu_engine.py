@@ -157,3 +157,17 @@ def test_compiled_projection_equals_the_reference():
     buf[1:13] = x
     K.project(buf, 1, 20, 12, means, scales)
     np.testing.assert_allclose(buf[20:33], to_sphere(x, means, scales), rtol=0, atol=1e-15)
+
+
+def test_filter_states_never_sink_into_subnormals():
+    """A decaying PES trace or synapse state is flushed to 0 instead of lingering as a slow subnormal."""
+    from nspec.targets.cpu import kernels as K
+
+    buf = np.zeros(20)
+    trace = np.full(10, 1e-300)
+    D = np.zeros((1, 10))
+    y, u = np.full(3, 1e-300), np.zeros(3)
+    for _ in range(100):
+        K.pes(buf, D, trace, 0, np.array([15]), 0.5, 1.0)
+        K.lowpass(y, u, np.full(3, 0.5))
+    assert np.all(trace == 0) and np.all(y == 0)

@@ -33,6 +33,10 @@ from numba import njit
 # deterministic for a given machine, which is all bit-identical reruns need.
 FAST = {"reassoc", "contract"}
 
+# Filter states below this are set to 0: a decaying state would otherwise sink
+# into subnormal floats, where every operation is tens of times slower.
+TINY = 1e-30
+
 KIND_IDS = {"lif": 0, "lif_rate": 1, "relu": 2, "spiking_relu": 3, "loihi_lif": 4, "loihi_spiking_relu": 5}
 
 
@@ -151,7 +155,8 @@ def deliver(buf, acc_lo, acc_hi, y, y_pos):
 def lowpass(y, u, decay):
     """y <- decay y + (1 - decay) u, then u <- 0 (ready for the next accumulation)."""
     for k in range(y.shape[0]):
-        y[k] = decay[k] * y[k] + (1.0 - decay[k]) * u[k]
+        x = decay[k] * y[k] + (1.0 - decay[k]) * u[k]
+        y[k] = x if abs(x) > TINY else 0.0
         u[k] = 0.0
 
 
@@ -171,7 +176,8 @@ def pes(buf, D, trace, pre_lo, err, decay, scale):
     """trace <- decay trace + (1 - decay) a_pre;  D <- D - scale outer(error, trace)."""
     n = trace.shape[0]
     for j in range(n):
-        trace[j] = decay * trace[j] + (1.0 - decay) * buf[pre_lo + j]
+        x = decay * trace[j] + (1.0 - decay) * buf[pre_lo + j]
+        trace[j] = x if abs(x) > TINY else 0.0
     for k in range(D.shape[0]):
         e = scale * buf[err[k]]
         if e != 0.0:
@@ -183,7 +189,8 @@ def pes(buf, D, trace, pre_lo, err, decay, scale):
 def probe(buf, pos, decay, state, row):
     """state <- decay state + (1 - decay) buf[pos]; row <- state."""
     for k in range(pos.shape[0]):
-        state[k] = decay[k] * state[k] + (1.0 - decay[k]) * buf[pos[k]]
+        x = decay[k] * state[k] + (1.0 - decay[k]) * buf[pos[k]]
+        state[k] = x if abs(x) > TINY else 0.0
         row[k] = state[k]
 
 
