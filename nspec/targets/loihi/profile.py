@@ -8,14 +8,13 @@ else is a path, relative to the spec's folder. Problems are NS403 diagnostics.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 
 from ...diagnostics import Diagnostic, NSpecError
+from ...schema.loader import load_file
 
 HERE = Path(__file__).parent / "profiles"
 
@@ -105,11 +104,8 @@ def load(ref: str = "loihi1", spec_file: str | None = None) -> Profile:
             path = Path(spec_file).parent / path
         if not path.is_file():
             raise _fail(f"hardware profile file {path} does not exist")
-    try:
-        text = path.read_text()
-        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (OSError, ValueError, yaml.YAMLError) as e:
-        raise _fail(f"cannot read hardware profile {path}: {e}") from e
+    # read with the spec loader: the same limits and located errors as a spec (JSON is YAML)
+    data = load_file(path).data
     data = check(data, str(path))
     return Profile(name=str(data.get("name", path.stem)), data=data)
 

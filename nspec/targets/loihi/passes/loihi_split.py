@@ -29,20 +29,17 @@ def run(graph: Graph, ctx) -> Graph:
     out = Collector()
     for name in split.chip:
         e = ops[name]
-        assert isinstance(e, Ensemble)
         if e.projection is not None:
             out.add("NS401", f"target 'loihi' cannot project the input of ensemble '{name}' onto the hypersphere "
                     "on chip", e.loc, e.path, ["run it on the cpu target, or project on the host with a node"])
     for name in split.chip_probes:
         p = ops[name]
-        assert isinstance(p, Probe)
         if p.target.endswith(".in"):
             out.add("NS401", "target 'loihi' cannot probe an ensemble's summed input", p.loc, p.path,
                     ["probe its decoded output, spikes or voltage"])
     first: dict[str, Connection] = {}
     for name in split.host_to_chip + split.chip_to_chip:
         c = ops[name]
-        assert isinstance(c, Connection)
         seen = first.setdefault(c.post, c)
         if seen.synapse != c.synapse:
             out.add("NS401", f"connections into '{c.post}' have synapses {_ms(seen.synapse)} and "
