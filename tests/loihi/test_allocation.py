@@ -42,6 +42,15 @@ def blocks(draw, max_blocks=60):
     return out
 
 
+@settings(max_examples=300, deadline=None, derandomize=True)  # a fixed suite of 300 models
+@given(blocks())
+def test_first_fit_never_breaks_a_limit(use):
+    cores, _ = alloc.first_fit(use, CAP)
+    assert alloc.violations(cores, use, CAP) == []
+    assert alloc.lower_bound(use, CAP) <= len(cores)
+
+
+@pytest.mark.slow  # proving optima where the cheap bound is weak takes the MILP minutes
 @settings(max_examples=300, deadline=None, derandomize=True)  # a fixed, stated suite of 300 models
 @given(blocks())
 def test_first_fit_never_breaks_a_limit_and_is_near_the_bound(use):
