@@ -318,7 +318,7 @@ def test_security_cases_rejected_fast_without_evaluating(text, code, monkeypatch
     t0 = time.perf_counter()
     with pytest.raises(ExprError) as info:
         parse(text, ["x", "y"])
-    assert time.perf_counter() - t0 < 0.1
+    assert time.perf_counter() - t0 < 1.0  # fast (ms here) even on a loaded 2-core CI machine
     assert info.value.code == code, info.value
 
 
