@@ -58,10 +58,9 @@ def test_first_fit_never_breaks_a_limit_and_is_near_the_bound(use):
     assert alloc.violations(cores, use, CAP) == []
     lb = alloc.lower_bound(use, CAP)
     assert lb <= len(cores)
-    if len(cores) > 1.05 * lb + 1:  # the cheap bound is weak here: a proven optimum is a tighter lower bound
+    if len(cores) > 1.05 * lb + 1:  # the cheap bound is weak here: the MILP's dual bound is a tighter one
         opt, info = alloc.optimal(use, CAP, time_limit=20.0)
-        assert info["status"] == "optimal", info
-        lb = len(opt)
+        lb = len(opt) if info["status"] == "optimal" else max(lb, info.get("lower_bound", lb))
     assert len(cores) <= 1.05 * lb + 1, (len(cores), lb)
 
 

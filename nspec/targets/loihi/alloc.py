@@ -105,15 +105,18 @@ def optimal(use: list[dict[str, int]], capacity: dict[str, int], time_limit: flo
     cost = np.concatenate([np.zeros(nx), np.ones(C)])
     res = milp(cost, constraints=LinearConstraint(A, lo, hi), integrality=np.ones(nx + C),
                bounds=Bounds(0, 1), options={"time_limit": float(time_limit), "disp": False})
+    dual = getattr(res, "mip_dual_bound", None)  # a valid lower bound even when the time limit stops the solver
+    bound = {"lower_bound": int(math.ceil(dual - 1e-6))} if dual is not None and np.isfinite(dual) else {}
     if res.x is None:
-        return start, {"status": f"solver stopped ({res.message.strip()}); kept first-fit"}
+        return start, {"status": f"solver stopped ({res.message.strip()}); kept first-fit", **bound}
     x = np.round(res.x[:nx]).reshape(B, C)
     cores = [[int(b) for b in np.flatnonzero(x[:, c])] for c in range(C)]
     cores = [c for c in cores if c]
     if len(cores) >= len(start) or violations(cores, use, capacity):
-        return start, {"status": f"solver: {res.message.strip()}; first-fit as good"}
+        return start, {"status": f"solver: {res.message.strip()}; first-fit as good", **bound}
     proven = res.status == 0
-    return cores, {"status": "optimal" if proven else f"best found in {time_limit:g} s ({res.message.strip()})"}
+    return cores, {"status": "optimal" if proven else f"best found in {time_limit:g} s ({res.message.strip()})",
+                   **bound}
 
 
 ALLOCATORS = {"first_fit": first_fit, "optimal": optimal}
