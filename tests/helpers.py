@@ -19,3 +19,25 @@ def best_lag_rmse(y: np.ndarray, ref: np.ndarray, mask: np.ndarray, max_lag: int
         shifted = np.concatenate([np.zeros((lag,) + ref.shape[1:]), ref[: len(ref) - lag]]) if lag else ref
         best = min(best, (float(np.sqrt(np.mean((y[mask] - shifted[mask]) ** 2))), lag))
     return best
+
+
+# A PES model shared by the cpu and loihi tests: post learns to equal -stim.
+PES = """
+nspec: 1
+name: pes
+seed: 0
+inputs:
+  stim: {function: "[0.6 * sin(2 * pi * t), 0.6 * cos(2 * pi * 0.7 * t)]"}
+nodes:
+  error: {dimensions: 2}
+ensembles:
+  pre: {n_neurons: 200, dimensions: 2}
+  post: {n_neurons: 400, dimensions: 2}
+connections:
+  - {from: stim, to: pre}
+  - {from: pre, to: post, function: "[0, 0]", learning: {learning_rate: 2e-4, error: error}}
+  - {from: post, to: error}
+  - {from: stim, to: error}
+probes:
+  post: {of: post, synapse: 0.05}
+"""

@@ -9,7 +9,7 @@ from nspec.nef import neurons
 from nspec.passes import nef_build
 from nspec.targets.cpu import kernels as K
 
-from .helpers import best_lag_rmse, lowpass
+from .helpers import PES, best_lag_rmse, lowpass
 
 CHANNEL = """
 nspec: 1
@@ -132,27 +132,6 @@ def test_function_decoding():
         ref = lowpass(lowpass(f, 0.005), 0.02)
         rmse, _ = best_lag_rmse(data[name][:, 0], ref, mask)
         assert rmse <= bound, (name, rmse)
-
-
-PES = """
-nspec: 1
-name: pes
-seed: 0
-inputs:
-  stim: {function: "[0.6 * sin(2 * pi * t), 0.6 * cos(2 * pi * 0.7 * t)]"}
-nodes:
-  error: {dimensions: 2}
-ensembles:
-  pre: {n_neurons: 200, dimensions: 2}
-  post: {n_neurons: 400, dimensions: 2}
-connections:
-  - {from: stim, to: pre}
-  - {from: pre, to: post, function: "[0, 0]", learning: {learning_rate: 2e-4, error: error}}
-  - {from: post, to: error}
-  - {from: stim, to: error}
-probes:
-  post: {of: post, synapse: 0.05}
-"""
 
 
 def test_pes_learns_a_linear_map():

@@ -18,7 +18,7 @@ from nspec.targets.loihi import kernels as K
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from helpers import best_lag_rmse, lowpass  # noqa: E402
+from helpers import PES, best_lag_rmse, lowpass  # noqa: E402
 
 DT = 0.001
 CHANNEL = """
@@ -36,27 +36,6 @@ connections:
 probes:
   b: {{of: b, synapse: 0.01}}
 """
-
-PES = """
-nspec: 1
-name: pes
-seed: 0
-inputs:
-  stim: {function: "[0.6 * sin(2 * pi * t), 0.6 * cos(2 * pi * 0.7 * t)]"}
-nodes:
-  error: {dimensions: 2}
-ensembles:
-  pre: {n_neurons: 200, dimensions: 2}
-  post: {n_neurons: 400, dimensions: 2}
-connections:
-  - {from: stim, to: pre}
-  - {from: pre, to: post, function: "[0, 0]", learning: {learning_rate: 2e-4, error: error}}
-  - {from: post, to: error}
-  - {from: stim, to: error}
-probes:
-  post: {of: post, synapse: 0.05}
-"""
-
 
 def compile_text(text: str, **options):
     return nspec.compile(nspec.loads(text, path="spec.yaml"), "loihi", options=options or None)
