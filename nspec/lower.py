@@ -193,7 +193,7 @@ class Lowering:
         self.ops.append(ir.PES(
             name=f"{conn}:pes", connection=conn, pre=pre, n_pre=self.spec.ensembles[pre].n_neurons,
             error=err, error_index=index, learning_rate=rule.learning_rate,
-            pre_synapse=self.tau(rule.pre_synapse), **kw))
+            pre_synapse=self.tau(rule.pre_synapse), range=rule.range, **kw))
 
     @staticmethod
     def tau(s: Any) -> float | None:

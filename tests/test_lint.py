@@ -67,6 +67,7 @@ def test_clean_spec_has_no_findings():
     ("W108", {"extra": "nodes:\n  unused: {dimensions: 1}"}),
     ("W109", {"conn_out": ", function: '0', learning: {learning_rate: 0, error: u}"}),
     ("W110", {"conn_out": ", synapse: 0.0005"}),
+    ("W111", {"conn_in": ", synapse: null", "extra": "targets:\n  loihi: {profile: tiny.yaml}"}),
 ])
 def test_rule_fires(code, kwargs):
     assert code in findings(**kwargs)
@@ -83,9 +84,22 @@ def test_rule_fires(code, kwargs):
     ("W108", {"extra": "nodes:\n  used: {dimensions: 1}\nprobes:\n  p: {of: used}"}),
     ("W109", {"conn_out": ", function: '0', learning: {learning_rate: 1e-4, error: u}"}),
     ("W110", {"conn_out": ", synapse: 0.005"}),
+    ("W111", {"conn_in": ", synapse: null"}),  # cpu, torch: a host value is exact, not spikes
+    ("W111", {"conn_in": ", synapse: 0.005", "extra": "targets:\n  loihi: {profile: tiny.yaml}"}),
 ])
 def test_rule_stays_quiet(code, kwargs):
     assert code not in findings(**kwargs)
+
+
+def test_unfiltered_spikes_between_ensembles():
+    text = BASE.format(ens="n_neurons: 100, dimensions: 1", conn_in="", conn_out="", extra="").replace(
+        "ensembles:\n", "ensembles:\n  b: {n_neurons: 100, dimensions: 1}\n").replace(
+        "connections:\n", "connections:\n  - {from: a, to: b, synapse: null}\n  - {from: b, to: y}\n")
+    found = [d for d in lint_spec(nspec.loads(text, path="s.yaml"), Settings()) if d.code == "W111"]
+    assert len(found) == 1 and "ensemble 'a' spikes" in found[0].message
+    assert found[0].loc.line == text.splitlines().index("  - {from: a, to: b, synapse: null}") + 1
+    rate = text.replace("  a: {n_neurons: 100, dimensions: 1}", "  a: {n_neurons: 100, dimensions: 1, neuron: lif_rate}")
+    assert "W111" not in [d.code for d in lint_spec(nspec.loads(rate, path="s.yaml"), Settings())]
 
 
 def test_per_connection_threshold_and_settings():
@@ -183,4 +197,4 @@ def test_lint_of_all_examples_is_fast_and_clean():
     took = time.perf_counter() - t0
     assert took < 5.0, took
     assert not [d for d in diags if d.code.startswith("W")], [(d.code, d.loc) for d in diags]
-    assert set(RULES) >= {"W101", "W102", "W103", "W104", "W105", "W106", "W107", "W108", "W109", "W110"}
+    assert set(RULES) >= {"W101", "W102", "W103", "W104", "W105", "W106", "W107", "W108", "W109", "W110", "W111"}

@@ -19,6 +19,7 @@ class PES(Op):
     error_index: tuple[int, ...] | None = None
     learning_rate: float = 1e-4
     pre_synapse: float | None = 0.005
+    range: float = 1.0  # largest |output| and |error| (sizes fixed-point weights; floats ignore it)
 
     @property
     def reads(self) -> tuple[str, ...]:

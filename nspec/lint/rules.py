@@ -232,6 +232,30 @@ def short_synapse(ctx: Context):
                            "it passes almost all spike noise: use null for no filter, or a tau of several dt")
 
 
+@rule("W111", "unfiltered-spikes", "spikes reach an ensemble with no synapse: raw spike noise drives its neurons")
+def unfiltered_spikes(ctx: Context):
+    spec = ctx.ls.spec
+    loihi = "loihi" in spec.targets.model_fields_set
+    for i, c in enumerate(spec.connections):
+        pre, post = m.parse_ref(c.from_)[0], m.parse_ref(c.to)[0]
+        if c.synapse is not None or post not in spec.ensembles:
+            continue
+        if pre in spec.ensembles and _spiking(ctx, pre):
+            why = f"ensemble '{pre}' spikes"
+        elif loihi and pre not in spec.ensembles:
+            why = "on loihi host values reach the chip as on/off spikes"
+        else:
+            continue
+        yield ctx.warn("W111", f"{why}, and this connection into '{post}' has synapse null", ("connections", i, "synapse"),
+                       "unfiltered, every step's spikes drive the neurons directly, so far more of them fire: "
+                       "give the connection a synapse of a few ms (e.g. 0.005)")
+
+
+def _spiking(ctx: Context, name: str) -> bool:
+    e = ctx.graph.by_name().get(name)
+    return isinstance(e, ir.Ensemble) and e.neuron.spiking
+
+
 @rule("W107", "hardware-fit", "the spec names a hardware target whose profile it does not fit (as the allocator sees it)")
 def hardware_fit(ctx: Context):
     from ..artifact import compile_spec

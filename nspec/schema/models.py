@@ -339,6 +339,10 @@ class PES(Base):
     learning_rate: NonNegative = 1e-4
     error: Ref
     pre_synapse: Synapse = 0.005
+    # The largest |value| the learned output must reach, in the output's units (the
+    # error shares them). Fixed-point targets size the learned weights and the
+    # error format for it (loihi); cpu and torch compute in floats and ignore it.
+    range: Positive = 1.0
 
 
 Transform = Union[Number, Vector, Matrix, FileArray]

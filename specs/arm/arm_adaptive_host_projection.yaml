@@ -36,9 +36,9 @@ ensembles:
 outputs:
   u_adapt: {dimensions: 6}
 connections:
-  - {from: state, to: adapt, synapse: null}
+  - {from: state, to: adapt, synapse: 0.005}   # filters the on/off input spikes (unfiltered they make ~9x the spikes)
   - from: adapt
     to: u_adapt
     function: "[0, 0, 0, 0, 0, 0]"          # starts at zero
     synapse: null
-    learning: {learning_rate: kappa, error: ctrl_error}
+    learning: {learning_rate: kappa, error: ctrl_error, range: 12}   # torques up to ~12 N m

@@ -210,6 +210,7 @@ class Emulator:
             self.learners.append(dict(
                 t=t, sink=sink, idx=np.asarray(idx, INT) if idx else None, err=np.zeros(0),
                 err_row=np.asarray(rule["err_row"], INT), F=np.asarray(rule["F"], float),
+                error_scale=float(rule["error_scale"]),
                 trace=np.zeros(n_pre), count=np.zeros(n_pre), a2=float(rule["a2"]), imp=float(rule["imp"]), rng=rng))
 
     def _plan_probes(self, split: dict) -> None:
@@ -252,7 +253,7 @@ class Emulator:
             t = L["t"]
             K.learn(self.sv, t["pre_off"], self.n_steps, t["w"], np.ascontiguousarray(err, dtype=float),
                     L["err_row"], L["F"], L["trace"], L["count"], L["a2"], L["imp"], float(lf["trace_max"]),
-                    int(lf["trace_every"]), int(lf["weight_every"]), float(lf["error_scale"]),
+                    int(lf["trace_every"]), int(lf["weight_every"]), L["error_scale"],
                     float(lf["error_clip"]), int(self.prof["formats"]["weight_mantissa"]), L["rng"])
         for name, s, inv in self.readouts:
             self.fromchip[name] = self.u[s] * inv

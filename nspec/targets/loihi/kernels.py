@@ -17,7 +17,7 @@ PES on chip (one learned table, weights m[k, j] with shift 7 + e):
   every step:            n_j += s_j                          (pre spikes since the last trace update)
   every trace_every:     x_j <- min(sr(x_j a2) + imp n_j, trace_max), n_j <- 0
   every weight_every:    m[k, j] <- clip(m[k, j] + sr(-F_k e_int[row_k] x_j), +-127)
-with e_int = clip(round(error_scale err), +-error_clip) and sr(z) = floor(z + U),
+with e_int = clip(round(error_scale err), +-error_clip) (error_scale: the profile's, over the rule's range) and sr(z) = floor(z + U),
 U uniform in [0, 1) from a splitmix64 stream seeded per table.
 """
 

@@ -17,7 +17,10 @@ holds, in the profile's number formats,
 - tables: one synapse table per (connection part, post block), integer
   mantissas with one exponent, scaled per block as in :mod:`..fixed`;
 - learning: for each PES op, the learned table's per-row update factors and the
-  pre-trace constants (REFERENCE section 2, "On-chip PES").
+  pre-trace constants (REFERENCE section 2, "On-chip PES"); the rule's ``range``
+  sizes the learned weights (their exponent: decoders that reach twice the range
+  where the pre ensemble is least active) and the error format (error_scale over
+  the range, so errors up to 1.27 range fit the chip's +-127).
 
 Float model of each table (W in current per Hz of pre activity):
   host input  W[n, (i, on/off)] = +-gain_n E[n, i] / (2 rho)
@@ -38,6 +41,7 @@ import numpy as np
 from ....diagnostics import Diagnostic, NSpecError
 from ....ir import PES, Connection, Ensemble, Graph
 from ....nef import neurons
+from ....passes.nef_build import build_ensemble
 from .. import fixed, meta
 from .. import profile as profiles
 from ..cost import dense_words
@@ -192,9 +196,21 @@ class Builder:
         imp = int(np.clip(math.floor(lf["trace_max"] * (1 - a2 ** (1.0 / (rmax * T)))), 1, lf["trace_max"]))
         q = imp * T / (1 - a2)  # trace units per Hz of pre activity
         mean_rate = max(float(np.mean(self.max_rate[c.pre])), 1.0)
+        # Decoders of size w_est reach twice the rule's range where the pre ensemble is least active
+        # (10th percentile of its summed rate over its eval points), and 8 x range for a dense ensemble.
+        w_est = r.range * max(8.0 / (r.n_pre * mean_rate), 2.0 / self._sparse_rate(c.pre))
         return dict(pes=r.name, error=r.error, error_index=list(r.error_index) if r.error_index else None,
-                    rho=rho, err_row=err_row.astype(np.int64), a2=a2, imp=imp, q=q,
-                    kappa=r.learning_rate, n_pre=r.n_pre, w_est=8.0 / (r.n_pre * mean_rate))
+                    rho=rho, err_row=err_row.astype(np.int64), a2=a2, imp=imp, q=q, range=r.range,
+                    kappa=r.learning_rate, n_pre=r.n_pre, w_est=w_est,
+                    error_scale=float(self.prof["learning"]["error_scale"]) / r.range)
+
+    def _sparse_rate(self, name: str) -> float:
+        """10th percentile over the ensemble's eval points of its summed rate (Hz)."""
+        e: Ensemble = self.ops[name]
+        _, built = build_ensemble(e, self.dt)
+        a = neurons.activities(e.neuron.kind, e.gain, e.bias, e.encoders, built.eval_points, e.neuron.params(),
+                               self.dt)
+        return max(float(np.percentile(a.sum(axis=1), 10)), 1.0)
 
     # -- blocks ---------------------------------------------------------------------------
     def _fail(self, group: dict, msg: str, notes: list[str]) -> NSpecError:
@@ -283,7 +299,7 @@ class Builder:
                     per_hz[t["name"]] = (W, top)
                 block = dict(name=f"{gname}[{bi}]", group=gname, index=bi, lo=lo, hi=hi)
                 if g["kind"] == "readout":
-                    y_est = 2.0
+                    y_est = 2.0 * max([t["learned"]["range"] for t in into[gname] if t["learned"]] + [1.0])
                     for t in into[gname]:
                         rates = self.max_rate.get(t["pre"], np.full(self._pre_n(t), 1.0 / self.dt))
                         y_est = max(y_est, float(np.max(np.abs(t["W"][lo:hi]) @ rates)))
@@ -313,8 +329,9 @@ class Builder:
                         L = t["learned"]
                         lf = self.prof["learning"]
                         F = (scale * (1 - keep) / self.dt / 2.0 ** (7 + e)) * L["rho"][lo:hi] * L["kappa"] * (
-                            lf["weight_every"] * self.dt) / (L["n_pre"] * lf["error_scale"] * L["q"])
+                            lf["weight_every"] * self.dt) / (L["n_pre"] * L["error_scale"] * L["q"])
                         learning.append(dict(pes=L["pes"], table=entry["name"], error=L["error"],
+                                             error_scale=L["error_scale"],
                                              error_index=L["error_index"], err_row=L["err_row"][lo:hi],
                                              F=np.asarray(F, float), a2=L["a2"], imp=L["imp"], q=L["q"]))
         return blocks, tables, learning
