@@ -140,6 +140,22 @@ def test_adaptive_error_falls_over_a_few_reaches():
     assert norm[0] < 100 and norm[-1] < 20  # PD with the payload is 100 %
 
 
+def test_adaptive_error_falls_on_loihi():
+    """The host-projection spec on the loihi emulator: fixed-point PES learns the payload torque too."""
+    import nspec
+
+    ls = _spec("arm_adaptive_host_projection.yaml")
+    e0, e1 = arm.pd_baseline(ls, 0.0), arm.pd_baseline(ls, 0.9)
+    s = arm.setup_from_spec(ls, {"reaches": 4})
+    means, scales = arm.projection_from_limits(s.model)
+    res = arm.reach_loop(s, nspec.compile(ls, "loihi").simulator(),
+                         host_projection=("state", np.asarray(means), np.asarray(scales)),
+                         timings=False)
+    norm = 100 * (np.asarray(res["errors"]) - e0) / (e1 - e0)
+    assert np.all(np.diff(norm) < 0)
+    assert norm[0] < 100 and norm[-1] < 20
+
+
 def test_sweep_task_short_variant():
     """The experiment's trials (2 reaches, seed 0, cpu) through the sweep's own trial runner."""
     from nspec.experiments import loads

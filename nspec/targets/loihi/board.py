@@ -94,7 +94,8 @@ def board(graph) -> tuple[dict, dict[str, np.ndarray]]:
         w = np.asarray(t["w"])
         e = {"name": t["name"], "connection": t["conn"], "pre": t["pre"], "post_block": t["block"],
              "learned": t["learned"], "format": {"mantissa_limit": prof["formats"]["weight_mantissa"],
-                                                 "exp": int(t["exp"]), "acc_weight": "m * 2^(7 + exp)"},
+                                                 "exp": np.asarray(t["exp"]).tolist(),  # one, or one per pre column
+                                                 "acc_weight": "m * 2^(7 + exp)"},
              "shape": list(w.shape)}
         if w.size <= INLINE_WEIGHTS:
             e["mantissas"] = w.tolist()

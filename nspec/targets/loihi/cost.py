@@ -60,7 +60,7 @@ def block_resources(chip: dict, profile) -> list[dict[str, int]]:
         u["synapse_words"] += words
         u["input_axons"] += axons
         u["trace_configs"] += int(t["learned"])
-        exps[t["block_index"]].add(t["exp"])
+        exps[t["block_index"]].update(np.atleast_1d(t["exp"]).tolist())  # a synapse format per exponent
         if t["pre_kind"] == "group" and (axons or t["learned"]):
             out_tables[t["pre"]] = out_tables.get(t["pre"], 0) + 1
     for b, u in zip(blocks, use):

@@ -159,7 +159,8 @@ class Emulator:
             r, k = np.nonzero(w)
             rows.append(post + r)
             cols.append(pre + k)
-            vals.append(w[r, k] << (7 + t["exp"]))
+            shift = 7 + np.broadcast_to(np.asarray(t["exp"], INT), (w.shape[1],))  # one exponent, or one a column
+            vals.append(w[r, k] << shift[k])
         S = self.chip["n_sources"]
         if rows:
             m = sp.csc_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),

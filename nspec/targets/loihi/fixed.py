@@ -4,7 +4,8 @@ Decays (12 bits):   du = round(-expm1(-dt/tau_syn) 4095 - 1),  u <- u (4096 - du
                     dv = round(-expm1(-dt/tau_rc) 4095),       v <- v (4096 - dv) / 4096
                     (a connection without a synapse gets du = 4095: u holds one step's input)
 Refractory delay:   round(tau_ref/dt) + 1 steps, counting the spike step.
-Weights:            w_acc = m 2^(7 + e), |m| <= 127, e in [-6, 7] per synapse table.
+Weights:            w_acc = m 2^(7 + e), |m| <= 127, e in [-6, 7]: one per learned table, one
+                    per pre column (axon: its synapse format) in the others.
 Threshold:          vth = m_th 2^6, m_th < 2^17.   Bias: b = m_b 2^e_b, |m_b| < 2^12, e_b <= 7.
 
 Per-block scaling. A block's float model is J = bias + sum_tables W a (a in Hz, W in
@@ -15,7 +16,8 @@ one step) into a synapse with chip decay k = (4095 - du)/4096 must add
 w_acc = c (1 - k) W / dt, so that u tracks c times the float lowpass of W a.
 vth is the largest value (below 2^(state_bits-2), leaving headroom for u and
 bias) for which every bias mantissa and every table's largest weight still fit;
-then each table takes the smallest exponent that holds its largest weight.
+then each pre column of a table takes the smallest exponent that holds its largest weight
+(a learned table: one exponent, its rows' shift).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from ...nef.neurons import loihi_decay, loihi_refractory_steps, loihi_synapse_de
 NO_FILTER_DU = 4095
 
 __all__ = ["NO_FILTER_DU", "bias_parts", "loihi_decay", "loihi_refractory_steps", "loihi_synapse_decay",
-           "quantise_weights", "synapse_du", "synapse_keep", "table_exponent"]
+           "column_steps", "quantise_weights", "synapse_du", "synapse_keep", "table_exponent"]
 
 
 def synapse_du(tau: float | None, dt: float) -> int:
@@ -41,19 +43,28 @@ def synapse_keep(du: int) -> float:
     return (4096 - du - 1) / 4096.0
 
 
-def table_exponent(max_acc: float, fmt: dict) -> int:
-    """Smallest exponent e in the format's range with max_acc / 2^(7 + e) <= mantissa limit."""
+def table_exponent(max_acc, fmt: dict):
+    """Smallest exponent e in the format's range with max_acc / 2^(7 + e) <= mantissa limit.
+
+    ``max_acc`` a number (one exponent) or an array (one per entry, e.g. per pre column)."""
     lo, hi = fmt["weight_exp"]
-    if max_acc <= 0:
-        return lo
-    e = math.ceil(math.log2(max_acc / fmt["weight_mantissa"])) - 7
-    return int(min(max(e, lo), hi))
+    m = np.asarray(max_acc, float)
+    with np.errstate(divide="ignore"):
+        e = np.ceil(np.log2(np.maximum(m, 1e-300) / fmt["weight_mantissa"])) - 7
+    e = np.where(m > 0, np.clip(e, lo, hi), lo).astype(np.int64)
+    return int(e) if e.ndim == 0 else e
 
 
-def quantise_weights(w_acc: np.ndarray, e: int, fmt: dict) -> np.ndarray:
-    """Mantissas m = round(w_acc / 2^(7 + e)), clipped to +-weight_mantissa (int16)."""
+def column_steps(e, n_cols: int) -> np.ndarray:
+    """2^(7 + e) per pre column, for one exponent or one per column."""
+    return 2.0 ** (7 + np.broadcast_to(np.asarray(e, np.int64), (n_cols,)))
+
+
+def quantise_weights(w_acc: np.ndarray, e, fmt: dict) -> np.ndarray:
+    """Mantissas m = round(w_acc / 2^(7 + e)), clipped to +-weight_mantissa (int16); e one or one per column."""
     lim = fmt["weight_mantissa"]
-    return np.clip(np.round(np.asarray(w_acc) / 2.0 ** (7 + e)), -lim, lim).astype(np.int16)
+    w = np.asarray(w_acc, float)
+    return np.clip(np.round(w / column_steps(e, w.shape[-1])), -lim, lim).astype(np.int16)
 
 
 def bias_parts(b: np.ndarray, fmt: dict) -> tuple[np.ndarray, int]:

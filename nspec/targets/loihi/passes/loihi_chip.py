@@ -15,7 +15,12 @@ holds, in the profile's number formats,
   and output axons, synapse memory under the dense cost bound): whole blocks
   first, then the remainder, so that remainders can share cores;
 - tables: one synapse table per (connection part, post block), integer
-  mantissas with one exponent, scaled per block as in :mod:`..fixed`;
+  mantissas scaled per block as in :mod:`..fixed`, with an exponent per pre
+  column (its axon's synapse format), so a pre neuron with small weights keeps
+  its 8 bits (one exponent for the whole table left the typical decoder of the
+  rover's steering 1-2 of 127); a readout's scale leaves room for the values it
+  can reach (mean + 6 sd over the ensemble's sampled activity), not the worst
+  case sum |W| max_rate;
 - learning: for each PES op, the learned table's per-row update factors and the
   pre-trace constants (REFERENCE section 2, "On-chip PES"); the rule's ``range``
   sizes the learned weights (their exponent: decoders that reach twice the range
@@ -68,6 +73,9 @@ def decode_slope(gk: np.ndarray, R: float, dt: float) -> float:
     return float(z @ H / (z @ z))
 
 
+EVAL_POINTS = 2048  # points of an ensemble where its decoded values are estimated
+
+
 class Builder:
     def __init__(self, graph: Graph, prof: profiles.Profile, options: dict, source: dict):
         self.g = graph
@@ -83,6 +91,8 @@ class Builder:
         self.ftables: list[dict] = []
         self.readouts: list[dict] = []
         self.max_rate: dict[str, np.ndarray] = {}
+        self._rates: dict[str, np.ndarray] = {}
+        self._pts: dict[str, np.ndarray] = {}
         self.pes = {o.connection: o for o in graph.of_type(PES)}
 
     # -- groups -----------------------------------------------------------------
@@ -197,20 +207,52 @@ class Builder:
         q = imp * T / (1 - a2)  # trace units per Hz of pre activity
         mean_rate = max(float(np.mean(self.max_rate[c.pre])), 1.0)
         # Decoders of size w_est reach twice the rule's range where the pre ensemble is least active
-        # (10th percentile of its summed rate over its eval points), and 8 x range for a dense ensemble.
+        # (10th percentile of its summed rate over its sample points), and 8 x range for a dense ensemble.
         w_est = r.range * max(8.0 / (r.n_pre * mean_rate), 2.0 / self._sparse_rate(c.pre))
         return dict(pes=r.name, error=r.error, error_index=list(r.error_index) if r.error_index else None,
                     rho=rho, err_row=err_row.astype(np.int64), a2=a2, imp=imp, q=q, range=r.range,
                     kappa=r.learning_rate, n_pre=r.n_pre, w_est=w_est,
                     error_scale=float(self.prof["learning"]["error_scale"]) / r.range)
 
+    def _points(self, name: str) -> np.ndarray:
+        """Points (in units of the radius) where a chip ensemble's activity is sampled to size its tables.
+
+        Half are its eval points; without an input projection, half are uniform in the cube
+        [-1, 1]^d, since the chip's on/off inputs clip each dimension at the radius, not the
+        norm: the cube is where the chip ensemble can be driven."""
+        if name not in self._pts:
+            e: Ensemble = self.ops[name]
+            _, built = build_ensemble(e, self.dt)
+            m = EVAL_POINTS if e.projection is not None else EVAL_POINTS // 2
+            pts = built.eval_points[:: max(1, len(built.eval_points) // m)][:m]
+            if e.projection is None:
+                rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(6)[5])
+                pts = np.concatenate([pts, rng.uniform(-1, 1, size=(EVAL_POINTS - len(pts), e.represented))])
+            self._pts[name] = pts
+        return self._pts[name]
+
+    def _activity(self, name: str) -> np.ndarray:
+        """Rates (m, n) of a chip ensemble at its sample points (:meth:`_points`)."""
+        if name not in self._rates:
+            e: Ensemble = self.ops[name]
+            self._rates[name] = neurons.activities(e.neuron.kind, e.gain, e.bias, e.encoders, self._points(name),
+                                                   e.neuron.params(), self.dt)
+        return self._rates[name]
+
     def _sparse_rate(self, name: str) -> float:
-        """10th percentile over the ensemble's eval points of its summed rate (Hz)."""
-        e: Ensemble = self.ops[name]
-        _, built = build_ensemble(e, self.dt)
-        a = neurons.activities(e.neuron.kind, e.gain, e.bias, e.encoders, built.eval_points, e.neuron.params(),
-                               self.dt)
-        return max(float(np.percentile(a.sum(axis=1), 10)), 1.0)
+        """10th percentile over the ensemble's sample points of its summed rate (Hz)."""
+        return max(float(np.percentile(self._activity(name).sum(axis=1), 10)), 1.0)
+
+    def _readout_reach(self, t: dict, lo: int, hi: int, keep: float) -> float:
+        """How far a readout's value goes: over the pre's sample points, max |mean| + 6 sd of one step's value.
+
+        The sd is that of Poisson spikes through the readout's filter (keep per step); the
+        worst case sum |W| max_rate is far larger and would waste the mantissas."""
+        A = self._activity(t["pre"])  # a readout's pre is a chip ensemble
+        W = t["W"][lo:hi]
+        mean = A @ W.T
+        var = (A @ (W ** 2).T) / self.dt * (1 - keep) / (1 + keep)
+        return float(np.max(np.abs(mean) + 6.0 * np.sqrt(var)))
 
     # -- blocks ---------------------------------------------------------------------------
     def _fail(self, group: dict, msg: str, notes: list[str]) -> NSpecError:
@@ -301,8 +343,8 @@ class Builder:
                 if g["kind"] == "readout":
                     y_est = 2.0 * max([t["learned"]["range"] for t in into[gname] if t["learned"]] + [1.0])
                     for t in into[gname]:
-                        rates = self.max_rate.get(t["pre"], np.full(self._pre_n(t), 1.0 / self.dt))
-                        y_est = max(y_est, float(np.max(np.abs(t["W"][lo:hi]) @ rates)))
+                        if not t["learned"]:
+                            y_est = max(y_est, self._readout_reach(t, lo, hi, keep))
                     top = max([v[1] for v in per_hz.values()] + [1e-300])
                     acc_lim = 0.9 * 2.0 ** fmt["accumulator_bits"] / max(float(np.max(step_sum)), 1e-300)
                     scale = min(2.0 ** (fmt["state_bits"] - 2) / y_est, wlim / top, acc_lim)
@@ -320,10 +362,15 @@ class Builder:
                 for t in into[gname]:
                     W, top_hz = per_hz[t["name"]]
                     acc = scale * W
-                    e = fixed.table_exponent(scale * top_hz, fmt)
+                    if t["learned"]:
+                        e = fixed.table_exponent(scale * top_hz, fmt)
+                    else:
+                        e = fixed.table_exponent(np.max(np.abs(acc), axis=0, initial=0.0), fmt)
+                        e = int(e[0]) if e.size and np.all(e == e[0]) else e.tolist()
+                    w = fixed.quantise_weights(acc, e, fmt)
                     entry = dict(name=f"{t['name']}@{bi}", conn=t["conn"], pre=t["pre"], pre_kind=t["pre_kind"],
                                  post=gname, block=block["name"], block_index=block["index_global"], lo=lo, hi=hi,
-                                 exp=e, w=fixed.quantise_weights(acc, e, fmt), learned=bool(t["learned"]))
+                                 exp=e, w=w, learned=bool(t["learned"]))
                     tables.append(entry)
                     if t["learned"]:
                         L = t["learned"]
