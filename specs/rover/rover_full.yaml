@@ -49,8 +49,7 @@ connections:
   # accel sees (x, y) / pi as the vision net gives it; steer sees (q, x, y) in metres, as in rover_nef
   - {from: vision, to: accel, synapse: 0.05}
   - {from: vision, to: "steer[1:3]", transform: pi, synapse: 0.05}
-  # the same filter as the vision input: a Loihi block has one input filter (NS401 otherwise);
-  # on cpu rover_nef reaches 30 targets with it instead of 31 with synapse null
+  # the same filter as the vision input: a Loihi block has one input filter (NS401 otherwise)
   - {from: steer_q, to: "steer[0]", synapse: 0.05}
   - {from: accel, to: drive_motor, function: "k_a * minimum(pi * norm(x), 1)", synapse: 0.1}
   # targets behind the rover put arctan2 near its jump at +-pi, where the motor saturates anyway

@@ -30,7 +30,8 @@ ensembles:
 connections:
   - {from: "target_pos[0:2]", to: accel, transform: 0.3183, synapse: 0.05}
   - {from: "target_pos[0:2]", to: "steer[1:3]", synapse: 0.05}
-  - {from: steer_q, to: "steer[0]", synapse: null}
+  # the same filter as the target input: a Loihi block has one input filter (NS401 otherwise)
+  - {from: steer_q, to: "steer[0]", synapse: 0.05}
   - {from: accel, to: drive_motor, function: "k_a * minimum(pi * norm(x), 1)", synapse: 0.1}
   # targets behind the rover put arctan2 near its jump at +-pi, where the motor saturates anyway
   - {from: steer, to: steer_motor, function: "arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]

@@ -116,6 +116,36 @@ def test_pes_learns_on_loihi():
     assert late * 5 <= early, (early, late)
 
 
+ROVER_NEF = Path(__file__).resolve().parents[2] / "specs" / "rover" / "rover_nef.yaml"
+
+
+def held_steering_errors(sim, points) -> np.ndarray:
+    """rover_nef's steering command minus its law (k_p 10) for held inputs (mean over 0.4-0.7 s after each is set)."""
+    errs = []
+    for b, d, q in points:
+        feed = {"target_pos": np.array([-d * np.sin(b), d * np.cos(b), 0.0]), "steer_q": np.array([q])}
+        out = [sim.step(feed)["steer_motor"][0] for _ in range(700)]
+        errs.append(np.mean(out[400:]) - 10 * (b - q))
+    return np.asarray(errs)
+
+
+def test_rover_steering_decodes_near_cpu_accuracy():
+    """Per-column exponents and readout scales from reachable values keep 8-bit decoders precise.
+
+    The steering readout of 4096 neurons, x10 gain: with one exponent per table (set by the
+    largest decoder) the median mantissa was 1 and the held error 1.9x cpu's (0.95 vs 0.51).
+    Measured now: median mantissa 78, error 0.71 (1.4x)."""
+    pytest.importorskip("mujoco")
+    ls = nspec.load(ROVER_NEF)
+    sim = nspec.compile(ls, "loihi").simulator()
+    w = np.asarray(next(t for t in sim.chip["tables"] if t["name"].startswith("c4_steer") and "readout" in t["name"])["w"])
+    assert np.median(np.abs(w[w != 0])) >= 32
+    pts = [(b, d, q) for b in (-0.3, -0.1, 0.0, 0.1, 0.3) for d in (0.5, 1.5) for q in (-0.1, 0.0, 0.1)]
+    chip = np.sqrt(np.mean(held_steering_errors(sim, pts) ** 2))
+    cpu = np.sqrt(np.mean(held_steering_errors(nspec.compile(ls, "cpu").simulator(), pts) ** 2))
+    assert chip <= 1.6 * cpu, (chip, cpu)
+
+
 RUN_ONE = textwrap.dedent("""
     import hashlib, sys
     import nspec
