@@ -138,9 +138,9 @@ def test_plan_touches_only_declared_signals(artifacts, name):
             encoded = [lo + k for lo, d in zip(g.seg_in, g.seg_dim) for k in range(d)]
             assert inside(encoded, reads)
             writes = [s for e in g.names for s in graph.by_name()[e].writes]
-            act_lo = np.shares_memory(g.act, plan.buf) and g.act.__array_interface__["data"][0]
-            start = (act_lo - plan.buf.__array_interface__["data"][0]) // plan.buf.itemsize
-            assert inside(range(start, start + g.act.size), writes)
+            assert inside(range(g.act_lo, g.act_lo + g.n), writes)
+            direct = [lo + k for lo, n in zip(g.seg_direct, np.diff(g.seg_row)) if lo >= 0 for k in range(n)]
+            assert inside(direct, reads)
     for p in graph.of_type(ir.Probe):
         assert inside(plan.layout.pos(p.target, p.index), p.reads)
     for r, learner in zip(graph.of_type(ir.PES), plan.learners):

@@ -70,11 +70,11 @@ def test_spiking_kernels_fire_at_their_rate_curves(kind):
     n = J.size
     v, ref, out = np.zeros(n), np.zeros(n), np.zeros(n)
     if kind == "lif":
-        p = (np.full(n, -np.expm1(-dt / 0.02)), np.full(n, 0.02), np.full(n, 0.002))
+        p = (-np.expm1(-dt / 0.02), 0.02, 0.002)
     elif kind == "loihi_lif":
-        p = (np.full(n, 1 - neurons.loihi_decay(0.02, dt) / 4095), np.full(n, 2.0), np.zeros(n))
+        p = (1 - neurons.loihi_decay(0.02, dt) / 4095, 2.0, 0.0)
     else:
-        p = (np.zeros(n),) * 3
+        p = (0.0, 0.0, 0.0)
     total = np.zeros(n)
     steps = 20000
     for _ in range(steps):

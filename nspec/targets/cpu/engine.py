@@ -61,39 +61,80 @@ class Layout:
         return slice(lo, hi)
 
 
+class Pools:
+    """The int and float pools of the step program: arrays go in, offsets come out."""
+
+    def __init__(self, dtype) -> None:
+        self.dtype = dtype
+        self._ints: list[np.ndarray] = []
+        self._floats: list[np.ndarray] = []
+        self.ni = self.nf = 0
+
+    def i(self, a) -> int:
+        a = np.asarray(a, INT).ravel()
+        self._ints.append(a)
+        self.ni += a.size
+        return self.ni - a.size
+
+    def f(self, a) -> int:
+        a = np.asarray(a, self.dtype).ravel()
+        self._floats.append(a)
+        self.nf += a.size
+        return self.nf - a.size
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        # one spare slot each: never empty
+        return (np.concatenate(self._ints + [np.zeros(1, INT)]),
+                np.concatenate(self._floats + [np.zeros(1, self.dtype)]))
+
+
+def _row(op: int, *args: int) -> list[int]:
+    return [op, *map(int, args)] + [0] * (K.WIDTH - 1 - len(args))
+
+
 @dataclass
 class Group:
     """Ensembles of one neuron kind at one level, stepped by one kernel call."""
 
     kind: int
     names: list[str]
-    act: np.ndarray  # a view of the buffer
-    volt: np.ndarray  # a view of the buffer
+    act_lo: int  # buffer position of the group's first activity
+    n: int
+    volt_lo: int  # buffer position of the group's first voltage
     seg_in: np.ndarray
     seg_dim: np.ndarray
     seg_row: np.ndarray
+    seg_direct: np.ndarray  # buffer position of an ensemble's full-weight input (.J), or -1
+    seg_p: np.ndarray  # (ensembles, 3): the kind's constants
     enc: np.ndarray
     bias: np.ndarray
-    jdirect: np.ndarray
-    p1: np.ndarray
-    p2: np.ndarray
-    p3: np.ndarray
     ref: np.ndarray
     J: np.ndarray
+    idx: np.ndarray  # scratch for the kernel
 
 
 @dataclass
 class Sparse:
-    """Column-compressed contributions: target[rows] += data * buf[cols]."""
+    """Column-compressed contributions: target[rows] += data * buf[cols].
+
+    Columns that are activities of spiking neurons (mostly zero) are kept apart and
+    visited through the step's spike list: a spike at buffer position q is column
+    ev_col[q - ev_lo] (-1 where q is not a column here) of (ev_ptr, ev_rows, ev_data)."""
 
     cols: np.ndarray
     colptr: np.ndarray
     rows: np.ndarray
     data: np.ndarray
+    ev_lo: int
+    ev_col: np.ndarray
+    ev_ptr: np.ndarray
+    ev_rows: np.ndarray
+    ev_data: np.ndarray
 
     @staticmethod
     def build(entries: list[tuple[np.ndarray, np.ndarray, np.ndarray]], n_target: int, n_buf: int,
-              dtype) -> "Sparse | None":
+              dtype, spiking: np.ndarray) -> "Sparse | None":
+        """``spiking``: a mask over buffer positions of the activities that go in the spike list."""
         entries = [e for e in entries if e[0].size]
         if not entries:
             return None
@@ -104,8 +145,19 @@ class Sparse:
         m.sum_duplicates()
         m.eliminate_zeros()
         used = np.flatnonzero(np.diff(m.indptr))
-        colptr = np.concatenate([[0], np.cumsum(np.diff(m.indptr)[used])]).astype(INT)
-        return Sparse(used.astype(INT), colptr, m.indices.astype(INT), m.data.astype(dtype))
+        ev = used[spiking[used]]
+        scan = used[~spiking[used]]
+
+        def part(c):
+            sub = m[:, c]
+            return sub.indptr.astype(INT), sub.indices.astype(INT), sub.data.astype(dtype)
+
+        ptr, r, d = part(scan)
+        eptr, er, ed = part(ev)
+        lo = int(ev.min()) if ev.size else 0
+        ev_col = np.full(int(ev.max()) - lo + 1 if ev.size else 0, -1, INT)
+        ev_col[ev - lo] = np.arange(ev.size)
+        return Sparse(scan.astype(INT), ptr, r, d, lo, ev_col, eptr, er, ed)
 
 
 @dataclass
@@ -115,7 +167,7 @@ class Level:
     nodes: list[tuple] = field(default_factory=list)  # (kind, in slice, out slice, expr or None)
     functions: list[tuple] = field(default_factory=list)  # (pre positions, out slice, expr)
     links: Sparse | None = None
-    learned: list[tuple] = field(default_factory=list)  # (D, pre_lo, tpos)
+    learned: list[tuple] = field(default_factory=list)  # (D, pre_lo, tpos, events)
     layers: list = field(default_factory=list)  # planned layer ops, each called with the buffer
 
 
@@ -148,6 +200,7 @@ class Plan:
         self._plan_learning()
         self._plan_layers()
         self._plan_probes()
+        self._assemble()
 
     # -- layout ----------------------------------------------------------------
     def _lay_out(self) -> None:
@@ -233,6 +286,10 @@ class Plan:
                 L.add(f"{e.name}.J", e.n_neurons)
         self.acc_hi = L.size
         self.buf = np.zeros(L.size, dtype=self.dtype)
+        self.spiking = np.zeros(L.size, bool)  # activities that go in the spike list
+        for lvl, kind, members, act, volt in planned:
+            if K.KIND_IDS[kind] in K.SPIKING_KINDS:
+                self.spiking[act] = True
         self.level_plans = [Level() for _ in range(self.n_levels)]
         for lvl, kind, members, act, volt in planned:
             self.level_plans[lvl].groups.append(self._group(kind, members, act, volt))
@@ -244,43 +301,34 @@ class Plan:
 
     def _group(self, kind: str, members: list[Ensemble], act: slice, volt: slice) -> Group:
         L, dt, dtype = self.layout, self.dt, self.dtype
-        seg_in, seg_dim, seg_row, enc, bias, jdirect, p1, p2, p3 = [], [], [0], [], [], [], [], [], []
+        seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias = [], [], [0], [], [], [], []
         for e in members:
             seg_in.append(L.offsets[f"{e.name}.proj" if e.projection is not None else f"{e.name}.in"][0])
             seg_dim.append(e.represented)
             seg_row.append(seg_row[-1] + e.n_neurons)
+            seg_direct.append(L.offsets[f"{e.name}.J"][0] if e.name in self.direct else -1)
             enc.append((np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]).T.ravel())
             bias.append(e.bias)
-            jdirect.append(L.pos(f"{e.name}.J") if e.name in self.direct else np.zeros(e.n_neurons, INT))
-            n = e.n_neurons
             tau_rc, tau_ref = e.neuron.tau_rc, e.neuron.tau_ref
             if kind == "lif":
-                p1.append(np.full(n, -math.expm1(-dt / tau_rc)))
-                p2.append(np.full(n, tau_rc))
-                p3.append(np.full(n, tau_ref))
+                seg_p.append((-math.expm1(-dt / tau_rc), tau_rc, tau_ref))
             elif kind == "lif_rate":
-                p1.append(np.full(n, tau_rc))
-                p2.append(np.full(n, tau_ref))
-                p3.append(np.zeros(n))
+                seg_p.append((tau_rc, tau_ref, 0.0))
             elif kind == "loihi_lif":
-                p1.append(np.full(n, 1.0 - nef_neurons.loihi_decay(tau_rc, dt) / 4095.0))
-                p2.append(np.full(n, float(round(tau_ref / dt))))
-                p3.append(np.zeros(n))
+                seg_p.append((1.0 - nef_neurons.loihi_decay(tau_rc, dt) / 4095.0, float(round(tau_ref / dt)), 0.0))
             else:
-                p1.append(np.zeros(n))
-                p2.append(np.zeros(n))
-                p3.append(np.zeros(n))
+                seg_p.append((0.0, 0.0, 0.0))
             if e.neuron.spiking:
                 rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
                 lo, hi = L.offsets[f"{e.name}.state"]
-                self.buf[lo:hi] = rng.uniform(0.0, 1.0, size=n)
+                self.buf[lo:hi] = rng.uniform(0.0, 1.0, size=e.n_neurons)
         total = act.stop - act.start
-        f = lambda parts: np.concatenate(parts).astype(dtype)  # noqa: E731
         ints = lambda parts: np.asarray(parts, INT)  # noqa: E731
-        return Group(K.KIND_IDS[kind], [e.name for e in members], self.buf[act], self.buf[volt],
-                     ints(seg_in), ints(seg_dim), ints(seg_row), f(enc), f(bias),
-                     np.concatenate(jdirect).astype(INT), f(p1), f(p2), f(p3),
-                     np.zeros(total, dtype), np.zeros(total, dtype))
+        return Group(K.KIND_IDS[kind], [e.name for e in members], act.start, total, volt.start,
+                     ints(seg_in), ints(seg_dim), ints(seg_row), ints(seg_direct), np.asarray(seg_p, dtype),
+                     np.concatenate(enc).astype(dtype), np.concatenate(bias).astype(dtype),
+                     np.zeros(total, dtype), np.zeros(total, dtype),
+                     np.zeros(max(e.n_neurons for e in members) + 1, INT))
 
     # -- nodes and host functions ----------------------------------------------------
     def _plan_nodes_and_functions(self) -> None:
@@ -329,7 +377,8 @@ class Plan:
                 M, cols, target = self._matrix(c)
             if c.synapse is None:
                 if c.learned:
-                    self.level_plans[self._provider_level(c)].learned.append((D, pre_lo, target))
+                    self.level_plans[self._provider_level(c)].learned.append(
+                        (D, pre_lo, target, bool(self.spiking[pre_lo])))
                 else:
                     r, k = np.nonzero(M)
                     links[self._provider_level(c)].append((target[r], cols[k], M[r, k]))
@@ -338,17 +387,18 @@ class Plan:
             y_pos.extend(target)
             decay.extend([math.exp(-self.dt / c.synapse)] * len(target))
             if c.learned:
-                self.syn_learned.append((D, pre_lo, np.arange(base, base + len(target), dtype=INT)))
+                self.syn_learned.append((D, pre_lo, np.arange(base, base + len(target), dtype=INT),
+                                         bool(self.spiking[pre_lo])))
             else:
                 r, k = np.nonzero(M)
                 syn_entries.append((base + r, cols[k], M[r, k]))
         for lvl, entries in enumerate(links):
-            self.level_plans[lvl].links = Sparse.build(entries, n_buf, n_buf, self.dtype)
+            self.level_plans[lvl].links = Sparse.build(entries, n_buf, n_buf, self.dtype, self.spiking)
         self.y = np.zeros(len(y_pos), self.dtype)
         self.u = np.zeros(len(y_pos), self.dtype)
         self.y_pos = np.asarray(y_pos, INT)
         self.y_decay = np.asarray(decay, self.dtype)
-        self.syn = Sparse.build(syn_entries, len(y_pos), n_buf, self.dtype)
+        self.syn = Sparse.build(syn_entries, len(y_pos), n_buf, self.dtype, self.spiking)
 
     def _plan_learning(self) -> None:
         self.learners: list[Learner] = []
@@ -379,6 +429,76 @@ class Plan:
         self.probe_decay = np.asarray(decay, self.dtype)
         self.outputs = {o.name: self.layout.slice(f"{o.name}.in") for o in self.graph.of_type(Sink)
                         if o.sink in ("output", "actuator")}
+
+
+    # -- the step program ------------------------------------------------------------------
+    def _assemble(self) -> None:
+        """Pack the planned arrays into the pools and write the step as instructions.
+
+        ``schedule`` alternates (lo, hi) ranges of compiled instructions with the levels
+        whose host Python (layers, nodes, functions) runs between a level's ensembles and
+        its same-step links. State the Python side keeps using (learned decoders, traces,
+        synapse states, refractory clocks) becomes views into the float pool.
+        """
+        P = Pools(self.dtype)
+        code: list[list[int]] = []
+        state: list[tuple[object, str, int]] = []  # (owner, attribute, offset): re-pointed at the pool
+
+        def keep(owner, attr: str) -> int:
+            off = P.f(getattr(owner, attr))
+            state.append((owner, attr, off))
+            return off
+
+        D_off = {id(D): P.f(D) for D, _ in self.learned_D.values()}
+        self.n_sp = int(self.spiking.sum())  # at most one spike a spiking neuron a step
+        self.sp = P.i(np.zeros(self.n_sp))  # the step's spike list (buffer positions)
+        self.ns = P.i([0])
+        y, u = keep(self, "y"), keep(self, "u")
+        code.append(_row(K.DELIVER, self.acc_lo, self.acc_hi, y, len(self.y), P.i(self.y_pos)))
+
+        def accumulate(m: Sparse, into_f: bool, row_off: int = 0) -> list[int]:
+            return _row(K.ACCUMULATE, into_f, P.i(m.cols), len(m.cols), P.i(m.colptr), P.i(m.rows + row_off),
+                        P.f(m.data), len(m.data), m.ev_lo, P.i(m.ev_col), len(m.ev_col), P.i(m.ev_ptr),
+                        P.i(m.ev_rows + row_off), P.f(m.ev_data), len(m.ev_data))
+
+        schedule: list = []
+        lo = 0
+        for level in self.level_plans:
+            for src, dst, means, scales in level.projections:
+                code.append(_row(K.PROJECT, src.start, dst.start, src.stop - src.start, P.f(means), P.f(scales)))
+            for g in level.groups:
+                segs = P.i(np.concatenate([g.seg_in, g.seg_dim, g.seg_row, g.seg_direct]))
+                code.append(_row(K.ENSEMBLES, g.kind, len(g.seg_in), segs, P.f(g.seg_p), P.f(g.enc), len(g.enc),
+                                 P.f(g.bias), g.n, P.f(g.J), g.act_lo, g.volt_lo, keep(g, "ref"), P.i(g.idx),
+                                 len(g.idx)))
+            if level.layers or level.nodes or level.functions:
+                schedule += [(lo, len(code)), level]
+                lo = len(code)
+            if level.links is not None:
+                code.append(accumulate(level.links, False))
+            for D, pre_lo, tpos, events in level.learned:
+                code.append(_row(K.DENSE_OUT, 0, D_off[id(D)], *D.shape, pre_lo, P.i(tpos), events))
+        if self.syn is not None:
+            code.append(accumulate(self.syn, True, u))
+        for D, pre_lo, upos, events in self.syn_learned:
+            code.append(_row(K.DENSE_OUT, 1, D_off[id(D)], *D.shape, pre_lo, P.i(upos + u), events))
+        if self.y.size:
+            code.append(_row(K.LOWPASS, y, u, P.f(self.y_decay), len(self.y)))
+        for r in self.learners:
+            code.append(_row(K.PES, D_off[id(r.D)], *r.D.shape, keep(r, "trace"), r.pre_lo, P.i(r.err),
+                             P.f([r.decay, r.scale])))
+        schedule.append((lo, len(code)))
+        self.schedule = [s for s in schedule if not (isinstance(s, tuple) and s[0] == s[1])]
+        self.code = np.asarray(code, INT).reshape(-1, K.WIDTH)
+        self.I, self.F = P.finish()
+        for owner, attr, off in state:
+            a = getattr(owner, attr)
+            setattr(owner, attr, self.F[off:off + a.size].reshape(a.shape))
+        views = {id(D): self.F[off:off + D.size].reshape(D.shape)
+                 for D, off in ((D, D_off[id(D)]) for D, _ in self.learned_D.values())}
+        for r in self.learners:
+            r.D = views[id(r.D)]
+        self.learned_D = {name: (views[id(D)], pre_lo) for name, (D, pre_lo) in self.learned_D.items()}
 
 
 class Simulator:
@@ -435,40 +555,29 @@ class Simulator:
     def _advance(self) -> None:
         p = self.plan
         buf = p.buf
-        K.deliver(buf, p.acc_lo, p.acc_hi, p.y, p.y_pos)
-        t = (self.n_steps + 1) * self.dt
-        for level in p.level_plans:
-            for src, dst, means, scales in level.projections:
-                K.project(buf, src.start, dst.start, src.stop - src.start, means, scales)
-            for g in level.groups:
-                K.encode(buf, g.seg_in, g.seg_dim, g.seg_row, g.enc, g.bias, g.jdirect, g.J)
-                K.neurons(g.kind, g.J, g.act, g.volt, g.ref, g.p1, g.p2, g.p3, self.dt)
-            for run_layer in level.layers:
-                run_layer(buf)
-            for kind, src, dst, fn in level.nodes:
-                if fn is not None:
-                    buf[dst] = fn({"x": buf[src], "t": t, **p.params})[0]
-                elif kind == "sum":
-                    buf[dst] = buf[src].sum()
-                else:
-                    buf[dst] = buf[src]
-            for pre, dst, fn in level.functions:
-                buf[dst] = fn({"x": buf[pre], **p.params})[0]
-            if level.links is not None:
-                s = level.links
-                K.accumulate(buf, s.cols, s.colptr, s.rows, s.data, buf)
-            for D, pre_lo, tpos in level.learned:
-                K.dense_out(buf, D, pre_lo, buf, tpos)
-        if p.syn is not None:
-            s = p.syn
-            K.accumulate(buf, s.cols, s.colptr, s.rows, s.data, p.u)
-        for D, pre_lo, upos in p.syn_learned:
-            K.dense_out(buf, D, pre_lo, p.u, upos)
-        if p.y.size:
-            K.lowpass(p.y, p.u, p.y_decay)
-        for r in p.learners:
-            K.pes(buf, r.D, r.trace, r.pre_lo, r.err, r.decay, r.scale)
+        for item in p.schedule:
+            if type(item) is tuple:
+                K.run(p.code, p.I, p.F, buf, item[0], item[1], self.dt, p.sp, p.n_sp, p.ns)
+            else:
+                self._host(item)
         self.n_steps += 1
+
+    def _host(self, level: Level) -> None:
+        """A level's host Python: layer ops, nodes and functions, in that order."""
+        p = self.plan
+        buf = p.buf
+        t = (self.n_steps + 1) * self.dt
+        for run_layer in level.layers:
+            run_layer(buf)
+        for kind, src, dst, fn in level.nodes:
+            if fn is not None:
+                buf[dst] = fn({"x": buf[src], "t": t, **p.params})[0]
+            elif kind == "sum":
+                buf[dst] = buf[src].sum()
+            else:
+                buf[dst] = buf[src]
+        for pre, dst, fn in level.functions:
+            buf[dst] = fn({"x": buf[pre], **p.params})[0]
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
         """Advance one dt with the given host values; returns every output and actuator by name."""

@@ -38,63 +38,100 @@ FAST = {"reassoc", "contract"}
 TINY = 1e-30
 
 KIND_IDS = {"lif": 0, "lif_rate": 1, "relu": 2, "spiking_relu": 3, "loihi_lif": 4, "loihi_spiking_relu": 5}
+SPIKING_KINDS = frozenset({0, 3, 4, 5})
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
-def encode(buf, seg_in, seg_dim, seg_row, enc, bias, jdirect, J):
-    """J[i] = bias[i] + buf[jdirect[i]] + enc_i . buf[x_lo : x_lo + d] for each ensemble's rows.
+def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias, J, act_lo, v, ref, dt,
+              spikes, n_spikes, idx):
+    """Encode and step a group's ensembles (one neuron kind), one ensemble at a time.
 
-    Ensemble s owns rows seg_row[s]:seg_row[s+1] and reads its d = seg_dim[s]
-    inputs from buf[seg_in[s]:]. ``enc`` holds each ensemble's encoders (gain/radius
-    folded in) transposed, (d, rows) row-major, one ensemble after another, so the
-    inner loop runs along neurons.
+    Ensemble s owns rows seg_row[s]:seg_row[s+1]; its current is
+    J = bias + enc . buf[seg_in[s] : seg_in[s] + seg_dim[s]] (+ buf[seg_direct[s] + row]
+    where seg_direct[s] >= 0: full-weight input). ``enc`` holds each ensemble's encoders
+    (gain/radius folded in) transposed, (d, rows) row-major, one ensemble after another,
+    so the inner loops run along neurons. seg_p[s] holds the kind's constants (see
+    :func:`step_neurons`). Activities go to buf[act_lo + row]; a spiking neuron's buffer
+    position is appended to ``spikes`` (count in n_spikes[0]) for event-driven decoding.
+    ``idx``: scratch of at least (largest ensemble + 1) integers.
+    (Inner loops index zero-based slices: that is what lets them vectorise.)
     """
-    for i in range(J.shape[0]):
-        J[i] = bias[i] + buf[jdirect[i]]
     e = 0
     for s in range(seg_in.shape[0]):
-        lo = seg_in[s]
         r0 = seg_row[s]
-        n = seg_row[s + 1] - r0
+        r1 = seg_row[s + 1]
+        n = r1 - r0
+        Js = J[r0:r1]
+        Js[:] = bias[r0:r1]
+        d0 = seg_direct[s]
+        if d0 >= 0:
+            Js += buf[d0:d0 + n]
+        lo = seg_in[s]
         for k in range(seg_dim[s]):
             x = buf[lo + k]
-            for i in range(n):
-                J[r0 + i] += enc[e + i] * x
+            if x != 0.0:
+                es = enc[e:e + n]
+                for i in range(n):
+                    Js[i] += es[i] * x
             e += n
+        step_neurons(kind, Js, buf[act_lo + r0:act_lo + r1], act_lo + r0, v[r0:r1], ref[r0:r1],
+                     seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], dt, spikes, n_spikes, idx)
 
 
 @njit(cache=True, nogil=True)
 def neurons(kind, J, out, v, ref, p1, p2, p3, dt):
-    """One step of ``len(J)`` neurons of one kind; activities go to buf positions ``out``.
+    """One step of len(J) neurons of one kind into ``out`` (constants as in :func:`step_neurons`)."""
+    step_neurons(kind, J, out, 0, v, ref, p1, p2, p3, dt, np.zeros(0, np.int64), np.zeros(1, np.int64),
+                 np.empty(J.shape[0] + 1, np.int64))
 
-    p1, p2, p3 are per-neuron parameters: lif (1 - exp(-dt/tau_rc), tau_rc, tau_ref),
-    lif_rate (tau_rc, tau_ref, -), loihi_lif (keep, refractory steps, -).
+
+@njit(cache=True, nogil=True)
+def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes, idx):
+    """One step of len(J) neurons of one kind; activities go to ``out``.
+
+    Constants: lif (1 - exp(-dt/tau_rc), tau_rc, tau_ref), lif_rate (tau_rc, tau_ref, -),
+    loihi_lif (keep, refractory steps, -). A spiking neuron i that fires appends pos + i (its
+    buffer position) to ``spikes`` (count in n_spikes[0]); an empty ``spikes`` records
+    nothing. ``idx``: scratch of at least len(J) + 1 integers.
     """
     inv = 1.0 / dt
     n = J.shape[0]
+    ns = n_spikes[0]
+    rec = spikes.shape[0] > 0  # (a spiking neuron fires at most once a step: the list never overflows)
     if kind == 0:
+        # Branch-free pass over all neurons (full integration, or none while refractory),
+        # listing the few that spike or end their refractory period within this step;
+        # then the exact update of those: the same arithmetic as one branchy pass, without
+        # its mispredicted branches (10x faster at typical rates).
+        m = 0
+        last = idx.shape[0] - 1  # a scratch slot
         for i in range(n):
             r = ref[i] - dt
-            if r <= 0.0:
-                g = p1[i]
-            elif r >= dt:
-                g = 0.0
-            else:
-                g = -math.expm1(-(dt - r) / p2[i])
+            g = p1 if r <= 0.0 else 0.0
             x = v[i] + (J[i] - v[i]) * g
+            ref[i] = r
+            v[i] = x if x > 0.0 else 0.0
+            out[i] = 0.0
+            odd = (x > 1.0) | ((r > 0.0) & (r < dt))
+            idx[m if odd else last] = i
+            m += odd
+        for k in range(m):
+            i = idx[k]
+            r = ref[i]
+            x = v[i]
+            if r > 0.0:  # ends its refractory period part-way through the step
+                x = x + (J[i] - x) * -math.expm1(-(dt - r) / p2)
             if x > 1.0:
                 out[i] = inv
-                r = p3[i] + dt + p2[i] * math.log1p(-(x - 1.0) / (J[i] - 1.0))
+                if rec:
+                    spikes[ns] = pos + i
+                    ns += 1
+                ref[i] = p3 + dt + p2 * math.log1p(-(x - 1.0) / (J[i] - 1.0))
                 x = 0.0
-            else:
-                out[i] = 0.0
-                if x < 0.0:
-                    x = 0.0
-            v[i] = x
-            ref[i] = r
+            v[i] = x if x > 0.0 else 0.0
     elif kind == 1:
         for i in range(n):
-            out[i] = 1.0 / (p2[i] + p1[i] * math.log1p(1.0 / (J[i] - 1.0))) if J[i] > 1.0 else 0.0
+            out[i] = 1.0 / (p2 + p1 * math.log1p(1.0 / (J[i] - 1.0))) if J[i] > 1.0 else 0.0
     elif kind == 2:
         for i in range(n):
             out[i] = J[i] if J[i] > 0.0 else 0.0
@@ -104,6 +141,9 @@ def neurons(kind, J, out, v, ref, p1, p2, p3, dt):
             k = math.floor(x)
             v[i] = x - k
             out[i] = k * inv
+            if rec and k > 0.0:
+                spikes[ns] = pos + i
+                ns += 1
     elif kind == 4:
         for i in range(n):
             if ref[i] > 0.0:
@@ -111,11 +151,14 @@ def neurons(kind, J, out, v, ref, p1, p2, p3, dt):
                 v[i] = 0.0
                 out[i] = 0.0
                 continue
-            x = v[i] * p1[i] + J[i] * (1.0 - p1[i])
+            x = v[i] * p1 + J[i] * (1.0 - p1)
             if x > 1.0:
                 out[i] = inv
+                if rec:
+                    spikes[ns] = pos + i
+                    ns += 1
                 x = 0.0
-                ref[i] = p2[i]
+                ref[i] = p2
             else:
                 out[i] = 0.0
             v[i] = x
@@ -126,25 +169,43 @@ def neurons(kind, J, out, v, ref, p1, p2, p3, dt):
                 x = 0.0
             if x >= 1.0:
                 out[i] = inv
+                if rec:
+                    spikes[ns] = pos + i
+                    ns += 1
                 x = 0.0
             else:
                 out[i] = 0.0
             v[i] = x
+    n_spikes[0] = ns
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
-def accumulate(buf, cols, colptr, rows, data, target):
-    """target[rows[p]] += data[p] * buf[cols[j]] for each column j (column-compressed)."""
+def accumulate(buf, cols, colptr, rows, data, ev_lo, ev_col, ev_ptr, ev_rows, ev_data, spikes, n_spikes, target):
+    """target[rows[p]] += data[p] * buf[cols[j]] for each column j (column-compressed), then the same
+    for the spiking columns, visited through this step's spikes: a spike at buffer position q
+    is column ev_col[q - ev_lo] (-1: not in this matrix) of (ev_ptr, ev_rows, ev_data)."""
     for j in range(cols.shape[0]):
         x = buf[cols[j]]
         if x != 0.0:
             for p in range(colptr[j], colptr[j + 1]):
                 target[rows[p]] += data[p] * x
+    m = ev_col.shape[0]
+    for s in range(n_spikes[0]):
+        q = spikes[s]
+        k = q - ev_lo
+        if k < 0 or k >= m:
+            continue
+        j = ev_col[k]
+        if j >= 0:
+            x = buf[q]
+            for p in range(ev_ptr[j], ev_ptr[j + 1]):
+                target[ev_rows[p]] += ev_data[p] * x
 
 
 @njit(cache=True, nogil=True)
-def deliver(buf, acc_lo, acc_hi, y, y_pos):
-    """Start of a step: accumulators <- 0, then each synapse state into its place."""
+def deliver(buf, acc_lo, acc_hi, y, y_pos, n_spikes):
+    """Start of a step: no spikes yet, accumulators <- 0, then each synapse state into its place."""
+    n_spikes[0] = 0
     for i in range(acc_lo, acc_hi):
         buf[i] = 0.0
     for k in range(y.shape[0]):
@@ -161,9 +222,19 @@ def lowpass(y, u, decay):
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
-def dense_out(buf, D, pre_lo, target, tpos):
-    """target[tpos[k]] += sum_j D[k, j] buf[pre_lo + j] (a learned connection's decoders)."""
+def dense_out(buf, D, pre_lo, target, tpos, spikes, n_spikes, events):
+    """target[tpos[k]] += sum_j D[k, j] buf[pre_lo + j] (a learned connection's decoders).
+
+    With ``events`` (a spiking pre) only this step's spikes in pre_lo:pre_lo + n are visited."""
     n = D.shape[1]
+    if events:
+        for s in range(n_spikes[0]):
+            j = spikes[s] - pre_lo
+            if 0 <= j < n:
+                x = buf[spikes[s]]
+                for k in range(D.shape[0]):
+                    target[tpos[k]] += D[k, j] * x
+        return
     for k in range(D.shape[0]):
         acc = 0.0
         for j in range(n):
@@ -207,3 +278,51 @@ def project(buf, src, dst, d, means, scales):
         buf[dst + k] = prod * math.cos(theta)
         prod *= math.sin(theta)
     buf[dst + d] = prod
+
+
+# -- the step program --------------------------------------------------------------------------
+# The plan compiles into instructions over three arrays: the signal buffer ``buf``, an int
+# pool ``I`` and a float pool ``F`` (constants, scratch and state the kernels keep). An
+# instruction is one row of ``code``: an opcode and up to WIDTH - 1 arguments, mostly
+# offsets into the pools. ``run`` executes a range of rows, so a step is one compiled call
+# between the pieces of host Python (nodes, layers) a network may have.
+
+WIDTH = 16
+DELIVER, PROJECT, ENSEMBLES, ACCUMULATE, DENSE_OUT, LOWPASS, PES = range(1, 8)
+
+
+@njit(cache=True, nogil=True)
+def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns):
+    """Execute code[lo:hi]; I[sp:sp + n_sp] holds the step's spike list, I[ns] its length."""
+    spikes = I[sp:sp + n_sp]
+    n_spikes = I[ns:ns + 1]
+    for pc in range(lo, hi):
+        c = code[pc]
+        op = c[0]
+        if op == DELIVER:  # acc_lo, acc_hi, y, n, y_pos
+            deliver(buf, c[1], c[2], F[c[3]:c[3] + c[4]], I[c[5]:c[5] + c[4]], n_spikes)
+        elif op == PROJECT:  # src, dst, d, means, scales
+            project(buf, c[1], c[2], c[3], F[c[4]:c[4] + c[3]], F[c[5]:c[5] + c[3]])
+        elif op == ENSEMBLES:  # kind, n_seg, segs, p, enc, n_enc, bias, n, J, act_lo, v_lo, ref, idx, n_idx
+            n_seg, s0, n = c[2], c[3], c[8]
+            ensembles(c[1], buf, I[s0:s0 + n_seg], I[s0 + n_seg:s0 + 2 * n_seg], I[s0 + 2 * n_seg:s0 + 3 * n_seg + 1],
+                      I[s0 + 3 * n_seg + 1:s0 + 4 * n_seg + 1], F[c[4]:c[4] + 3 * n_seg].reshape((n_seg, 3)),
+                      F[c[5]:c[5] + c[6]], F[c[7]:c[7] + n], F[c[9]:c[9] + n], c[10], buf[c[11]:c[11] + n],
+                      F[c[12]:c[12] + n], dt, spikes, n_spikes, I[c[13]:c[13] + c[14]])
+        elif op == ACCUMULATE:  # into F?, cols, n_cols, colptr, rows, data, nnz, ev_lo, ev_col, n_ev, ev_ptr, ev_rows, ev_data, ev_nnz
+            target = F if c[1] else buf
+            nc, ne = c[3], c[10]
+            accumulate(buf, I[c[2]:c[2] + nc], I[c[4]:c[4] + nc + 1], I[c[5]:c[5] + c[7]], F[c[6]:c[6] + c[7]],
+                       c[8], I[c[9]:c[9] + ne], I[c[11]:], I[c[12]:c[12] + c[14]],
+                       F[c[13]:c[13] + c[14]], spikes, n_spikes, target)
+        elif op == DENSE_OUT:  # into F?, D, k, n, pre_lo, tpos, events
+            target = F if c[1] else buf
+            k, n = c[3], c[4]
+            dense_out(buf, F[c[2]:c[2] + k * n].reshape((k, n)), c[5], target, I[c[6]:c[6] + k], spikes, n_spikes,
+                      c[7] != 0)
+        elif op == LOWPASS:  # y, u, decay, n
+            lowpass(F[c[1]:c[1] + c[4]], F[c[2]:c[2] + c[4]], F[c[3]:c[3] + c[4]])
+        elif op == PES:  # D, k, n, trace, pre_lo, err, consts (decay, scale)
+            k, n = c[2], c[3]
+            pes(buf, F[c[1]:c[1] + k * n].reshape((k, n)), F[c[4]:c[4] + n], c[5], I[c[6]:c[6] + k], F[c[7]],
+                F[c[7] + 1])

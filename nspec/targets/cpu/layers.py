@@ -130,19 +130,19 @@ class NeuronStep:
         self.v0 = L.initial_voltage(o).astype(dtype)
         self.v = self.v0.copy()
         self.ref = np.zeros(n, dtype)
-        p = np.zeros((3, n), dtype)
         if kind == "lif":
-            p[:] = [[-math.expm1(-dt / nrn.tau_rc)], [nrn.tau_rc], [nrn.tau_ref]]
+            self.p = (-math.expm1(-dt / nrn.tau_rc), nrn.tau_rc, nrn.tau_ref)
         elif kind == "lif_rate":
-            p[:2] = [[nrn.tau_rc], [nrn.tau_ref]]
+            self.p = (nrn.tau_rc, nrn.tau_ref, 0.0)
         elif kind == "loihi_lif":
-            p[:2] = [[1.0 - nef_neurons.loihi_decay(nrn.tau_rc, dt) / 4095.0], [float(round(nrn.tau_ref / dt))]]
-        self.p1, self.p2, self.p3 = (np.ascontiguousarray(r) for r in p)
+            self.p = (1.0 - nef_neurons.loihi_decay(nrn.tau_rc, dt) / 4095.0, float(round(nrn.tau_ref / dt)), 0.0)
+        else:
+            self.p = (0.0, 0.0, 0.0)
         self.total = 0.0  # sum over steps and neurons of G (Hz)
 
     def __call__(self, buf):
         self.total += neuron_layer(self.kind, buf, self.lo_in, self.lo_out, self.scale, self.J, self.v, self.ref,
-                                   self.p1, self.p2, self.p3, self.dt)
+                                   *self.p, self.dt)
 
 
 def plan(o, layout, dtype, dt):
