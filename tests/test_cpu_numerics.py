@@ -70,7 +70,7 @@ def test_spiking_kernels_fire_at_their_rate_curves(kind):
     n = J.size
     v, ref, out = np.zeros(n), np.zeros(n), np.zeros(n)
     if kind == "lif":
-        p = (-np.expm1(-dt / 0.02), 0.02, 0.002)
+        p = K.lif_constants(0.02, 0.002, dt)
     elif kind == "loihi_lif":
         p = (1 - neurons.loihi_decay(0.02, dt) / 4095, 2.0, 0.0)
     else:
@@ -83,6 +83,36 @@ def test_spiking_kernels_fire_at_their_rate_curves(kind):
     params = {"tau_rc": 0.02, "tau_ref": 0.002} if "lif" in kind else {}
     # spike counts over 20 s are integers: the rate agrees to within one spike
     np.testing.assert_allclose(total / steps, neurons.rates(kind, J, params, dt), atol=1 / (steps * dt) + 1e-9)
+
+
+def test_lif_kernel_equals_the_documented_update():
+    """The kernel keeps the refractory clock as exp((r - dt)/tau_rc); it must step as the clock in seconds.
+
+    Reference (kernels.py docstring, as Nengo writes it): r <- r - dt; d = clip(dt - r, 0, dt);
+    v <- v + (J - v)(1 - exp(-d/tau_rc)); on v > 1: spike, r <- tau_ref + dt + tau_rc log1p(-(v - 1)/(J - 1)), v <- 0.
+    """
+    dt, tau_rc, tau_ref = 0.001, 0.02, 0.0023  # tau_ref not a whole number of steps
+    rng = np.random.default_rng(3)
+    n = 300
+    v0 = rng.uniform(0, 1, n)
+    v, ref, out = v0.copy(), np.zeros(n), np.zeros(n)
+    vr, r = v0.copy(), np.zeros(n)
+    p = K.lif_constants(tau_rc, tau_ref, dt)
+    spikes = 0
+    for step in range(3000):
+        J = rng.uniform(0.5, 8.0, n)
+        K.neurons(0, J, out, v, ref, *p, dt)
+        r = r - dt
+        d = np.clip(dt - r, 0, dt)
+        vr = vr + (J - vr) * -np.expm1(-d / tau_rc)
+        fire = vr > 1
+        r[fire] = tau_ref + dt + tau_rc * np.log1p(-(vr[fire] - 1) / (J[fire] - 1))
+        vr[fire] = 0
+        vr[vr < 0] = 0
+        np.testing.assert_array_equal(out > 0, fire, err_msg=f"step {step}")
+        np.testing.assert_allclose(v, vr, atol=1e-12)
+        spikes += fire.sum()
+    assert spikes > 0.05 * n * 3000  # the run exercises spikes, refractory and partial steps
 
 
 def test_channel_100_neurons_matches_the_peer():

@@ -110,7 +110,6 @@ class Group:
     bias: np.ndarray
     ref: np.ndarray
     J: np.ndarray
-    idx: np.ndarray  # scratch for the kernel
 
 
 @dataclass
@@ -311,7 +310,7 @@ class Plan:
             bias.append(e.bias)
             tau_rc, tau_ref = e.neuron.tau_rc, e.neuron.tau_ref
             if kind == "lif":
-                seg_p.append((-math.expm1(-dt / tau_rc), tau_rc, tau_ref))
+                seg_p.append(K.lif_constants(tau_rc, tau_ref, dt))
             elif kind == "lif_rate":
                 seg_p.append((tau_rc, tau_ref, 0.0))
             elif kind == "loihi_lif":
@@ -327,8 +326,7 @@ class Plan:
         return Group(K.KIND_IDS[kind], [e.name for e in members], act.start, total, volt.start,
                      ints(seg_in), ints(seg_dim), ints(seg_row), ints(seg_direct), np.asarray(seg_p, dtype),
                      np.concatenate(enc).astype(dtype), np.concatenate(bias).astype(dtype),
-                     np.zeros(total, dtype), np.zeros(total, dtype),
-                     np.zeros(max(e.n_neurons for e in members) + 1, INT))
+                     np.zeros(total, dtype), np.zeros(total, dtype))
 
     # -- nodes and host functions ----------------------------------------------------
     def _plan_nodes_and_functions(self) -> None:
@@ -450,10 +448,14 @@ class Plan:
             return off
 
         D_off = {id(D): P.f(D) for D, _ in self.learned_D.values()}
-        self.n_sp = int(self.spiking.sum())  # at most one spike a spiking neuron a step
+        self.n_sp = int(self.spiking.sum()) + 1  # at most one spike a spiking neuron a step, and a spare slot
         self.sp = P.i(np.zeros(self.n_sp))  # the step's spike list (buffer positions)
         self.ns = P.i([0])
         y, u = keep(self, "y"), keep(self, "u")
+        if self.timed:
+            pos = np.concatenate([np.arange(s.start, s.stop) for s, _, _ in self.timed])
+            self.table = np.zeros((TABLE_STEPS, len(pos)), self.dtype)
+            code.append(_row(K.SOURCES, keep(self, "table"), len(pos), P.i(pos)))
         code.append(_row(K.DELIVER, self.acc_lo, self.acc_hi, y, len(self.y), P.i(self.y_pos)))
 
         def accumulate(m: Sparse, into_f: bool, row_off: int = 0) -> list[int]:
@@ -469,8 +471,7 @@ class Plan:
             for g in level.groups:
                 segs = P.i(np.concatenate([g.seg_in, g.seg_dim, g.seg_row, g.seg_direct]))
                 code.append(_row(K.ENSEMBLES, g.kind, len(g.seg_in), segs, P.f(g.seg_p), P.f(g.enc), len(g.enc),
-                                 P.f(g.bias), g.n, P.f(g.J), g.act_lo, g.volt_lo, keep(g, "ref"), P.i(g.idx),
-                                 len(g.idx)))
+                                 P.f(g.bias), g.n, P.f(g.J), g.act_lo, g.volt_lo, keep(g, "ref")))
             if level.layers or level.nodes or level.functions:
                 schedule += [(lo, len(code)), level]
                 lo = len(code)
@@ -487,6 +488,10 @@ class Plan:
         for r in self.learners:
             code.append(_row(K.PES, D_off[id(r.D)], *r.D.shape, keep(r, "trace"), r.pre_lo, P.i(r.err),
                              P.f([r.decay, r.scale])))
+        if self.probe_pos.size:
+            n = len(self.probe_pos)
+            self.probe_state = np.zeros(n, self.dtype)
+            code.append(_row(K.PROBE, n, P.i(self.probe_pos), P.f(self.probe_decay), keep(self, "probe_state")))
         schedule.append((lo, len(code)))
         self.schedule = [s for s in schedule if not (isinstance(s, tuple) and s[0] == s[1])]
         self.code = np.asarray(code, INT).reshape(-1, K.WIDTH)
@@ -509,10 +514,8 @@ class Simulator:
         self.dt = graph.dt
         self.n_steps = 0
         p = self.plan
-        self._probe_state = np.zeros(len(p.probe_pos), p.dtype)
-        self._probe_row = np.zeros(len(p.probe_pos), p.dtype)
-        self._table: list[np.ndarray] = []
-        self._table_start = 0
+        self._probe_row = np.zeros((1, len(p.probe_pos)), p.dtype)
+        self._table_start = None  # step the timed-source table's first row is for
         self.probe_names = list(p.probe_slices)
         self.input_names = list(p.host)
         self.output_names = list(p.outputs)
@@ -527,37 +530,36 @@ class Simulator:
         return {s.op.name: s.total / (steps * s.op.size) for s in self.plan.neuron_layers}
 
     # -- inputs ------------------------------------------------------------------------
-    def _fill_table(self, first_step: int, count: int) -> None:
-        t = (np.arange(first_step, first_step + count) * self.dt)[:, None]
-        env = {"t": t, **self.plan.params}
-        self._table = [np.broadcast_to(fn(env), (count, size)).astype(self.plan.dtype)
-                       for _, fn, size in self.plan.timed]
-        self._table_start = first_step
-
-    def _set_inputs(self, inputs: dict | None) -> None:
+    def _table_row(self) -> int:
+        """Row of the timed-source table for the coming step, evaluating the next TABLE_STEPS when due."""
         p = self.plan
-        if inputs:
-            for name, value in inputs.items():
-                s = p.host.get(name)
-                if s is None:
-                    raise KeyError(f"'{name}' is not a host input of this network; inputs: "
-                                   f"{', '.join(p.host) or 'none'}")
-                p.buf[s] = value
-        if p.timed:
-            k = self.n_steps + 1 - self._table_start
-            if not self._table or k >= len(self._table[0]) or k < 0:
-                self._fill_table(self.n_steps + 1, TABLE_STEPS)
-                k = 0
-            for (s, _, _), col in zip(p.timed, self._table):
-                p.buf[s] = col[k]
+        if not p.timed:
+            return 0
+        step = self.n_steps + 1
+        if self._table_start is None or not 0 <= step - self._table_start < TABLE_STEPS:
+            t = (np.arange(step, step + TABLE_STEPS) * self.dt)[:, None]
+            env = {"t": t, **p.params}
+            p.table[:] = np.concatenate([np.broadcast_to(fn(env), (TABLE_STEPS, size)) for _, fn, size in p.timed],
+                                        axis=1)
+            self._table_start = step
+        return step - self._table_start
+
+    def _set_inputs(self, inputs: dict) -> None:
+        p = self.plan
+        for name, value in inputs.items():
+            s = p.host.get(name)
+            if s is None:
+                raise KeyError(f"'{name}' is not a host input of this network; inputs: {', '.join(p.host) or 'none'}")
+            p.buf[s] = value
 
     # -- the step --------------------------------------------------------------------------
-    def _advance(self) -> None:
+    def _advance(self, rec: np.ndarray, i: int) -> None:
+        """One step; probes write rec[i]."""
         p = self.plan
-        buf = p.buf
+        k = self._table_row()
         for item in p.schedule:
             if type(item) is tuple:
-                K.run(p.code, p.I, p.F, buf, item[0], item[1], self.dt, p.sp, p.n_sp, p.ns)
+                K.run(p.code, p.I, p.F, p.buf, item[0], item[1], self.dt, p.sp, p.n_sp, p.ns, k, rec, i)
             else:
                 self._host(item)
         self.n_steps += 1
@@ -581,16 +583,15 @@ class Simulator:
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
         """Advance one dt with the given host values; returns every output and actuator by name."""
-        self._set_inputs(inputs)
-        self._advance()
-        p = self.plan
-        if p.probe_pos.size:
-            K.probe(p.buf, p.probe_pos, p.probe_decay, self._probe_state, self._probe_row)
-        return {name: p.buf[s].copy() for name, s in p.outputs.items()}
+        if inputs:
+            self._set_inputs(inputs)
+        self._advance(self._probe_row, 0)
+        buf = self.plan.buf
+        return {name: buf[s].copy() for name, s in self.plan.outputs.items()}
 
     def probes(self) -> dict[str, np.ndarray]:
         """Every probe's value after the last step()."""
-        return {name: self._probe_row[s].copy() for name, s in self.plan.probe_slices.items()}
+        return {name: self._probe_row[0, s].copy() for name, s in self.plan.probe_slices.items()}
 
     def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
         """Run for ``duration`` seconds (constant host inputs); returns probe data and 't'."""
@@ -599,22 +600,16 @@ class Simulator:
         record = np.zeros((steps, len(p.probe_pos)), p.dtype)
         if inputs:
             self._set_inputs(inputs)
-        if p.timed:
-            self._fill_table(self.n_steps + 1, steps)
         first = self.n_steps
         bar = _progress(steps, progress)
         for i in range(steps):
-            if p.timed:
-                for (s, _, _), col in zip(p.timed, self._table):
-                    p.buf[s] = col[i]
-            self._advance()
-            if p.probe_pos.size:
-                K.probe(p.buf, p.probe_pos, p.probe_decay, self._probe_state, record[i])
+            self._advance(record, i)
             if bar is not None and i % 500 == 499:
                 bar.update(500)
         if bar is not None:
             bar.close()
-        self._table = []
+        if steps:
+            self._probe_row[0] = record[-1]
         out = {name: record[:, s] for name, s in p.probe_slices.items()}
         out["t"] = (np.arange(first + 1, first + steps + 1) * self.dt)
         return out

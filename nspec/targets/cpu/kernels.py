@@ -1,15 +1,17 @@
 """Compiled step kernels of the ``cpu`` target (numba, cached on disk).
 
 Every kernel works on the engine's flat signal buffer ``buf`` through index
-arrays planned once at build time, so a step is a handful of kernel calls
-whatever the number of ops. Sparse matrices are column-compressed over buffer
-positions, so a spiking source (mostly zeros) costs only its spikes.
+arrays planned once at build time; the plan strings them into a program that
+one compiled call runs a step (:func:`run`). Sparse matrices are
+column-compressed over buffer positions; spiking sources are visited through
+the step's spike list, so they cost only their spikes.
 
 The neuron models, per step of length dt (all of them write activities in Hz):
 
 lif          refractory clock r <- r - dt; integration time d = clip(dt - r, 0, dt);
              v <- v + (J - v)(1 - exp(-d / tau_rc)); spike if v > 1: output 1/dt,
-             spike time interpolated, r <- tau_ref + t_spike, v <- 0; v >= 0.
+             spike time interpolated, r <- tau_ref + t_spike, v <- 0; v >= 0
+             (the clock is kept as exp((r - dt)/tau_rc): see :func:`step_neurons`).
 lif_rate     1 / (tau_ref + tau_rc log1p(1 / (J - 1))) for J > 1, else 0.
 relu         max(J, 0).
 spiking_relu v <- v + max(J, 0) dt; k = floor(v) spikes; v <- v - k; output k / dt.
@@ -41,9 +43,14 @@ KIND_IDS = {"lif": 0, "lif_rate": 1, "relu": 2, "spiking_relu": 3, "loihi_lif": 
 SPIKING_KINDS = frozenset({0, 3, 4, 5})
 
 
+def lif_constants(tau_rc: float, tau_ref: float, dt: float) -> tuple[float, float, float]:
+    """The lif kernel's constants: 1 - exp(-dt/tau_rc), exp(-dt/tau_rc), exp(tau_ref/tau_rc)."""
+    return -math.expm1(-dt / tau_rc), math.exp(-dt / tau_rc), math.exp(tau_ref / tau_rc)
+
+
 @njit(cache=True, nogil=True, fastmath=FAST)
 def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias, J, act_lo, v, ref, dt,
-              spikes, n_spikes, idx):
+              spikes, n_spikes):
     """Encode and step a group's ensembles (one neuron kind), one ensemble at a time.
 
     Ensemble s owns rows seg_row[s]:seg_row[s+1]; its current is
@@ -53,7 +60,6 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
     so the inner loops run along neurons. seg_p[s] holds the kind's constants (see
     :func:`step_neurons`). Activities go to buf[act_lo + row]; a spiking neuron's buffer
     position is appended to ``spikes`` (count in n_spikes[0]) for event-driven decoding.
-    ``idx``: scratch of at least (largest ensemble + 1) integers.
     (Inner loops index zero-based slices: that is what lets them vectorise.)
     """
     e = 0
@@ -75,60 +81,48 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
                     Js[i] += es[i] * x
             e += n
         step_neurons(kind, Js, buf[act_lo + r0:act_lo + r1], act_lo + r0, v[r0:r1], ref[r0:r1],
-                     seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], dt, spikes, n_spikes, idx)
+                     seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], dt, spikes, n_spikes)
 
 
 @njit(cache=True, nogil=True)
 def neurons(kind, J, out, v, ref, p1, p2, p3, dt):
     """One step of len(J) neurons of one kind into ``out`` (constants as in :func:`step_neurons`)."""
-    step_neurons(kind, J, out, 0, v, ref, p1, p2, p3, dt, np.zeros(0, np.int64), np.zeros(1, np.int64),
-                 np.empty(J.shape[0] + 1, np.int64))
+    step_neurons(kind, J, out, 0, v, ref, p1, p2, p3, dt, np.empty(J.shape[0] + 1, np.int64), np.zeros(1, np.int64))
 
 
-@njit(cache=True, nogil=True)
-def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes, idx):
+@njit(cache=True, nogil=True, error_model="numpy")
+def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes):
     """One step of len(J) neurons of one kind; activities go to ``out``.
 
-    Constants: lif (1 - exp(-dt/tau_rc), tau_rc, tau_ref), lif_rate (tau_rc, tau_ref, -),
-    loihi_lif (keep, refractory steps, -). A spiking neuron i that fires appends pos + i (its
-    buffer position) to ``spikes`` (count in n_spikes[0]); an empty ``spikes`` records
-    nothing. ``idx``: scratch of at least len(J) + 1 integers.
+    Constants: lif (1 - exp(-dt/tau_rc), exp(-dt/tau_rc), exp(tau_ref/tau_rc)), lif_rate
+    (tau_rc, tau_ref, -), loihi_lif (keep, refractory steps, -). A spiking neuron i that
+    fires appends pos + i (its buffer position) to ``spikes`` (count in n_spikes[0]), which
+    needs a slot for every spiking neuron of the step and one spare.
     """
     inv = 1.0 / dt
     n = J.shape[0]
     ns = n_spikes[0]
-    rec = spikes.shape[0] > 0  # (a spiking neuron fires at most once a step: the list never overflows)
     if kind == 0:
-        # Branch-free pass over all neurons (full integration, or none while refractory),
-        # listing the few that spike or end their refractory period within this step;
-        # then the exact update of those: the same arithmetic as one branchy pass, without
-        # its mispredicted branches (10x faster at typical rates).
-        m = 0
-        last = idx.shape[0] - 1  # a scratch slot
+        # ref holds c = exp((r - dt) / tau_rc) for the refractory clock r (0 once r <= 0 is
+        # reached), so that the clock's step r <- r - dt is c <- c k (k = exp(-dt/tau_rc)),
+        # the partial integration 1 - exp(-(dt - r)/tau_rc) is 1 - c, and the clock set at a
+        # spike, r = tau_ref + dt + tau_rc log1p(-(x - 1)/(J - 1)), is
+        # c = exp(tau_ref/tau_rc) (J - x)/(J - 1): the same arithmetic as the clock in seconds
+        # without a logarithm or exponential a spike. The pass over the neurons is then
+        # branch-free and vectorises (branches on who spikes are unpredictable: a branchy
+        # loop is 10x slower); a second, branch-free pass lists the spikes.
         for i in range(n):
-            r = ref[i] - dt
-            g = p1 if r <= 0.0 else 0.0
-            x = v[i] + (J[i] - v[i]) * g
-            ref[i] = r
-            v[i] = x if x > 0.0 else 0.0
-            out[i] = 0.0
-            odd = (x > 1.0) | ((r > 0.0) & (r < dt))
-            idx[m if odd else last] = i
-            m += odd
-        for k in range(m):
-            i = idx[k]
-            r = ref[i]
-            x = v[i]
-            if r > 0.0:  # ends its refractory period part-way through the step
-                x = x + (J[i] - x) * -math.expm1(-(dt - r) / p2)
-            if x > 1.0:
-                out[i] = inv
-                if rec:
-                    spikes[ns] = pos + i
-                    ns += 1
-                ref[i] = p3 + dt + p2 * math.log1p(-(x - 1.0) / (J[i] - 1.0))
-                x = 0.0
-            v[i] = x if x > 0.0 else 0.0
+            c = ref[i] * p2
+            g = p1 if c <= p2 else (1.0 - c if c < 1.0 else 0.0)  # full, part of the step, none
+            Ji = J[i]
+            x = v[i] + (Ji - v[i]) * g
+            fire = x > 1.0
+            out[i] = inv if fire else 0.0
+            ref[i] = p3 * (Ji - x) / (Ji - 1.0) if fire else (c if c >= 1.0 else 0.0)
+            v[i] = 0.0 if fire | (x < 0.0) else x
+        for i in range(n):
+            spikes[ns] = pos + i  # the list keeps a spare last slot
+            ns += out[i] != 0.0
     elif kind == 1:
         for i in range(n):
             out[i] = 1.0 / (p2 + p1 * math.log1p(1.0 / (J[i] - 1.0))) if J[i] > 1.0 else 0.0
@@ -141,7 +135,7 @@ def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes, id
             k = math.floor(x)
             v[i] = x - k
             out[i] = k * inv
-            if rec and k > 0.0:
+            if k > 0.0:
                 spikes[ns] = pos + i
                 ns += 1
     elif kind == 4:
@@ -154,9 +148,8 @@ def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes, id
             x = v[i] * p1 + J[i] * (1.0 - p1)
             if x > 1.0:
                 out[i] = inv
-                if rec:
-                    spikes[ns] = pos + i
-                    ns += 1
+                spikes[ns] = pos + i
+                ns += 1
                 x = 0.0
                 ref[i] = p2
             else:
@@ -169,9 +162,8 @@ def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes, id
                 x = 0.0
             if x >= 1.0:
                 out[i] = inv
-                if rec:
-                    spikes[ns] = pos + i
-                    ns += 1
+                spikes[ns] = pos + i
+                ns += 1
                 x = 0.0
             else:
                 out[i] = 0.0
@@ -288,27 +280,38 @@ def project(buf, src, dst, d, means, scales):
 # between the pieces of host Python (nodes, layers) a network may have.
 
 WIDTH = 16
-DELIVER, PROJECT, ENSEMBLES, ACCUMULATE, DENSE_OUT, LOWPASS, PES = range(1, 8)
+SOURCES, DELIVER, PROJECT, ENSEMBLES, ACCUMULATE, DENSE_OUT, LOWPASS, PES, PROBE = range(1, 10)
 
 
 @njit(cache=True, nogil=True)
-def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns):
-    """Execute code[lo:hi]; I[sp:sp + n_sp] holds the step's spike list, I[ns] its length."""
+def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
+    """Execute code[lo:hi]; I[sp:sp + n_sp] holds the step's spike list, I[ns] its length.
+
+    k: the row of the timed-source table this step reads; probes write row i of ``rec``."""
     spikes = I[sp:sp + n_sp]
     n_spikes = I[ns:ns + 1]
     for pc in range(lo, hi):
         c = code[pc]
         op = c[0]
-        if op == DELIVER:  # acc_lo, acc_hi, y, n, y_pos
+        if op == SOURCES:  # table (rows of n), n, positions
+            n = c[2]
+            row = F[c[1] + k * n:c[1] + (k + 1) * n]
+            pos = I[c[3]:c[3] + n]
+            for j in range(n):
+                buf[pos[j]] = row[j]
+        elif op == PROBE:  # n, positions, decay, state
+            n = c[1]
+            probe(buf, I[c[2]:c[2] + n], F[c[3]:c[3] + n], F[c[4]:c[4] + n], rec[i])
+        elif op == DELIVER:  # acc_lo, acc_hi, y, n, y_pos
             deliver(buf, c[1], c[2], F[c[3]:c[3] + c[4]], I[c[5]:c[5] + c[4]], n_spikes)
         elif op == PROJECT:  # src, dst, d, means, scales
             project(buf, c[1], c[2], c[3], F[c[4]:c[4] + c[3]], F[c[5]:c[5] + c[3]])
-        elif op == ENSEMBLES:  # kind, n_seg, segs, p, enc, n_enc, bias, n, J, act_lo, v_lo, ref, idx, n_idx
+        elif op == ENSEMBLES:  # kind, n_seg, segs, p, enc, n_enc, bias, n, J, act_lo, v_lo, ref
             n_seg, s0, n = c[2], c[3], c[8]
             ensembles(c[1], buf, I[s0:s0 + n_seg], I[s0 + n_seg:s0 + 2 * n_seg], I[s0 + 2 * n_seg:s0 + 3 * n_seg + 1],
                       I[s0 + 3 * n_seg + 1:s0 + 4 * n_seg + 1], F[c[4]:c[4] + 3 * n_seg].reshape((n_seg, 3)),
                       F[c[5]:c[5] + c[6]], F[c[7]:c[7] + n], F[c[9]:c[9] + n], c[10], buf[c[11]:c[11] + n],
-                      F[c[12]:c[12] + n], dt, spikes, n_spikes, I[c[13]:c[13] + c[14]])
+                      F[c[12]:c[12] + n], dt, spikes, n_spikes)
         elif op == ACCUMULATE:  # into F?, cols, n_cols, colptr, rows, data, nnz, ev_lo, ev_col, n_ev, ev_ptr, ev_rows, ev_data, ev_nnz
             target = F if c[1] else buf
             nc, ne = c[3], c[10]

@@ -131,7 +131,7 @@ class NeuronStep:
         self.v = self.v0.copy()
         self.ref = np.zeros(n, dtype)
         if kind == "lif":
-            self.p = (-math.expm1(-dt / nrn.tau_rc), nrn.tau_rc, nrn.tau_ref)
+            self.p = K.lif_constants(nrn.tau_rc, nrn.tau_ref, dt)
         elif kind == "lif_rate":
             self.p = (nrn.tau_rc, nrn.tau_ref, 0.0)
         elif kind == "loihi_lif":
