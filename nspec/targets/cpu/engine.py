@@ -117,14 +117,16 @@ class Sparse:
     """Column-compressed contributions: target[rows] += data * buf[cols].
 
     Columns that are activities of spiking neurons (mostly zero) are kept apart and
-    visited through the step's spike list: a spike at buffer position q is column
-    ev_col[q - ev_lo] (-1 where q is not a column here) of (ev_ptr, ev_rows, ev_data)."""
+    visited through the step's spike list: a spike at buffer position q in
+    [ev_lo, ev_lo + ev_span) is column ev_col[q - ev_lo] (-1 where q is not a column
+    here) of (ev_ptr, ev_rows, ev_data), or column q - ev_lo where ev_col is empty."""
 
     cols: np.ndarray
     colptr: np.ndarray
     rows: np.ndarray
     data: np.ndarray
     ev_lo: int
+    ev_span: int
     ev_col: np.ndarray
     ev_ptr: np.ndarray
     ev_rows: np.ndarray
@@ -154,9 +156,13 @@ class Sparse:
         ptr, r, d = part(scan)
         eptr, er, ed = part(ev)
         lo = int(ev.min()) if ev.size else 0
-        ev_col = np.full(int(ev.max()) - lo + 1 if ev.size else 0, -1, INT)
-        ev_col[ev - lo] = np.arange(ev.size)
-        return Sparse(scan.astype(INT), ptr, r, d, lo, ev_col, eptr, er, ed)
+        span = int(ev.max()) - lo + 1 if ev.size else 0
+        if span == ev.size:  # every position of the span is a column: no map
+            ev_col = np.zeros(0, INT)
+        else:
+            ev_col = np.full(span, -1, INT)
+            ev_col[ev - lo] = np.arange(ev.size)
+        return Sparse(scan.astype(INT), ptr, r, d, lo, span, ev_col, eptr, er, ed)
 
 
 @dataclass
@@ -461,7 +467,7 @@ class Plan:
         def accumulate(m: Sparse, into_f: bool, row_off: int = 0) -> list[int]:
             return _row(K.ACCUMULATE, into_f, P.i(m.cols), len(m.cols), P.i(m.colptr), P.i(m.rows + row_off),
                         P.f(m.data), len(m.data), m.ev_lo, P.i(m.ev_col), len(m.ev_col), P.i(m.ev_ptr),
-                        P.i(m.ev_rows + row_off), P.f(m.ev_data), len(m.ev_data))
+                        P.i(m.ev_rows + row_off), P.f(m.ev_data), len(m.ev_data), m.ev_span)
 
         schedule: list = []
         lo = 0

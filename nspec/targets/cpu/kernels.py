@@ -68,18 +68,27 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
         r1 = seg_row[s + 1]
         n = r1 - r0
         Js = J[r0:r1]
-        Js[:] = bias[r0:r1]
-        d0 = seg_direct[s]
-        if d0 >= 0:
-            Js += buf[d0:d0 + n]
+        bs = bias[r0:r1]
         lo = seg_in[s]
-        for k in range(seg_dim[s]):
+        d = seg_dim[s]
+        if d > 0:  # the bias and the first dimension in one pass
+            x = buf[lo]
+            es = enc[e:e + n]
+            for i in range(n):
+                Js[i] = bs[i] + es[i] * x
+        else:
+            Js[:] = bs
+        e += n * min(d, 1)
+        for k in range(1, d):
             x = buf[lo + k]
             if x != 0.0:
                 es = enc[e:e + n]
                 for i in range(n):
                     Js[i] += es[i] * x
             e += n
+        d0 = seg_direct[s]
+        if d0 >= 0:
+            Js += buf[d0:d0 + n]
         step_neurons(kind, Js, buf[act_lo + r0:act_lo + r1], act_lo + r0, v[r0:r1], ref[r0:r1],
                      seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], dt, spikes, n_spikes)
 
@@ -172,26 +181,31 @@ def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes):
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
-def accumulate(buf, cols, colptr, rows, data, ev_lo, ev_col, ev_ptr, ev_rows, ev_data, spikes, n_spikes, target):
+def accumulate(buf, cols, colptr, rows, data, ev_lo, ev_span, ev_col, ev_ptr, ev_rows, ev_data, spikes, n_spikes,
+               target):
     """target[rows[p]] += data[p] * buf[cols[j]] for each column j (column-compressed), then the same
-    for the spiking columns, visited through this step's spikes: a spike at buffer position q
-    is column ev_col[q - ev_lo] (-1: not in this matrix) of (ev_ptr, ev_rows, ev_data)."""
+    for the spiking columns, visited through this step's spikes: a spike at buffer position q,
+    0 <= q - ev_lo < ev_span, is column ev_col[q - ev_lo] (-1: not in this matrix) of
+    (ev_ptr, ev_rows, ev_data), or column q - ev_lo where ev_col is empty (every position
+    of the span is a column)."""
     for j in range(cols.shape[0]):
         x = buf[cols[j]]
         if x != 0.0:
             for p in range(colptr[j], colptr[j + 1]):
                 target[rows[p]] += data[p] * x
-    m = ev_col.shape[0]
+    mapped = ev_col.shape[0] > 0
     for s in range(n_spikes[0]):
         q = spikes[s]
-        k = q - ev_lo
-        if k < 0 or k >= m:
+        j = q - ev_lo
+        if j < 0 or j >= ev_span:
             continue
-        j = ev_col[k]
-        if j >= 0:
-            x = buf[q]
-            for p in range(ev_ptr[j], ev_ptr[j + 1]):
-                target[ev_rows[p]] += ev_data[p] * x
+        if mapped:
+            j = ev_col[j]
+            if j < 0:
+                continue
+        x = buf[q]
+        for p in range(ev_ptr[j], ev_ptr[j + 1]):
+            target[ev_rows[p]] += ev_data[p] * x
 
 
 @njit(cache=True, nogil=True)
@@ -312,11 +326,12 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
                       I[s0 + 3 * n_seg + 1:s0 + 4 * n_seg + 1], F[c[4]:c[4] + 3 * n_seg].reshape((n_seg, 3)),
                       F[c[5]:c[5] + c[6]], F[c[7]:c[7] + n], F[c[9]:c[9] + n], c[10], buf[c[11]:c[11] + n],
                       F[c[12]:c[12] + n], dt, spikes, n_spikes)
-        elif op == ACCUMULATE:  # into F?, cols, n_cols, colptr, rows, data, nnz, ev_lo, ev_col, n_ev, ev_ptr, ev_rows, ev_data, ev_nnz
+        elif op == ACCUMULATE:  # into F?, cols, n_cols, colptr, rows, data, nnz,
+            #                     ev_lo, ev_col, n_ev_col, ev_ptr, ev_rows, ev_data, ev_nnz, ev_span
             target = F if c[1] else buf
             nc, ne = c[3], c[10]
             accumulate(buf, I[c[2]:c[2] + nc], I[c[4]:c[4] + nc + 1], I[c[5]:c[5] + c[7]], F[c[6]:c[6] + c[7]],
-                       c[8], I[c[9]:c[9] + ne], I[c[11]:], I[c[12]:c[12] + c[14]],
+                       c[8], c[15], I[c[9]:c[9] + ne], I[c[11]:], I[c[12]:c[12] + c[14]],
                        F[c[13]:c[13] + c[14]], spikes, n_spikes, target)
         elif op == DENSE_OUT:  # into F?, D, k, n, pre_lo, tpos, events
             target = F if c[1] else buf
