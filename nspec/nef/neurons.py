@@ -87,35 +87,40 @@ def _params(kind: str, params: dict | None) -> dict:
     return p
 
 
-def _lif_period(J: np.ndarray, tau_rc: float, tau_ref: float) -> np.ndarray:
-    """ISI tau_ref + tau_rc*log1p(1/(J-1)) where J > 1, inf elsewhere (no warnings).
+def _lif_period(J: np.ndarray, tau_rc: float, tau_ref: float, out=None) -> tuple[np.ndarray, np.ndarray]:
+    """(ISI tau_ref + tau_rc*log1p(1/(J-1)) where J > 1 and finite junk elsewhere, the mask J > 1).
 
-    Computed in place with ``where=`` masks: no boolean-indexed copies, which
-    matters for the (eval points x neurons) matrices of large ensembles.
+    Computed in place over the whole array, no warnings: callers multiply by the mask.
+    Ufuncs with ``where=`` masks lose their SIMD loops (4x slower on the (eval points x
+    neurons) matrices of large ensembles), and boolean-indexed copies cost memory.
     """
     on = J > 1
-    period = np.subtract(J, 1.0, out=np.empty(J.shape))
-    np.reciprocal(period, out=period, where=on)
-    np.log1p(period, out=period, where=on)
+    period = np.subtract(J, 1.0, out=np.empty(J.shape) if out is None else out)  # out may be J itself
+    np.maximum(period, 1e-300, out=period)
+    np.reciprocal(period, out=period)
+    np.log1p(period, out=period)
     period *= tau_rc
     period += tau_ref
-    period[~on] = np.inf
-    return period
+    return period, on
 
 
-def rates(kind: str, J, params: dict | None = None, dt: float = 0.001) -> np.ndarray:
-    """Steady-state firing rate (Hz) for input current J (any shape); see module doc."""
+def rates(kind: str, J, params: dict | None = None, dt: float = 0.001, out=None) -> np.ndarray:
+    """Steady-state firing rate (Hz) for input current J (any shape); see module doc.
+
+    ``out`` (lif, lif_rate: may be J itself) receives the rates without a temporary."""
     p = _params(kind, params)
     J = np.asarray(J, dtype=float)
     if kind in ("lif", "lif_rate"):
-        period = _lif_period(J, p["tau_rc"], p["tau_ref"])
-        return np.reciprocal(period, out=period)
+        period, on = _lif_period(J, p["tau_rc"], p["tau_ref"], out)
+        rate = np.reciprocal(period, out=period)
+        rate *= on
+        return rate
     if kind in ("relu", "spiking_relu"):
         return np.maximum(J, 0.0)
     if kind == "loihi_lif":
         tau_rc, tau_ref = loihi_lif_constants(p["tau_rc"], p["tau_ref"], dt)
-        period = _lif_period(J, tau_rc, tau_ref)
-        return 1.0 / (dt * np.ceil(period / dt))
+        period, on = _lif_period(J, tau_rc, tau_ref)
+        return on / (dt * np.ceil(period / dt))
     # loihi_spiking_relu
     period = np.full(J.shape, np.inf)
     on = J > 0
@@ -188,8 +193,8 @@ def max_rates_intercepts(kind: str, gain, bias, params: dict | None = None,
     return rates(kind, gain + bias, params, dt), c
 
 
-def tuning_currents(gain, bias, encoders, x, radius: float = 1.0) -> np.ndarray:
-    """Input currents J = gain * (x @ e.T) / radius + bias.
+def tuning_currents(gain, bias, encoders, x, radius: float = 1.0, out=None) -> np.ndarray:
+    """Input currents J = gain * (x @ e.T) / radius + bias (into ``out`` if given).
 
     gain, bias: (n,); encoders e: (n, d) unit rows; x: (m, d) -> J: (m, n).
     1-D encoders mean d = 1; with d = 1 a 1-D x is read as m points.
@@ -198,7 +203,7 @@ def tuning_currents(gain, bias, encoders, x, radius: float = 1.0) -> np.ndarray:
     e = e[:, None] if e.ndim == 1 else e
     x = np.asarray(x, float)
     x = x.reshape(-1, e.shape[1]) if x.ndim < 2 else x
-    J = x @ e.T
+    J = np.matmul(x, np.ascontiguousarray(e.T), out=out)  # (with e.T itself and out, numpy leaves BLAS: 30x)
     J *= np.asarray(gain) / radius
     J += np.asarray(bias)
     return J
@@ -209,13 +214,20 @@ def activities(kind: str, gain, bias, encoders, x, params: dict | None = None, d
     """Rates (m, n) of every neuron at every point x (m, d), computed a block of rows at a time.
 
     The same numbers as rates(kind, tuning_currents(...)), without the passes over
-    a full (m, n) temporary that make large ensembles memory-bound.
+    a full (m, n) temporary that make large ensembles memory-bound; LIF rates are
+    computed in place in the result (fresh temporaries a block cost page faults: 8x).
     """
     x = np.asarray(x, float)
     e = np.asarray(encoders, float)
     e = e[:, None] if e.ndim == 1 else e
     x = x.reshape(-1, e.shape[1]) if x.ndim < 2 else x
     out = np.empty((x.shape[0], e.shape[0]))
+    in_place = kind in ("lif", "lif_rate")
     for i in range(0, x.shape[0], block):
-        out[i:i + block] = rates(kind, tuning_currents(gain, bias, e, x[i:i + block], radius), params, dt)
+        rows = out[i:i + block]
+        J = tuning_currents(gain, bias, e, x[i:i + block], radius, out=rows)
+        if in_place:
+            rates(kind, J, params, dt, out=rows)
+        else:
+            rows[:] = rates(kind, J, params, dt)
     return out

@@ -56,16 +56,17 @@ def _syrk(A: np.ndarray, outer: bool) -> np.ndarray:
 
 
 MIXED_MIN = 1024  # from this many unknowns the Gram matrix is formed in float32 and refined
+REFINE_TOL = 1e-10  # refinement stops when the correction is below this fraction of the solution
 
 
 def _mixed(A: np.ndarray, Y: np.ndarray, damp2: float, dual: bool) -> np.ndarray:
     """Factor the Gram matrix in float32 (half the time of float64), then refine in float64.
 
     Iterative refinement: x <- x + G32^-1 r with the residual r = b - G x computed
-    from A in float64 without forming G, until the correction is below 1e-12 of x.
+    from A in float64 without forming G, until the correction is below REFINE_TOL of x.
     The float32 Gram differs from the exact one by ~1e-7 of its entries while the
     regulariser m sigma^2 bounds its smallest eigenvalue, so each step gains
-    several digits; the result matches the float64 solve to ~1e-10.
+    several digits (2-3 steps); the result matches the float64 solve to ~1e-9.
     """
     A32 = A.astype(np.float32)
     G = _syrk(A32, outer=dual)
@@ -80,7 +81,7 @@ def _mixed(A: np.ndarray, Y: np.ndarray, damp2: float, dual: bool) -> np.ndarray
     for _ in range(8):
         dx = scipy.linalg.cho_solve(cf, (b - apply(x)).astype(np.float32), check_finite=False)
         x += dx
-        if np.max(np.abs(dx)) <= 1e-12 * max(np.max(np.abs(x)), 1e-300):
+        if np.max(np.abs(dx)) <= REFINE_TOL * max(np.max(np.abs(x)), 1e-300):
             break
     return A.T @ x if dual else x
 

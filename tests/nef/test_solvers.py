@@ -37,6 +37,16 @@ def test_cholesky_primal_and_dual_match_normal_equations(shape, order):
         np.testing.assert_allclose(Dj, D[:, j], rtol=1e-10, atol=1e-14)
 
 
+def test_mixed_precision_solve_matches_the_float64_normal_equations():
+    """From MIXED_MIN unknowns the Gram matrix is factored in float32 and the solution refined."""
+    n = solvers.MIXED_MIN + 76
+    A, X = _population(n, 2 * n, 2)
+    Y = np.column_stack([X[:, 0], X[:, 0] * X[:, 1]])
+    D, info = solvers.solve_lstsq(A, Y, reg=0.1)
+    assert info.form == "primal"
+    np.testing.assert_allclose(D, _reference(A, Y, 0.1), rtol=1e-7, atol=1e-10 * np.abs(D).max())
+
+
 def test_gram_is_symmetric_product():
     A = np.random.default_rng(0).standard_normal((50, 20))
     for M in (A, np.asfortranarray(A), A[::2]):
