@@ -103,6 +103,10 @@ def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera:
     inputs = [n for n in (sim.input_names if sim is not None else []) if n in s.bindings.sensors]
     outputs = [n for n in (sim.output_names if sim is not None else []) if n in s.bindings.actuators]
     probes = _probe_reader(sim) if sim is not None else None
+    batch = getattr(sim, "batch", None)  # a batched target (torch) leads its arrays with the copies
+    if batch not in (None, 1):
+        raise ValueError(f"a closed loop drives one robot: the simulator runs {batch} copies (targets: torch: batch: 1)")
+    one = (lambda v: v[0]) if batch == 1 else (lambda v: v)  # noqa: E731
     # a network with neither outputs nor probes has no effect to show: it is not stepped (nor its cameras rendered)
     step_net = sim is not None and bool(sim.output_names or getattr(sim, "probe_names", True))
     cam = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, video_camera) if video_camera else -1
@@ -120,7 +124,7 @@ def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera:
     for n in range(1, steps + 1):
         t = world.time
         if step_net:
-            out = sim.step({name: s.bindings.sensors[name](world) for name in inputs})
+            out = {k: one(v) for k, v in sim.step({name: s.bindings.sensors[name](world) for name in inputs}).items()}
             for name in outputs:
                 s.bindings.actuators[name](world.data, out[name])
             for name, value in out.items():
@@ -137,7 +141,7 @@ def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera:
                 put(key, value)
         if probes is not None:
             for key, value in probes().items():
-                put(f"probe:{key}", value)
+                put(f"probe:{key}", one(value))
         put("t", t)
         if cam >= 0 and (n - 1) % frame_every == 0:
             frames.append(world.render((cam,), video_size))

@@ -100,6 +100,29 @@ def test_tiny_model_binds_and_reads(tmp_path):
     assert list(d.ctrl) == [-0.5, 7.0]  # twist has no ctrl range
 
 
+NET = SPEC + """ensembles:
+  a: {n_neurons: 50, dimensions: 2}
+connections:
+  - {from: pos, to: a}
+  - {from: "a[0]", to: push}
+probes:
+  a: {of: a, synapse: 0.01}
+"""
+
+
+@pytest.mark.parametrize("target", ["cpu", "torch"])
+def test_closed_loop_records_one_robot_on_every_target(tmp_path, target):
+    """A batched target (torch, batch 1) drives the loop like the others: outputs and probes of one copy."""
+    if target == "torch":
+        pytest.importorskip("torch")
+    path = write(tmp_path, NET)
+    ls = nspec.load(path)
+    s = loop.setup(ls.spec.robot, tmp_path / "tiny.xml", ls.spec.dt)
+    res = loop.run(s, nspec.compile(ls, target).simulator(), 0.2)
+    assert res.data["probe:a"].shape == (200, 2) and res.data["out:push"].shape == (200, 1)
+    assert np.all(np.isfinite(res.data["probe:a"]))
+
+
 @pytest.mark.parametrize("old,new,code", [
     ("joint: [slider, hinge]", "joint: [slider, hnge]", "NS501"),
     ("sensor: gyro,", "sensor: gyr0,", "NS501"),
