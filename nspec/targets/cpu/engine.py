@@ -1,16 +1,19 @@
 """The ``cpu`` engine: the executable definition of nspec's semantics.
 
 Planning (once, at build time) lays every signal out in one flat buffer and
-groups the work of a step into a few compiled kernel calls:
+writes a step as a program of compiled kernel instructions (``Plan._assemble``,
+``kernels.run``), run by one call where no host Python (nodes, layer ops)
+interrupts it:
 
 1. sources write their values (host values, a precomputed table for functions of t);
 2. every synapse delivers last step's state into its post accumulator
    (accumulators are zeroed first): the one-step delay of a synapse;
 3. level by level through the same-step graph (``synapse: null`` links):
    input projections, encoding and neuron updates (one kernel per neuron
-   kind), layer ops (one call per layer, nspec/targets/cpu/layers.py), host
+   kind; spiking neurons also list their spikes), layer ops (one call per layer, nspec/targets/cpu/layers.py), host
    nodes and functions, then the level's same-step connections
-   as one column-compressed matrix over the buffer;
+   as one column-compressed matrix over the buffer (spiking columns visited
+   through the spike list);
 4. synapse states take this step's inputs: y <- c y + (1 - c) u;
 5. PES moves learned decoders (after this step read them);
 6. probes filter and record.
