@@ -166,11 +166,25 @@ class Emulator:
             m = sp.csc_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                              shape=(self.N, S), dtype=np.float64)
             m.sum_duplicates()
-            self.colptr = m.indptr.astype(INT)
-            self.rows = m.indices.astype(INT)
-            self.wacc = np.rint(m.data).astype(INT)
+            ptr, idx, val = m.indptr, m.indices, np.rint(m.data)
         else:
-            self.colptr, self.rows, self.wacc = np.zeros(S + 1, INT), np.zeros(0, INT), np.zeros(0, INT)
+            ptr, idx, val = np.zeros(S + 1, INT), np.zeros(0, INT), np.zeros(0)
+        # a column that fills at least half of its row span is stored as one contiguous run
+        # (zeros included: a dense table's small weights round to 0), which vectorises
+        self.run_start = np.full(S, -1, INT)
+        cols_r, cols_w = [], []
+        for j in range(S):
+            r, w = idx[ptr[j]:ptr[j + 1]], val[ptr[j]:ptr[j + 1]]
+            if r.size and 2 * r.size >= r[-1] - r[0] + 1:
+                self.run_start[j] = r[0]
+                full = np.zeros(r[-1] - r[0] + 1)
+                full[r - r[0]] = w
+                r, w = np.arange(r[0], r[-1] + 1), full
+            cols_r.append(r)
+            cols_w.append(w)
+        self.colptr = np.concatenate([[0], np.cumsum([len(r) for r in cols_r])]).astype(INT)
+        self.rows = np.concatenate(cols_r + [np.zeros(0)]).astype(INT)
+        self.wacc = np.concatenate(cols_w + [np.zeros(0)]).astype(INT)
 
     def _plan_inputs(self) -> None:
         dim, sign, inv_r, inc = [], [], [], []
@@ -240,7 +254,7 @@ class Emulator:
         for sink, s in self.y_slices:
             self.y[s] = outs[sink]
         K.inputs_and_deliver(self.sv, self.y, self.gen_dim, self.gen_sign, self.gen_inv_r, self.gen_inc, self.gen_v,
-                             self.gen_offset, self.colptr, self.rows, self.wacc, self.acc)
+                             self.gen_offset, self.colptr, self.rows, self.wacc, self.run_start, self.acc)
         for t in self.learned_tables.values():
             K.deliver_dense(self.sv, t["pre_off"], t["w"], t["shift"], t["rows"], self.acc)
         K.compartments(self.sv, self.acc, self.u, self.v, self.cnt, self.ukeep, self.vkeep, self.bias, self.vth,

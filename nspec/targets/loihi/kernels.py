@@ -55,8 +55,12 @@ def _decay(x, keep):
 
 
 @njit(cache=True, nogil=True)
-def inputs_and_deliver(sv, y, gen_dim, gen_sign, gen_inv_r, gen_inc, gen_v, gen_offset, colptr, rows, wacc, acc):
-    """Host generators write their spikes into sv; acc <- sum of static synapses over spiking sources."""
+def inputs_and_deliver(sv, y, gen_dim, gen_sign, gen_inv_r, gen_inc, gen_v, gen_offset, colptr, rows, wacc,
+                       run_start, acc):
+    """Host generators write their spikes into sv; acc <- sum of static synapses over spiking sources.
+
+    run_start[j] >= 0: column j's rows are run_start[j], run_start[j] + 1, ... (a dense
+    table's column), added as one contiguous run, which vectorises."""
     for m in range(gen_v.shape[0]):
         z = y[gen_dim[m]] * gen_inv_r[m]
         if z > 1.0:
@@ -74,8 +78,16 @@ def inputs_and_deliver(sv, y, gen_dim, gen_sign, gen_inv_r, gen_inc, gen_v, gen_
         acc[i] = 0
     for j in range(colptr.shape[0] - 1):
         if sv[j] != 0:
-            for p in range(colptr[j], colptr[j + 1]):
-                acc[rows[p]] += wacc[p]
+            p0, p1 = colptr[j], colptr[j + 1]
+            r0 = run_start[j]
+            if r0 >= 0:
+                a = acc[r0:r0 + p1 - p0]
+                w = wacc[p0:p1]
+                for k in range(p1 - p0):
+                    a[k] += w[k]
+            else:
+                for p in range(p0, p1):
+                    acc[rows[p]] += wacc[p]
 
 
 @njit(cache=True, nogil=True)
