@@ -21,6 +21,35 @@ def best_lag_rmse(y: np.ndarray, ref: np.ndarray, mask: np.ndarray, max_lag: int
     return best
 
 
+# The communication channel of REFERENCE section 4, model (a) (n neurons an ensemble).
+CHANNEL = """
+nspec: 1
+name: channel
+seed: {seed}
+inputs:
+  u: {{function: "sin(2 * pi * t)"}}
+ensembles:
+  a: {{n_neurons: {n}, dimensions: 1}}
+  b: {{n_neurons: {n}, dimensions: 1}}
+connections:
+  - {{from: u, to: a}}
+  - {{from: a, to: b}}
+probes:
+  b: {{of: b, synapse: 0.01}}
+"""
+
+
+def channel(seed: int = 0, n: int = 100) -> str:
+    return CHANNEL.format(seed=seed, n=n)
+
+
+def channel_rmse(data: dict) -> float:
+    """RMSE of the channel's probe over t in (0.1, 5.1] s against the input filtered the same way, best lag."""
+    t = data["t"]
+    ref = lowpass(lowpass(lowpass(np.sin(2 * np.pi * t), 0.005), 0.005), 0.01)
+    return best_lag_rmse(data["b"][:, 0], ref, (t > 0.1) & (t <= 5.1))[0]
+
+
 # A PES model shared by the cpu and loihi tests: post learns to equal -stim.
 PES = """
 nspec: 1

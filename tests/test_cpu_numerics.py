@@ -9,31 +9,10 @@ from nspec.nef import neurons
 from nspec.passes import nef_build
 from nspec.targets.cpu import kernels as K
 
-from .helpers import PES, best_lag_rmse, lowpass
+from .helpers import PES, best_lag_rmse, channel, channel_rmse, lowpass
 
-CHANNEL = """
-nspec: 1
-name: channel
-seed: {seed}
-inputs:
-  u: {{function: "sin(2 * pi * t)"}}
-ensembles:
-  a: {{n_neurons: {n}, dimensions: 1}}
-  b: {{n_neurons: {n}, dimensions: 1}}
-connections:
-  - {{from: u, to: a}}
-  - {{from: a, to: b}}
-probes:
-  b: {{of: b, synapse: 0.01}}
-"""
-
-
-def channel_rmse(n: int, seed: int) -> float:
-    spec = nspec.loads(CHANNEL.format(n=n, seed=seed), path="channel.yaml")
-    data = nspec.compile(spec).simulator().run(5.2)
-    t = data["t"]
-    ref = lowpass(lowpass(lowpass(np.sin(2 * np.pi * t), 0.005), 0.005), 0.01)
-    return best_lag_rmse(data["b"][:, 0], ref, (t > 0.1) & (t <= 5.1))[0]
+def run_channel(n: int, seed: int) -> float:
+    return channel_rmse(nspec.compile(nspec.loads(channel(seed, n), path="channel.yaml")).simulator().run(5.2))
 
 
 @pytest.mark.parametrize("kind", ["lif", "lif_rate", "relu", "spiking_relu"])
@@ -117,13 +96,13 @@ def test_lif_kernel_equals_the_documented_update():
 
 def test_channel_100_neurons_matches_the_peer():
     """Peer: RMSE 0.0201 (one seed). Median over seeds 0-5 must be <= 0.021; measured 0.0204."""
-    rmse = sorted(channel_rmse(100, seed) for seed in range(6))
+    rmse = sorted(run_channel(100, seed) for seed in range(6))
     assert np.median(rmse) <= 0.021, rmse
 
 
 def test_channel_1000_neurons_matches_the_peer():
     """Peer: RMSE 0.0085. Measured 0.0088 at seed 0, mean 0.0085 over seeds 0-5."""
-    assert channel_rmse(1000, 0) <= 0.009
+    assert run_channel(1000, 0) <= 0.009
 
 
 FUNCTIONS = """

@@ -20,6 +20,9 @@ Loihi rates snap to 1/(dt*k) for integer k >= 1 (1000/k Hz at dt = 1 ms).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 KINDS = ("lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu")
@@ -215,7 +218,8 @@ def activities(kind: str, gain, bias, encoders, x, params: dict | None = None, d
 
     The same numbers as rates(kind, tuning_currents(...)), without the passes over
     a full (m, n) temporary that make large ensembles memory-bound; LIF rates are
-    computed in place in the result (fresh temporaries a block cost page faults: 8x).
+    computed in place in the result. Large matrices are split over the cores (numpy's
+    ufuncs release the GIL).
     """
     x = np.asarray(x, float)
     e = np.asarray(encoders, float)
@@ -223,11 +227,24 @@ def activities(kind: str, gain, bias, encoders, x, params: dict | None = None, d
     x = x.reshape(-1, e.shape[1]) if x.ndim < 2 else x
     out = np.empty((x.shape[0], e.shape[0]))
     in_place = kind in ("lif", "lif_rate")
-    for i in range(0, x.shape[0], block):
-        rows = out[i:i + block]
-        J = tuning_currents(gain, bias, e, x[i:i + block], radius, out=rows)
-        if in_place:
-            rates(kind, J, params, dt, out=rows)
-        else:
-            rows[:] = rates(kind, J, params, dt)
+
+    def fill(lo: int, hi: int) -> None:
+        for i in range(lo, hi, block):
+            rows = out[i:min(i + block, hi)]
+            J = tuning_currents(gain, bias, e, x[i:min(i + block, hi)], radius, out=rows)
+            if in_place:
+                rates(kind, J, params, dt, out=rows)
+            else:
+                rows[:] = rates(kind, J, params, dt)
+
+    workers = min(os.cpu_count() or 1, max(1, out.size // PARALLEL_ENTRIES))
+    if workers == 1:
+        fill(0, x.shape[0])
+        return out
+    edges = np.linspace(0, x.shape[0], workers + 1).astype(int)
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(fill, edges[:-1], edges[1:]))
     return out
+
+
+PARALLEL_ENTRIES = 4_000_000  # an activities matrix this large is split over the cores

@@ -18,34 +18,15 @@ from nspec.targets.loihi import kernels as K
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from helpers import PES, best_lag_rmse, lowpass  # noqa: E402
+from helpers import PES, channel, channel_rmse, lowpass  # noqa: E402
 
 DT = 0.001
-CHANNEL = """
-nspec: 1
-name: channel
-seed: {seed}
-inputs:
-  u: {{function: "sin(2 * pi * t)"}}
-ensembles:
-  a: {{n_neurons: 100, dimensions: 1}}
-  b: {{n_neurons: 100, dimensions: 1}}
-connections:
-  - {{from: u, to: a}}
-  - {{from: a, to: b}}
-probes:
-  b: {{of: b, synapse: 0.01}}
-"""
-
 def compile_text(text: str, **options):
     return nspec.compile(nspec.loads(text, path="spec.yaml"), "loihi", options=options or None)
 
 
-def channel_rmse(seed: int, **options) -> float:
-    data = compile_text(CHANNEL.format(seed=seed), **options).simulator().run(5.2)
-    t = data["t"]
-    ref = lowpass(lowpass(lowpass(np.sin(2 * np.pi * t), 0.005), 0.005), 0.01)
-    return best_lag_rmse(data["b"][:, 0], ref, (t > 0.1) & (t <= 5.1))[0]
+def run_channel(seed: int, **options) -> float:
+    return channel_rmse(compile_text(channel(seed), **options).simulator().run(5.2))
 
 
 # -- discretisation and rate curves -------------------------------------------------
@@ -53,7 +34,7 @@ def test_discretisation_matches_the_reference():
     assert fixed.loihi_synapse_decay(0.005, DT) == 741
     assert fixed.loihi_decay(0.02, DT) == 200
     assert fixed.loihi_refractory_steps(0.002, DT) == 3
-    chip = meta.get(compile_text(CHANNEL.format(seed=0)).graph, "loihi.chip")
+    chip = meta.get(compile_text(channel(0)).graph, "loihi.chip")
     a = next(g for g in chip["groups"] if g["name"] == "a")
     assert (a["du"], a["dv"], a["ref"]) == (741, 200, 3)
 
@@ -95,13 +76,13 @@ def test_integer_compartments_fire_at_the_rate_curve(kind):
 # -- emulator numbers -------------------------------------------------------------------
 def test_channel_rmse_on_loihi():
     """Issue bound 0.04 (NengoLoihi's emulator: 0.0516). Measured 0.0334, 0.0326, 0.0321 for seeds 0-2."""
-    rmse = [channel_rmse(seed) for seed in range(3)]
+    rmse = [run_channel(seed) for seed in range(3)]
     assert max(rmse) <= 0.04, rmse
 
 
 def test_channel_with_full_weights():
     """chip_connections: weights skips the decode neurons. Measured 0.031."""
-    assert channel_rmse(0, chip_connections="weights") <= 0.04
+    assert run_channel(0, chip_connections="weights") <= 0.04
 
 
 def test_pes_learns_on_loihi():
@@ -166,7 +147,7 @@ def test_emulator_is_bit_identical_across_processes():
 
 
 def test_step_api_and_artifact_round_trip(tmp_path):
-    text = CHANNEL.format(seed=1).replace("probes:", "outputs:\n  y: {dimensions: 1}\nprobes:") + \
+    text = channel(1).replace("probes:", "outputs:\n  y: {dimensions: 1}\nprobes:") + \
         "  sa: {of: a, kind: spikes}\n" + "connections_extra: null\n"
     text = text.replace("connections_extra: null\n", "").replace(
         "  - {from: a, to: b}", "  - {from: a, to: b}\n  - {from: b, to: y}")
@@ -197,7 +178,7 @@ SMALL_PROFILE = (Path(nspec.__file__).parent / "targets/loihi/profiles/loihi1.ya
 def test_a_user_profile_relative_to_the_spec_splits_blocks_over_chips(tmp_path):
     (tmp_path / "small.yaml").write_text(SMALL_PROFILE)
     spec = tmp_path / "s.yaml"
-    spec.write_text(CHANNEL.format(seed=0).replace("n_neurons: 100", "n_neurons: 300") +
+    spec.write_text(channel(0).replace("n_neurons: 100", "n_neurons: 300") +
                     "targets:\n  loihi: {profile: small.yaml}\n")
     art = nspec.compile(str(spec), "loihi")
     place = meta.get(art.graph, "loihi.placement")
@@ -210,7 +191,7 @@ def test_a_user_profile_relative_to_the_spec_splits_blocks_over_chips(tmp_path):
 def test_fan_in_over_the_input_axons_names_the_spec_line(tmp_path):
     (tmp_path / "small.yaml").write_text(SMALL_PROFILE)
     spec = tmp_path / "s.yaml"
-    spec.write_text(CHANNEL.format(seed=0).replace("b: {n_neurons: 100", "b: {n_neurons: 30")
+    spec.write_text(channel(0).replace("b: {n_neurons: 100", "b: {n_neurons: 30")
                     .replace("a: {n_neurons: 100", "a: {n_neurons: 500") +
                     "targets:\n  loihi: {profile: small.yaml, chip_connections: weights}\n")
     with pytest.raises(NSpecError) as e:
@@ -223,7 +204,7 @@ def test_fan_in_over_the_input_axons_names_the_spec_line(tmp_path):
 def test_too_many_chips_is_ns402(tmp_path):
     (tmp_path / "small.yaml").write_text(SMALL_PROFILE)
     spec = tmp_path / "s.yaml"
-    spec.write_text(CHANNEL.format(seed=0).replace("n_neurons: 100", "n_neurons: 390") +
+    spec.write_text(channel(0).replace("n_neurons: 100", "n_neurons: 390") +
                     "targets:\n  loihi: {profile: small.yaml}\n")
     with pytest.raises(NSpecError) as e:
         nspec.compile(str(spec), "loihi")
@@ -235,7 +216,7 @@ def test_too_many_chips_is_ns402(tmp_path):
 def test_bad_profiles_are_ns403(tmp_path, change):
     (tmp_path / "bad.yaml").write_text(SMALL_PROFILE.replace(*change))
     spec = tmp_path / "s.yaml"
-    spec.write_text(CHANNEL.format(seed=0) + "targets:\n  loihi: {profile: bad.yaml}\n")
+    spec.write_text(channel(0) + "targets:\n  loihi: {profile: bad.yaml}\n")
     with pytest.raises(NSpecError) as e:
         nspec.compile(str(spec), "loihi")
     assert e.value.codes == ["NS403"]
@@ -243,12 +224,12 @@ def test_bad_profiles_are_ns403(tmp_path, change):
 
 def test_unknown_shipped_profile_is_ns403():
     with pytest.raises(NSpecError) as e:
-        compile_text(CHANNEL.format(seed=0), profile="loihi9")
+        compile_text(channel(0), profile="loihi9")
     assert e.value.codes == ["NS403"]
 
 
 def test_two_synapses_into_one_ensemble_is_ns401():
-    text = CHANNEL.format(seed=0).replace("  - {from: u, to: a}", "  - {from: u, to: a}\n  - {from: u, to: b, synapse: 0.01}")
+    text = channel(0).replace("  - {from: u, to: a}", "  - {from: u, to: a}\n  - {from: u, to: b, synapse: 0.01}")
     with pytest.raises(NSpecError) as e:
         compile_text(text)
     assert e.value.codes == ["NS401"] and e.value.diagnostics[0].loc.line == 13
@@ -256,12 +237,12 @@ def test_two_synapses_into_one_ensemble_is_ns401():
 
 def test_rate_neurons_are_ns401():
     with pytest.raises(NSpecError) as e:
-        compile_text(CHANNEL.format(seed=0).replace("a: {n_neurons: 100, dimensions: 1}",
+        compile_text(channel(0).replace("a: {n_neurons: 100, dimensions: 1}",
                                                     "a: {n_neurons: 100, dimensions: 1, neuron: lif_rate}"))
     assert e.value.codes == ["NS401"] and e.value.diagnostics[0].loc.line == 8
 
 
 def test_optimal_allocator_through_the_spec_option():
-    art = compile_text(CHANNEL.format(seed=0), allocator="optimal")
+    art = compile_text(channel(0), allocator="optimal")
     place = meta.get(art.graph, "loihi.placement")
     assert place["allocator"] == "optimal" and place["n_cores"] == 1
