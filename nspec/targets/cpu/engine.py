@@ -508,8 +508,8 @@ class Plan:
         for owner, attr, off in state:
             a = getattr(owner, attr)
             setattr(owner, attr, self.F[off:off + a.size].reshape(a.shape))
-        views = {id(D): self.F[off:off + D.size].reshape(D.shape)
-                 for D, off in ((D, D_off[id(D)]) for D, _ in self.learned_D.values())}
+        views = {id(D): self.F[D_off[id(D)]:D_off[id(D)] + D.size].reshape(D.shape)
+                 for D, _ in self.learned_D.values()}
         for r in self.learners:
             r.D = views[id(r.D)]
         self.learned_D = {name: (views[id(D)], pre_lo) for name, (D, pre_lo) in self.learned_D.items()}
