@@ -70,3 +70,12 @@ connections:
 probes:
   post: {of: post, synapse: 0.05}
 """
+
+
+def pes_error(data: dict) -> tuple[float, float]:
+    """(early, late) RMS of |post + stim| for the PES model (stim through the same filters): t in (0.05, 0.5) and t > 9."""
+    t = data["t"]
+    stim = np.stack([0.6 * np.sin(2 * np.pi * t), 0.6 * np.cos(2 * np.pi * 0.7 * t)], axis=1)
+    target = lowpass(lowpass(lowpass(-stim, 0.005), 0.005), 0.05)
+    err = np.linalg.norm(data["post"] - target, axis=1)
+    return float(np.sqrt(np.mean(err[(t > 0.05) & (t < 0.5)] ** 2))), float(np.sqrt(np.mean(err[t > 9.0] ** 2)))

@@ -9,7 +9,12 @@ from nspec.nef import neurons
 from nspec.passes import nef_build
 from nspec.targets.cpu import kernels as K
 
-from .helpers import PES, best_lag_rmse, channel, channel_rmse, lowpass
+from .helpers import PES, best_lag_rmse, channel, channel_rmse, lowpass, pes_error
+
+def kernel_step(kind: int, J, out, v, ref, p, dt) -> None:
+    """One kernel step of len(J) neurons (with the spike-list scratch the kernel needs)."""
+    K.step_neurons(kind, J, out, 0, v, ref, *p, dt, np.zeros(len(J) + 1, np.int64), np.zeros(1, np.int64))
+
 
 def run_channel(n: int, seed: int) -> float:
     return channel_rmse(nspec.compile(nspec.loads(channel(seed, n), path="channel.yaml")).simulator().run(5.2))
@@ -57,7 +62,7 @@ def test_spiking_kernels_fire_at_their_rate_curves(kind):
     total = np.zeros(n)
     steps = 20000
     for _ in range(steps):
-        K.neurons(K.KIND_IDS[kind], J, out, v, ref, *p, dt)
+        kernel_step(K.KIND_IDS[kind], J, out, v, ref, p, dt)
         total += out
     params = {"tau_rc": 0.02, "tau_ref": 0.002} if "lif" in kind else {}
     # spike counts over 20 s are integers: the rate agrees to within one spike
@@ -80,7 +85,7 @@ def test_lif_kernel_equals_the_documented_update():
     spikes = 0
     for step in range(3000):
         J = rng.uniform(0.5, 8.0, n)
-        K.neurons(0, J, out, v, ref, *p, dt)
+        kernel_step(0, J, out, v, ref, p, dt)
         r = r - dt
         d = np.clip(dt - r, 0, dt)
         vr = vr + (J - vr) * -np.expm1(-d / tau_rc)
@@ -146,10 +151,5 @@ def test_function_decoding():
 def test_pes_learns_a_linear_map():
     """post should come to equal -stim: the decoded error falls at least 10x within 10 s."""
     data = nspec.compile(nspec.loads(PES, path="pes.yaml")).simulator().run(10.0)
-    t = data["t"]
-    stim = np.stack([0.6 * np.sin(2 * np.pi * t), 0.6 * np.cos(2 * np.pi * 0.7 * t)], axis=1)
-    target = lowpass(lowpass(lowpass(-stim, 0.005), 0.005), 0.05)
-    err = np.linalg.norm(data["post"] - target, axis=1)
-    early = np.sqrt(np.mean(err[(t > 0.05) & (t < 0.5)] ** 2))
-    late = np.sqrt(np.mean(err[t > 9.0] ** 2))
+    early, late = pes_error(data)
     assert late * 10 <= early, (early, late)

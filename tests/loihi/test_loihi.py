@@ -18,7 +18,7 @@ from nspec.targets.loihi import kernels as K
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from helpers import PES, channel, channel_rmse, lowpass  # noqa: E402
+from helpers import PES, channel, channel_rmse, pes_error  # noqa: E402
 
 DT = 0.001
 def compile_text(text: str, **options):
@@ -88,12 +88,7 @@ def test_channel_with_full_weights():
 def test_pes_learns_on_loihi():
     """post comes to equal -stim: the decoded error falls at least 5x within 10 s (measured 8.6x; cpu 10.7x)."""
     data = compile_text(PES).simulator().run(10.0)
-    t = data["t"]
-    stim = np.stack([0.6 * np.sin(2 * np.pi * t), 0.6 * np.cos(2 * np.pi * 0.7 * t)], axis=1)
-    target = lowpass(lowpass(lowpass(-stim, 0.005), 0.005), 0.05)
-    err = np.linalg.norm(data["post"] - target, axis=1)
-    early = np.sqrt(np.mean(err[(t > 0.05) & (t < 0.5)] ** 2))
-    late = np.sqrt(np.mean(err[t > 9.0] ** 2))
+    early, late = pes_error(data)
     assert late * 5 <= early, (early, late)
 
 

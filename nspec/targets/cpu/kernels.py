@@ -93,12 +93,6 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
                      seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], dt, spikes, n_spikes)
 
 
-@njit(cache=True, nogil=True)
-def neurons(kind, J, out, v, ref, p1, p2, p3, dt):
-    """One step of len(J) neurons of one kind into ``out`` (constants as in :func:`step_neurons`)."""
-    step_neurons(kind, J, out, 0, v, ref, p1, p2, p3, dt, np.empty(J.shape[0] + 1, np.int64), np.zeros(1, np.int64))
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes):
     """One step of len(J) neurons of one kind; activities go to ``out``.

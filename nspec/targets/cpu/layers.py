@@ -104,13 +104,16 @@ class Copy:
 
 
 @njit(cache=True, nogil=True)
-def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, ref, p1, p2, p3, dt):
-    """out = G(scale * in) / scale on buf[lo_out:], G one step of the neuron kind; returns sum of G (Hz)."""
+def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, ref, p1, p2, p3, dt, spikes, n_spikes):
+    """out = G(scale * in) / scale on buf[lo_out:], G one step of the neuron kind; returns sum of G (Hz).
+
+    spikes, n_spikes: the kernel's spike-list scratch (a layer's spikes are not listed)."""
     n = J.shape[0]
     for i in range(n):
         J[i] = scale * buf[lo_in + i]
     out = buf[lo_out:lo_out + n]
-    K.neurons(kind, J, out, v, ref, p1, p2, p3, dt)
+    n_spikes[0] = 0
+    K.step_neurons(kind, J, out, 0, v, ref, p1, p2, p3, dt, spikes, n_spikes)
     total = 0.0
     inv = 1.0 / scale
     for i in range(n):
@@ -138,11 +141,12 @@ class NeuronStep:
             self.p = (1.0 - nef_neurons.loihi_decay(nrn.tau_rc, dt) / 4095.0, float(round(nrn.tau_ref / dt)), 0.0)
         else:
             self.p = (0.0, 0.0, 0.0)
+        self.spikes, self.n_spikes = np.zeros(n + 1, np.int64), np.zeros(1, np.int64)  # kernel scratch
         self.total = 0.0  # sum over steps and neurons of G (Hz)
 
     def __call__(self, buf):
         self.total += neuron_layer(self.kind, buf, self.lo_in, self.lo_out, self.scale, self.J, self.v, self.ref,
-                                   *self.p, self.dt)
+                                   *self.p, self.dt, self.spikes, self.n_spikes)
 
 
 def plan(o, layout, dtype, dt):

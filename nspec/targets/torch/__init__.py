@@ -14,6 +14,7 @@ device round trip per step.
 from __future__ import annotations
 
 from .. import Capabilities
+from ..cpu import pipeline  # noqa: F401 - the same built graph as cpu
 
 CAPABILITIES = Capabilities(
     neuron_types=frozenset({"lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu"}),
@@ -23,13 +24,6 @@ CAPABILITIES = Capabilities(
 )
 
 
-def pipeline(options: dict) -> list[str]:
-    return [
-        "seed",         # every ensemble gets its own seed, derived from its name
-        "fold_linear",  # remove pass-through/sum nodes between linear maps
-        "prune",        # drop what no probe or output depends on
-        "nef_build",    # gains, biases, encoders; decoders and full weights
-    ]
 
 
 def require_torch():
