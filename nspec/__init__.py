@@ -3,7 +3,7 @@
 from importlib.metadata import PackageNotFoundError, version as _version
 
 try:
-    __version__ = _version("nspec")
+    __version__ = _version("nspec-neuro")  # the distribution name; the import name is nspec
 except PackageNotFoundError:  # running from a source tree without an install
     __version__ = "0.0.0+unknown"
 

@@ -52,7 +52,7 @@ def check(loaded) -> list[Diagnostic]:
         return []
     if not available():
         return [Diagnostic("NS500", "the robot block cannot be checked: the mujoco package is not installed",
-                           loaded.loc(("robot", "mjcf")), "robot.mjcf", ("pip install 'nspec[mujoco]'",),
+                           loaded.loc(("robot", "mjcf")), "robot.mjcf", ("pip install 'nspec-neuro[mujoco]'",),
                            Severity.WARNING)]
     from .binding import check_spec
 

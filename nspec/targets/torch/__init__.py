@@ -34,7 +34,7 @@ def require_torch():
         from ...diagnostics import Diagnostic, NSpecError
 
         raise NSpecError([Diagnostic("NS401", "the torch target needs the torch package: "
-                                              "pip install 'nspec[torch]'")]) from None
+                                              "pip install 'nspec-neuro[torch]'")]) from None
     return torch
 
 
