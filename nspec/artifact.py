@@ -4,7 +4,9 @@ An artifact directory holds ``manifest.json`` (format version, nspec version,
 spec hash, dt, target, I/O map, probes, capabilities used, and the built graph
 with its arrays referenced by key), ``params.npz`` (the arrays) and
 ``report.txt``. It is written to a temporary directory next to the
-destination and renamed into place, so a reader never sees half an artifact.
+destination and renamed into place, so a reader never sees half an artifact;
+it replaces only a missing or empty folder or an earlier artifact
+(:mod:`nspec.outputs`).
 ``nspec run DIR`` needs nothing but the directory.
 """
 
@@ -12,15 +14,13 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import __version__, ir
+from . import __version__, ir, outputs
 from .diagnostics import Collector, NSpecError
 from .ir.serialize import graph_from_data, graph_to_data
 from .passes import Context, PassLog, run_pipeline
@@ -108,31 +108,26 @@ class Artifact:
 
     # -- disk -------------------------------------------------------------------------
     def save(self, directory: str | os.PathLike) -> Path:
-        dest = Path(directory)
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
-        try:
-            data, arrays = graph_to_data(self.graph)
-            (tmp / "manifest.json").write_text(json.dumps(self.manifest(data), indent=1) + "\n")
-            np.savez(tmp / "params.npz", **arrays)
-            (tmp / "report.txt").write_text(self.report())
-            files = getattr(self.target_module(), "artifact_files", None)
-            for name, content in (files(self) if files else {}).items():  # e.g. board.json, report.html
-                mode = "wb" if isinstance(content, bytes) else "w"
-                with open(tmp / name, mode) as f:
-                    f.write(content)
-            _robot_write(self, tmp)
-            if dest.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old.", dir=dest.parent))
-                os.replace(dest, old / "artifact")
-                os.replace(tmp, dest)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, dest)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return dest
+        """Write the artifact to ``directory`` atomically (nspec.outputs).
+
+        ``directory`` may be missing, empty or an earlier nspec artifact; anything else (a
+        folder of other files, a file, the current folder, a folder holding the spec) is
+        refused with NS120 before anything is written.
+        """
+        spec = self.graph.meta_dict().get("spec")
+        keep = [spec] if spec and not str(spec).startswith("<") else []
+        return outputs.replace_dir(outputs.artifact_dest(directory, keep), self._write)
+
+    def _write(self, out: outputs.OutputDir) -> None:
+        data, arrays = graph_to_data(self.graph)
+        out.write("manifest.json", json.dumps(self.manifest(data), indent=1) + "\n")
+        out.write("params.npz", lambda f: np.savez(f, **arrays))
+        out.write("report.txt", self.report())
+        files = getattr(self.target_module(), "artifact_files", None)
+        for name, content in (files(self) if files else {}).items():  # e.g. board.json, report.html
+            out.write(name, content)
+        for name, content in (self.robot.files.items() if self.robot is not None else ()):
+            out.write(name, content)
 
 
 def is_artifact(path: str | os.PathLike) -> bool:
@@ -210,12 +205,6 @@ def _robot_section(ls):
     from .robots.artifact import from_spec
 
     return from_spec(ls)
-
-
-def _robot_write(art: Artifact, tmp: Path) -> None:
-    for name, content in (art.robot.files.items() if art.robot is not None else ()):
-        (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp / name).write_bytes(content)
 
 
 def _robot_read(d: Path, manifest: dict):

@@ -109,7 +109,9 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
     text = json.dumps(json_schema(), indent=2)
     if args.output:
-        Path(args.output).write_text(text + "\n", encoding="utf-8")
+        from .outputs import write_file
+
+        write_file(args.output, text + "\n")  # missing parent folders are made
         print(f"wrote {args.output}")
     else:
         print(text)
@@ -134,6 +136,9 @@ def _compile(spec_path: str, target: str, args: argparse.Namespace):
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
+    from .outputs import artifact_dest
+
+    artifact_dest(args.output, [args.spec])  # refuse a destination before compiling (save checks again)
     art = _compile(args.spec, args.target, args)
     out = art.save(args.output)
     print(art.report(), end="")
@@ -156,27 +161,29 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from .plots import probe_plot
 
+    from .outputs import file_name, run_dir
+
     art = _artifact_or_spec(args.spec, args.target, args)
+    out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
         from .robots.cli import run_robot
 
-        return run_robot(art, args)
+        return run_robot(art, args, out)
     sim = art.simulator()
     data = sim.run(args.duration, progress=not args.quiet)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    np.savez(out / "probes.npz", **data)
+    out.write("probes.npz", lambda f: np.savez(f, **data))
     kinds = art.io()["probes"]
     written = []
     if not args.no_plots:
         for name, values in data.items():
             if name != "t":
-                written.append(probe_plot(name, data["t"], values, kinds[name]["what"], out / f"{name}.png"))
+                written.append(out.write(file_name(name, ".png"), lambda f: probe_plot(
+                    name, data["t"], values, kinds[name]["what"], f)))
     print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
     rates = sim.layer_rates() if hasattr(sim, "layer_rates") else {}
     if rates:
         print("mean firing rate per layer: " + ", ".join(f"{k} {v:.1f} Hz" for k, v in rates.items()))
-    print(f"wrote {out / 'probes.npz'}" + (f" and {len(written)} plot(s)" if written else ""))
+    print(f"wrote {out.root / 'probes.npz'}" + (f" and {len(written)} plot(s)" if written else ""))
     if len(data) == 1:
         print("note: the spec has no probes, so nothing was recorded", file=sys.stderr)
     return EXIT_OK
@@ -184,9 +191,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     path = Path(args.artifact) / "report.txt"
-    if not path.is_file():
-        raise UsageError(f"{args.artifact} is not an nspec artifact (no report.txt)")
-    print(path.read_text(), end="")
+    if path.is_symlink() or not path.is_file():  # only the artifact's own regular file, never a link out of it
+        raise UsageError(f"{args.artifact} is not an nspec artifact (no report.txt file)")
+    print(path.read_text(encoding="utf-8", errors="replace"), end="")
     return EXIT_OK
 
 
@@ -211,9 +218,11 @@ def cmd_plot_tuning(args: argparse.Namespace) -> int:
     if e.represented == 1:
         J = np.asarray(e.gain)[None, :] * (x[:, None] * np.asarray(e.encoders)[:, 0]) + np.asarray(e.bias)
     rates = neurons.rates(e.neuron.kind, J, e.neuron.params(), art.graph.dt)
-    out = Path(args.output or f"{args.ensemble}_tuning.png")
-    tuning_plot(e.name, x * e.radius, rates, e.neuron.kind, out,
-                "x" if e.represented == 1 else "x along each neuron's encoder")
+    from .outputs import file_name, write_file
+
+    out = Path(args.output or file_name(args.ensemble, "_tuning.png"))
+    write_file(out, lambda f: tuning_plot(e.name, x * e.radius, rates, e.neuron.kind, f,
+                                          "x" if e.represented == 1 else "x along each neuron's encoder"))
     print(f"wrote {out}")
     return EXIT_OK
 

@@ -40,6 +40,11 @@ CODES: dict[str, str] = {
     "NS115": "unsupported format version",
     "NS116": "malformed reference",
     "NS117": "invalid value",
+    # NS12x: where nspec writes
+    "NS120": "output location refused",
+    "NS121": "output name not allowed",
+    "NS122": "output path leaves the output folder",
+    "NS123": "output cannot be written",
     # NS2xx: meaning
     "NS201": "unknown reference",
     "NS202": "duplicate name",

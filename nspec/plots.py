@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -16,7 +17,7 @@ def _pyplot():
     return plt
 
 
-def probe_plot(name: str, t: np.ndarray, data: np.ndarray, what: str, path: Path) -> Path:
+def probe_plot(name: str, t: np.ndarray, data: np.ndarray, what: str, path: Path | BinaryIO) -> Path:
     """One probe over time; batched data (B, steps, size) from the torch target shows copy 0."""
     plt = _pyplot()
     batch = ""
@@ -38,12 +39,12 @@ def probe_plot(name: str, t: np.ndarray, data: np.ndarray, what: str, path: Path
             ax.legend([f"[{i}]" for i in range(data.shape[1])], loc="upper right", fontsize=7, ncol=4)
     ax.set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, format="png")
     plt.close(fig)
     return path
 
 
-def tuning_plot(name: str, x: np.ndarray, rates: np.ndarray, kind: str, path: Path, xlabel: str = "x",
+def tuning_plot(name: str, x: np.ndarray, rates: np.ndarray, kind: str, path: Path | BinaryIO, xlabel: str = "x",
                 max_lines: int = 50) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
@@ -53,6 +54,6 @@ def tuning_plot(name: str, x: np.ndarray, rates: np.ndarray, kind: str, path: Pa
     shown = min(rates.shape[1], max_lines)
     ax.set_title(f"{name}: tuning curves of {shown} of {rates.shape[1]} {kind} neurons")
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, format="png")
     plt.close(fig)
     return path

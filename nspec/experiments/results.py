@@ -19,7 +19,6 @@ import fcntl
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -32,20 +31,9 @@ class StoreBusy(Exception):
 
 
 def write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from ..outputs import write_file
+
+    write_file(path, text, sync=True)
 
 
 def _cell(value: Any) -> str:
@@ -65,7 +53,13 @@ class Store:
     # -- locking ------------------------------------------------------------------
     def lock(self) -> None:
         self.dir.mkdir(parents=True, exist_ok=True)
-        f = open(self.dir / ".lock", "w")
+        from ..outputs import fail
+
+        try:  # O_NOFOLLOW: a .lock symlink is neither followed nor truncated
+            f = os.fdopen(os.open(self.dir / ".lock", os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW, 0o666), "w")
+        except OSError as e:
+            raise fail("NS123", f"cannot lock {self.dir / '.lock'}: {e.strerror or e}",
+                       "it must be a regular file in a writable folder") from None
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

@@ -146,6 +146,8 @@ def draw(summary: dict, directory: Path) -> list[Path]:
     """One PNG per metric: mean and 95% CI against the swept parameter, or as bars per group."""
     import matplotlib
 
+    from ..outputs import write_file
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -183,7 +185,7 @@ def draw(summary: dict, directory: Path) -> list[Path]:
         ax.set_title(f"{summary['name']}: {m} (mean, 95% CI)")
         ax.grid(alpha=0.3)
         path = directory / f"{re.sub(r'[^A-Za-z0-9_.-]', '_', m)}.png"
-        fig.savefig(path, dpi=110)
+        write_file(path, lambda f: fig.savefig(f, dpi=110, format="png"))
         plt.close(fig)
         written.append(path)
     return written

@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..outputs import file_mode
 from .solvers import SolveInfo, solve_lstsq
 
 SOLVER_VERSION = "nspec-nef-solver-1"  # bump when solver numerics change
@@ -94,6 +95,7 @@ class DecoderCache:
                 np.save(f, np.asarray(array), allow_pickle=False)
                 f.flush()
                 os.fsync(f.fileno())
+            os.chmod(tmp, file_mode())  # the user's umask, not mkstemp's 0600
             os.replace(tmp, p)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

@@ -67,10 +67,10 @@ def from_spec(loaded) -> RobotSection | None:
         raise NSpecError(diags, {loaded.source.file: loaded.source.text})
     src = (loaded.base_dir / robot.mjcf).resolve()
     files = {f"{FOLDER}/{src.name}": src.read_bytes()}
-    for rel in _referenced(src):
+    for rel in _referenced(src):  # stored at its normalised path under robot/, so never outside it
         p = (src.parent / rel).resolve()
         if p.is_file() and p.is_relative_to(src.parent):
-            files[f"{FOLDER}/{PurePosixPath(rel)}"] = p.read_bytes()
+            files[f"{FOLDER}/{p.relative_to(src.parent).as_posix()}"] = p.read_bytes()
     manifest = {"mjcf": f"{FOLDER}/{src.name}", "block": robot.model_dump(mode="json"),
                 "seed": loaded.spec.seed}
     return RobotSection(manifest, src, files)

@@ -13,8 +13,11 @@ EXIT_OK = 0
 VISION_SCALE = 1 / np.pi  # vision nets predict the target's rover-frame (x, y) / pi
 
 
-def run_robot(art, args: argparse.Namespace) -> int:
-    """Closed loop: the artifact's network with its robot; writes metrics.json, data.npz and PNGs."""
+def run_robot(art, args: argparse.Namespace, out) -> int:
+    """Closed loop: the artifact's network with its robot; writes metrics.json, data.npz and PNGs into ``out``.
+
+    ``out`` is the run's :class:`nspec.outputs.RunDir`, already claimed.
+    """
     from . import loop, plots
 
     section = art.robot
@@ -24,30 +27,33 @@ def run_robot(art, args: argparse.Namespace) -> int:
     video = getattr(args, "video", False)
     cam = getattr(args, "video_camera", None) or "track"
     res = loop.run(s, sim, args.duration, progress=not args.quiet, video_camera=cam if video else None)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
     metrics = {"name": art.graph.name, "target": art.target, "seed": s.seed, **res.metrics}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
-    np.savez(out / "data.npz", **res.data)
+    out.write("metrics.json", json.dumps(metrics, indent=1) + "\n")
+    out.write("data.npz", lambda f: np.savez(f, **res.data))
     written = []
     if not args.no_plots:
         if "rover_xy" in res.data:
-            written.append(plots.trajectory(res.data, res.metrics, out / "trajectory.png", art.graph.name))
+            written.append(out.write("trajectory.png", lambda f: plots.trajectory(res.data, res.metrics, f,
+                                                                                  art.graph.name)))
         if "ctrl" in res.data and len(res.data["actuators"]):
-            written.append(plots.controls(res.data, out / "controls.png"))
+            written.append(out.write("controls.png", lambda f: plots.controls(res.data, f)))
         vis = getattr(args, "vision_probe", None) or "vision"
         if f"probe:{vis}" in res.data and "target_rel" in res.data:
-            written.append(plots.vision(res.data["t"], res.data[f"probe:{vis}"], res.data["target_rel"] * VISION_SCALE,
-                                        out / "vision.png", f"probe {vis}"))
+            written.append(out.write("vision.png", lambda f: plots.vision(
+                res.data["t"], res.data[f"probe:{vis}"], res.data["target_rel"] * VISION_SCALE, f, f"probe {vis}")))
     if video and res.frames:
+        import tempfile
+
         from .video import write
 
-        written.append(write(res.frames, out / "tracking.mp4", 30.0))
+        with tempfile.TemporaryDirectory() as scratch:  # the encoder writes a path; the result moves in whole
+            made = write(res.frames, Path(scratch) / "tracking.mp4", 30.0)
+            written.append(out.write(made.name, made.read_bytes()))
     s.world.close()
     reached = res.metrics.get("targets_reached")
     print(f"ran {art.graph.name} on {art.target} closed-loop for {res.metrics['simulated_s']:g} s simulated in "
           f"{res.wall_s:.1f} s" + (f": {reached} targets reached" if reached is not None else ""))
-    print(f"wrote {out / 'metrics.json'}, {out / 'data.npz'}" + "".join(f", {p.name}" for p in written))
+    print(f"wrote {out.root / 'metrics.json'}, {out.root / 'data.npz'}" + "".join(f", {p.name}" for p in written))
     return EXIT_OK
 
 
@@ -134,9 +140,10 @@ def cmd_dataset(args: argparse.Namespace) -> int:
                                    args.every, args.steer_noise, args.quiet)
         arrays.update({f"{k}_val": v for k, v in val.items()}, val_seed=np.array(val_seed))
         note = f"; held out: {args.val_frames} frames on seed {val_seed}, {val_reached} targets reached"
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out, **arrays)
+    from ..outputs import write_file
+
+    out = Path(args.output if args.output.endswith(".npz") else args.output + ".npz")
+    write_file(out, lambda f: np.savez_compressed(f, **arrays))
     print(f"wrote {out}: {args.frames} frames of {name} {arrays['x'].shape[1:]} every {args.every} step(s), "
           f"{reached} targets reached while recording (seed {seed}){note}")
     return EXIT_OK

@@ -34,7 +34,7 @@ def trajectory(data: dict, metrics: dict, path: Path, title: str = "") -> Path:
     ax.set_title(title or f"{reached} targets reached in {metrics.get('simulated_s', 0):g} s")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
     return path
 
@@ -57,7 +57,7 @@ def controls(data: dict, path: Path, window: float | None = 10.0) -> Path:
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("t (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
     return path
 
@@ -74,6 +74,6 @@ def vision(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, path: Path, l
     axes[0].set_title(f"vision estimate vs ground truth (target in the rover frame): RMSE {rmse:.3f}", fontsize=9)
     axes[-1].set_xlabel("t (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
     return path

@@ -137,6 +137,10 @@ class Checker:
                     self.err("NS202", f"'{name}' is also a param name", path, key=True)
                 first[name] = path
                 self.facts.kinds[name] = section
+        for name in self.spec.probes:  # probe names become file names (probes.npz keys, <name>.png)
+            if not m.NAME_RE.match(name):
+                self.err("NS117", f"'{name}' is not a valid probe name", ("probes", name),
+                         "names start with a letter or _ and hold only letters, digits and _", key=True)
 
     def infer_sizes(self) -> None:
         f = self.facts

@@ -22,9 +22,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
-import os
 import sys
-import tempfile
 from dataclasses import dataclass, field  # noqa: F401
 from pathlib import Path
 
@@ -178,7 +176,9 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
     _save_npz(weights_path, kernels_to_file(st, shapes, model.kernels()))
     if plot is not None and epochs:
         result.plot = Path(plot) if plot else weights_path.with_name(weights_path.stem + "_loss.png")
-        _plot(result, result.plot)
+        from ...outputs import write_file
+
+        write_file(result.plot, lambda f: _plot(result, f))
     return result
 
 
@@ -198,18 +198,12 @@ def _bar(total: int, enabled: bool):
 
 
 def _save_npz(path: Path, arrays: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from ...outputs import write_file
+
+    write_file(path, lambda f: np.savez(f, **arrays))
 
 
-def _plot(r: TrainResult, path: Path) -> None:
+def _plot(r: TrainResult, path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -223,7 +217,7 @@ def _plot(r: TrainResult, path: Path) -> None:
     ax.set_ylabel("MSE (rate mode)")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, format="png")
     plt.close(fig)
 
 

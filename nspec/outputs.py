@@ -1,0 +1,296 @@
+"""The one way nspec writes files.
+
+What this module guarantees to every caller:
+
+- **Atomic.** A file is written to a temporary file beside it and renamed into
+  place (:func:`write_file`); a directory (a compile artifact) is built in a
+  temporary directory beside it and renamed into place (:func:`replace_dir`).
+  A reader never sees half a file.
+- **Confined.** Inside an output directory (:class:`OutputDir`) every path is a
+  normalised relative path (no ``..``, not absolute), and no directory on the
+  way is a symlink, so nothing is written outside the directory. A name that
+  becomes a file name (a probe's PNG) must match the name grammar. A symlink
+  at the final name is replaced, never written through.
+- **Nothing nspec did not make is replaced.** ``compile -o DIR`` replaces DIR
+  only when it is missing, empty or an nspec artifact (:func:`artifact_dest`);
+  ``run -o DIR`` writes only into a missing or empty directory or one an
+  earlier run wrote, recognised by its :data:`RUN_MARKER` (:func:`run_dir`),
+  and deletes only files that marker lists.
+- **The user's umask.** Files get ``0o666 & ~umask``, directories
+  ``0o777 & ~umask``, as ``open`` and ``mkdir`` would give them (temporary
+  files and directories would otherwise stay 0600/0700).
+
+Every refusal or failure is an :class:`NSpecError` (NS120-NS123) naming the
+path; nothing is touched before it is raised.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path, PurePosixPath
+from typing import BinaryIO, Callable, Iterable
+
+from .diagnostics import Diagnostic, NSpecError
+
+RUN_MARKER = ".nspec-run.json"  # lists what ``nspec run`` wrote into its output directory
+Content = bytes | str | Callable[[BinaryIO], None]
+
+
+def fail(code: str, message: str, *notes: str) -> NSpecError:
+    return NSpecError([Diagnostic(code, message, notes=tuple(n for n in notes if n))])
+
+
+# --------------------------------------------------------------------------- modes
+
+
+def umask() -> int:
+    """The process umask, read without changing it where /proc allows."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def file_mode() -> int:
+    return 0o666 & ~umask()
+
+
+def dir_mode() -> int:
+    return 0o777 & ~umask()
+
+
+# --------------------------------------------------------------------------- files
+
+
+def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False) -> Path:
+    """Write ``content`` (bytes, text, or a function writing to a binary file) to ``path`` atomically.
+
+    Missing parent directories are created. ``path`` itself may not be a directory; a
+    symlink there is replaced, not followed. Raises NS123 when the file cannot be written.
+    """
+    path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        raise fail("NS120", f"{path} is a directory; nspec writes a file there",
+                   "give the path of a file to write")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise _cannot_write(path, e) from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            if callable(content):
+                content(f)
+            else:
+                f.write(content.encode("utf-8") if isinstance(content, str) else content)
+            if sync:
+                f.flush()
+                os.fsync(f.fileno())
+        os.chmod(tmp, file_mode())
+        os.replace(tmp, path)
+    except BaseException as e:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise _cannot_write(path, e) from None
+        raise
+    return path
+
+
+def _cannot_write(path: Path, e: OSError) -> NSpecError:
+    return fail("NS123", f"cannot write {path}: {e.strerror or e}",
+                "check that the folder exists or can be made, is writable, and has space")
+
+
+# --------------------------------------------------------------------------- confined directories
+
+
+class OutputDir:
+    """A directory nspec writes into; every path written is checked to lie under it."""
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root).resolve()
+        self.written: list[str] = []
+
+    def path(self, rel: str | os.PathLike, make: bool = True) -> Path:
+        """``root/rel`` after checking that it stays under root (NS121, NS122); makes parent folders."""
+        parts = PurePosixPath(os.fspath(rel)).parts
+        if not parts or PurePosixPath(os.fspath(rel)).is_absolute() or any(
+                p in ("", ".", "..") or "\0" in p or "\\" in p for p in parts) or os.fspath(rel).endswith("/"):
+            raise fail("NS121", f"'{rel}' cannot be written under {self.root}: not a plain relative file path",
+                       "file names inside an output folder are relative, without '..'")
+        here = self.root
+        for part in parts[:-1]:
+            here = here / part
+            if here.is_symlink() or (here.exists() and not here.is_dir()):
+                raise fail("NS122", f"{here} is a symlink or not a folder; nspec does not write through it",
+                           "remove it, or write to another output folder")
+            if make and not here.exists():
+                try:
+                    here.mkdir(mode=dir_mode())
+                except OSError as e:
+                    raise _cannot_write(here, e) from None
+        return here / parts[-1]
+
+    def write(self, rel: str | os.PathLike, content: Content) -> Path:
+        p = write_file(self.path(rel), content)
+        self.written.append(PurePosixPath(os.fspath(rel)).as_posix())
+        return p
+
+
+def file_name(name: str, suffix: str) -> str:
+    """``name + suffix`` for a name from a spec or artifact that becomes a file name (NS121 if not a name)."""
+    from .schema.models import NAME_RE
+
+    if not NAME_RE.match(name):
+        raise fail("NS121", f"'{name}' is not a valid name, so it cannot become a file name",
+                   "names start with a letter or _ and hold only letters, digits and _")
+    return name + suffix
+
+
+# --------------------------------------------------------------------------- compile artifacts
+
+
+def is_nspec_artifact(d: Path) -> bool:
+    """Whether ``d`` holds an nspec manifest (a regular file with format_version and nspec_version)."""
+    m = d / "manifest.json"
+    if m.is_symlink() or not m.is_file() or m.stat().st_size > 256 * 2 ** 20:
+        return False
+    try:
+        data = json.loads(m.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and "format_version" in data and "nspec_version" in data
+
+
+def _protected(dest: Path, keep: Iterable[Path]) -> str | None:
+    """Why ``dest`` may not be replaced, or None."""
+    cwd = Path.cwd().resolve()
+    for p in (cwd, *keep):
+        if p == dest or dest in p.parents:
+            return "it is the current folder" if p == dest == cwd else f"it is {p}" if p == dest else \
+                "it holds the current folder" if p == cwd else f"it holds {p}"
+    if dest.is_symlink():
+        return "it is a symlink"
+    if dest.exists() and not dest.is_dir():
+        return "it is a file, not a folder"
+    if dest.is_dir() and any(dest.iterdir()) and not is_nspec_artifact(dest):
+        return "it is a folder with files in it and not an nspec artifact"
+    return None
+
+
+def artifact_dest(directory: str | os.PathLike, keep: Iterable[str | os.PathLike] = ()) -> Path:
+    """The resolved destination of an artifact; NS120 unless it is missing, empty or an nspec artifact.
+
+    ``keep``: paths that must survive (the spec); a destination holding one of them, or the
+    current folder, is refused.
+    """
+    given = Path(directory)
+    dest = given.parent.resolve() / given.name if given.is_symlink() else given.resolve()
+    why = _protected(dest, [Path(k).resolve() for k in keep])
+    if why:
+        raise fail("NS120", f"will not replace {directory}: {why}",
+                   "compile -o replaces only a missing or empty folder or an earlier nspec artifact; "
+                   "give a new folder name")
+    return dest
+
+
+def replace_dir(dest: Path, build: Callable[[OutputDir], None]) -> Path:
+    """Build a directory with ``build(OutputDir(tmp))`` beside ``dest`` and rename it into place.
+
+    ``dest`` must have passed :func:`artifact_dest`. An existing ``dest`` is moved aside and
+    deleted only once the new one is in place; on failure the temporary directory is removed
+    and ``dest`` is left as it was.
+    """
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.new-", dir=dest.parent))
+        os.chmod(tmp, dir_mode())
+    except OSError as e:
+        raise _cannot_write(dest, e) from None
+    old = None
+    try:
+        build(OutputDir(tmp))
+        if dest.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=dest.parent))
+            os.replace(dest, old / "previous")
+        os.replace(tmp, dest)
+    except BaseException as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None:
+            if (old / "previous").exists() and not dest.exists():
+                os.replace(old / "previous", dest)
+            shutil.rmtree(old, ignore_errors=True)
+        if isinstance(e, OSError):
+            raise _cannot_write(dest, e) from None
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return dest
+
+
+# --------------------------------------------------------------------------- run outputs
+
+
+class RunDir(OutputDir):
+    """The output folder of ``nspec run``; its marker lists every file written so far."""
+
+    def write(self, rel: str | os.PathLike, content: Content) -> Path:
+        p = super().write(rel, content)
+        self._mark()
+        return p
+
+    def _mark(self) -> None:
+        from . import __version__
+
+        write_file(self.root / RUN_MARKER, json.dumps({"nspec_version": __version__, "files": self.written}) + "\n")
+
+
+def _marked_files(d: Path) -> list[str] | None:
+    """The files an earlier run listed in ``d``'s marker, or None if ``d`` has no valid marker."""
+    m = d / RUN_MARKER
+    if m.is_symlink() or not m.is_file() or m.stat().st_size > 2 ** 20:
+        return None
+    try:
+        data = json.loads(m.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    files = data.get("files") if isinstance(data, dict) else None
+    return [f for f in files if isinstance(f, str)] if isinstance(files, list) else None
+
+
+def run_dir(directory: str | os.PathLike) -> RunDir:
+    """Claim ``directory`` for a run: missing, empty, or an earlier run's output (NS120 otherwise).
+
+    The files an earlier run wrote there are deleted (so no stale plot is left); nothing else is.
+    """
+    d = Path(directory).resolve()
+    if d.exists() and not d.is_dir():
+        raise fail("NS120", f"will not write run output to {directory}: it is a file, not a folder",
+                   "give a new folder name with -o")
+    earlier = _marked_files(d) if d.is_dir() else []
+    if earlier is None and any(d.iterdir()):
+        raise fail("NS120", f"will not write run output into {directory}: it holds files nspec did not write",
+                   "run -o writes into a missing or empty folder or an earlier run's output; "
+                   "give a new folder name")
+    out = RunDir(d)
+    try:
+        d.mkdir(mode=dir_mode(), parents=True, exist_ok=True)
+    except OSError as e:
+        raise _cannot_write(d, e) from None
+    for rel in earlier or ():
+        try:
+            p = out.path(rel, make=False)
+        except NSpecError:
+            continue
+        if p.is_symlink() or p.is_file():
+            p.unlink(missing_ok=True)
+    out._mark()
+    return out
