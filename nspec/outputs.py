@@ -104,6 +104,14 @@ def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False)
     return path
 
 
+def refuse_inputs(path: str | os.PathLike, inputs: Iterable[str | os.PathLike]) -> None:
+    """NS120 if ``path`` (a file about to be written) is one of the files the command reads."""
+    target = Path(path).resolve()
+    for p in inputs:
+        if p and Path(p).resolve() == target:
+            raise fail("NS120", f"will not write {path}: it is the input {p}", "give another output file name")
+
+
 def _cannot_write(path: Path, e: OSError) -> NSpecError:
     return fail("NS123", f"cannot write {path}: {e.strerror or e}",
                 "check that the folder exists or can be made, is writable, and has space")
@@ -266,26 +274,43 @@ def _marked_files(d: Path) -> list[str] | None:
     return [f for f in files if isinstance(f, str)] if isinstance(files, list) else None
 
 
-def run_dir(directory: str | os.PathLike) -> RunDir:
-    """Claim ``directory`` for a run: missing, empty, or an earlier run's output (NS120 otherwise).
+RUN_FILES = (".npz", ".png", ".json", ".mp4", ".gif")  # what an nspec run writes
 
-    The files an earlier run wrote there are deleted (so no stale plot is left); nothing else is.
-    """
+
+def _earlier_run(d: Path) -> bool:
+    """A run's output: its marker, or (written before the marker existed) only the files a run writes."""
+    if _marked_files(d) is not None:
+        return True
+    entries = list(d.iterdir())
+    return {"probes.npz", "metrics.json"} & {p.name for p in entries} != set() and all(
+        p.is_file() and not p.is_symlink() and p.suffix in RUN_FILES for p in entries)
+
+
+def claim_dir(directory: str | os.PathLike, recognised: Callable[[Path], bool], what: str) -> Path:
+    """``directory`` resolved and made, if it is missing, empty or ``recognised`` as nspec's (NS120 otherwise)."""
     d = Path(directory).resolve()
     if d.exists() and not d.is_dir():
-        raise fail("NS120", f"will not write run output to {directory}: it is a file, not a folder",
+        raise fail("NS120", f"will not write {what} to {directory}: it is a file, not a folder",
                    "give a new folder name with -o")
-    earlier = _marked_files(d) if d.is_dir() else []
-    if earlier is None and any(d.iterdir()):
-        raise fail("NS120", f"will not write run output into {directory}: it holds files nspec did not write",
-                   "run -o writes into a missing or empty folder or an earlier run's output; "
-                   "give a new folder name")
-    out = RunDir(d)
+    if d.is_dir() and any(d.iterdir()) and not recognised(d):
+        raise fail("NS120", f"will not write {what} into {directory}: it holds files nspec did not write",
+                   f"{what} goes into a missing or empty folder or one nspec wrote it to before; "
+                   "give a new folder name with -o")
     try:
         d.mkdir(mode=dir_mode(), parents=True, exist_ok=True)
     except OSError as e:
         raise _cannot_write(d, e) from None
-    for rel in earlier or ():
+    return d
+
+
+def run_dir(directory: str | os.PathLike) -> RunDir:
+    """Claim ``directory`` for a run: missing, empty, or an earlier run's output (NS120 otherwise).
+
+    The files an earlier run listed in its marker are deleted (so no stale plot is left);
+    nothing else is.
+    """
+    out = RunDir(claim_dir(directory, _earlier_run, "run output"))
+    for rel in _marked_files(out.root) or ():
         try:
             p = out.path(rel, make=False)
         except NSpecError:

@@ -213,3 +213,46 @@ def test_robot_files_are_stored_at_normalised_paths(tmp_path):
     spec.write_text("nspec: 1\nname: r\nrobot:\n  mjcf: robot.xml\n  sensors:\n    q: {joint: j, quantity: qpos}\n")
     section = from_spec(nspec.load(spec))
     assert sorted(section.files) == ["robot/part.xml", "robot/robot.xml"]
+
+
+# --------------------------------------------------------------------------- other output folders and files
+
+
+def test_a_run_output_from_before_the_marker_is_reused(tmp_path):
+    spec = spec_in(tmp_path / "proj")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "probes.npz").write_bytes(b"old")
+    (out / "a_out.png").write_bytes(b"old")
+    assert main(["run", str(spec), "--duration", "0.01", "--quiet", "-o", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [".nspec-run.json", "a_out.png", "probes.npz"]
+
+
+def test_sweep_results_go_only_into_a_results_folder(tmp_path):
+    from nspec.experiments.results import Store
+
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "results.csv").write_text("my table")
+    with pytest.raises(NSpecError) as e:
+        Store(tmp_path / "mine").lock()
+    assert e.value.codes == ["NS120"] and (tmp_path / "mine" / "results.csv").read_text() == "my table"
+    (tmp_path / "res").mkdir()
+    os.symlink(tmp_path / "mine" / "results.csv", tmp_path / "res" / ".lock")
+    with pytest.raises(NSpecError) as e:  # a .lock symlink is neither followed nor truncated
+        Store(tmp_path / "res").lock()
+    assert e.value.codes == ["NS123"] and (tmp_path / "mine" / "results.csv").read_text() == "my table"
+    s = Store(tmp_path / "new")
+    s.lock()
+    s.write_meta({"a": 1})
+    s.unlock()
+    Store(tmp_path / "new").lock()  # its own folder again
+
+
+def test_an_output_file_is_never_an_input(tmp_path):
+    from nspec.outputs import refuse_inputs
+
+    spec = spec_in(tmp_path)
+    with pytest.raises(NSpecError) as e:
+        refuse_inputs(tmp_path / "." / "spec.yaml", [spec])
+    assert e.value.codes == ["NS120"]
+    refuse_inputs(tmp_path / "w.npz", [spec])

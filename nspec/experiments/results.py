@@ -52,8 +52,9 @@ class Store:
 
     # -- locking ------------------------------------------------------------------
     def lock(self) -> None:
-        self.dir.mkdir(parents=True, exist_ok=True)
-        from ..outputs import fail
+        from ..outputs import claim_dir, fail
+
+        claim_dir(self.dir, self.recognised, "sweep results")  # never into a folder of other files
 
         try:  # O_NOFOLLOW: a .lock symlink is neither followed nor truncated
             f = os.fdopen(os.open(self.dir / ".lock", os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW, 0o666), "w")
@@ -66,6 +67,11 @@ class Store:
             f.close()
             raise StoreBusy(f"another sweep is writing to {self.dir}") from None
         self._lock = f
+
+    @staticmethod
+    def recognised(d: Path) -> bool:
+        """Whether ``d`` is a results directory a sweep wrote (its sweep.json, rows/ or .lock)."""
+        return (d / "sweep.json").is_file() or (d / "rows").is_dir() or (d / ".lock").is_file()
 
     def unlock(self) -> None:
         if self._lock is not None:

@@ -132,6 +132,9 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
                 ["add 'weights: FILE.npz' to the stack, or pass --output"])
         raise NSpecError(out.diagnostics, {ls.source.file: ls.source.text})
     weights_path = Path(target) if output else ls.base_dir / target
+    from ...outputs import refuse_inputs
+
+    refuse_inputs(weights_path, [ls.source.file, data])  # never write the weights over the spec or the data
     shapes = ls.facts.layer_shapes[name]
     in_size, out_size = int(np.prod(shapes[0])), int(np.prod(shapes[-1]))
     x, y, xv, yv = _data(data, in_size, out_size, val_split, seed)
