@@ -248,6 +248,16 @@ def test_sweep_results_go_only_into_a_results_folder(tmp_path):
     Store(tmp_path / "new").lock()  # its own folder again
 
 
+def test_summary_plots_go_only_into_a_plots_folder(tmp_path):
+    from nspec.experiments.summary import draw
+
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "paper.tex").write_text("mine")
+    with pytest.raises(NSpecError) as e:
+        draw({"metrics": [], "groups": []}, tmp_path / "mine")
+    assert e.value.codes == ["NS120"]
+
+
 def test_an_output_file_is_never_an_input(tmp_path):
     from nspec.outputs import refuse_inputs
 

@@ -146,12 +146,12 @@ def draw(summary: dict, directory: Path) -> list[Path]:
     """One PNG per metric: mean and 95% CI against the swept parameter, or as bars per group."""
     import matplotlib
 
-    from ..outputs import write_file
+    from ..outputs import claim_dir, write_file
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    directory.mkdir(parents=True, exist_ok=True)
+    claim_dir(directory, lambda d: all(p.is_file() and p.suffix == ".png" for p in d.iterdir()), "plots")
     x_param = _x_axis(summary)
     written = []
     for m in summary["metrics"]:
