@@ -145,6 +145,8 @@ class OutputDir:
                     here.mkdir(mode=dir_mode())
                 except OSError as e:
                     raise _cannot_write(here, e) from None
+        if not here.resolve().is_relative_to(self.root):  # the walk above ensures it; say so
+            raise fail("NS122", f"{here} lies outside {self.root}", "write to another output folder")
         return here / parts[-1]
 
     def write(self, rel: str | os.PathLike, content: Content) -> Path:

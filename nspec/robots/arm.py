@@ -535,9 +535,9 @@ def plot_learning_curve(results_dirs, path) -> Path:
     ax.set_title("adaptive arm, 0.9 kg payload: mean and 95% CI over seeds")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    from ..outputs import write_file
+
+    path = write_file(path, lambda f: fig.savefig(f, dpi=110, format="png"))
     plt.close(fig)
     return path
 
