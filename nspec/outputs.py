@@ -73,12 +73,12 @@ def dir_mode() -> int:
 def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False) -> Path:
     """Write ``content`` (bytes, text, or a function writing to a binary file) to ``path`` atomically.
 
-    Missing parent directories are created. ``path`` itself may not be a directory; a
-    symlink there is replaced, not followed. Raises NS123 when the file cannot be written.
+    Missing parent directories are created. ``path`` itself may not be a folder or a device
+    (NS120); a symlink there is replaced, not followed. Raises NS123 when the file cannot be written.
     """
     path = Path(path)
-    if path.is_dir() and not path.is_symlink():
-        raise fail("NS120", f"{path} is a directory; nspec writes a file there",
+    if path.exists() and not path.is_symlink() and not path.is_file():  # a folder, a device, a FIFO
+        raise fail("NS120", f"will not write {path}: it is {'a folder' if path.is_dir() else 'not a regular file'}",
                    "give the path of a file to write")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -104,16 +104,32 @@ def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False)
     return path
 
 
+def _resolve(path: Path) -> Path:
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError) as e:  # a symlink loop
+        raise fail("NS123", f"cannot resolve {path}: {e}", "remove the symlink loop") from None
+
+
+def _entries(d: Path) -> list[Path]:
+    try:
+        return list(d.iterdir())
+    except OSError as e:
+        raise _cannot_write(d, e) from None
+
+
 def refuse_inputs(path: str | os.PathLike, inputs: Iterable[str | os.PathLike]) -> None:
     """NS120 if ``path`` (a file about to be written) is one of the files the command reads."""
-    target = Path(path).resolve()
+    target = _resolve(Path(path))
     for p in inputs:
-        if p and Path(p).resolve() == target:
+        if p and _resolve(Path(p)) == target:
             raise fail("NS120", f"will not write {path}: it is the input {p}", "give another output file name")
 
 
 def _cannot_write(path: Path, e: OSError) -> NSpecError:
-    return fail("NS123", f"cannot write {path}: {e.strerror or e}",
+    why = "a file stands where a folder must be" if isinstance(e, (FileExistsError, NotADirectoryError)) \
+        else e.strerror or str(e)
+    return fail("NS123", f"cannot write {path}: {why}",
                 "check that the folder exists or can be made, is writable, and has space")
 
 
@@ -124,7 +140,7 @@ class OutputDir:
     """A directory nspec writes into; every path written is checked to lie under it."""
 
     def __init__(self, root: str | os.PathLike):
-        self.root = Path(root).resolve()
+        self.root = _resolve(Path(root))
         self.written: list[str] = []
 
     def path(self, rel: str | os.PathLike, make: bool = True) -> Path:
@@ -145,7 +161,7 @@ class OutputDir:
                     here.mkdir(mode=dir_mode())
                 except OSError as e:
                     raise _cannot_write(here, e) from None
-        if not here.resolve().is_relative_to(self.root):  # the walk above ensures it; say so
+        if not _resolve(here).is_relative_to(self.root):  # the walk above ensures it; say so
             raise fail("NS122", f"{here} lies outside {self.root}", "write to another output folder")
         return here / parts[-1]
 
@@ -190,8 +206,8 @@ def _protected(dest: Path, keep: Iterable[Path]) -> str | None:
     if dest.is_symlink():
         return "it is a symlink"
     if dest.exists() and not dest.is_dir():
-        return "it is a file, not a folder"
-    if dest.is_dir() and any(dest.iterdir()) and not is_nspec_artifact(dest):
+        return "it is a file, not a folder" if dest.is_file() else "it is not a folder"
+    if dest.is_dir() and _entries(dest) and not is_nspec_artifact(dest):
         return "it is a folder with files in it and not an nspec artifact"
     return None
 
@@ -203,10 +219,10 @@ def artifact_dest(directory: str | os.PathLike, keep: Iterable[str | os.PathLike
     current folder, is refused.
     """
     given = Path(directory)
-    dest = given.parent.resolve() / given.name if given.is_symlink() else given.resolve()
-    why = _protected(dest, [Path(k).resolve() for k in keep])
+    dest = _resolve(given.parent) / given.name if given.is_symlink() else _resolve(given)
+    why = _protected(dest, [_resolve(Path(k)) for k in keep])
     if why:
-        raise fail("NS120", f"will not replace {directory}: {why}",
+        raise fail("NS120", f"will not replace {dest}: {why}",
                    "compile -o replaces only a missing or empty folder or an earlier nspec artifact; "
                    "give a new folder name")
     return dest
@@ -283,19 +299,19 @@ def _earlier_run(d: Path) -> bool:
     """A run's output: its marker, or (written before the marker existed) only the files a run writes."""
     if _marked_files(d) is not None:
         return True
-    entries = list(d.iterdir())
+    entries = _entries(d)
     return {"probes.npz", "metrics.json"} & {p.name for p in entries} != set() and all(
         p.is_file() and not p.is_symlink() and p.suffix in RUN_FILES for p in entries)
 
 
 def claim_dir(directory: str | os.PathLike, recognised: Callable[[Path], bool], what: str) -> Path:
     """``directory`` resolved and made, if it is missing, empty or ``recognised`` as nspec's (NS120 otherwise)."""
-    d = Path(directory).resolve()
+    d = _resolve(Path(directory))
     if d.exists() and not d.is_dir():
-        raise fail("NS120", f"will not write {what} to {directory}: it is a file, not a folder",
+        raise fail("NS120", f"will not write {what} to {d}: it is not a folder",
                    "give a new folder name with -o")
-    if d.is_dir() and any(d.iterdir()) and not recognised(d):
-        raise fail("NS120", f"will not write {what} into {directory}: it holds files nspec did not write",
+    if d.is_dir() and _entries(d) and not recognised(d):
+        raise fail("NS120", f"will not write {what} into {d}: it holds files nspec did not write",
                    f"{what} goes into a missing or empty folder or one nspec wrote it to before; "
                    "give a new folder name with -o")
     try:
