@@ -159,11 +159,12 @@ def _artifact_or_spec(path: str, target: str, args: argparse.Namespace):
 def cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .outputs import file_name, run_dir
     from .plots import probe_plot
 
-    from .outputs import file_name, run_dir
-
     art = _artifact_or_spec(args.spec, args.target, args)
+    kinds = art.io()["probes"]
+    pngs = {} if args.no_plots else {name: file_name(name, ".png") for name in kinds}  # checked before running
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
         from .robots.cli import run_robot
@@ -172,13 +173,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     sim = art.simulator()
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))
-    kinds = art.io()["probes"]
-    written = []
-    if not args.no_plots:
-        for name, values in data.items():
-            if name != "t":
-                written.append(out.write(file_name(name, ".png"), lambda f: probe_plot(
-                    name, data["t"], values, kinds[name]["what"], f)))
+    written = [out.write(png, lambda f: probe_plot(name, data["t"], data[name], kinds[name]["what"], f))
+               for name, png in pngs.items() if name in data]
     print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
     rates = sim.layer_rates() if hasattr(sim, "layer_rates") else {}
     if rates:

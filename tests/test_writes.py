@@ -125,7 +125,7 @@ def test_tampered_probe_name_never_becomes_a_path(tmp_path, capsys):
     (tmp_path / "art" / "manifest.json").write_text(text)
     rc = main(["run", str(tmp_path / "art"), "--duration", "0.01", "--quiet", "-o", str(tmp_path / "a" / "b")])
     assert rc == 1 and set(codes(capsys)) & {"NS121", "NS302"}
-    assert not (tmp_path / "x.png").exists()
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "a").exists()  # refused before anything
 
 
 # --------------------------------------------------------------------------- run -o
