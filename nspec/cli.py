@@ -159,9 +159,10 @@ def _artifact_or_spec(path: str, target: str, args: argparse.Namespace):
 def cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .outputs import file_name, run_dir
+    from .outputs import check_run_dir, file_name, run_dir
     from .plots import probe_plot
 
+    check_run_dir(args.output)
     art = _artifact_or_spec(args.spec, args.target, args)
     kinds = art.io()["probes"]
     pngs = {} if args.no_plots else {name: file_name(name, ".png") for name in kinds}  # checked before running

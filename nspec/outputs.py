@@ -304,7 +304,8 @@ def _earlier_run(d: Path) -> bool:
         p.is_file() and not p.is_symlink() and p.suffix in RUN_FILES for p in entries)
 
 
-def claim_dir(directory: str | os.PathLike, recognised: Callable[[Path], bool], what: str) -> Path:
+def claim_dir(directory: str | os.PathLike, recognised: Callable[[Path], bool], what: str,
+              make: bool = True) -> Path:
     """``directory`` resolved and made, if it is missing, empty or ``recognised`` as nspec's (NS120 otherwise)."""
     d = _resolve(Path(directory))
     if d.exists() and not d.is_dir():
@@ -315,10 +316,16 @@ def claim_dir(directory: str | os.PathLike, recognised: Callable[[Path], bool], 
                    f"{what} goes into a missing or empty folder or one nspec wrote it to before; "
                    "give a new folder name with -o")
     try:
-        d.mkdir(mode=dir_mode(), parents=True, exist_ok=True)
+        if make:
+            d.mkdir(mode=dir_mode(), parents=True, exist_ok=True)
     except OSError as e:
         raise _cannot_write(d, e) from None
     return d
+
+
+def check_run_dir(directory: str | os.PathLike) -> None:
+    """NS120 now, before a long compile or run, if :func:`run_dir` would refuse ``directory``."""
+    claim_dir(directory, _earlier_run, "run output", make=False)
 
 
 def run_dir(directory: str | os.PathLike) -> RunDir:
