@@ -58,6 +58,11 @@ CODES: dict[str, str] = {
     "NS215": "invalid input projection",
     "NS216": "unknown name in a numeric field",
     "NS217": "input shape unknown",
+    "NS218": "value is not finite",
+    "NS219": "function is not finite at a point it is evaluated at",
+    "NS220": "param shadows a reserved name",
+    "NS221": "numeric value out of the range the model can compute",
+    "NS222": "a run produced a non-finite value",
     # NS23x: the expression language
     "NS230": "expression syntax error",
     "NS231": "construct not allowed in expressions",

@@ -14,7 +14,7 @@ from ..diagnostics import Diagnostic, NSpecError
 from .check import Checker, Facts
 from .errors import from_validation_error
 from .loader import Limits, Loaded, load_file, load_text
-from .models import Spec
+from .models import Spec, finite
 
 __all__ = ["LoadedSpec", "Spec", "check", "check_files", "load", "loads", "Limits"]
 
@@ -42,20 +42,21 @@ class LoadedSpec:
 
 
 def _params(raw) -> dict[str, float]:
-    """Params that evaluate, in order (a param may use earlier ones); bad ones are reported by the models."""
+    """Params that evaluate to finite numbers, in order (a param may use earlier ones).
+
+    Bad ones (non-finite, vectors, errors) are left out here and reported by the models.
+    """
     out: dict[str, float] = {}
     for name, value in (raw.items() if isinstance(raw, dict) else ()):
         if isinstance(value, bool):
             continue
-        if isinstance(value, (int, float)):
-            out[name] = float(value)
-        elif isinstance(value, str):
+        if isinstance(value, str):
             try:
-                v = expr.constant(value, out)
+                value = expr.constant(value, out)
             except expr.ExprError:
                 continue
-            if isinstance(v, float):
-                out[name] = v
+        if isinstance(value, (int, float)) and finite(value) is not None:
+            out[name] = finite(value)
     return out
 
 

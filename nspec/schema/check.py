@@ -24,6 +24,7 @@ from .loader import Loaded
 
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
 SINKS = ("ensembles", "nodes", "outputs", "actuators")
+RESERVED = frozenset({"t", "x", *expr.CONSTANTS, *expr.FUNCTIONS})
 
 
 @dataclass
@@ -119,6 +120,14 @@ class Checker:
 
     def section_path(self, section: str) -> tuple:
         return ("robot", section) if section in ("sensors", "actuators") else (section,)
+
+    def check_param_names(self) -> None:
+        """A param named t, x, pi, e or a function would silently shadow it in every expression."""
+        for name in self.spec.params:
+            if name in RESERVED:
+                self.err("NS220", f"param '{name}' shadows a reserved name", ("params", name),
+                         "reserved: t (time), x (the decoded input), pi, e and the function names "
+                         + ", ".join(sorted(expr.FUNCTIONS)), "rename the param", key=True)
 
     def collect_names(self) -> None:
         first: dict[str, tuple] = {}
@@ -470,6 +479,7 @@ class Checker:
                 visit(start, [])
 
     def run(self) -> tuple[Facts, Collector]:
+        self.check_param_names()
         self.collect_names()
         self.infer_sizes()
         self.check_layers()

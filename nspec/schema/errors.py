@@ -9,9 +9,9 @@ from pydantic import ValidationError
 
 from ..diagnostics import Diagnostic, did_you_mean, one_of
 from .loader import Loaded
+from .models import FINITE_NOTE
 
-_RANGE = {"greater_than", "greater_than_equal", "less_than", "less_than_equal", "too_short", "too_long",
-          "finite_number"}
+_RANGE = {"greater_than", "greater_than_equal", "less_than", "less_than_equal", "too_short", "too_long"}
 _CHOICE = {"literal_error", "enum", "union_tag_invalid", "union_tag_not_found"}
 _CODE_RE = re.compile(r"^NS\d{3}$")
 
@@ -54,6 +54,8 @@ def _code(err: dict, path: tuple) -> str:
         return "NS115"
     if kind == "missing":
         return "NS111"
+    if kind == "finite_number":
+        return "NS218"
     if kind in _CHOICE:
         return "NS113"
     if kind in _RANGE:
@@ -113,6 +115,9 @@ def from_validation_error(exc: ValidationError, loaded: Loaded) -> list[Diagnost
             notes.extend(ctx.get("notes", ()))
         elif code == "NS112":
             msg = f"{_describe(err.get('input'))}: {err['msg'][0].lower()}{err['msg'][1:]}"
+        elif code == "NS218":
+            msg = err["msg"] if "notes" in ctx else f"{_describe(err.get('input'))} is not finite"
+            notes.extend(ctx.get("notes", [FINITE_NOTE]))
         else:
             msg = err["msg"]
         out.append(Diagnostic(code, msg, loc, dotted(path) or None, tuple(n for n in notes if n)))

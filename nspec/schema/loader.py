@@ -33,6 +33,9 @@ _LOADER = yaml.CSafeLoader if _LIBYAML else yaml.SafeLoader
 _T = "tag:yaml.org,2002:"
 _ALLOWED = {_T + t for t in ("str", "int", "float", "bool", "null", "seq", "map")}
 _FLOAT_12 = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$")
+# Implicit YAML 1.1 types that a spec never means; see _Composer.plain_value.
+_ODD_FORMS = {"timestamp": "a YAML timestamp", "value": "a YAML value key ('=')", "merge": "a YAML merge key"}
+_ODD_NUMBER = re.compile(r"^[-+]?(0b[01_]+|0[0-7_]+|[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?)$")
 _RESOLVER, _SAFE, _NOTHING = Resolver(), SafeConstructor(), object()
 _CONVERT = {  # PyYAML's own safe scalar rules, so YAML 1.1 forms come out as safe_load gives them
     _T + "null": lambda node: None,
@@ -210,10 +213,7 @@ class _Composer:
             if e.implicit[0]:  # plain: resolved by PyYAML's (YAML 1.1) rules
                 value = self.plain.get(e.value, _NOTHING)
                 if value is _NOTHING:
-                    tag = _RESOLVER.resolve(ScalarNode, e.value, e.implicit)
-                    value = _CONVERT[tag](ScalarNode(tag, e.value)) if tag in _CONVERT else e.value
-                    if isinstance(value, str) and _FLOAT_12.match(value):
-                        value = float(value)  # YAML 1.2 floats such as 1e-4, which YAML 1.1 leaves as text
+                    value = self.plain_value(e.value, e.implicit, loc)
                     self.plain[e.value] = value
         else:
             self.check_tag(e.tag, loc)
@@ -225,6 +225,34 @@ class _Composer:
         self.record(f, path, value, Pos(key_loc, loc, e.style in ("'", '"')), loc)
         if e.anchor:
             self.anchor(e.anchor, value, path, len(self.order) - 1)
+
+    def plain_value(self, text: str, implicit, loc: SourceLoc):
+        """A plain scalar's value by PyYAML's YAML 1.1 rules, less the forms a spec does not take.
+
+        Timestamps, ``=``, ``<<``, sexagesimal (``1:30``), binary (``0b101``) and
+        leading-zero octal (``017``) numbers are NS109 errors: read as a string or a
+        number they silently mean something else (``2001-12-14`` would be
+        arithmetic). Integers too long to convert are NS218.
+        """
+        tag = _RESOLVER.resolve(ScalarNode, text, implicit)
+        odd = _ODD_FORMS.get(tag[len(_T):]) if tag.startswith(_T) else None
+        if odd is None and tag in (_T + "int", _T + "float") and _ODD_NUMBER.match(text):
+            odd = "a YAML 1.1 sexagesimal, binary or octal number"
+        if odd is not None:
+            self.diags.add("NS109", f"'{text[:40]}' is {odd}", loc,
+                           notes=[f"quote it (\"{text[:40]}\") to give a string, or write a plain decimal number"])
+            return text
+        if tag not in _CONVERT:
+            return text
+        try:
+            value = _CONVERT[tag](ScalarNode(tag, text))
+        except ValueError:  # Python's limit on the digits of an int
+            self.diags.add("NS218", f"a number of {len(text)} digits is not finite", loc,
+                           notes=["numbers in a spec must be finite, with magnitude below 1.8e308"])
+            return None
+        if isinstance(value, str) and _FLOAT_12.match(value):
+            value = float(value)  # YAML 1.2 floats such as 1e-4, which YAML 1.1 leaves as text
+        return value
 
     def start(self, e, seq: bool) -> None:
         f, path, key_loc = self.slot(e)

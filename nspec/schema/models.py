@@ -43,9 +43,25 @@ MAX_DIMENSIONS = 100_000
 # --------------------------------------------------------------------------- numbers
 
 
+FINITE_NOTE = "numbers in a spec must be finite, with magnitude below 1.8e308"
+
+
+def finite(value: float | int) -> float | None:
+    """``value`` as a float if it is a finite number in float range, else None (no OverflowError)."""
+    try:
+        out = float(value)
+    except OverflowError:
+        return None
+    return out if math.isfinite(out) else None
+
+
 def _number(value: Any, info: ValidationInfo) -> Any:
+    """A number, or an expression over params evaluated to one; inf, NaN and huge integers are NS218."""
     if isinstance(value, bool):
         raise PydanticCustomError("NS112", "expected a number, got a boolean")
+    if isinstance(value, (int, float)) and finite(value) is None:
+        shown = str(value) if isinstance(value, float) else f"an integer of {len(str(abs(value)))} digits"
+        raise PydanticCustomError("NS218", f"{shown} is not finite", {"notes": [FINITE_NOTE]})
     if isinstance(value, str):
         params = (info.context or {}).get("params", {})
         try:
@@ -55,6 +71,9 @@ def _number(value: Any, info: ValidationInfo) -> Any:
             raise PydanticCustomError(code, e.message, {"offset": e.offset, "notes": e.notes})
         if not isinstance(out, float):
             raise PydanticCustomError("NS112", "expected a single number, the expression gives a vector")
+        if not math.isfinite(out):
+            raise PydanticCustomError("NS218", f"'{value}' evaluates to {out}, which is not finite",
+                                      {"notes": [FINITE_NOTE]})
         return out
     return value
 
@@ -117,9 +136,9 @@ Ref = Annotated[str, BeforeValidator(_check_ref)]
 
 
 class Base(BaseModel):
-    """Common config: frozen, and unknown keys are an NS110 error with a did-you-mean."""
+    """Common config: frozen, unknown keys are an NS110 error with a did-you-mean, inf and NaN are NS218."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False)
 
     @model_validator(mode="before")
     @classmethod
