@@ -51,20 +51,19 @@ ints: [1, -2, 0x10, 0o17, 1_000, +3]
 floats: [1e-4, 2.5, .inf, -.inf, 6.0e+3]
 bools: [yes, no, true, False, on, off]
 nulls: [~, null, ]
-strs: ['1', "2", abc, 2001-01-01]
+strs: ['1', "2", abc, "2001-01-01"]
 block: |
   line one
   line two
 """
     loaded = load_text(text)
     expected = yaml.safe_load(text)
-    expected["strs"][3] = "2001-01-01"  # timestamps stay source text
     assert expected["floats"][0] == "1e-4"  # YAML 1.1 leaves this as text;
     expected["floats"][0] = 1e-4  # nspec reads YAML 1.2 floats
     assert loaded.data == expected
     assert type(loaded.data["ints"][0]) is int and type(loaded.data["floats"][1]) is float
     assert isinstance(loaded, Loaded) and loaded.file == "<string>"
-    assert load_text("a: =\n").data == {"a": "="}  # safe_load cannot construct this one
+    assert load_text("a: '='\n").data == {"a": "="}  # a plain = is a YAML value key: NS109 (test_finite)
 
 
 def test_keys_are_source_strings():

@@ -68,11 +68,47 @@ def _describe(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+def _is_tag(data: Any, loc: tuple, i: int) -> bool:
+    """Whether loc[i] names a union member (pydantic's tag) rather than a key or index of the data."""
+    node = data
+    for part in loc[:i]:
+        if isinstance(node, dict) and isinstance(part, str) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+    part = loc[i]
+    return isinstance(part, str) and not (isinstance(node, dict) and part in node)
+
+
+def _specific(errors: list[dict], data: Any) -> list[dict]:
+    """Drop generic errors that an nspec-coded error explains.
+
+    When every member of a union fails (a transform may be a number, a vector or a
+    matrix), pydantic reports each member. An nspec-coded error (a ragged matrix, a
+    NaN) says what is wrong; the other members' type mismatches, on the same value
+    or its ancestors, are noise.
+    """
+    custom = [e["loc"] for e in errors if _CODE_RE.match(e["type"])]
+    if not custom:
+        return errors
+
+    def explained(loc: tuple) -> bool:
+        for c in custom:
+            i = next((j for j, (a, b) in enumerate(zip(loc, c)) if a != b), min(len(loc), len(c)))
+            if i == len(loc) <= len(c):  # an ancestor of the specific error (or the same place)
+                return True
+            if i < len(loc) and i < len(c) and (_is_tag(data, loc, i) or _is_tag(data, c, i)):
+                return True  # another member of the same union
+        return False
+
+    return [e for e in errors if _CODE_RE.match(e["type"]) or not explained(e["loc"])]
+
+
 def from_validation_error(exc: ValidationError, loaded: Loaded) -> list[Diagnostic]:
     """One diagnostic per distinct place; the first error at a place wins."""
     out: list[Diagnostic] = []
     seen: set[tuple] = set()
-    for err in exc.errors(include_url=False):
+    for err in _specific(exc.errors(include_url=False), loaded.data):
         path, missing = data_path(loaded.data, err["loc"])
         code = _code(err, path)
         ctx = err.get("ctx") or {}

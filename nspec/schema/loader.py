@@ -243,15 +243,13 @@ class _Composer:
                            notes=[f"quote it (\"{text[:40]}\") to give a string, or write a plain decimal number"])
             return text
         if tag not in _CONVERT:
-            return text
+            return float(text) if _FLOAT_12.match(text) else text  # YAML 1.2 floats such as 1e-4
         try:
             value = _CONVERT[tag](ScalarNode(tag, text))
         except ValueError:  # Python's limit on the digits of an int
             self.diags.add("NS218", f"a number of {len(text)} digits is not finite", loc,
                            notes=["numbers in a spec must be finite, with magnitude below 1.8e308"])
             return None
-        if isinstance(value, str) and _FLOAT_12.match(value):
-            value = float(value)  # YAML 1.2 floats such as 1e-4, which YAML 1.1 leaves as text
         return value
 
     def start(self, e, seq: bool) -> None:

@@ -18,6 +18,7 @@ import re
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -96,8 +97,18 @@ Int = Annotated[int, BeforeValidator(_integer), _schema("integer")]
 PosInt = Annotated[int, BeforeValidator(_integer), Field(gt=0), _schema("integer", exclusiveMinimum=0)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0), _schema("number", exclusiveMinimum=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0), _schema("number", minimum=0)]
+def _rectangular(rows: list[list[float]]) -> list[list[float]]:
+    widths = {len(r) for r in rows}
+    if len(widths) > 1:
+        first = len(rows[0])
+        bad = next(i for i, r in enumerate(rows) if len(r) != first)
+        raise PydanticCustomError("NS204", f"row {bad} has {len(rows[bad])} values, row 0 has {first}: "
+                                  "the rows of a matrix must have the same length")
+    return rows
+
+
 Vector = list[Number]
-Matrix = list[list[Number]]
+Matrix = Annotated[list[list[Number]], AfterValidator(_rectangular)]
 
 
 def parse_ref(text: str) -> tuple[str, Any]:
