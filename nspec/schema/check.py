@@ -193,6 +193,60 @@ class Checker:
         for name, out in self.spec.outputs.items():
             f.in_sizes[name] = out.dimensions
 
+    # -- function values -------------------------------------------------------
+    def represented_points(self, ens: m.Ensemble) -> np.ndarray:
+        """Points of the space an ensemble represents: explicit eval points, else scattered in its ball.
+
+        The decoder solve evaluates the function there; a few hundred points from the
+        same region are cheap and find functions that are NaN or inf in it.
+        """
+        d = ens.dimensions
+        if isinstance(ens.eval_points, list) and not ens.input_projection:
+            pts = np.asarray(ens.eval_points, dtype=float).reshape(-1, d) if ens.eval_points else None
+            if pts is not None:
+                return pts * ens.radius
+        rng = np.random.default_rng(0)
+        n = 256
+        u = rng.standard_normal((n, d))
+        u *= (rng.uniform(size=(n, 1)) ** (1.0 / d)) / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
+        u[0] = 0.0
+        if ens.input_projection:
+            p = ens.input_projection
+            return np.asarray(p.means, dtype=float) + np.asarray(p.scales, dtype=float) * u
+        return u * ens.radius
+
+    def check_finite_at(self, fn: expr.Expr, var: str, points: np.ndarray, path: tuple) -> None:
+        """NS219 at the first point where ``fn`` is NaN or infinite."""
+        try:
+            y = fn({var: points[:, None] if points.ndim == 1 else points, **self.params})
+        except expr.ExprError:
+            return  # the size check reported it
+        bad = ~np.isfinite(y)
+        if not bad.any():
+            return
+        row, col = np.argwhere(bad)[0]
+        where = points[row]
+        shown = f"{float(where):.4g}" if np.ndim(where) == 0 or np.size(where) == 1 else \
+            "[" + ", ".join(f"{v:.3g}" for v in np.ravel(where)) + "]"
+        what = "NaN" if np.isnan(y[row, col]) else f"{y[row, col]:g}"
+        col_note = f" (element {col})" if y.shape[1] > 1 else ""
+        self.err("NS219", f"'{fn.text}' is {what}{col_note} at {var} = {shown}", path,
+                 "a function must be finite wherever it is evaluated: over the ensemble's radius "
+                 "(its eval points) for x, over the run for t")
+
+    def check_time_functions(self) -> None:
+        """Input and node functions of t only, over the first 1000 steps and the first 10 s."""
+        dt = self.spec.dt
+        t = np.unique(np.concatenate([dt * np.arange(1, 1001), np.linspace(dt, max(10.0, dt), 1000)]))
+        items = [(("inputs", n), i.function) for n, i in self.spec.inputs.items() if isinstance(i, m.FunctionInput)]
+        items += [(("nodes", n), node.function) for n, node in self.spec.nodes.items() if node.function]
+        for path, text in items:
+            try:
+                fn = expr.parse(text, {"t"} | set(self.params))
+            except expr.ExprError:
+                continue  # reported by infer_sizes, or a node function of x
+            self.check_finite_at(fn, "t", t, path + ("function",))
+
     # -- references ----------------------------------------------------------
     def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str):
         """(name, selected positions) of a reference, or None after reporting why."""
@@ -311,6 +365,9 @@ class Checker:
                 mid = fn and self.expr_size(fn, {"x": len(pre_idx)}, path + ("function",))
                 if not mid:
                     continue
+                if pre_kind == "ensembles":
+                    points = self.represented_points(self.spec.ensembles[pre_name])
+                    self.check_finite_at(fn, "x", points[:, pre_idx], path + ("function",))
             if not self.check_transform(conn.transform, mid, len(post_idx), path):
                 continue
             if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
@@ -485,6 +542,7 @@ class Checker:
         self.check_layers()
         self.check_ensembles()
         self.check_connections()
+        self.check_time_functions()
         self.check_probes()
         self.check_loops()
         return self.facts, self.out
