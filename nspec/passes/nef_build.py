@@ -138,6 +138,10 @@ def run(graph: Graph, ctx) -> Graph:
                 continue
             e = ens[o.pre]
             D = solve(o, e, built[o.pre], graph.dt, params, ctx.cache)
+            if not np.isfinite(D).all():
+                raise NSpecError([Diagnostic(
+                    "NS301", f"the decoders of {o.pre} -> {o.post} are not finite", o.loc, o.path,
+                    ("check the function's values over the ensemble and solver.reg",))], ctx.source)
             if o.learned:
                 ops.append(dataclasses.replace(o, decoders=frozen_array(D), transform=None,
                                                mid_size=D.shape[0]))
