@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,9 +43,11 @@ class LoadedSpec:
 
 
 def _params(raw) -> dict[str, float]:
-    """Params that evaluate to finite numbers, in order (a param may use earlier ones).
+    """Params that evaluate to numbers, in order (a param may use earlier ones), as floats.
 
-    Bad ones (non-finite, vectors, errors) are left out here and reported by the models.
+    Bad ones are reported by the models: vectors and errors are left out here; a
+    non-finite one (inf, NaN, an integer beyond float range) stays as inf or NaN,
+    so that each field using it is NS218 too rather than an unknown name.
     """
     out: dict[str, float] = {}
     for name, value in (raw.items() if isinstance(raw, dict) else ()):
@@ -55,8 +58,10 @@ def _params(raw) -> dict[str, float]:
                 value = expr.constant(value, out)
             except expr.ExprError:
                 continue
-        if isinstance(value, (int, float)) and finite(value) is not None:
-            out[name] = finite(value)
+        if isinstance(value, float):
+            out[name] = value
+        elif isinstance(value, int):  # beyond float range: inf, never an OverflowError
+            out[name] = finite(value) if finite(value) is not None else math.inf if value > 0 else -math.inf
     return out
 
 

@@ -25,7 +25,6 @@ from .loader import Loaded
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
 SINKS = ("ensembles", "nodes", "outputs", "actuators")
 MAX_LIF_RATIO = 30.0  # (1/max_rate - tau_ref) / tau_rc; exp(-30) = 1e-13 keeps three digits of a gain
-RESERVED = frozenset({"t", "x", *expr.CONSTANTS, *expr.FUNCTIONS})
 
 
 @dataclass
@@ -121,14 +120,6 @@ class Checker:
 
     def section_path(self, section: str) -> tuple:
         return ("robot", section) if section in ("sensors", "actuators") else (section,)
-
-    def check_param_names(self) -> None:
-        """A param named t, x, pi, e or a function would silently shadow it in every expression."""
-        for name in self.spec.params:
-            if name in RESERVED:
-                self.err("NS220", f"param '{name}' shadows a reserved name", ("params", name),
-                         "reserved: t (time), x (the decoded input), pi, e and the function names "
-                         + ", ".join(sorted(expr.FUNCTIONS)), "rename the param", key=True)
 
     def collect_names(self) -> None:
         first: dict[str, tuple] = {}
@@ -562,7 +553,6 @@ class Checker:
                 visit(start, [])
 
     def run(self) -> tuple[Facts, Collector]:
-        self.check_param_names()
         self.collect_names()
         self.infer_sizes()
         self.check_layers()

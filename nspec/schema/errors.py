@@ -131,7 +131,7 @@ def from_validation_error(exc: ValidationError, loaded: Loaded) -> list[Diagnost
         if path in seen:
             continue
         seen.add(path)
-        loc = loaded.loc(path, key=missing or code == "NS111")
+        loc = loaded.loc(path, key=missing or code in ("NS111", "NS220"))
         if code == "NS111":
             msg = f"missing required key '{path[-1]}'"
         elif code in ("NS113", "NS115"):
@@ -151,6 +151,9 @@ def from_validation_error(exc: ValidationError, loaded: Loaded) -> list[Diagnost
             notes.extend(ctx.get("notes", ()))
         elif code == "NS112":
             msg = f"{_describe(err.get('input'))}: {err['msg'][0].lower()}{err['msg'][1:]}"
+        elif code == "NS220":
+            msg = err["msg"]
+            notes.extend(ctx.get("notes", ()))
         elif code == "NS218":
             msg = err["msg"] if "notes" in ctx else f"{_describe(err.get('input'))} is not finite"
             notes.extend(ctx.get("notes", [FINITE_NOTE]))

@@ -111,6 +111,21 @@ Vector = list[Number]
 Matrix = Annotated[list[list[Number]], AfterValidator(_rectangular)]
 
 
+RESERVED = frozenset({"t", "x", *expr.CONSTANTS, *expr.FUNCTIONS})
+
+
+def _param_name(name: str) -> str:
+    """A param named t, x, pi, e or a function would silently shadow it in every expression."""
+    if name in RESERVED:
+        raise PydanticCustomError("NS220", f"param '{name}' shadows a reserved name", {"notes": [
+            "reserved: t (time), x (the decoded input), pi, e and the function names "
+            + ", ".join(sorted(expr.FUNCTIONS)), "rename the param"]})
+    return name
+
+
+ParamName = Annotated[str, AfterValidator(_param_name)]
+
+
 def parse_ref(text: str) -> tuple[str, Any]:
     """Split ``name[index]`` into (name, index); index is None, an int, a slice or a list of ints."""
     m = REF_RE.match(text)
@@ -536,7 +551,7 @@ class Spec(Base):
     name: str
     dt: Positive = 0.001
     seed: Int = 0
-    params: dict[str, Number] = {}
+    params: dict[ParamName, Number] = {}
     inputs: dict[str, Input] = {}
     ensembles: dict[str, Ensemble] = {}
     nodes: dict[str, Node] = {}

@@ -28,3 +28,37 @@ def get(name: str) -> ModuleType:
     if name not in TARGETS:
         raise KeyError(name)
     return importlib.import_module(TARGETS[name])
+
+
+def check_finite_run(graph, data: dict, first_step: int, step_axis: int = 0) -> None:
+    """NS222 at the probe whose recording first holds a NaN or inf, with its step and time.
+
+    Called by every target's ``run`` once, after the loop: one ``isfinite`` pass over
+    what was recorded, nothing per step. A non-finite value is an error at its
+    source, never an all-NaN plot.
+    """
+    import numpy as np
+
+    from ..diagnostics import Diagnostic, NSpecError
+    from ..ir import Probe
+
+    worst = None  # (step, name, value, probe)
+    for p in graph.of_type(Probe):
+        name = p.name.removeprefix("probe:")
+        arr = np.asarray(data.get(name, ()))
+        if arr.ndim <= step_axis or np.isfinite(arr).all():
+            continue
+        rows = np.moveaxis(arr, step_axis, 0).reshape(arr.shape[step_axis], -1)
+        step = int(np.argmax(~np.isfinite(rows).all(axis=1)))
+        if worst is None or step < worst[0]:
+            bad = rows[step][~np.isfinite(rows[step])][0]
+            worst = (step, name, bad, p)
+    if worst is None:
+        return
+    step, name, bad, p = worst
+    k = first_step + step + 1
+    what = "NaN" if np.isnan(bad) else f"{bad:g}"
+    raise NSpecError([Diagnostic(
+        "NS222", f"probe '{name}' recorded {what} at step {k} (t = {k * graph.dt:g} s)", p.loc, p.path,
+        ("a value became NaN or grew without bound: check the transforms, learning rates and functions "
+         "that feed it",))])

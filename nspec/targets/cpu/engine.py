@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ... import expr
+from .. import check_finite_run
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
@@ -620,6 +621,7 @@ class Simulator:
         if steps:
             self._probe_row[0] = record[-1]
         out = {name: record[:, s] for name, s in p.probe_slices.items()}
+        check_finite_run(p.graph, out, first)
         out["t"] = (np.arange(first + 1, first + steps + 1) * self.dt)
         return out
 

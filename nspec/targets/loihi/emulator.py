@@ -29,6 +29,7 @@ import scipy.sparse as sp
 
 from ...ir import Connection, Graph, Probe, Sink, Source
 from ...ir.verify import verify
+from .. import check_finite_run
 from ..cpu.engine import Simulator as CpuSimulator
 from . import kernels as K
 from . import meta
@@ -307,5 +308,6 @@ class Emulator:
             for (name, *_), state in zip(self.chip_probes, self._chip_probe_row()):
                 chip_rec[name][i] = state
         out = {**record, **chip_rec}
+        check_finite_run(self.graph, out, first)
         out["t"] = np.arange(first + 1, first + steps + 1) * self.dt
         return out

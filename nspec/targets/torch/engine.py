@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from ... import expr
+from .. import check_finite_run
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir import layers as L
 from ...ir.verify import same_step_edges
@@ -372,5 +373,6 @@ class Simulator:
         if bar is not None:
             bar.close()
         out = {name.removeprefix("probe:"): net._numpy(r.transpose(0, 1)) for name, r in record.items()}
+        check_finite_run(net.graph, out, first, step_axis=1)
         out["t"] = np.arange(first + 1, first + steps + 1) * self.dt
         return out
