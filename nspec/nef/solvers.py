@@ -143,7 +143,7 @@ def solve_lstsq(A, Y, reg: float = 0.1, method: str = "cholesky", tol: float = 1
         form = "iterative"
     else:
         try:
-            D, form = _cholesky(A, Y2, m * sigma * sigma)  # inf, not OverflowError, for a huge reg
+            D, form = _cholesky(A, Y2, m * (sigma * sigma))  # inf, not OverflowError, for a huge reg
         except np.linalg.LinAlgError:
             D, form = scipy.linalg.lstsq(A, Y2)[0], "lstsq"
     rmse = np.sqrt(np.mean((A @ D - Y2) ** 2, axis=0))
