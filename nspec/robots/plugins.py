@@ -42,9 +42,9 @@ REGISTRIES = {"task": TASKS, "controller": CONTROLLERS}
 
 
 class Params(BaseModel):
-    """Base of plugin parameter models: frozen, unknown keys rejected."""
+    """Base of plugin parameter models: frozen, unknown keys rejected, inf and NaN rejected (NS218)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def register(kind: str, name: str, target: str) -> None:
@@ -106,5 +106,6 @@ def parse(cls, plugin, locate=lambda p: None, base=("robot", "task")) -> tuple[A
                 out.append(Diagnostic("NS110", f"unknown parameter '{key}' of {plugin.type}", locate(path), dotted,
                                       tuple(n for n in (did_you_mean(str(key), fields), one_of(fields)) if n)))
             else:
-                out.append(Diagnostic("NS112", f"{plugin.type}.{key}: {err['msg']}", locate(path), dotted))
+                code = "NS218" if err["type"] == "finite_number" else "NS112"
+                out.append(Diagnostic(code, f"{plugin.type}.{key}: {err['msg']}", locate(path), dotted))
         return None, out
