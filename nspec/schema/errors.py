@@ -151,7 +151,7 @@ def from_validation_error(exc: ValidationError, loaded: Loaded) -> list[Diagnost
             notes.extend(ctx.get("notes", ()))
         elif code == "NS112":
             msg = f"{_describe(err.get('input'))}: {err['msg'][0].lower()}{err['msg'][1:]}"
-        elif code == "NS220":
+        elif code in ("NS220", "NS221"):
             msg = err["msg"]
             notes.extend(ctx.get("notes", ()))
         elif code == "NS218":

@@ -80,9 +80,13 @@ def _number(value: Any, info: ValidationInfo) -> Any:
 
 
 def _integer(value: Any, info: ValidationInfo) -> Any:
+    """An integer (or an integral number or expression); beyond the 64-bit range is NS221."""
     value = _number(value, info)
     if isinstance(value, float) and math.isfinite(value) and value == int(value):
-        return int(value)
+        value = int(value)
+    if isinstance(value, int) and not -2**63 <= value < 2**63:
+        raise PydanticCustomError("NS221", f"{float(value):g} is beyond the range of 64-bit integers",
+                                  {"notes": ["integers in a spec lie between -2**63 and 2**63 - 1"]})
     return value
 
 
