@@ -199,6 +199,9 @@ class _Compiler:
             arr = np.full((1, 1), float(node.value))
         except OverflowError:
             raise self.error("NS234", "number literal is too large", node) from None
+        if not np.isfinite(arr[0, 0]):  # 1e400 parses as inf
+            raise self.error("NS234", "number literal is too large: it is not a finite float", node,
+                             ["numbers must have magnitude below 1.8e308"])
         arr.flags.writeable = False
         return lambda env: arr
 

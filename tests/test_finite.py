@@ -247,3 +247,22 @@ def test_finite_run_passes():
     art = nspec.compile(nspec.loads(spec(), "f.yaml"), "cpu", cache=False)
     data = art.simulator().run(0.02)
     assert len(data["t"]) == 20
+
+
+# --------------------------------------------------------------------------- extremes that were tracebacks
+
+
+def test_infinite_literal_in_an_expression_is_ns234():
+    assert errors(spec(radius="'2 * 1e400'")) == [("NS234", LINE["radius"])]
+    assert errors(spec(fn="x * 1e999")) == [("NS234", LINE["fn"])]
+
+
+def test_huge_exponent_of_a_param_is_ns218():
+    text = spec(radius="'(k + 1e10) ** 64'")
+    assert errors(text) == [("NS218", LINE["radius"])]
+
+
+@pytest.mark.parametrize("value", ["1e300", "'2 ** 64'", str(2**63)])
+def test_integer_beyond_64_bits_is_ns221(value):
+    text = spec().replace("  c: {value: 0.5}", f"  h: {{host: {value}}}")
+    assert errors(text) == [("NS221", 8)]
