@@ -64,7 +64,7 @@ def test_base_spec_is_valid():
     ("dt", ".inf"), ("radius", ".inf"), ("tau_rc", ".inf"), ("rates", ".inf"), ("rates", "{uniform: [.nan, 200]}"),
     ("rates", "{uniform: [100, .inf]}"), ("syn", ".inf"), ("tr", ".nan"), ("tr", "[.nan]"), ("tr", "[[.inf]]"),
     ("cval", ".nan"), ("cval", "[0, .inf]"), ("k", ".nan"), ("k", "-.inf"), ("seed", ".inf"),
-    ("radius", "'1e999'"), ("radius", "'exp(1000)'"), ("radius", "'k * 1e308 * 10'"), ("tr", "'sqrt(-1)'"),
+    ("radius", "1e999"), ("radius", "'exp(1000)'"), ("radius", "'k * 1e308 * 10'"), ("tr", "'sqrt(-1)'"),
     ("radius", "1" + "0" * 400), ("seed", "1" + "0" * 400), ("k", "1" + "0" * 400),
     ("radius", "1" + "0" * 5000),  # beyond Python's int-conversion limit: stopped in the loader
 ])
