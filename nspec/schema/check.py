@@ -24,6 +24,7 @@ from .loader import Loaded
 
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
 SINKS = ("ensembles", "nodes", "outputs", "actuators")
+MAX_SAMPLE_VALUES = 1_000_000  # values computed to check that one function is finite (8 MB)
 MAX_LIF_RATIO = 30.0  # (1/max_rate - tau_ref) / tau_rc; exp(-30) = 1e-13 keeps three digits of a gain
 
 
@@ -198,7 +199,7 @@ class Checker:
             if pts is not None:
                 return pts * ens.radius
         rng = np.random.default_rng(0)
-        n = 256
+        n = max(8, min(256, MAX_SAMPLE_VALUES // d))
         u = rng.standard_normal((n, d))
         u *= (rng.uniform(size=(n, 1)) ** (1.0 / d)) / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
         u[0] = 0.0
@@ -207,8 +208,15 @@ class Checker:
             return np.asarray(p.means, dtype=float) + np.asarray(p.scales, dtype=float) * u
         return u * ens.radius
 
-    def check_finite_at(self, fn: expr.Expr, var: str, points: np.ndarray, path: tuple) -> None:
-        """NS219 at the first point where ``fn`` is NaN or infinite."""
+    def check_finite_at(self, fn: expr.Expr, var: str, points: np.ndarray, width: int, path: tuple) -> None:
+        """NS219 at the first point where ``fn`` (of output ``width``) is NaN or infinite.
+
+        The points are thinned so that the values computed stay below MAX_SAMPLE_VALUES.
+        """
+        cols = max(width, points.shape[1] if points.ndim == 2 else 1)
+        keep = max(2, MAX_SAMPLE_VALUES // cols)
+        if len(points) > keep:
+            points = points[np.linspace(0, len(points) - 1, keep).astype(int)]
         try:
             y = fn({var: points[:, None] if points.ndim == 1 else points, **self.params})
         except expr.ExprError:
@@ -218,7 +226,8 @@ class Checker:
             return
         row, col = np.argwhere(bad)[0]
         where = np.ravel(points[row])
-        shown = f"{where[0]:.4g}" if where.size == 1 else "[" + ", ".join(f"{v:.3g}" for v in where) + "]"
+        shown = f"{where[0]:.4g}" if where.size == 1 else \
+            "[" + ", ".join(f"{v:.3g}" for v in where[:6]) + (", ...]" if where.size > 6 else "]")
         what = "NaN" if np.isnan(y[row, col]) else f"{y[row, col]:g}"
         col_note = f" (element {col})" if y.shape[1] > 1 else ""
         self.err("NS219", f"'{fn.text}' is {what}{col_note} at {var} = {shown}", path,
@@ -236,7 +245,8 @@ class Checker:
                 fn = expr.parse(text, {"t"} | set(self.params))
             except expr.ExprError:
                 continue  # reported by infer_sizes, or a node function of x
-            self.check_finite_at(fn, "t", t, path + ("function",))
+            if path[1] in self.facts.sizes:
+                self.check_finite_at(fn, "t", t, self.facts.sizes[path[1]], path + ("function",))
 
     # -- references ----------------------------------------------------------
     def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str):
@@ -358,7 +368,7 @@ class Checker:
                     continue
                 if pre_kind == "ensembles":
                     points = self.represented_points(self.spec.ensembles[pre_name])
-                    self.check_finite_at(fn, "x", points[:, pre_idx], path + ("function",))
+                    self.check_finite_at(fn, "x", points[:, pre_idx], mid, path + ("function",))
             if not self.check_transform(conn.transform, mid, len(post_idx), path):
                 continue
             if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
