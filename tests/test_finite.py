@@ -266,3 +266,11 @@ def test_huge_exponent_of_a_param_is_ns218():
 def test_integer_beyond_64_bits_is_ns221(value):
     text = spec().replace("  c: {value: 0.5}", f"  h: {{host: {value}}}")
     assert errors(text) == [("NS221", 8)]
+
+
+def test_ns301_gains_that_underflow_at_build(monkeypatch):
+    monkeypatch.setattr(check_module.Checker, "check_lif_range", lambda *a, **k: None)  # skip the early check
+    ls = nspec.loads(spec(rates="[0.5]"), "f.yaml")
+    with pytest.raises(NSpecError) as info:
+        nspec.compile(ls, "cpu", cache=False)
+    assert [(d.code, d.loc.line) for d in info.value.diagnostics] == [("NS301", 10)]

@@ -78,6 +78,9 @@ def build_ensemble(e: Ensemble, dt: float) -> tuple[Ensemble, Built]:
     max_rates = draw_scalars(e.max_rates or DEFAULT_RATES[fam], n, rates_rng)
     intercepts = draw_scalars(e.intercepts or DEFAULT_INTERCEPTS[fam], n, icpt_rng)
     gain, bias = neurons.gain_bias(e.neuron.kind, max_rates, intercepts, e.neuron.params(), dt)
+    if not (np.isfinite(gain).all() and np.isfinite(bias).all() and (gain > 0).all()):
+        raise ValueError("the gains are 0 or not finite in float64: the neuron parameters are too extreme "
+                         "for these max_rates and intercepts")
     enc = draw_points(e.encoders_dist or Dist("sphere", ("scattered",)), n, dim, enc_rng)
     enc = enc / np.maximum(np.linalg.norm(enc, axis=1, keepdims=True), 1e-300)
     default_eval = Dist("sphere" if e.projection is not None else "ball", ("scattered",))
