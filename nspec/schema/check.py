@@ -544,23 +544,26 @@ class Checker:
             edges.setdefault(src, []).append((name, ("layers", name, "input")))
         state: dict[str, int] = {}  # 1 on the stack, 2 done
         reported: set[tuple] = set()
-
-        def visit(node: str, trail: list[str]) -> None:
-            state[node] = 1
-            for nxt, path in edges.get(node, []):
-                if state.get(nxt) == 1:
-                    cycle = trail[trail.index(nxt):] + [node, nxt] if nxt in trail else [node, nxt]
-                    if path not in reported:
+        for start in list(edges):  # depth-first, with an explicit stack: chains may be thousands long
+            if start in state:
+                continue
+            state[start] = 1
+            trail, todo = [start], [iter(edges.get(start, []))]
+            while todo:
+                for nxt, path in todo[-1]:
+                    if state.get(nxt) == 1 and path not in reported:
                         reported.add(path)
-                        self.err("NS205", "same-step loop: " + " -> ".join(dict.fromkeys(cycle)) + f" -> {nxt}",
-                                 path, "give one connection in the loop a synapse")
-                elif state.get(nxt) is None:
-                    visit(nxt, trail + [node])
-            state[node] = 2
-
-        for start in list(edges):
-            if start not in state:
-                visit(start, [])
+                        cycle = trail[trail.index(nxt):]
+                        self.err("NS205", "same-step loop: " + " -> ".join(cycle) + f" -> {nxt}", path,
+                                 "give one connection in the loop a synapse")
+                    elif state.get(nxt) is None:
+                        state[nxt] = 1
+                        trail.append(nxt)
+                        todo.append(iter(edges.get(nxt, [])))
+                        break
+                else:
+                    state[trail.pop()] = 2
+                    todo.pop()
 
     def run(self) -> tuple[Facts, Collector]:
         self.collect_names()
