@@ -274,3 +274,23 @@ def test_ns301_gains_that_underflow_at_build(monkeypatch):
     with pytest.raises(NSpecError) as info:
         nspec.compile(ls, "cpu", cache=False)
     assert [(d.code, d.loc.line) for d in info.value.diagnostics] == [("NS301", 10)]
+
+
+def chain(n: int, loop: bool = False) -> str:
+    text = "nspec: 1\nname: chain\ninputs:\n  u: {value: 0.5}\nnodes:\n"
+    text += "".join(f"  n{i}: {{dimensions: 1}}\n" for i in range(n))
+    first = f"n{n - 1}" if loop else "u"
+    text += f"connections:\n  - {{from: {first}, to: n0, synapse: null}}\n"
+    text += "".join(f"  - {{from: n{i}, to: n{i + 1}, synapse: null}}\n" for i in range(n - 1))
+    return text + f"probes:\n  p: {{of: n{n - 1}}}\n"
+
+
+def test_long_same_step_chain_validates_without_recursion():
+    nspec.loads(chain(3000), "chain.yaml")
+    assert [code for code, _ in errors(chain(3000, loop=True))] == ["NS205"]
+
+
+def test_long_same_step_chain_compiles_and_runs_without_recursion():
+    n = 1050  # beyond Python's recursion limit (1000); fold_linear is quadratic in it, so not many more
+    art = nspec.compile(nspec.loads(chain(n), "chain.yaml"), "cpu", cache=False)
+    assert art.simulator().run(0.002)["p"][-1, 0] == pytest.approx(0.5)

@@ -85,17 +85,21 @@ def same_step_edges(g: Graph) -> dict[str, set[str]]:
 
 def _check_acyclic(g: Graph) -> None:
     edges = same_step_edges(g)
-    state: dict[str, int] = {}
-
-    def visit(n: str) -> None:
-        state[n] = 1
-        for m in edges.get(n, ()):
-            if state.get(m) == 1:
-                raise VerifyError(f"same-step cycle through {n} -> {m}")
-            if m not in state:
-                visit(m)
-        state[n] = 2
-
-    for o in g.ops:
-        if o.name not in state:
-            visit(o.name)
+    state: dict[str, int] = {}  # 1 on the path, 2 done
+    for o in g.ops:  # depth-first with an explicit stack: same-step chains may be thousands long
+        if o.name in state:
+            continue
+        state[o.name] = 1
+        path, todo = [o.name], [iter(edges.get(o.name, ()))]
+        while todo:
+            for m in todo[-1]:
+                if state.get(m) == 1:
+                    raise VerifyError(f"same-step cycle through {path[-1]} -> {m}")
+                if m not in state:
+                    state[m] = 1
+                    path.append(m)
+                    todo.append(iter(edges.get(m, ())))
+                    break
+            else:
+                state[path.pop()] = 2
+                todo.pop()

@@ -243,15 +243,20 @@ class Plan:
         for o in self.layer_ops:  # keyed by the signal each writes; a sink's input by the sink
             deps[o.output] = {o.input.removesuffix(".in")}
         level: dict[str, int] = {}
-
-        def depth(n: str) -> int:
-            if n not in level:
-                level[n] = -1  # verified acyclic; guards recursion anyway
-                level[n] = 1 + max((depth(d) for d in deps[n]), default=-1)
-            return level[n]
-
-        for n in deps:
-            depth(n)
+        for root in deps:  # post-order with an explicit stack: same-step chains may be thousands long
+            stack, opened = [root], set()
+            while stack:
+                n = stack[-1]
+                todo = [d for d in deps[n] if d not in level]
+                if n in level or (todo and n in opened):  # done, or a cycle (verified absent): no recursion
+                    level.setdefault(n, -1)
+                    stack.pop()
+                elif todo:
+                    opened.add(n)
+                    stack.extend(todo)
+                else:
+                    level[n] = 1 + max((level[d] for d in deps[n]), default=-1)
+                    stack.pop()
         self.n_levels = 1 + max(level.values(), default=0)
         return level
 
