@@ -267,17 +267,12 @@ class Lowering:
     def _stack_order(self) -> list[str]:
         """Stacks after the stacks they read (the checks ruled out same-step loops)."""
         order: list[str] = []
-
-        def visit(n: str) -> None:
-            if n in order:
-                return
-            src, _ = m.parse_ref(self.spec.layers[n].input)
-            if src in self.spec.layers:
-                visit(src)
-            order.append(n)
-
-        for n in self.spec.layers:
-            visit(n)
+        for n in self.spec.layers:  # each stack has one input: walk up its chain, no recursion
+            chain: list[str] = []
+            while n in self.spec.layers and n not in order and n not in chain:
+                chain.append(n)
+                n, _ = m.parse_ref(self.spec.layers[n].input)
+            order.extend(reversed(chain))
         return order
 
     def layer(self, name: str, stack: m.LayerStack, i: int, layer: Any, x: str, shapes: list, kernels: dict,
