@@ -294,3 +294,9 @@ def test_long_same_step_chain_compiles_and_runs_without_recursion():
     n = 1050  # beyond Python's recursion limit (1000); fold_linear is quadratic in it, so not many more
     art = nspec.compile(nspec.loads(chain(n), "chain.yaml"), "cpu", cache=False)
     assert art.simulator().run(0.002)["p"][-1, 0] == pytest.approx(0.5)
+
+
+def test_a_specific_error_hides_only_the_other_union_members():
+    text = "nspec: 1\nname: a\nensembles:\n  a: {n_neurons: 10, dimensions: 1}\nconnections:\n" \
+           "  - {from: a, synapse: .inf, transform: [[1], [2, 3]]}\n"
+    assert sorted(errors(text)) == [("NS111", 6), ("NS204", 6), ("NS218", 6)]

@@ -97,7 +97,7 @@ def _specific(errors: list[dict], data: Any) -> list[dict]:
             i = next((j for j, (a, b) in enumerate(zip(loc, c)) if a != b), min(len(loc), len(c)))
             if i == len(loc) <= len(c):  # an ancestor of the specific error (or the same place)
                 return True
-            if i < len(loc) and i < len(c) and (_is_tag(data, loc, i) or _is_tag(data, c, i)):
+            if i < len(loc) and i < len(c) and _is_tag(data, loc, i) and _is_tag(data, c, i):
                 return True  # another member of the same union
         return False
 
