@@ -300,3 +300,8 @@ def test_a_specific_error_hides_only_the_other_union_members():
     text = "nspec: 1\nname: a\nensembles:\n  a: {n_neurons: 10, dimensions: 1}\nconnections:\n" \
            "  - {from: a, synapse: .inf, transform: [[1], [2, 3]]}\n"
     assert sorted(errors(text)) == [("NS111", 6), ("NS204", 6), ("NS218", 6)]
+
+
+def test_ns109_at_every_place_it_occurs():
+    text = spec(seed="2001-12-14").replace("name: f", "name: 2001-12-14")
+    assert sorted(errors(text)) == [("NS109", 2), ("NS109", 4)]

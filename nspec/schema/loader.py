@@ -213,8 +213,10 @@ class _Composer:
             if e.implicit[0]:  # plain: resolved by PyYAML's (YAML 1.1) rules
                 value = self.plain.get(e.value, _NOTHING)
                 if value is _NOTHING:
+                    reported = len(self.diags.diagnostics)
                     value = self.plain_value(e.value, e.implicit, loc)
-                    self.plain[e.value] = value
+                    if len(self.diags.diagnostics) == reported:  # an error is reported at each place
+                        self.plain[e.value] = value
         else:
             self.check_tag(e.tag, loc)
             if e.tag in _CONVERT:
