@@ -61,7 +61,8 @@ def _number(value: Any, info: ValidationInfo) -> Any:
     if isinstance(value, bool):
         raise PydanticCustomError("NS112", "expected a number, got a boolean")
     if isinstance(value, (int, float)) and finite(value) is None:
-        shown = str(value) if isinstance(value, float) else f"an integer of {len(str(abs(value)))} digits"
+        digits = int(value.bit_length() * math.log10(2)) + 1 if isinstance(value, int) else 0
+        shown = str(value) if isinstance(value, float) else f"an integer of about {digits} digits"
         raise PydanticCustomError("NS218", f"{shown} is not finite", {"notes": [FINITE_NOTE]})
     if isinstance(value, str):
         params = (info.context or {}).get("params", {})
@@ -73,7 +74,8 @@ def _number(value: Any, info: ValidationInfo) -> Any:
         if not isinstance(out, float):
             raise PydanticCustomError("NS112", "expected a single number, the expression gives a vector")
         if not math.isfinite(out):
-            raise PydanticCustomError("NS218", f"'{value}' evaluates to {out}, which is not finite",
+            text = value if len(value) <= 40 else value[:37] + "..."
+            raise PydanticCustomError("NS218", f"'{text}' evaluates to {out}, which is not finite",
                                       {"notes": [FINITE_NOTE]})
         return out
     return value
@@ -101,6 +103,8 @@ Int = Annotated[int, BeforeValidator(_integer), _schema("integer")]
 PosInt = Annotated[int, BeforeValidator(_integer), Field(gt=0), _schema("integer", exclusiveMinimum=0)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0), _schema("number", exclusiveMinimum=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0), _schema("number", minimum=0)]
+
+
 def _rectangular(rows: list[list[float]]) -> list[list[float]]:
     widths = {len(r) for r in rows}
     if len(widths) > 1:
@@ -113,7 +117,6 @@ def _rectangular(rows: list[list[float]]) -> list[list[float]]:
 
 Vector = list[Number]
 Matrix = Annotated[list[list[Number]], AfterValidator(_rectangular)]
-
 
 RESERVED = frozenset({"t", "x", *expr.CONSTANTS, *expr.FUNCTIONS})
 
