@@ -305,3 +305,10 @@ def test_a_specific_error_hides_only_the_other_union_members():
 def test_ns109_at_every_place_it_occurs():
     text = spec(seed="2001-12-14").replace("name: f", "name: 2001-12-14")
     assert sorted(errors(text)) == [("NS109", 2), ("NS109", 4)]
+
+
+def test_ns219_uses_explicit_eval_points_and_survives_wrong_shapes():
+    text = spec().replace("max_rates: {uniform: [100, 200]}", "eval_points: [[0.5], [0.25]]")
+    nspec.loads(text.replace('function: "x"', 'function: "sqrt(x)"'), "f.yaml")  # only x >= 0 is evaluated
+    bad = text.replace("[[0.5], [0.25]]", "[[0.5, 1], [0.25, 1]]").replace('function: "x"', 'function: "sqrt(x)"')
+    assert errors(bad) == [("NS204", 10)]

@@ -194,9 +194,10 @@ class Checker:
         same region are cheap and find functions that are NaN or inf in it.
         """
         d = ens.dimensions
-        if isinstance(ens.eval_points, list) and not ens.input_projection:
-            pts = np.asarray(ens.eval_points, dtype=float).reshape(-1, d) if ens.eval_points else None
-            if pts is not None:
+        if isinstance(ens.eval_points, list) and ens.eval_points and not ens.input_projection:
+            pts = np.asarray(ens.eval_points, dtype=float)
+            pts = pts[:, None] if pts.ndim == 1 else pts
+            if pts.shape[1] == d:  # else NS204 from check_points
                 return pts * ens.radius
         rng = np.random.default_rng(0)
         n = max(8, min(256, MAX_SAMPLE_VALUES // d))
@@ -230,7 +231,8 @@ class Checker:
             "[" + ", ".join(f"{v:.3g}" for v in where[:6]) + (", ...]" if where.size > 6 else "]")
         what = "NaN" if np.isnan(y[row, col]) else f"{y[row, col]:g}"
         col_note = f" (element {col})" if y.shape[1] > 1 else ""
-        self.err("NS219", f"'{fn.text}' is {what}{col_note} at {var} = {shown}", path,
+        text = fn.text if len(fn.text) <= 40 else fn.text[:37] + "..."
+        self.err("NS219", f"'{text}' is {what}{col_note} at {var} = {shown}", path,
                  "a function must be finite wherever it is evaluated: over the ensemble's radius "
                  "(its eval points) for x, over the run for t")
 
