@@ -311,4 +311,4 @@ def test_ns219_uses_explicit_eval_points_and_survives_wrong_shapes():
     text = spec().replace("max_rates: {uniform: [100, 200]}", "eval_points: [[0.5], [0.25]]")
     nspec.loads(text.replace('function: "x"', 'function: "sqrt(x)"'), "f.yaml")  # only x >= 0 is evaluated
     bad = text.replace("[[0.5], [0.25]]", "[[0.5, 1], [0.25, 1]]").replace('function: "x"', 'function: "sqrt(x)"')
-    assert errors(bad) == [("NS204", 10)]
+    assert errors(bad) == [("NS204", 10), ("NS219", 14)]  # scattered points instead
