@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,7 +15,7 @@ from ..diagnostics import Diagnostic, NSpecError
 from .check import Checker, Facts
 from .errors import from_validation_error
 from .loader import Limits, Loaded, load_file, load_text
-from .models import Spec
+from .models import Spec, finite
 
 __all__ = ["LoadedSpec", "Spec", "check", "check_files", "load", "loads", "Limits"]
 
@@ -42,20 +43,25 @@ class LoadedSpec:
 
 
 def _params(raw) -> dict[str, float]:
-    """Params that evaluate, in order (a param may use earlier ones); bad ones are reported by the models."""
+    """Params that evaluate to numbers, in order (a param may use earlier ones), as floats.
+
+    Bad ones are reported by the models: vectors and errors are left out here; a
+    non-finite one (inf, NaN, an integer beyond float range) stays as inf or NaN,
+    so that each field using it is NS218 too rather than an unknown name.
+    """
     out: dict[str, float] = {}
     for name, value in (raw.items() if isinstance(raw, dict) else ()):
         if isinstance(value, bool):
             continue
-        if isinstance(value, (int, float)):
-            out[name] = float(value)
-        elif isinstance(value, str):
+        if isinstance(value, str):
             try:
-                v = expr.constant(value, out)
+                value = expr.constant(value, out)
             except expr.ExprError:
                 continue
-            if isinstance(v, float):
-                out[name] = v
+        if isinstance(value, float):
+            out[name] = value
+        elif isinstance(value, int):  # beyond float range: inf, never an OverflowError
+            out[name] = finite(value) if finite(value) is not None else math.inf if value > 0 else -math.inf
     return out
 
 

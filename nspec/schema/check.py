@@ -24,6 +24,8 @@ from .loader import Loaded
 
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
 SINKS = ("ensembles", "nodes", "outputs", "actuators")
+MAX_SAMPLE_VALUES = 1_000_000  # values computed to check that one function is finite (8 MB)
+MAX_LIF_RATIO = 30.0  # (1/max_rate - tau_ref) / tau_rc; exp(-30) = 1e-13 keeps three digits of a gain
 
 
 @dataclass
@@ -188,6 +190,70 @@ class Checker:
         for name, out in self.spec.outputs.items():
             f.in_sizes[name] = out.dimensions
 
+    # -- function values -------------------------------------------------------
+    def represented_points(self, ens: m.Ensemble) -> np.ndarray:
+        """Points of the space an ensemble represents: explicit eval points, else scattered in its ball.
+
+        The decoder solve evaluates the function there; a few hundred points from the
+        same region are cheap and find functions that are NaN or inf in it.
+        """
+        d = ens.dimensions
+        if isinstance(ens.eval_points, list) and ens.eval_points and not ens.input_projection:
+            pts = np.asarray(ens.eval_points, dtype=float)
+            pts = pts[:, None] if pts.ndim == 1 else pts
+            if pts.shape[1] == d:  # else NS204 from check_points
+                return pts * ens.radius
+        rng = np.random.default_rng(0)
+        n = max(8, min(256, MAX_SAMPLE_VALUES // d))
+        u = rng.standard_normal((n, d))
+        u *= (rng.uniform(size=(n, 1)) ** (1.0 / d)) / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
+        u[0] = 0.0
+        if ens.input_projection:
+            p = ens.input_projection
+            return np.asarray(p.means, dtype=float) + np.asarray(p.scales, dtype=float) * u
+        return u * ens.radius
+
+    def check_finite_at(self, fn: expr.Expr, var: str, points: np.ndarray, width: int, path: tuple) -> None:
+        """NS219 at the first point where ``fn`` (of output ``width``) is NaN or infinite.
+
+        The points are thinned so that the values computed stay below MAX_SAMPLE_VALUES.
+        """
+        cols = max(width, points.shape[1] if points.ndim == 2 else 1)
+        keep = max(2, MAX_SAMPLE_VALUES // cols)
+        if len(points) > keep:
+            points = points[np.linspace(0, len(points) - 1, keep).astype(int)]
+        try:
+            y = fn({var: points[:, None] if points.ndim == 1 else points, **self.params})
+        except expr.ExprError:
+            return  # the size check reported it
+        bad = ~np.isfinite(y)
+        if not bad.any():
+            return
+        row, col = np.argwhere(bad)[0]
+        where = np.ravel(points[row])
+        shown = f"{where[0]:.4g}" if where.size == 1 else \
+            "[" + ", ".join(f"{v:.3g}" for v in where[:6]) + (", ...]" if where.size > 6 else "]")
+        what = "NaN" if np.isnan(y[row, col]) else f"{y[row, col]:g}"
+        col_note = f" (element {col})" if y.shape[1] > 1 else ""
+        text = fn.text if len(fn.text) <= 40 else fn.text[:37] + "..."
+        self.err("NS219", f"'{text}' is {what}{col_note} at {var} = {shown}", path,
+                 "a function must be finite wherever it is evaluated: over the ensemble's radius "
+                 "(its eval points) for x, over the run for t")
+
+    def check_time_functions(self) -> None:
+        """Input and node functions of t only, over the first 1000 steps and the first 10 s."""
+        dt = self.spec.dt
+        t = np.unique(np.concatenate([dt * np.arange(1, 1001), np.linspace(dt, max(10.0, dt), 1000)]))
+        items = [(("inputs", n), i.function) for n, i in self.spec.inputs.items() if isinstance(i, m.FunctionInput)]
+        items += [(("nodes", n), node.function) for n, node in self.spec.nodes.items() if node.function]
+        for path, text in items:
+            try:
+                fn = expr.parse(text, {"t"} | set(self.params))
+            except expr.ExprError:
+                continue  # reported by infer_sizes, or a node function of x
+            if path[1] in self.facts.sizes:
+                self.check_finite_at(fn, "t", t, self.facts.sizes[path[1]], path + ("function",))
+
     # -- references ----------------------------------------------------------
     def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str):
         """(name, selected positions) of a reference, or None after reporting why."""
@@ -306,6 +372,9 @@ class Checker:
                 mid = fn and self.expr_size(fn, {"x": len(pre_idx)}, path + ("function",))
                 if not mid:
                     continue
+                if pre_kind == "ensembles":
+                    points = self.represented_points(self.spec.ensembles[pre_name])
+                    self.check_finite_at(fn, "x", points[:, pre_idx], mid, path + ("function",))
             if not self.check_transform(conn.transform, mid, len(post_idx), path):
                 continue
             if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
@@ -361,12 +430,17 @@ class Checker:
             elif neuron.type == "loihi_spiking_relu":
                 limit, why = 1.0 / self.spec.dt, f"1/dt = {1.0 / self.spec.dt:g} Hz"
             rates = self.values(ens.max_rates, path + ("max_rates",), scalar=True)
-            if rates is not None:
-                if rates.size and rates.min() <= 0:
+            rates_ok = rates is None or not rates.size or np.isfinite(rates).all()
+            if rates is not None and rates.size:
+                if rates.min() <= 0:
                     self.err("NS207", "max_rates must be above 0 Hz", path + ("max_rates",))
-                elif limit is not None and rates.size and rates.max() >= limit:
+                    rates_ok = False
+                elif limit is not None and rates.max() >= limit:
                     self.err("NS207", f"max_rates reach {rates.max():g} Hz; a {neuron.type} neuron fires below "
                              f"{why}", path + ("max_rates",))
+                    rates_ok = False
+            if isinstance(neuron, m.LIFNeuron) and rates_ok:
+                self.check_lif_range(neuron, rates if rates is not None and rates.size else None, path)
             icpt = self.values(ens.intercepts, path + ("intercepts",), scalar=True)
             if icpt is not None and icpt.size and (icpt.min() < -1 or icpt.max() >= 1):
                 self.err("NS208", f"intercepts span [{icpt.min():g}, {icpt.max():g}]; they must lie in [-1, 1)",
@@ -383,6 +457,27 @@ class Checker:
                 s = ens.input_projection.scales
                 if np.any(np.asarray(s, dtype=float) == 0):
                     self.err("NS215", "input_projection.scales must not be 0", path + ("input_projection", "scales"))
+
+    def check_lif_range(self, neuron: m.LIFNeuron, rates: np.ndarray | None, path: tuple) -> None:
+        """NS221 where float64 cannot compute a LIF neuron with these constants.
+
+        The refractory step uses exp(tau_ref / tau_rc), inf above e^700; reaching a
+        rate r needs a current exp(-(1/r - tau_ref) / tau_rc) above threshold, whose
+        gain underflows to 0 beyond e^-MAX_LIF_RATIO.
+        """
+        tau_rc, tau_ref = neuron.tau_rc, neuron.tau_ref
+        low = float(rates.min()) if rates is not None else (100.0 if neuron.type == "loihi_lif" else 200.0)
+        if tau_ref / tau_rc > 700:
+            self.err("NS221", f"tau_ref / tau_rc = {tau_ref / tau_rc:g}; the neuron step computes "
+                     "exp(tau_ref / tau_rc), which overflows above 700", path + ("neuron", "tau_rc"),
+                     "use a tau_rc of at least tau_ref / 700")
+        elif (1.0 / low - tau_ref) / tau_rc > MAX_LIF_RATIO:
+            where = path + (("max_rates",) if rates is not None else ("neuron", "tau_rc"))
+            self.err("NS221", f"a rate of {low:g} Hz with tau_rc = {tau_rc:g} s and tau_ref = {tau_ref:g} s "
+                     f"needs a current within e^-{(1.0 / low - tau_ref) / tau_rc:.3g} of threshold: the gain "
+                     "underflows to 0", where,
+                     f"keep (1/max_rate - tau_ref) / tau_rc below {MAX_LIF_RATIO:g}, e.g. a larger tau_rc "
+                     "or higher max_rates")
 
     def values(self, dist: Any, path: tuple, scalar: bool) -> np.ndarray | None:
         """The range of values a scalar distribution can produce (its bounds or its values)."""
@@ -455,23 +550,26 @@ class Checker:
             edges.setdefault(src, []).append((name, ("layers", name, "input")))
         state: dict[str, int] = {}  # 1 on the stack, 2 done
         reported: set[tuple] = set()
-
-        def visit(node: str, trail: list[str]) -> None:
-            state[node] = 1
-            for nxt, path in edges.get(node, []):
-                if state.get(nxt) == 1:
-                    cycle = trail[trail.index(nxt):] + [node, nxt] if nxt in trail else [node, nxt]
-                    if path not in reported:
+        for start in list(edges):  # depth-first, with an explicit stack: chains may be thousands long
+            if start in state:
+                continue
+            state[start] = 1
+            trail, todo = [start], [iter(edges.get(start, []))]
+            while todo:
+                for nxt, path in todo[-1]:
+                    if state.get(nxt) == 1 and path not in reported:
                         reported.add(path)
-                        self.err("NS205", "same-step loop: " + " -> ".join(dict.fromkeys(cycle)) + f" -> {nxt}",
-                                 path, "give one connection in the loop a synapse")
-                elif state.get(nxt) is None:
-                    visit(nxt, trail + [node])
-            state[node] = 2
-
-        for start in list(edges):
-            if start not in state:
-                visit(start, [])
+                        cycle = trail[trail.index(nxt):]
+                        self.err("NS205", "same-step loop: " + " -> ".join(cycle) + f" -> {nxt}", path,
+                                 "give one connection in the loop a synapse")
+                    elif state.get(nxt) is None:
+                        state[nxt] = 1
+                        trail.append(nxt)
+                        todo.append(iter(edges.get(nxt, [])))
+                        break
+                else:
+                    state[trail.pop()] = 2
+                    todo.pop()
 
     def run(self) -> tuple[Facts, Collector]:
         self.collect_names()
@@ -479,6 +577,7 @@ class Checker:
         self.check_layers()
         self.check_ensembles()
         self.check_connections()
+        self.check_time_functions()
         self.check_probes()
         self.check_loops()
         return self.facts, self.out

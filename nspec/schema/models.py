@@ -18,6 +18,7 @@ import re
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -43,9 +44,26 @@ MAX_DIMENSIONS = 100_000
 # --------------------------------------------------------------------------- numbers
 
 
+FINITE_NOTE = "numbers in a spec must be finite, with magnitude below 1.8e308"
+
+
+def finite(value: float | int) -> float | None:
+    """``value`` as a float if it is a finite number in float range, else None (no OverflowError)."""
+    try:
+        out = float(value)
+    except OverflowError:
+        return None
+    return out if math.isfinite(out) else None
+
+
 def _number(value: Any, info: ValidationInfo) -> Any:
+    """A number, or an expression over params evaluated to one; inf, NaN and huge integers are NS218."""
     if isinstance(value, bool):
         raise PydanticCustomError("NS112", "expected a number, got a boolean")
+    if isinstance(value, (int, float)) and finite(value) is None:
+        digits = int(value.bit_length() * math.log10(2)) + 1 if isinstance(value, int) else 0
+        shown = str(value) if isinstance(value, float) else f"an integer of about {digits} digits"
+        raise PydanticCustomError("NS218", f"{shown} is not finite", {"notes": [FINITE_NOTE]})
     if isinstance(value, str):
         params = (info.context or {}).get("params", {})
         try:
@@ -55,14 +73,22 @@ def _number(value: Any, info: ValidationInfo) -> Any:
             raise PydanticCustomError(code, e.message, {"offset": e.offset, "notes": e.notes})
         if not isinstance(out, float):
             raise PydanticCustomError("NS112", "expected a single number, the expression gives a vector")
+        if not math.isfinite(out):
+            text = value if len(value) <= 40 else value[:37] + "..."
+            raise PydanticCustomError("NS218", f"'{text}' evaluates to {out}, which is not finite",
+                                      {"notes": [FINITE_NOTE]})
         return out
     return value
 
 
 def _integer(value: Any, info: ValidationInfo) -> Any:
+    """An integer (or an integral number or expression); beyond the 64-bit range is NS221."""
     value = _number(value, info)
     if isinstance(value, float) and math.isfinite(value) and value == int(value):
-        return int(value)
+        value = int(value)
+    if isinstance(value, int) and not -2**63 <= value < 2**63:
+        raise PydanticCustomError("NS221", f"{float(value):g} is beyond the range of 64-bit integers",
+                                  {"notes": ["integers in a spec lie between -2**63 and 2**63 - 1"]})
     return value
 
 
@@ -77,8 +103,34 @@ Int = Annotated[int, BeforeValidator(_integer), _schema("integer")]
 PosInt = Annotated[int, BeforeValidator(_integer), Field(gt=0), _schema("integer", exclusiveMinimum=0)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0), _schema("number", exclusiveMinimum=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0), _schema("number", minimum=0)]
+
+
+def _rectangular(rows: list[list[float]]) -> list[list[float]]:
+    widths = {len(r) for r in rows}
+    if len(widths) > 1:
+        first = len(rows[0])
+        bad = next(i for i, r in enumerate(rows) if len(r) != first)
+        raise PydanticCustomError("NS204", f"row {bad} has {len(rows[bad])} values, row 0 has {first}: "
+                                  "the rows of a matrix must have the same length")
+    return rows
+
+
 Vector = list[Number]
-Matrix = list[list[Number]]
+Matrix = Annotated[list[list[Number]], AfterValidator(_rectangular)]
+
+RESERVED = frozenset({"t", "x", *expr.CONSTANTS, *expr.FUNCTIONS})
+
+
+def _param_name(name: str) -> str:
+    """A param named t, x, pi, e or a function would silently shadow it in every expression."""
+    if name in RESERVED:
+        raise PydanticCustomError("NS220", f"param '{name}' shadows a reserved name", {"notes": [
+            "reserved: t (time), x (the decoded input), pi, e and the function names "
+            + ", ".join(sorted(expr.FUNCTIONS)), "rename the param"]})
+    return name
+
+
+ParamName = Annotated[str, AfterValidator(_param_name)]
 
 
 def parse_ref(text: str) -> tuple[str, Any]:
@@ -117,9 +169,9 @@ Ref = Annotated[str, BeforeValidator(_check_ref)]
 
 
 class Base(BaseModel):
-    """Common config: frozen, and unknown keys are an NS110 error with a did-you-mean."""
+    """Common config: frozen, unknown keys are an NS110 error with a did-you-mean, inf and NaN are NS218."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False)
 
     @model_validator(mode="before")
     @classmethod
@@ -506,7 +558,7 @@ class Spec(Base):
     name: str
     dt: Positive = 0.001
     seed: Int = 0
-    params: dict[str, Number] = {}
+    params: dict[ParamName, Number] = {}
     inputs: dict[str, Input] = {}
     ensembles: dict[str, Ensemble] = {}
     nodes: dict[str, Node] = {}
