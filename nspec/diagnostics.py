@@ -40,6 +40,8 @@ CODES: dict[str, str] = {
     "NS115": "unsupported format version",
     "NS116": "malformed reference",
     "NS117": "invalid value",
+    "NS125": "file outside the project root",
+    "NS126": "not a regular file",
     # NS2xx: meaning
     "NS201": "unknown reference",
     "NS202": "duplicate name",
@@ -162,13 +164,18 @@ def one_of(options: Iterable[str]) -> str:
 # --------------------------------------------------------------------------- text
 
 
+_SOURCE_PREFIX = 8 * 1024 * 1024  # bytes of a file read to show its line (the spec size limit)
+
+
 def _source_line(sources: dict[str, str], loc: SourceLoc) -> str | None:
     text = sources.get(loc.file)
     if text is None:
-        try:
-            text = Path(loc.file).read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError):
+        from .files import read_prefix  # a bounded read of a regular file only: never blocks, never reads 1 GiB
+
+        data = read_prefix(loc.file, _SOURCE_PREFIX)
+        if data is None:
             return None
+        text = data.decode("utf-8", "replace")
         sources[loc.file] = text
     lines = text.splitlines()
     if 1 <= loc.line <= len(lines):

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from . import expr, ir
-from .diagnostics import Collector
+from . import expr, files, ir
+from .diagnostics import Collector, Diagnostic, NSpecError
 from .schema import LoadedSpec
 from .schema import models as m
 from .ir import layers as ir_layers
@@ -42,11 +42,7 @@ class Lowering:
         self.signals[name] = ir.Signal(name=name, size=size, shape=shape)
 
     def array(self, fa: m.FileArray) -> np.ndarray:
-        data = np.load(self.base / fa.file, allow_pickle=False)
-        if isinstance(data, np.lib.npyio.NpzFile):
-            with data:
-                return np.array(data[fa.key or list(data.keys())[0]], dtype=float)
-        return np.asarray(data, dtype=float)
+        return read_file(lambda f: files.read_array(f, fa.key), fa.file, self.base, self.ls.root, "NS210")
 
     def dist(self, d: Any) -> ir.Dist | None:
         if d is None:
@@ -237,7 +233,7 @@ class Lowering:
             stack = self.spec.layers[name]
             path = ("layers", name)
             shapes = self.facts.layer_shapes[name]
-            kernels = load_stack_weights(self.base, stack, shapes, self.spec.seed, name)
+            kernels = load_stack_weights(self.base, stack, shapes, self.spec.seed, name, self.ls.root)
             src, _ = m.parse_ref(stack.input)
             src_size = self.facts.sizes[src]
             index = self.index(stack.input, src_size)
@@ -420,10 +416,20 @@ def kernels_to_file(stack: m.LayerStack, shapes: list, kernels: dict[str, np.nda
     return out
 
 
-def load_stack_weights(base: Path, stack: m.LayerStack, shapes: list, seed: int, name: str) -> dict[str, np.ndarray]:
+def read_file(what, name: str, base: Path, root: Path | None, code: str):
+    """``what(path)`` for file ``name`` (relative to ``base``, inside ``root``); NSpecError naming it on a problem.
+
+    The checks read the same files first and report at the spec line; this meets only a file that
+    changed since."""
+    try:
+        return what(files.resolve(name, base, root if root is not None else files.project_root(base)))
+    except files.FileProblem as e:
+        raise NSpecError([Diagnostic(e.code or code, e.message, notes=e.notes)]) from None
+
+
+def load_stack_weights(base: Path, stack: m.LayerStack, shapes: list, seed: int, name: str,
+                       root: Path | None = None) -> dict[str, np.ndarray]:
     """A stack's kernels in the internal layout: from its weights file (relative to the spec) or seeded Glorot."""
     if stack.weights is None:
         return glorot_kernels(stack, shapes, seed, name)
-    with np.load(base / stack.weights, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files}
-    return kernels_from_file(stack, shapes, arrays)
+    return kernels_from_file(stack, shapes, read_file(files.read_npz, stack.weights, base, root, "NS304"))

@@ -197,7 +197,7 @@ def test_ns100_missing_and_directory(tmp_path):
     assert info.value.codes == ["NS100"]
     with pytest.raises(NSpecError) as info:
         load_file(tmp_path)
-    assert info.value.codes == ["NS100"]
+    assert info.value.codes == ["NS126"]  # not a regular file (issue #13)
 
 
 @pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="needs file permissions")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from .. import expr
+from .. import expr, files
 from ..diagnostics import Diagnostic, NSpecError
 from .check import Checker, Facts
 from .errors import from_validation_error
@@ -32,6 +32,11 @@ class LoadedSpec:
     def base_dir(self) -> Path:
         f = self.source.file
         return Path(f).parent if f and not f.startswith("<") else Path.cwd()
+
+    @property
+    def root(self) -> Path:
+        """The project root: the files the spec names must lie inside it."""
+        return Path(self.source.root) if self.source.root else files.project_root(self.base_dir)
 
     @property
     def sha256(self) -> str:
@@ -73,14 +78,15 @@ def check(loaded: Loaded) -> tuple[LoadedSpec | None, list[Diagnostic]]:
     return LoadedSpec(spec, loaded, facts, tuple(found.diagnostics)), found.diagnostics
 
 
-def check_files(files: list[str]) -> tuple[list[LoadedSpec], list[Diagnostic], dict[str, str]]:
+def check_files(paths: list[str], root: str | os.PathLike | None = None
+                ) -> tuple[list[LoadedSpec], list[Diagnostic], dict[str, str]]:
     """Read and check several files: the valid specs, every diagnostic, and the sources read."""
     specs: list[LoadedSpec] = []
     diags: list[Diagnostic] = []
     sources: dict[str, str] = {}
-    for f in files:
+    for f in paths:
         try:
-            loaded = load_file(f)
+            loaded = load_file(f, root=root)
         except NSpecError as e:
             diags.extend(e.diagnostics)
             continue
@@ -99,11 +105,18 @@ def _finish(loaded: Loaded) -> LoadedSpec:
     return result
 
 
-def load(path: str | os.PathLike, limits: Limits = Limits()) -> LoadedSpec:
-    """Read and check a spec file; raises NSpecError carrying every diagnostic."""
-    return _finish(load_file(path, limits))
+def load(path: str | os.PathLike, limits: Limits = Limits(), root: str | os.PathLike | None = None) -> LoadedSpec:
+    """Read and check a spec file; raises NSpecError carrying every diagnostic.
+
+    Files the spec names must lie inside ``root`` (default: the nearest folder above
+    the spec holding pyproject.toml, nspec.toml or .git, else the spec's folder)."""
+    return _finish(load_file(path, limits, root=root))
 
 
-def loads(text: str, path: str = "<string>", limits: Limits = Limits()) -> LoadedSpec:
+def loads(text: str, path: str = "<string>", limits: Limits = Limits(),
+          root: str | os.PathLike | None = None) -> LoadedSpec:
     """Check spec text; ``path`` names it in diagnostics and anchors relative file paths."""
-    return _finish(load_text(text, file=str(path), limits=limits))
+    loaded = load_text(text, file=str(path), limits=limits)
+    if root is not None:
+        loaded.root = str(Path(root).resolve())
+    return _finish(loaded)

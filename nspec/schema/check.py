@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import expr
+from .. import expr, files
 from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
@@ -58,6 +58,7 @@ class Checker:
         self.spec = spec
         self.loaded = loaded
         self.base = Path(loaded.file).parent if loaded.file and not loaded.file.startswith("<") else Path.cwd()
+        self.root = Path(loaded.root) if loaded.root else files.project_root(self.base)
         self.out = Collector()
         self.facts = Facts()
         self.params = dict(spec.params)
@@ -87,25 +88,17 @@ class Checker:
             self.expr_err(e, path)
             return None
 
-    def load_array(self, fa: m.FileArray, path: tuple) -> np.ndarray | None:
-        file = self.base / fa.file
+    def read(self, what, name: str, path: tuple, code: str = "NS210"):
+        """``what(file)`` for the file ``name`` at spec ``path``, confined to the project root; a
+        problem is a diagnostic at that spec line (never the file's content) and None."""
         try:
-            data = np.load(file, allow_pickle=False)
-            if not isinstance(data, np.lib.npyio.NpzFile):
-                return np.asarray(data, dtype=float)
-            with data:
-                keys = list(data.keys())
-                key = fa.key or (keys[0] if len(keys) == 1 else None)
-                if key not in keys:
-                    self.err("NS210", f"'{fa.file}' has no array '{fa.key}'", path + ("key",),
-                             did_you_mean(fa.key or "", keys), one_of(keys))
-                    return None
-                return np.asarray(data[key], dtype=float)
-        except FileNotFoundError:
-            self.err("NS210", f"array file '{fa.file}' not found (looked in {self.base})", path + ("file",))
-        except (OSError, ValueError) as e:
-            self.err("NS210", f"cannot read array file '{fa.file}': {e}", path + ("file",))
-        return None
+            return what(files.resolve(name, self.base, self.root))
+        except files.FileProblem as e:
+            self.err(e.code or code, e.message, path[:-1] + (e.field,) if e.field else path, *e.notes)
+            return None
+
+    def load_array(self, fa: m.FileArray, path: tuple) -> np.ndarray | None:
+        return self.read(lambda f: files.read_array(f, fa.key), fa.file, path + ("file",))
 
     # -- names and sizes ----------------------------------------------------
     def sections(self):
@@ -267,17 +260,10 @@ class Checker:
         return shapes
 
     def check_weights(self, stack: m.LayerStack, shape: tuple, shapes: list[tuple], path: tuple) -> None:
-        file = self.base / stack.weights
-        try:
-            with np.load(file, allow_pickle=False) as data:
-                found = {k: data[k].shape for k in data.keys()}
-        except FileNotFoundError:
-            self.err("NS210", f"weights file '{stack.weights}' not found (looked in {self.base})",
-                     path + ("weights",))
+        arrays = self.read(files.read_npz, stack.weights, path + ("weights",))
+        if arrays is None:
             return
-        except (OSError, ValueError) as e:
-            self.err("NS210", f"cannot read weights file '{stack.weights}': {e}", path + ("weights",))
-            return
+        found = {k: a.shape for k, a in arrays.items()}
         for key, want in expected_weights(stack, shapes).items():
             if key not in found:
                 self.err("NS212", f"weights file '{stack.weights}' has no array '{key}'", path + ("weights",),

@@ -15,10 +15,11 @@ from __future__ import annotations
 import re
 
 import copy
+import dataclasses
 import gc
 import os
-import stat
 from dataclasses import dataclass
+from pathlib import Path
 
 import yaml
 from yaml import events as ev
@@ -26,6 +27,7 @@ from yaml.constructor import SafeConstructor
 from yaml.nodes import ScalarNode
 from yaml.resolver import Resolver
 
+from nspec import files
 from nspec.diagnostics import Collector, NSpecError, SourceLoc
 
 _LIBYAML = bool(getattr(yaml, "__with_libyaml__", False))
@@ -63,6 +65,7 @@ class Loaded:
     text: str
     data: dict
     positions: dict[tuple, Pos]
+    root: str | None = None  # the project root of the files it names; None: found from the file's folder
 
     def loc(self, path: tuple, key: bool = False) -> SourceLoc:
         """Where ``path`` is (its key with ``key=True``); else its nearest known ancestor's key."""
@@ -343,19 +346,17 @@ def load_text(text: str | bytes, file: str = "<string>", limits: Limits = Limits
     return Loaded(file, text, data, composer.positions)
 
 
-def load_file(path: str | os.PathLike, limits: Limits = Limits()) -> Loaded:
-    """Read and parse a spec file; raises :class:`NSpecError`. The size is checked before reading."""
+def load_file(path: str | os.PathLike, limits: Limits = Limits(), root: str | os.PathLike | None = None) -> Loaded:
+    """Read and parse a spec file; raises :class:`NSpecError`. Only a regular file is read, its size
+    checked before reading. ``root`` is the project root for the files it names (default: found
+    from the file's folder, see :func:`nspec.files.project_root`)."""
     file = os.fsdecode(path)
     try:
-        st = os.stat(file)
-        if stat.S_ISDIR(st.st_mode):
-            raise IsADirectoryError(21, "it is a directory")
-        if st.st_size > limits.max_bytes:
-            raise _too_large(file, st.st_size, limits)
-        with open(file, "rb") as fh:
-            data = fh.read(limits.max_bytes + 1)  # stat can be wrong for pipes and growing files
-    except OSError as e:
-        raise _fail("NS100", f"cannot read '{file}': {e.strerror or e}", None, {}) from None
-    if len(data) > limits.max_bytes:
-        raise _too_large(file, len(data), limits)
-    return load_text(data, file, limits)
+        data = files.read_bytes(file, limits.max_bytes)
+    except files.FileProblem as e:
+        if e.code == "NS105":
+            raise _fail("NS105", e.message, SourceLoc(file, 1, 1), {file: ""}) from None
+        raise _fail(e.code or "NS100", e.message, None, {}) from None
+    loaded = load_text(data, file, limits)
+    return dataclasses.replace(loaded, root=str(Path(root).resolve() if root is not None
+                                                else files.project_root(Path(file).parent)))
