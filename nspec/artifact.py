@@ -159,14 +159,16 @@ def open_artifact(directory: str | os.PathLike) -> Artifact:
 
 
 def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,
-                 print_after_each: bool = False, log: PassLog | None = None) -> Artifact:
-    """Check (if given a path), lower and run the target's pipeline; returns the artifact."""
+                 print_after_each: bool = False, log: PassLog | None = None, root=None) -> Artifact:
+    """Check (if given a path), lower and run the target's pipeline; returns the artifact.
+
+    ``root``: the project root the spec's files must lie in (see :func:`nspec.load`)."""
     from . import targets
     from .lower import lower
     from .nef.cache import DecoderCache
     from .schema import LoadedSpec, load
 
-    ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec)
+    ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec, root=root)
     sources = {ls.source.file: ls.source.text}
     try:
         module = targets.get(target)
@@ -179,7 +181,7 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
     graph = lower(ls)
     _check_capabilities(graph, target, module.CAPABILITIES, sources)
     ctx = Context(target=target, capabilities=module.CAPABILITIES, options=opts,
-                  cache=DecoderCache() if cache else None, source=sources)
+                  cache=DecoderCache() if cache else None, source=sources, root=ls.root, locate=ls.loc)
     log = log if log is not None else PassLog()
     built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
     return Artifact(graph=built, target=target, options=opts, log=log, robot=_robot_section(ls))

@@ -37,6 +37,19 @@ class UsageError(Exception):
     pass
 
 
+def _root_dir(text: str) -> Path:
+    if not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is not a directory")
+    return Path(text).resolve()
+
+
+def add_root(parser: argparse.ArgumentParser) -> None:
+    """``--root DIR``: the project root the files a spec names must lie inside."""
+    parser.add_argument("--root", type=_root_dir, metavar="DIR",
+                        help="project root: files a spec names must lie inside it (default: the nearest folder "
+                             "above the spec with pyproject.toml, nspec.toml or .git, else the spec's folder)")
+
+
 def _emit(diags: list[Diagnostic], fmt: str, files: list[str], sources: dict[str, str],
           titles: dict[str, str] | None = None) -> None:
     if fmt == "json":
@@ -54,7 +67,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from .schema import check_files
 
     files = _expand(args.files)
-    specs, diags, sources = check_files(files)
+    specs, diags, sources = check_files(files, root=args.root)
     if any(ls.spec.robot is not None for ls in specs):  # robot names against the MJCF (needs mujoco)
         from . import robots
 
@@ -92,7 +105,7 @@ def cmd_lint(args: argparse.Namespace) -> int:
         settings = replace(settings, ignore=settings.ignore | frozenset(args.ignore))
     if args.max_rmse is not None:
         settings = replace(settings, max_rmse=args.max_rmse)
-    diags, sources = lint_files(files, settings)
+    diags, sources = lint_files(files, settings, root=args.root)
     _emit(diags, args.format, files, sources, {c: r.summary for c, r in RULES.items()})
     if args.format == "text":
         print(f"{len(files)} file(s) linted: {len(diags)} finding(s)" if diags else f"{len(files)} file(s) linted: clean",
@@ -121,7 +134,7 @@ def _compile(spec_path: str, target: str, args: argparse.Namespace):
     from .passes import PassLog
 
     log = PassLog()
-    art = compile_spec(spec_path, target, cache=not getattr(args, "no_cache", False),
+    art = compile_spec(spec_path, target, cache=not getattr(args, "no_cache", False), root=getattr(args, "root", None),
                        print_after_each=getattr(args, "print_after_each", False), log=log)
     for name, dump in log.dumps:
         print(f"// after {name}\n{dump}", end="")
@@ -231,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Check spec files (paths or globs) and report every problem found.")
     v.add_argument("files", nargs="+", metavar="FILE", help="spec files or globs such as 'specs/**/*.yaml'")
     v.add_argument("--format", choices=("text", "json", "sarif"), default="text", help="output format")
+    add_root(v)
     v.set_defaults(func=cmd_validate)
 
     li = sub.add_parser("lint", help="predict accuracy and fit: warnings about specs that validate but may not work",
@@ -241,6 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--ignore", type=_codes, metavar="CODES", help="skip these rules")
     li.add_argument("--max-rmse", type=float, metavar="X", help="W101 threshold (default 0.05)")
     li.add_argument("--list-rules", action="store_true", help="list the rules and exit")
+    add_root(li)
     li.set_defaults(func=cmd_lint)
 
     s = sub.add_parser("schema", help="print the JSON Schema of the spec format (for editors and CI)",
@@ -253,6 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--no-cache", action="store_true", help="solve decoders again instead of using the cache")
         c.add_argument("--print-after-each", action="store_true", help="print the IR after every pass")
         c.add_argument("--time-passes", action="store_true", help="print how long each pass took")
+        add_root(c)
 
     c = sub.add_parser("compile", help="compile a spec for a target into an artifact directory",
                        description="Check, lower and optimise a spec, and write an artifact directory.")

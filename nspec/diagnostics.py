@@ -42,6 +42,7 @@ CODES: dict[str, str] = {
     "NS117": "invalid value",
     "NS125": "file outside the project root",
     "NS126": "not a regular file",
+    "NS127": "named file is not of the expected kind",
     # NS2xx: meaning
     "NS201": "unknown reference",
     "NS202": "duplicate name",

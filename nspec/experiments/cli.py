@@ -33,7 +33,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise _usage("--workers must be at least 1")
     if args.workers is not None and args.scheduler:
         raise _usage("--workers sizes the local cluster; it cannot be used with --scheduler")
-    exp = experiment.load(args.experiment)
+    exp = experiment.load(args.experiment, root=args.root)
     if exp.warnings:
         print(render_text(exp.warnings, exp.sources, color=sys.stderr.isatty()), file=sys.stderr)
     out = _results_dir(args, exp)
@@ -92,6 +92,8 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
+    from ..cli import add_root
+
     s = sub.add_parser("sweep", help="run an experiment's trials on Dask, resuming where a previous run stopped",
                        description="Run every trial of an experiment file (overrides x seeds x targets) on a "
                        "Dask cluster; finished trials in the results directory are skipped.")
@@ -103,6 +105,7 @@ def register(sub) -> None:
     s.add_argument("--retry-failed", action="store_true", help="rerun only the trials recorded as failed")
     s.add_argument("-o", "--output", metavar="DIR", help="results directory (default: results/NAME)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_root(s)
     s.set_defaults(func=cmd_sweep)
 
     m = sub.add_parser("summarize", help="means with bootstrap 95%% CIs of a sweep's results, and plots",

@@ -25,8 +25,8 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from .. import __version__, expr
-from ..diagnostics import Collector, Diagnostic, NSpecError, Severity, did_you_mean, one_of
+from .. import __version__, expr, files
+from ..diagnostics import CODES, Collector, Diagnostic, NSpecError, Severity, did_you_mean, one_of
 from ..schema import check as check_spec
 from ..schema.errors import dotted as dotted_path
 from ..schema.errors import from_validation_error
@@ -106,9 +106,13 @@ def _fail(c: Collector, sources: dict[str, str]) -> None:
         raise NSpecError(c.diagnostics, sources)
 
 
-def load(path: str | os.PathLike, limits: Limits = Limits()) -> LoadedExperiment:
-    """Read and check an experiment file; raises NSpecError with every diagnostic."""
-    return _check(load_file(path, limits))
+def load(path: str | os.PathLike, limits: Limits = Limits(), root: str | os.PathLike | None = None
+         ) -> LoadedExperiment:
+    """Read and check an experiment file; raises NSpecError with every diagnostic.
+
+    Its ``spec:`` (and the files that spec names) must lie inside ``root``, by default the
+    experiment's project root (see :func:`nspec.load`)."""
+    return _check(load_file(path, limits, root=root))
 
 
 def loads(text: str, path: str = "<string>") -> LoadedExperiment:
@@ -129,19 +133,9 @@ def _check(source: Loaded) -> LoadedExperiment:
     _fail(c, sources)
 
     here = Path(source.file).parent if not source.file.startswith("<") else Path.cwd()
-    spec_path = here / model.spec
-    try:
-        base = load_file(spec_path)
-    except NSpecError as e:
-        for d in e.diagnostics:
-            if d.code == "NS100":
-                c.add("NS100", f"cannot read the base spec '{model.spec}' (looked for {spec_path})",
-                      source.loc(("spec",)), "spec")
-            else:
-                c.diagnostics.append(d)
-        sources.update(e.sources)
-        _fail(c, sources)
-        raise
+    base = _base_spec(source, model.spec, here, c)
+    _fail(c, sources)
+    spec_path = Path(base.file)
     sources[base.file] = base.text
     spec, diags = check_spec(base)
     if spec is None:
@@ -154,6 +148,29 @@ def _check(source: Loaded) -> LoadedExperiment:
     _check_combinations(exp, c)  # only the paths that resolved take part
     _fail(c, sources)
     return exp
+
+
+def _base_spec(source: Loaded, name: str, here: Path, c: Collector) -> Loaded | None:
+    """The spec the experiment names, read through nspec.files; a file that is not an nspec spec
+    is reported at the experiment's ``spec:`` line by path and kind, without its content."""
+    root = source.root or str(files.project_root(here))
+    loc = source.loc(("spec",))
+    try:
+        path = files.resolve(name, here, root)
+        base = load_file(path, root=root)
+    except files.FileProblem as e:
+        c.add(e.code or "NS100", e.message, loc, "spec", e.notes)
+        return None
+    except NSpecError as e:
+        c.add(e.codes[0] if e.codes[0] in ("NS100", "NS105", "NS126") else "NS127",
+              f"the base spec '{name}' cannot be read as a spec ({e.codes[0]}: {CODES[e.codes[0]]})", loc, "spec",
+              ["name an nspec spec file (YAML with 'nspec: 1'); `nspec validate` on it shows where"])
+        return None
+    if not isinstance(base.data, dict) or "nspec" not in base.data:
+        c.add("NS127", f"'{name}' is not an nspec spec: it has no 'nspec:' key", loc, "spec",
+              ["name an nspec spec file (YAML with 'nspec: 1')"])
+        return None
+    return base
 
 
 def _check_metric_kinds(source: Loaded, data: dict, c: Collector) -> None:

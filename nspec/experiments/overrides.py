@@ -180,4 +180,4 @@ def apply(base: Loaded, exp: Loaded, values: list[Value]) -> Loaded:
                 key = exp.positions[v.key_source].key if len(p) == n else pos.key
                 positions[v.path + p[n:]] = Pos(key, pos.value, pos.quoted)
     text = yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=1000)
-    return Loaded(base.file, text, data, positions)
+    return Loaded(base.file, text, data, positions, base.root)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
+from .. import files
 from ..diagnostics import Diagnostic, NSpecError, Severity
 from ..schema import LoadedSpec
 
@@ -76,8 +77,8 @@ def load_settings(start: Path) -> Settings:
             if not f.is_file():
                 continue
             try:
-                table = tomllib.loads(f.read_text(encoding="utf-8"))
-            except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+                table = tomllib.loads(files.read_text(f))
+            except (tomllib.TOMLDecodeError, files.FileProblem):
                 continue
             for k in keys:
                 table = table.get(k, {}) if isinstance(table, dict) else {}
@@ -144,11 +145,12 @@ def lint_spec(ls: LoadedSpec, settings: Settings) -> list[Diagnostic]:
     return out
 
 
-def lint_files(files: list[str], settings: Settings | None = None) -> tuple[list[Diagnostic], dict[str, str]]:
+def lint_files(paths: list[str], settings: Settings | None = None, root=None
+               ) -> tuple[list[Diagnostic], dict[str, str]]:
     """Validate, then lint, every file; returns all diagnostics and the sources read."""
     from ..schema import check_files
 
-    specs, diags, sources = check_files(files)
+    specs, diags, sources = check_files(paths, root=root)
     for ls in specs:
         try:
             diags.extend(lint_spec(ls, settings or load_settings(ls.base_dir.resolve())))

@@ -39,6 +39,8 @@ class Context:
     options: dict[str, Any] = field(default_factory=dict)
     cache: Any = None  # nspec.nef.cache.DecoderCache or None
     source: dict[str, str] = field(default_factory=dict)  # file -> text, for diagnostics
+    root: Any = None  # the spec's project root (a Path): files it names must lie inside
+    locate: Any = None  # spec path tuple -> SourceLoc, for diagnostics about spec fields
 
 
 @dataclass

@@ -3,7 +3,9 @@
 A profile is a YAML or JSON file with the keys of ``profiles/loihi1.yaml``. It is
 read in this one place; every pass and the emulator take the resulting
 :class:`Profile`. A name without a suffix or slash is a shipped profile; anything
-else is a path, relative to the spec's folder. Problems are NS403 diagnostics.
+else is a path, relative to the spec's folder and inside its project root (read
+through :mod:`nspec.files`). Problems are NS403 diagnostics at the spec's
+``profile`` line; a file that is not a profile is named, never quoted.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from pathlib import Path
 from typing import Any
 
 
-from ...diagnostics import Diagnostic, NSpecError
-from ...schema.loader import load_file
+from ... import files
+from ...diagnostics import Diagnostic, NSpecError, SourceLoc
+from ...schema.loader import load_text
 
 HERE = Path(__file__).parent / "profiles"
 
@@ -60,53 +63,64 @@ def shipped() -> list[str]:
     return sorted(p.stem for p in HERE.glob("*.yaml"))
 
 
-def _fail(msg: str, notes: tuple[str, ...] = ()) -> NSpecError:
-    return NSpecError([Diagnostic("NS403", msg, notes=notes)])
+def _fail(msg: str, notes: tuple[str, ...] = (), loc: SourceLoc | None = None, code: str = "NS403") -> NSpecError:
+    return NSpecError([Diagnostic(code, msg, loc, "targets.loihi.profile" if loc else None, notes)])
 
 
-def check(data: Any, where: str) -> dict[str, Any]:
+def check(data: Any, where: str, loc: SourceLoc | None = None) -> dict[str, Any]:
+    def fail(msg: str, notes: tuple[str, ...] = ()) -> NSpecError:
+        return _fail(msg, notes, loc)
+
     if not isinstance(data, dict):
-        raise _fail(f"hardware profile {where} is not a mapping")
+        raise fail(f"hardware profile {where} is not a mapping")
     for section, keys in SCHEMA.items():
         sec = data.get(section)
         if not isinstance(sec, dict):
-            raise _fail(f"hardware profile {where} has no '{section}' section",
+            raise fail(f"hardware profile {where} has no '{section}' section",
                         (f"'{section}' needs: " + ", ".join(keys),))
         for key, typ in keys.items():
             if key not in sec:
-                raise _fail(f"hardware profile {where}: '{section}.{key}' is missing")
+                raise fail(f"hardware profile {where}: '{section}.{key}' is missing")
             v = sec[key]
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) if typ is float else isinstance(v, typ)
             if typ is int and ok and v <= 0 and key not in ("weight_exp",):
-                raise _fail(f"hardware profile {where}: '{section}.{key}' must be > 0 (got {v})")
+                raise fail(f"hardware profile {where}: '{section}.{key}' must be > 0 (got {v})")
             if not ok:
-                raise _fail(f"hardware profile {where}: '{section}.{key}' must be {typ.__name__} (got {v!r})")
+                raise fail(f"hardware profile {where}: '{section}.{key}' must be {typ.__name__} (got {v!r})")
         for key in sec:
             if key not in keys:
-                raise _fail(f"hardware profile {where}: unknown key '{section}.{key}'",
+                raise fail(f"hardware profile {where}: unknown key '{section}.{key}'",
                             ("valid: " + ", ".join(keys),))
-    lo, hi = data["formats"]["weight_exp"]
-    if not lo <= hi:
-        raise _fail(f"hardware profile {where}: formats.weight_exp must be [low, high]")
+    exp = data["formats"]["weight_exp"]
+    if not (len(exp) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in exp) and exp[0] <= exp[1]):
+        raise fail(f"hardware profile {where}: formats.weight_exp must be [low, high]")
     return data
 
 
-def load(ref: str = "loihi1", spec_file: str | None = None) -> Profile:
-    """The profile named ``ref`` (shipped) or at path ``ref`` (relative to the spec file's folder)."""
+def load(ref: str = "loihi1", spec_file: str | None = None, root: str | Path | None = None,
+         loc: SourceLoc | None = None) -> Profile:
+    """The profile named ``ref`` (shipped) or at path ``ref`` (relative to the spec file's folder and
+    inside the project ``root``). Problems are reported at ``loc`` (the spec's profile line), by path
+    and kind: the file's content is never echoed."""
     if "/" not in ref and "\\" not in ref and not ref.endswith((".yaml", ".yml", ".json")):
         path = HERE / f"{ref}.yaml"
         if not path.is_file():
             raise _fail(f"no shipped hardware profile '{ref}'", ("shipped: " + ", ".join(shipped()),
-                                                                 "or give a path to a profile file"))
+                                                                 "or give a path to a profile file"), loc)
     else:
-        path = Path(ref)
-        if not path.is_absolute() and spec_file:
-            path = Path(spec_file).parent / path
-        if not path.is_file():
-            raise _fail(f"hardware profile file {path} does not exist")
-    # read with the spec loader: the same limits and located errors as a spec (JSON is YAML)
-    data = load_file(path).data
-    data = check(data, str(path))
+        base = Path(spec_file).parent if spec_file and not spec_file.startswith("<") else Path.cwd()
+        try:
+            path = files.resolve(ref, base, root if root is not None else files.project_root(base))
+            text = files.read_text(path)
+        except files.FileProblem as e:
+            raise _fail(f"hardware profile: {e.message}", e.notes, loc, e.code or "NS403") from None
+        try:  # the spec loader's limits; its located errors would quote the file, so only say what it is
+            data = load_text(text, str(path)).data
+        except NSpecError as e:
+            raise _fail(f"hardware profile '{path}' is not a YAML or JSON mapping ({e.codes[0]})",
+                        ("a profile has the sections of the shipped loihi1 profile",), loc) from None
+        return Profile(name=str(data.get("name", path.stem)), data=check(data, f"'{path}'", loc))
+    data = check(load_text(path.read_text(encoding="utf-8"), str(path)).data, str(path))
     return Profile(name=str(data.get("name", path.stem)), data=data)
 
 

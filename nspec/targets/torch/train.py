@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ... import files
 from ...diagnostics import Collector, NSpecError
 
 
@@ -42,18 +43,27 @@ class TrainResult:
     rates: dict[str, float] = field(default_factory=dict)  # mean rate (Hz) per neuron layer, held-out data
 
 
-def _load_for_training(spec, fresh: bool):
+def _get(data: dict, dotted: str):
+    """The value at a dotted path such as ``layers.vision.weights``, or None."""
+    for part in dotted.split("."):
+        data = data.get(part) if isinstance(data, dict) else None
+    return data
+
+
+def _load_for_training(spec, fresh: bool, root=None):
     """The checked spec; a weights file that does not exist yet (or ``fresh``) means Glorot init."""
     from ...schema import LoadedSpec, check
     from ...schema.loader import load_file
 
     if isinstance(spec, LoadedSpec) and not fresh:
         return spec, {}
-    loaded = spec.source if isinstance(spec, LoadedSpec) else load_file(spec)
+    loaded = spec.source if isinstance(spec, LoadedSpec) else load_file(spec, root=root)
     loaded = dataclasses.replace(loaded, data=copy.deepcopy(loaded.data))
     result, diags = check(loaded)
     dropped: dict[str, str] = {}
-    missing = [d for d in diags if d.is_error and d.code == "NS210" and (d.path or "").endswith(".weights")]
+    base = Path(loaded.file).parent
+    missing = [d for d in diags if d.is_error and d.code == "NS210" and (d.path or "").endswith(".weights")
+               and not (base / str(_get(loaded.data, d.path))).exists()]
     if result is None and len(missing) == len([d for d in diags if d.is_error]) or fresh:
         for name, stack in (loaded.data.get("layers") or {}).items():
             if isinstance(stack, dict) and "weights" in stack:
@@ -68,10 +78,9 @@ def _load_for_training(spec, fresh: bool):
 def _data(path: str, in_size: int, out_size: int, val_split: float, seed: int):
     out = Collector()
     try:
-        with np.load(path, allow_pickle=False) as d:
-            arrays = {k: np.asarray(d[k], dtype=float) for k in ("x", "y", "x_val", "y_val") if k in d.files}
-    except (OSError, ValueError) as e:
-        out.add("NS303", f"cannot read training data '{path}': {e}")
+        arrays = files.read_npz(path)
+    except files.FileProblem as e:
+        out.add(e.code or "NS303", f"training data: {e.message}", notes=e.notes)
         raise NSpecError(out.diagnostics) from None
     for key in ("x", "y"):
         if key not in arrays:
@@ -107,8 +116,10 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
           rate_reg: float | None = None, rate_reg_weight: float = 1e-2, batch_size: int = 64,
           val_split: float = 0.2, stack: str | None = None, output: str | None = None, plot: str | None = "",
           fresh: bool = False, seed: int = 0, device: str = "cpu", dtype: str = "float32",
-          progress: bool = True, threads: int | None = None) -> TrainResult:
-    """Train one layer stack of ``spec`` on ``data``; returns where the weights went and the curves."""
+          progress: bool = True, threads: int | None = None, root=None) -> TrainResult:
+    """Train one layer stack of ``spec`` on ``data``; returns where the weights went and the curves.
+
+    ``root``: the project root the spec's files must lie in (see :func:`nspec.load`)."""
     import torch
 
     from ...lower import kernels_to_file, lower
@@ -117,7 +128,7 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
         torch.set_num_threads(threads)
     from .layers import LayerStack
 
-    ls, dropped = _load_for_training(spec, fresh)
+    ls, dropped = _load_for_training(spec, fresh, root)
     out = Collector()
     stacks = list(ls.spec.layers)
     if not stacks:
@@ -234,7 +245,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     r = train(args.spec, args.data, args.epochs, lr=args.lr, optimizer=args.optimizer, rate_reg=args.rate_reg,
               rate_reg_weight=args.rate_reg_weight, batch_size=args.batch_size, val_split=args.val_split,
               stack=args.stack, output=args.output, plot=args.plot or "", fresh=args.fresh, seed=args.seed,
-              device=args.device, progress=not args.quiet, threads=args.threads)
+              device=args.device, progress=not args.quiet, threads=args.threads, root=args.root)
     if r.train_loss:
         print(f"trained {args.epochs} epochs: training MSE {r.train_loss[-1]:.5g}, "
               f"held-out RMSE {r.val_rmse[-1]:.5g} (rate mode)")
@@ -265,4 +276,7 @@ def register(subparsers) -> None:
     t.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     t.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    from ...cli import add_root
+
+    add_root(t)
     t.set_defaults(func=cmd_train)

@@ -23,7 +23,8 @@ def _ms(tau: float | None) -> str:
 
 
 def run(graph: Graph, ctx) -> Graph:
-    prof = profiles.load(ctx.options.get("profile", "loihi1"), graph.meta_dict().get("spec"))
+    loc = ctx.locate(("targets", "loihi", "profile")) if ctx.locate else None
+    prof = profiles.load(ctx.options.get("profile", "loihi1"), graph.meta_dict().get("spec"), ctx.root, loc)
     split = partition(graph)
     ops = graph.by_name()
     out = Collector()
