@@ -8,12 +8,13 @@ their parameters) and ``seed``; ``nspec run DIR`` needs nothing else.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
 from ..diagnostics import Diagnostic, NSpecError
+from ..files import FileProblem
 from ..schema import models as m
+from .mjcf_files import gather
 
 FOLDER = "robot"
 
@@ -33,28 +34,6 @@ class RobotSection:
         return int(self.manifest.get("seed", 0))
 
 
-def _referenced(path: Path) -> list[str]:
-    """Relative paths of the files an MJCF file names (includes, meshes, textures, ...)."""
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError):
-        return []
-    compiler = root.find("compiler")
-    dirs = {k: (compiler.get(k) if compiler is not None else None) for k in ("assetdir", "meshdir", "texturedir")}
-    out = []
-    for el in root.iter():
-        f = el.get("file") or (el.get("filename") if el.tag == "model" else None)
-        if not f or Path(f).is_absolute():
-            continue
-        base = dirs["meshdir"] if el.tag in ("mesh", "hfield", "skin") else \
-            dirs["texturedir"] if el.tag == "texture" else None
-        base = base or (dirs["assetdir"] if el.tag != "include" else None)
-        out.append(str(PurePosixPath(base, f)) if base else f)
-        if el.tag == "include":
-            out.extend(_referenced(path.parent / f))
-    return out
-
-
 def from_spec(loaded) -> RobotSection | None:
     """The section for a checked spec (None without a robot); raises NSpecError on robot errors."""
     from . import check
@@ -65,12 +44,20 @@ def from_spec(loaded) -> RobotSection | None:
     diags = [d for d in check(loaded) if d.is_error]
     if diags:
         raise NSpecError(diags, {loaded.source.file: loaded.source.text})
-    src = (loaded.base_dir / robot.mjcf).resolve()
-    files = {f"{FOLDER}/{src.name}": src.read_bytes()}
-    for rel in _referenced(src):
-        p = (src.parent / rel).resolve()
-        if p.is_file() and p.is_relative_to(src.parent):
-            files[f"{FOLDER}/{PurePosixPath(rel)}"] = p.read_bytes()
+    try:
+        found = gather(robot.mjcf, loaded.base_dir, loaded.root)
+    except FileProblem as e:  # check() read the same files; this meets only one that changed since
+        raise NSpecError([Diagnostic(e.code or "NS500", f"MJCF: {e.message}", loaded.loc(("robot", "mjcf")),
+                                     "robot.mjcf", e.notes)]) from None
+    src = found.main
+    files = {f"{FOLDER}/{src.name}": found.xml.encode("utf-8")}
+    for ref, path in found.paths.items():
+        if not path.is_relative_to(src.parent) or PurePosixPath(ref).is_absolute() or ".." in PurePosixPath(ref).parts:
+            raise NSpecError([Diagnostic(
+                "NS500", f"'{ref}' (named by {src.name}) is not inside the MJCF's folder, so the artifact cannot "
+                "carry it", loaded.loc(("robot", "mjcf")), "robot.mjcf",
+                ("keep the files an MJCF names in its folder or below, named by relative paths",))])
+        files[f"{FOLDER}/{path.relative_to(src.parent).as_posix()}"] = found.assets[ref]
     manifest = {"mjcf": f"{FOLDER}/{src.name}", "block": robot.model_dump(mode="json"),
                 "seed": loaded.spec.seed}
     return RobotSection(manifest, src, files)

@@ -235,8 +235,7 @@ def check_spec(loaded) -> list[Diagnostic]:
     from . import plugins
 
     robot = loaded.spec.robot
-    path = (loaded.base_dir / robot.mjcf).resolve()
-    model, diags = mjcf.load(path, loaded.loc(("robot", "mjcf")))
+    model, diags = mjcf.load(loaded.base_dir / robot.mjcf, loaded.loc(("robot", "mjcf")), root=loaded.root)
     if model is None:
         return diags
     locate = loaded.loc

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import mujoco
 
+from .. import files
 from ..diagnostics import Diagnostic, SourceLoc
+from .mjcf_files import gather
 
 OBJECTS = {
     "joint": mujoco.mjtObj.mjOBJ_JOINT,
@@ -22,14 +24,19 @@ COUNTS = {"joint": "njnt", "sensor": "nsensor", "body": "nbody", "camera": "ncam
           "site": "nsite", "geom": "ngeom", "tendon": "ntendon"}
 
 
-def load(path: Path, loc: SourceLoc | None = None, where: str = "robot.mjcf") -> tuple[mujoco.MjModel | None,
-                                                                                          list[Diagnostic]]:
-    """The compiled model, or None and an NS500 diagnostic saying why."""
-    if not path.is_file():
-        return None, [Diagnostic("NS500", f"MJCF file '{path}' not found", loc, where,
-                                 ("the path is relative to the spec file",))]
+def load(path: Path, loc: SourceLoc | None = None, where: str = "robot.mjcf",
+         root: Path | None = None) -> tuple[mujoco.MjModel | None, list[Diagnostic]]:
+    """The compiled model, or None and an NS500 diagnostic saying why (NS125, NS126 for a file outside
+    ``root``, default the MJCF's folder, or not a regular file). MuJoCo compiles it from the bytes
+    :func:`~.mjcf_files.gather` read; it opens no file itself."""
+    path = Path(path)
     try:
-        return mujoco.MjModel.from_xml_path(str(path)), []
+        found = gather(path.name, path.parent, root if root is not None else path.parent)
+    except files.FileProblem as e:
+        notes = e.notes or (("the path is relative to the spec file",) if e.message.endswith("does not exist") else ())
+        return None, [Diagnostic(e.code or "NS500", f"MJCF: {e.message}", loc, where, notes)]
+    try:
+        return mujoco.MjModel.from_xml_string(found.xml, found.assets), []
     except ValueError as e:  # MuJoCo's parse and compile errors
         text = " ".join(str(e).split())
         return None, [Diagnostic("NS500", f"MuJoCo cannot load '{path.name}': {text}", loc, where)]
