@@ -176,9 +176,11 @@ def _array(f, where: str, size: int, limit: int) -> np.ndarray:
     return a
 
 
-def read_arrays(path: str | os.PathLike, limit: int = MAX_ARRAY_BYTES) -> np.ndarray | dict[str, np.ndarray]:
-    """A .npy file's array, or a .npz file's arrays by key; headers and declared sizes are checked first."""
+def read_arrays(path: str | os.PathLike, limit: int | None = None) -> np.ndarray | dict[str, np.ndarray]:
+    """A .npy file's array, or a .npz file's arrays by key; headers and declared sizes are checked first.
+    ``limit``: bytes of (uncompressed) data, default :data:`MAX_ARRAY_BYTES`."""
     path = Path(path)
+    limit = MAX_ARRAY_BYTES if limit is None else limit
     fd, size = _open(path, limit)
     with os.fdopen(fd, "rb") as f:
         magic = f.read(6)
@@ -208,7 +210,7 @@ def _members(z: zipfile.ZipFile, path: Path, limit: int) -> dict[str, np.ndarray
     return out
 
 
-def read_npz(path: str | os.PathLike, limit: int = MAX_ARRAY_BYTES) -> dict[str, np.ndarray]:
+def read_npz(path: str | os.PathLike, limit: int | None = None) -> dict[str, np.ndarray]:
     """The arrays of a .npz file; a .npy file is a FileProblem (arrays by name are expected)."""
     arrays = read_arrays(path, limit)
     if isinstance(arrays, np.ndarray):
@@ -217,7 +219,7 @@ def read_npz(path: str | os.PathLike, limit: int = MAX_ARRAY_BYTES) -> dict[str,
     return arrays
 
 
-def read_array(path: str | os.PathLike, key: str | None, limit: int = MAX_ARRAY_BYTES) -> np.ndarray:
+def read_array(path: str | os.PathLike, key: str | None, limit: int | None = None) -> np.ndarray:
     """One array: a .npy file's (no key), or key ``key`` of a .npz file (optional if it holds one)."""
     arrays = read_arrays(path, limit)
     if isinstance(arrays, np.ndarray):
