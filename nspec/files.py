@@ -26,6 +26,8 @@ import io
 import math
 import os
 import stat
+import struct
+import warnings
 import zipfile
 import zlib
 from pathlib import Path
@@ -139,15 +141,21 @@ def _header(f, where: str, size: int, limit: int) -> tuple[tuple[int, ...], bool
     """Shape, Fortran order and dtype of the .npy stream ``f`` of ``size`` bytes, all checked."""
     try:
         version = npformat.read_magic(f)
-        if version == (1, 0):
-            shape, fortran, dtype = npformat.read_array_header_1_0(f)
-        elif version == (2, 0):
-            shape, fortran, dtype = npformat.read_array_header_2_0(f)
-        else:
-            raise FileProblem(None, f"{where} is a .npy of version {version}, which nspec does not read",
-                              ("save it with numpy.save",))
-    except (ValueError, EOFError, OSError, SyntaxError) as e:
+        with warnings.catch_warnings():  # numpy's note on Python 2 headers
+            warnings.simplefilter("ignore")
+            if version == (1, 0):
+                shape, fortran, dtype = npformat.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, fortran, dtype = npformat.read_array_header_2_0(f)
+            else:
+                raise FileProblem(None, f"{where} is a .npy of version {version}, which nspec does not read",
+                                  ("save it with numpy.save",))
+    except FileProblem:
+        raise
+    except Exception as e:  # numpy parses the header with ast/tokenize: any failure means it is not a .npy
         raise FileProblem(None, f"{where} is not a valid .npy array ({type(e).__name__})") from None
+    if any(n < 0 for n in shape):
+        raise FileProblem(None, f"{where} declares the shape {list(shape)}")
     if dtype.hasobject or dtype.kind not in "biuf" or dtype.fields:
         raise FileProblem(None, f"{where} holds values of type {dtype}; numbers are expected")
     count = math.prod(shape)
@@ -192,7 +200,8 @@ def read_arrays(path: str | os.PathLike, limit: int | None = None) -> np.ndarray
                               ("save arrays with numpy.save or numpy.savez",))
         try:
             return _members(zipfile.ZipFile(f), path, limit)
-        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError) as e:
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError, ValueError,
+                OverflowError, struct.error) as e:
             raise FileProblem(None, f"'{path}' is not a valid .npz archive ({type(e).__name__})",
                               ("it may be truncated; save it again with numpy.savez",)) from None
 

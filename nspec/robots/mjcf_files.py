@@ -36,11 +36,14 @@ def _parse(path: Path, data: bytes) -> ET.Element:
     if b"<!ENTITY" in data or b"<!DOCTYPE" in data:
         raise files.FileProblem(None, f"'{path}' declares a DOCTYPE or entities, which MJCF does not use")
     try:
-        return ET.fromstring(data)
+        tree = ET.fromstring(data)
     except ET.ParseError as e:
         line, col = e.position
         raise files.FileProblem(None, f"'{path}' is not an XML file (syntax error at line {line}, column {col + 1})",
                                 ("robot.mjcf names a MuJoCo MJCF model",)) from None
+    if tree.tag != "mujoco":  # other XML is not quoted back through MuJoCo's messages either
+        raise files.FileProblem(None, f"'{path}' is XML but not an MJCF model (its root element is not <mujoco>)")
+    return tree
 
 
 def _names(root: ET.Element) -> list[tuple[str, str]]:
