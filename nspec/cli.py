@@ -301,6 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("spec", metavar="SPEC|DIR")
     t.add_argument("ensemble", metavar="ENSEMBLE")
     t.add_argument("-o", "--output", metavar="FILE.png")
+    add_root(t)
     t.set_defaults(func=cmd_plot_tuning)
 
     for module in COMMAND_MODULES:  # commands that live beside their feature

@@ -110,7 +110,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     from ..schema import models as m
     from .artifact import from_spec
 
-    ls = load(args.spec)
+    ls = load(args.spec, root=args.root)
     if ls.spec.robot is None:
         raise UsageError(f"{args.spec} has no robot block")
     section = from_spec(ls)  # checks every robot name
@@ -143,6 +143,8 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
+    from ..cli import add_root
+
     d = sub.add_parser("dataset", help="record camera frames and ground truth while the ideal controller drives",
                        description="Drive a robot spec with its host controller (or the ideal rover law) and "
                                    "record one camera sensor's frames with the task's ground truth: arrays x "
@@ -158,4 +160,5 @@ def register(sub) -> None:
     d.add_argument("--val-seed", type=int, help="seed of the held-out trial (default: the training seed + 1)")
     d.add_argument("--steer-noise", type=float, default=0.0, help="noise added to the commands (varied views)")
     d.add_argument("--quiet", action="store_true")
+    add_root(d)
     d.set_defaults(func=cmd_dataset)
