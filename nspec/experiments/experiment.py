@@ -161,10 +161,13 @@ def _base_spec(source: Loaded, name: str, here: Path, c: Collector) -> Loaded | 
     except files.FileProblem as e:
         c.add(e.code or "NS100", e.message, loc, "spec", e.notes)
         return None
-    except NSpecError as e:
-        c.add(e.codes[0] if e.codes[0] in ("NS100", "NS105", "NS126") else "NS127",
-              f"the base spec '{name}' cannot be read as a spec ({e.codes[0]}: {CODES[e.codes[0]]})", loc, "spec",
-              ["name an nspec spec file (YAML with 'nspec: 1'); `nspec validate` on it shows where"])
+    except NSpecError as e:  # the loader's own messages name the file only for these
+        code = e.codes[0]
+        if code in ("NS100", "NS105", "NS126"):
+            c.add(code, f"the base spec: {e.diagnostics[0].message}", loc, "spec")
+        else:
+            c.add("NS127", f"the base spec '{name}' cannot be read as a spec ({code}: {CODES[code]})", loc, "spec",
+                  ["name an nspec spec file (YAML with 'nspec: 1'); `nspec validate` on it shows where"])
         return None
     if not isinstance(base.data, dict) or "nspec" not in base.data:
         c.add("NS127", f"'{name}' is not an nspec spec: it has no 'nspec:' key", loc, "spec",
