@@ -86,7 +86,8 @@ def _open(path: Path, limit: int) -> tuple[int, int]:
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
     except FileNotFoundError:
-        raise FileProblem(None, f"'{path}' does not exist") from None
+        raise FileProblem(None, f"'{path}' does not exist",
+                          ("a path is relative to the folder of the file that names it",)) from None
     except IsADirectoryError:
         raise FileProblem("NS126", f"'{path}' is a directory, not a regular file") from None
     except OSError as e:

@@ -33,8 +33,7 @@ def load(path: Path, loc: SourceLoc | None = None, where: str = "robot.mjcf",
     try:
         found = gather(path.name, path.parent, root if root is not None else path.parent)
     except files.FileProblem as e:
-        notes = e.notes or (("the path is relative to the spec file",) if e.message.endswith("does not exist") else ())
-        return None, [Diagnostic(e.code or "NS500", f"MJCF: {e.message}", loc, where, notes)]
+        return None, [Diagnostic(e.code or "NS500", f"MJCF: {e.message}", loc, where, e.notes)]
     try:
         return mujoco.MjModel.from_xml_string(found.xml, found.assets), []
     except ValueError as e:  # MuJoCo's parse and compile errors
