@@ -31,7 +31,7 @@ def load(path: Path, loc: SourceLoc | None = None, where: str = "robot.mjcf",
     :func:`~.mjcf_files.gather` read; it opens no file itself."""
     path = Path(path)
     try:
-        found = gather(path.name, path.parent, root if root is not None else path.parent)
+        found = gather(str(path), Path.cwd(), root if root is not None else path.parent)
     except files.FileProblem as e:
         return None, [Diagnostic(e.code or "NS500", f"MJCF: {e.message}", loc, where, e.notes)]
     try:
