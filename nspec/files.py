@@ -81,8 +81,8 @@ def resolve(name: str | os.PathLike, base: str | os.PathLike, root: str | os.Pat
 # --------------------------------------------------------------------------- bytes
 
 
-def _open(path: Path, limit: int) -> tuple[int, int]:
-    """An fd open on a regular file of at most ``limit`` bytes, and its size."""
+def _open(path: Path, limit: int | None) -> tuple[int, int]:
+    """An fd open on a regular file of at most ``limit`` bytes (None: any size), and its size."""
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
     except FileNotFoundError:
@@ -98,7 +98,7 @@ def _open(path: Path, limit: int) -> tuple[int, int]:
             kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
                     else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "a socket")
             raise FileProblem("NS126", f"'{path}' is {kind}, not a regular file")
-        if st.st_size > limit:
+        if limit is not None and st.st_size > limit:
             raise FileProblem("NS105", f"'{path}' is {st.st_size} bytes; the limit is {limit}")
     except BaseException:
         os.close(fd)
@@ -120,7 +120,7 @@ def read_bytes(path: str | os.PathLike, limit: int = MAX_TEXT_BYTES) -> bytes:
 def read_prefix(path: str | os.PathLike, limit: int) -> bytes | None:
     """At most ``limit`` bytes from the start of a regular file; None for anything else."""
     try:
-        fd, _ = _open(Path(path), float("inf"))  # type: ignore[arg-type]
+        fd, _ = _open(Path(path), None)
     except FileProblem:
         return None
     with os.fdopen(fd, "rb") as f:
@@ -161,8 +161,9 @@ def _header(f, where: str, size: int, limit: int) -> tuple[tuple[int, ...], bool
         raise FileProblem(None, f"{where} holds values of type {dtype}; numbers are expected")
     count = math.prod(shape)
     nbytes = count * dtype.itemsize
-    if nbytes > limit:
-        raise FileProblem("NS105", f"{where} declares shape {list(shape)} ({nbytes} bytes); the limit is {limit}")
+    if count * max(dtype.itemsize, 8) > limit:  # what it takes as read, and as float64
+        raise FileProblem("NS105", f"{where} declares shape {list(shape)} ({count} values of {dtype.itemsize} "
+                          f"bytes); the limit is {limit} bytes")
     if nbytes > size - f.tell():
         raise FileProblem(None, f"{where} declares shape {list(shape)} ({nbytes} bytes) but holds "
                           f"{max(size - f.tell(), 0)} bytes of data: it is truncated")
@@ -217,6 +218,7 @@ def _members(z: zipfile.ZipFile, path: Path, limit: int) -> dict[str, np.ndarray
         key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
         with z.open(info) as member:
             out[key] = _array(io.BufferedReader(member), f"array '{key}' in '{path}'", info.file_size, limit)
+        limit = max(limit - out[key].nbytes, 0)  # the limit holds for all arrays together
     return out
 
 
