@@ -7,8 +7,6 @@ from __future__ import annotations
 import io
 import os
 import signal
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -121,10 +119,10 @@ def test_root_widens_the_project_in_the_api_and_the_cli(proj):
         nspec.load(s)
     assert e.value.codes == ["NS125"]
     assert nspec.load(s, root=proj.parent).spec.name == "reads"
-    cli = [sys.executable, "-m", "nspec.cli", "validate", str(s)]
-    env = {**os.environ, "PYTHONPATH": str(Path(nspec.__file__).parent.parent)}
-    assert subprocess.run(cli, env=env, capture_output=True).returncode == 1
-    assert subprocess.run(cli + ["--root", str(proj.parent)], env=env, capture_output=True).returncode == 0
+    from nspec.cli import main
+
+    assert main(["validate", str(s)]) == 1
+    assert main(["validate", str(s), "--root", str(proj.parent)]) == 0
 
 
 # --------------------------------------------------------------------------- regular files only
