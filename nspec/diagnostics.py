@@ -4,7 +4,9 @@ Every user-facing problem nspec finds is a :class:`Diagnostic` with a stable
 code from :data:`CODES`, a severity, a message, the dotted path of the object
 it is about (``ensembles.steer.n_neurons``) and, where known, a
 :class:`SourceLoc` into the spec file. Renderers turn lists of diagnostics into
-text (with the source line and a caret), JSON or SARIF 2.1.0.
+text (with the source line and a caret), JSON or SARIF 2.1.0. The source line
+comes from the texts the caller holds, else from a bounded prefix of a regular
+file (never a FIFO or device, never a whole large file).
 
 Code ranges: NS1xx schema (file, YAML, structure), NS2xx semantics, NS3xx
 lowering and passes, NS4xx targets and hardware fit, NS5xx robots, W... lint.

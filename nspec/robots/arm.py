@@ -407,7 +407,7 @@ def setup_from_spec(loaded, overrides: dict | None = None, seed: int = 0):
     if overrides:
         task = m.Plugin(**{**robot.task.model_dump(), **overrides})
         robot = robot.model_copy(update={"task": task})
-    return setup(robot, Path(loaded.base_dir) / robot.mjcf, loaded.spec.dt, seed)
+    return setup(robot, Path(loaded.base_dir) / robot.mjcf, loaded.spec.dt, seed, root=loaded.root)
 
 
 def pd_baseline(loaded, payload_mass: float) -> float:

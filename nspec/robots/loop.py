@@ -53,9 +53,11 @@ class Setup:
             self.task.reset(self.world, np.random.default_rng(self.seed))
 
 
-def setup(robot: m.Robot, mjcf_path: str | Path, dt: float, seed: int = 0) -> Setup:
-    """Load the MJCF, bind every name and build the task and controller; raises NSpecError."""
-    model, diags = mjcf.load(Path(mjcf_path))
+def setup(robot: m.Robot, mjcf_path: str | Path, dt: float, seed: int = 0, root: Path | None = None) -> Setup:
+    """Load the MJCF, bind every name and build the task and controller; raises NSpecError.
+
+    The files the MJCF names must lie inside ``root`` (default: the MJCF's folder)."""
+    model, diags = mjcf.load(Path(mjcf_path), root=root)
     if model is None:
         raise NSpecError(diags)
     bindings, diags = bind(robot, model)
