@@ -4,7 +4,9 @@ Every user-facing problem nspec finds is a :class:`Diagnostic` with a stable
 code from :data:`CODES`, a severity, a message, the dotted path of the object
 it is about (``ensembles.steer.n_neurons``) and, where known, a
 :class:`SourceLoc` into the spec file. Renderers turn lists of diagnostics into
-text (with the source line and a caret), JSON or SARIF 2.1.0.
+text (with the source line and a caret), JSON or SARIF 2.1.0. The source line
+comes from the texts the caller holds, else from a bounded prefix of a regular
+file (never a FIFO or device, never a whole large file).
 
 Code ranges: NS1xx schema (file, YAML, structure), NS2xx semantics, NS3xx
 lowering and passes, NS4xx targets and hardware fit, NS5xx robots, W... lint.
@@ -40,11 +42,14 @@ CODES: dict[str, str] = {
     "NS115": "unsupported format version",
     "NS116": "malformed reference",
     "NS117": "invalid value",
-    # NS12x: where nspec writes
+    # NS12x: where nspec writes and what it reads
     "NS120": "output location refused",
     "NS121": "output name not allowed",
     "NS122": "output path leaves the output folder",
     "NS123": "output cannot be written",
+    "NS125": "file outside the project root",
+    "NS126": "not a regular file",
+    "NS127": "named file is not of the expected kind",
     # NS2xx: meaning
     "NS201": "unknown reference",
     "NS202": "duplicate name",
@@ -172,13 +177,18 @@ def one_of(options: Iterable[str]) -> str:
 # --------------------------------------------------------------------------- text
 
 
+_SOURCE_PREFIX = 8 * 1024 * 1024  # bytes of a file read to show its line (the spec size limit)
+
+
 def _source_line(sources: dict[str, str], loc: SourceLoc) -> str | None:
     text = sources.get(loc.file)
     if text is None:
-        try:
-            text = Path(loc.file).read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError):
+        from .files import read_prefix  # a bounded read of a regular file only: never blocks, never reads 1 GiB
+
+        data = read_prefix(loc.file, _SOURCE_PREFIX)
+        if data is None:
             return None
+        text = data.decode("utf-8", "replace")
         sources[loc.file] = text
     lines = text.splitlines()
     if 1 <= loc.line <= len(lines):

@@ -199,20 +199,26 @@ def test_schema_output(tmp_path, capsys):
 
 
 def test_robot_files_are_stored_at_normalised_paths(tmp_path):
+    """Files an MJCF names go under robot/ at their path below the MJCF; a name with '..' is refused
+    (the copied MJCF would still name it by that path, outside the artifact)."""
     pytest.importorskip("mujoco")
     from nspec.robots.artifact import from_spec
 
     folder = tmp_path / "a" / "b"
-    folder.mkdir(parents=True)
-    (folder / "part.xml").write_text('<mujoco><worldbody><body name="p"><geom type="sphere" size="0.1"/>'
-                                     "</body></worldbody></mujoco>")
-    (folder / "robot.xml").write_text('<mujoco><include file="../../a/b/part.xml"/><worldbody>'
-                                      '<body name="base"><joint name="j" type="slide"/><geom type="box" '
-                                      'size="0.1 0.1 0.1"/></body></worldbody></mujoco>')
+    (folder / "parts").mkdir(parents=True)
+    (folder / "parts" / "part.xml").write_text('<mujoco><worldbody><body name="p"><geom type="sphere" size="0.1"/>'
+                                               "</body></worldbody></mujoco>")
+    robot = ('<mujoco><include file="{}"/><worldbody><body name="base"><joint name="j" type="slide"/>'
+             '<geom type="box" size="0.1 0.1 0.1"/></body></worldbody></mujoco>')
     spec = folder / "spec.yaml"
     spec.write_text("nspec: 1\nname: r\nrobot:\n  mjcf: robot.xml\n  sensors:\n    q: {joint: j, quantity: qpos}\n")
+    (folder / "robot.xml").write_text(robot.format("parts/part.xml"))
     section = from_spec(nspec.load(spec))
-    assert sorted(section.files) == ["robot/part.xml", "robot/robot.xml"]
+    assert sorted(section.files) == ["robot/parts/part.xml", "robot/robot.xml"]
+    (folder / "robot.xml").write_text(robot.format("../../a/b/parts/part.xml"))
+    with pytest.raises(NSpecError) as info:
+        from_spec(nspec.load(spec))
+    assert [d.code for d in info.value.diagnostics] == ["NS500"]
 
 
 # --------------------------------------------------------------------------- other output folders and files
