@@ -22,7 +22,7 @@ import numpy as np
 
 from . import __version__, ir
 from .diagnostics import Collector, NSpecError
-from .ir.serialize import graph_from_data, graph_to_data
+from .ir.serialize import graph_to_data
 from .passes import Context, PassLog, run_pipeline
 
 FORMAT_VERSION = 1
@@ -140,21 +140,12 @@ def is_artifact(path: str | os.PathLike) -> bool:
 
 
 def open_artifact(directory: str | os.PathLike) -> Artifact:
+    """The artifact in ``directory``, every file checked (nspec.artifact_manifest); raises NSpecError (NS302)."""
+    from .artifact_manifest import read_graph, read_manifest, read_options
+
     d = Path(directory)
-    out = Collector()
-    try:
-        manifest = json.loads((d / "manifest.json").read_text())
-        if manifest.get("format_version") != FORMAT_VERSION:
-            out.add("NS302", f"{d} has artifact format {manifest.get('format_version')}; this nspec reads "
-                    f"format {FORMAT_VERSION}", notes=["compile the spec again"])
-            raise NSpecError(out.diagnostics)
-        with np.load(d / "params.npz", allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-        graph = graph_from_data(manifest["graph"], arrays)
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        out.add("NS302", f"{d} is not a readable nspec artifact: {e}")
-        raise NSpecError(out.diagnostics) from e
-    return Artifact(graph=graph, target=manifest["target"], options=manifest.get("options", {}),
+    manifest = read_manifest(d)
+    return Artifact(graph=read_graph(d, manifest), target=manifest.target, options=read_options(d, manifest),
                     robot=_robot_read(d, manifest))
 
 
@@ -218,9 +209,9 @@ def _robot_write(art: Artifact, tmp: Path) -> None:
         (tmp / name).write_bytes(content)
 
 
-def _robot_read(d: Path, manifest: dict):
-    if "robot" not in manifest:
+def _robot_read(d: Path, manifest):
+    if manifest.robot is None:
         return None
     from .robots.artifact import from_artifact
 
-    return from_artifact(d, manifest["robot"])
+    return from_artifact(d, manifest.robot.model_dump())

@@ -183,10 +183,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    path = Path(args.artifact) / "report.txt"
-    if not path.is_file():
+    from .artifact_manifest import regular_file
+
+    directory = Path(args.artifact)
+    if not os.path.lexists(directory / "report.txt"):
         raise UsageError(f"{args.artifact} is not an nspec artifact (no report.txt)")
-    print(path.read_text(), end="")
+    path = regular_file(directory, "report.txt", 16 << 20)  # no links out of the artifact
+    print(path.read_text(encoding="utf-8", errors="replace"), end="")
     return EXIT_OK
 
 

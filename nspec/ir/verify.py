@@ -1,18 +1,27 @@
 """The IR verifier, run after lowering and after every pass.
 
 Checks: unique op names; every signal read or written is declared with a size;
-every read signal has a writer (or is a source's output); array shapes agree
-with the sizes they connect; no same-step cycle.
+sizes are not negative and indexes lie inside what they index; every read
+signal has a writer (or is a source's output); array shapes agree with the
+sizes they connect; no same-step cycle. It is also what makes a graph read
+back from an artifact (untrusted) safe to simulate, and it never recurses.
 """
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from .connection import Connection
-from .core import Graph
+from .core import Graph, Op
 from .ensemble import Ensemble
+from .layers import Reshape
 from .learning import PES
+from .probe import Probe
+
+SIZE_FIELDS = ("size", "pre_size", "post_size", "mid_size", "n_neurons", "dimensions", "n_pre",
+               "size_in", "size_out", "in_size")
 
 
 class VerifyError(Exception):
@@ -24,25 +33,28 @@ def _select(index, size: int) -> int:
 
 
 def verify(g: Graph) -> None:
-    names = [o.name for o in g.ops]
-    dup = {n for n in names if names.count(n) > 1}
+    dup = {n for n, k in Counter(o.name for o in g.ops).items() if k > 1}
     if dup:
         raise VerifyError(f"duplicate op names: {sorted(dup)}")
     sizes = g.signal_sizes()
     written = {s for o in g.ops for s in o.writes}
+    ops = g.by_name()
+    if any(s.size < 0 for s in g.signals):
+        raise VerifyError("a signal has a negative size")
     for o in g.ops:
         for s in o.reads + o.writes:
             if s not in sizes:
                 raise VerifyError(f"{o.name} touches undeclared signal {s}")
+        _check_sizes(o, sizes)
         if isinstance(o, Connection):
-            _check_connection(o, g)
+            _check_connection(o, ops)
         if isinstance(o, Ensemble) and o.gain is not None:
             for arr, shape in ((o.gain, (o.n_neurons,)), (o.bias, (o.n_neurons,)),
                                (o.encoders, (o.n_neurons, o.represented))):
                 if arr is None or arr.shape != shape:
                     raise VerifyError(f"{o.name}: built arrays have the wrong shape")
         if isinstance(o, PES):
-            conn = g.by_name().get(o.connection)
+            conn = ops.get(o.connection)
             if not isinstance(conn, Connection) or not conn.learned:
                 raise VerifyError(f"{o.name} learns '{o.connection}', which is not a learned connection")
     for o in g.ops:
@@ -52,18 +64,40 @@ def verify(g: Graph) -> None:
     _check_acyclic(g)
 
 
-def _check_connection(c: Connection, g: Graph) -> None:
+def _check_sizes(o: Op, sizes: dict[str, int]) -> None:
+    for name in SIZE_FIELDS:
+        if getattr(o, name, 0) < 0:
+            raise VerifyError(f"{o.name}: {name} is negative")
+    indexed = {Connection: (("pre_index", o.pre_size if isinstance(o, Connection) else 0),
+                            ("post_index", o.post_size if isinstance(o, Connection) else 0)),
+               Probe: (("index", sizes.get(getattr(o, "target", ""), 0)),),
+               PES: (("error_index", sizes.get(getattr(o, "error", ""), 0)),),
+               Reshape: (("index", getattr(o, "in_size", 0)),)}
+    for name, bound in indexed.get(type(o), ()):
+        index = getattr(o, name)
+        if index is not None and not all(0 <= i < bound for i in index):
+            raise VerifyError(f"{o.name}: {name} reaches outside the {bound} values it indexes")
+
+
+def _check_connection(c: Connection, ops: dict[str, Op]) -> None:
     mid = c.mid_size
     out = _select(c.post_index, c.post_size)
     if c.function is None and c.decoders is None and mid != _select(c.pre_index, c.pre_size):
         raise VerifyError(f"{c.name}: mid_size {mid} without a function")
-    if c.decoders is not None and c.decoders.shape[0] != mid:
-        raise VerifyError(f"{c.name}: decoders {c.decoders.shape} do not give {mid} values")
+    pre = ops.get(c.pre) if c.from_ensemble else None
+    n_pre = pre.n_neurons if isinstance(pre, Ensemble) else None
+    if c.decoders is not None and (c.decoders.ndim != 2 or c.decoders.shape[0] != mid
+                                   or n_pre is not None and c.decoders.shape[1] != n_pre):
+        raise VerifyError(f"{c.name}: decoders {c.decoders.shape} do not map {n_pre} neurons to {mid} values")
     if c.transform is not None:
         if c.transform.ndim != 2 or c.transform.shape != (out, mid):
             raise VerifyError(f"{c.name}: transform {c.transform.shape} does not map {mid} -> {out}")
     elif mid != out:
         raise VerifyError(f"{c.name}: {mid} values into {out}")
+    post = ops.get(c.post)
+    if c.weights is not None and isinstance(post, Ensemble) and n_pre is not None \
+            and c.weights.shape != (post.n_neurons, n_pre):
+        raise VerifyError(f"{c.name}: weights {c.weights.shape} do not map {n_pre} neurons to {post.n_neurons}")
     if c.weights is not None and not np.all(np.isfinite(c.weights)):
         raise VerifyError(f"{c.name}: weights are not finite")
 
@@ -84,18 +118,22 @@ def same_step_edges(g: Graph) -> dict[str, set[str]]:
 
 
 def _check_acyclic(g: Graph) -> None:
+    """Depth-first search with an explicit stack (a chain of thousands of ops must not recurse)."""
     edges = same_step_edges(g)
-    state: dict[str, int] = {}
-
-    def visit(n: str) -> None:
-        state[n] = 1
-        for m in edges.get(n, ()):
-            if state.get(m) == 1:
-                raise VerifyError(f"same-step cycle through {n} -> {m}")
-            if m not in state:
-                visit(m)
-        state[n] = 2
-
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
     for o in g.ops:
-        if o.name not in state:
-            visit(o.name)
+        if o.name in state:
+            continue
+        state[o.name] = 1
+        stack = [(o.name, iter(edges.get(o.name, ())))]
+        while stack:
+            n, todo = stack[-1]
+            m = next(todo, None)
+            if m is None:
+                state[n] = 2
+                stack.pop()
+            elif state.get(m) == 1:
+                raise VerifyError(f"same-step cycle through {n} -> {m}")
+            elif m not in state:
+                state[m] = 1
+                stack.append((m, iter(edges.get(m, ()))))

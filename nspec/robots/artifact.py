@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from ..diagnostics import Diagnostic, NSpecError
+from ..diagnostics import NSpecError
 from ..schema import models as m
 
 FOLDER = "robot"
@@ -77,8 +77,20 @@ def from_spec(loaded) -> RobotSection | None:
 
 
 def from_artifact(directory: Path, manifest: dict) -> RobotSection:
-    path = Path(directory) / manifest["mjcf"]
-    if not path.is_file():
-        raise NSpecError([Diagnostic("NS302", f"{directory} names the robot model {manifest['mjcf']} but lacks it",
-                                     notes=("compile the spec again",))])
+    """The robot section of an artifact: its model must be a regular file under robot/, its block valid."""
+    from pydantic import ValidationError
+
+    from ..artifact_manifest import problem, regular_file
+
+    directory = Path(directory)
+    rel = PurePosixPath(manifest["mjcf"])
+    if rel.is_absolute() or ".." in rel.parts or rel.parts[:1] != (FOLDER,):
+        raise problem(directory, "manifest.json", f"names the robot model {str(rel)[:80]!r}, which is not "
+                      f"a path under {FOLDER}/", "robot.mjcf")
+    path = regular_file(directory, str(rel), 256 << 20)
+    try:
+        m.Robot.model_validate(manifest["block"])
+    except ValidationError as e:
+        key = ".".join(["robot.block", *(str(p) for p in e.errors()[0]["loc"])])
+        raise problem(directory, "manifest.json", e.errors()[0]["msg"], key) from None
     return RobotSection(manifest, path)

@@ -1,0 +1,207 @@
+"""Reading an artifact directory as untrusted input.
+
+An artifact may have been copied, tampered with or truncated, so everything in
+it is checked before use, and every failure is one NS302 diagnostic naming the
+file and the key:
+
+- only regular files directly inside the directory are read (no symlinks, no
+  paths that leave it), each with a size cap checked before reading;
+- ``manifest.json`` is parsed with a bound on nesting, then validated by the
+  pydantic :class:`Manifest` (types of every key, a known target, finite dt);
+- ``params.npz``: each member's ``.npy`` header (shape, dtype) is read and
+  checked before anything is decompressed; the arrays are then checked, field
+  by field, against the graph that names them (nspec.ir.serialize) and the IR
+  verifier (shapes against the sizes they connect).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import stat
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+
+from .diagnostics import Diagnostic, NSpecError
+
+MAX_MANIFEST_BYTES = 64 << 20
+MAX_PARAMS_BYTES = 8 << 30  # uncompressed, summed over the members, from their headers
+MAX_JSON_DEPTH = 200
+
+
+def problem(directory: Path, file: str, message: str, key: str | None = None,
+            note: str = "compile the spec again") -> NSpecError:
+    """The NS302 error for ``file`` in the artifact at ``directory`` (``key``: the bad entry)."""
+    where = f"{directory / file}" + (f": {key}" if key else "")
+    return NSpecError([Diagnostic("NS302", f"{where}: {message}", path=key, notes=(note,))])
+
+
+class RobotEntry(BaseModel):
+    model_config = ConfigDict(extra="ignore", strict=True)
+    mjcf: str
+    block: dict[str, Any]
+    seed: int = 0
+
+
+class Manifest(BaseModel):
+    """The keys of manifest.json that nspec reads back (others are ignored)."""
+
+    model_config = ConfigDict(extra="ignore", strict=True)
+    format_version: int
+    nspec_version: str = "unknown"
+    name: str
+    target: str
+    options: dict[str, Any] = {}
+    dt: float
+    seed: int = 0
+    spec: str | None = None
+    spec_sha256: str | None = None
+    io: dict[str, Any] = {}
+    capabilities_used: dict[str, Any] = {}
+    graph: dict[str, Any]
+    robot: RobotEntry | None = None
+
+    @field_validator("target")
+    @classmethod
+    def _known_target(cls, v: str) -> str:
+        from .targets import TARGETS
+
+        if v not in TARGETS:
+            raise ValueError(f"unknown target {v[:40]!r}; known: {', '.join(TARGETS)}")
+        return v
+
+    @field_validator("dt")
+    @classmethod
+    def _finite_dt(cls, v: float) -> float:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError("dt must be a finite number > 0")
+        return v
+
+
+def regular_file(directory: Path, name: str, max_bytes: int) -> Path:
+    """``directory/name`` if it is a regular file inside ``directory`` (not a link) of at most max_bytes."""
+    path = directory / name
+    try:
+        st = os.lstat(path)
+        inside = path.resolve().is_relative_to(directory.resolve())
+    except OSError as e:
+        raise problem(directory, name, f"cannot be read ({e.strerror or e})") from None
+    if stat.S_ISLNK(st.st_mode) or not stat.S_ISREG(st.st_mode) or not inside:
+        raise problem(directory, name, "is not a regular file inside the artifact")
+    if st.st_size > max_bytes:
+        raise problem(directory, name, f"is {st.st_size} bytes; the limit is {max_bytes}")
+    return path
+
+
+def _depth(value: Any) -> int:
+    """Nesting depth of parsed JSON, without recursion."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        v, d = stack.pop()
+        deepest = max(deepest, d)
+        if isinstance(v, dict):
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            stack.extend((x, d + 1) for x in v)
+    return deepest
+
+
+def read_json(directory: Path, name: str, max_bytes: int = MAX_MANIFEST_BYTES) -> Any:
+    path = regular_file(directory, name, max_bytes)
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except RecursionError:
+        raise problem(directory, name, f"is nested deeper than {MAX_JSON_DEPTH} levels") from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise problem(directory, name, f"is not valid JSON ({str(e)[:80]})") from None
+    if _depth(data) > MAX_JSON_DEPTH:
+        raise problem(directory, name, f"is nested deeper than {MAX_JSON_DEPTH} levels")
+    return data
+
+
+def read_manifest(directory: Path) -> Manifest:
+    from . import artifact
+    from .schema.errors import data_path, dotted
+
+    data = read_json(directory, "manifest.json")
+    if not isinstance(data, dict):
+        raise problem(directory, "manifest.json", f"holds a JSON {type(data).__name__}, not an object")
+    version = data.get("format_version")
+    if version != artifact.FORMAT_VERSION:
+        raise problem(directory, "manifest.json", f"has artifact format {str(version)[:20]}; this nspec reads "
+                      f"format {artifact.FORMAT_VERSION}", "format_version")
+    try:
+        return Manifest.model_validate(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        key = dotted(data_path(data, err["loc"])[0]) or None
+        raise problem(directory, "manifest.json", err["msg"], key) from None
+
+
+def _headers(npz: zipfile.ZipFile, directory: Path) -> None:
+    """Check every member's .npy header (shape, dtype, total size) before decompressing anything."""
+    total = 0
+    for info in npz.infolist():
+        key = info.filename.removesuffix(".npy")
+        try:
+            with npz.open(info) as f:
+                major, _ = np.lib.format.read_magic(f)
+                read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+                shape, _, dtype = read(f)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise problem(directory, "params.npz", f"member is not a readable array ({str(e)[:80]})", key) from None
+        if dtype.hasobject or dtype.kind not in "biuf":
+            raise problem(directory, "params.npz", f"has dtype {dtype}; numbers were expected", key)
+        total += math.prod(shape) * dtype.itemsize
+        if total > MAX_PARAMS_BYTES:
+            raise problem(directory, "params.npz", f"declares more than {MAX_PARAMS_BYTES} bytes of arrays", key)
+
+
+def read_params(directory: Path) -> dict[str, np.ndarray]:
+    path = regular_file(directory, "params.npz", MAX_PARAMS_BYTES)
+    try:
+        with zipfile.ZipFile(path) as z:
+            _headers(z, directory)
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except NSpecError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise problem(directory, "params.npz", f"is not a readable .npz archive ({str(e)[:80]})") from None
+    except Exception as e:  # zlib.error and other decompression failures
+        raise problem(directory, "params.npz", f"cannot be decompressed ({type(e).__name__})") from None
+
+
+def read_graph(directory: Path, manifest: Manifest):
+    """The built graph of the manifest with the arrays of params.npz, checked against each other."""
+    from .ir.serialize import DecodeError, graph_from_data
+    from .ir.verify import VerifyError, verify
+
+    arrays = read_params(directory)
+    try:
+        graph = graph_from_data(manifest.graph, arrays)
+        verify(graph)
+    except DecodeError as e:
+        raise problem(directory, "manifest.json", e.message, e.where) from None
+    except VerifyError as e:
+        raise problem(directory, "manifest.json", f"the graph does not fit its arrays: {e}", "graph") from None
+    return graph
+
+
+def read_options(directory: Path, manifest: Manifest) -> dict[str, Any]:
+    """The target options, checked by the spec's own model of them (extra keys are kept as they are)."""
+    from .schema import models as m
+
+    model = m.Targets.model_fields[manifest.target].annotation
+    known = {k: v for k, v in manifest.options.items() if k in model.model_fields}
+    try:
+        model.model_validate(known)
+    except ValidationError as e:
+        key = ".".join(["options", *(str(p) for p in e.errors()[0]["loc"])])
+        raise problem(directory, "manifest.json", e.errors()[0]["msg"], key) from None
+    return dict(manifest.options)

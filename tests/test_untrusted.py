@@ -1,0 +1,200 @@
+"""Issue #13, untrusted inputs: artifacts, the decoder cache, sweep results, CLI edge cases.
+
+Each test feeds nspec something broken or hostile and asserts a located
+diagnostic (its code), never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nspec
+from nspec.artifact import open_artifact
+from nspec.cli import main
+from nspec.diagnostics import NSpecError
+
+ROOT = Path(__file__).resolve().parents[1]
+CHANNEL = ROOT / "specs" / "examples" / "channel.yaml"
+
+
+def codes(excinfo) -> list[str]:
+    return excinfo.value.codes
+
+
+# --------------------------------------------------------------------------- artifacts
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("art") / "channel"
+    nspec.compile(str(CHANNEL), "cpu").save(d)
+    return d
+
+
+@pytest.fixture
+def art(built, tmp_path) -> Path:
+    d = tmp_path / "a"
+    shutil.copytree(built, d)
+    return d
+
+
+def _manifest(d: Path) -> dict:
+    return json.loads((d / "manifest.json").read_text())
+
+
+def _write(d: Path, manifest) -> None:
+    (d / "manifest.json").write_text(json.dumps(manifest))
+
+
+def _ns302(d: Path, key: str | None = None) -> None:
+    with pytest.raises(NSpecError) as e:
+        open_artifact(d)
+    assert codes(e) == ["NS302"]
+    if key is not None:
+        assert e.value.diagnostics[0].path == key
+
+
+def test_intact_artifact_opens_and_runs(art):
+    data = open_artifact(art).simulator().run(0.01, progress=False)
+    assert data["b_out"].shape[0] == 10
+
+
+def _ops(m: dict) -> list[dict]:
+    return m["graph"]["ops"]["$tuple"]
+
+
+def _op(m: dict, type_: str) -> dict:
+    return next(o for o in _ops(m) if o["$type"] == type_)
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda m: m.pop("graph"), "graph"),
+    (lambda m: m.pop("target"), "target"),
+    (lambda m: m.update(target="gpu9000"), "target"),
+    (lambda m: m.update(dt="fast"), "dt"),
+    (lambda m: m.update(dt=-1), "dt"),
+    (lambda m: m.update(options=[1, 2]), "options"),
+    (lambda m: m.update(options={"dtype": "float16"}), "options.dtype"),
+    (lambda m: m.update(graph=[]), "graph"),
+    (lambda m: _op(m, "Ensemble").update(n_neurons="many"), None),
+    (lambda m: _op(m, "Ensemble").update(n_neurons=7), None),  # arrays no longer fit
+    (lambda m: _op(m, "Ensemble").update(neuron={"$type": "Evil", "kind": "lif"}), None),
+    (lambda m: _op(m, "Ensemble").update(bogus=1), None),
+    (lambda m: _op(m, "Ensemble").pop("n_neurons"), None),
+    (lambda m: _op(m, "Connection").update(decoders={"$array": "nope"}), None),
+    (lambda m: _op(m, "Probe").update(index={"$tuple": [10 ** 6]}), None),
+    (lambda m: _op(m, "Probe").update(size=-5), None),
+    (lambda m: _ops(m).append({"$type": "Ensemble"}), None),
+    (lambda m: m["graph"].update(ops={"$tuple": "x"}), None),
+    (lambda m: m.update(format_version=99), "format_version"),
+])
+def test_tampered_manifest_is_ns302(art, edit, key):
+    m = _manifest(art)
+    edit(m)
+    _write(art, m)
+    _ns302(art, key)
+
+
+@pytest.mark.parametrize("text", ["[1, 2, 3]", "{", "\xff\xfe", "[" * 100_000 + "]" * 100_000, "null",
+                                  json.dumps({"format_version": 1, "x": [[[[[[[]]]]]]]})])
+def test_unreadable_manifest_is_ns302(art, text):
+    (art / "manifest.json").write_bytes(text.encode("utf-8", "surrogateescape") if "\xff" not in text
+                                       else b"\xff\xfe")
+    _ns302(art)
+
+
+def test_deep_graph_json_is_ns302(art):
+    m = _manifest(art)
+    deep: dict = {"$tuple": []}
+    for _ in range(150):
+        deep = {"$tuple": [deep]}
+    m["graph"]["meta"] = deep
+    _write(art, m)
+    _ns302(art)
+
+
+def _rewrite_params(d: Path, change) -> None:
+    with np.load(d / "params.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    change(arrays)
+    (d / "params.npz").unlink()
+    np.savez(d / "params.npz", **arrays)
+
+
+def _key(d: Path, suffix: str) -> str:
+    with np.load(d / "params.npz") as z:
+        return next(k for k in z.files if k.endswith(suffix))
+
+
+@pytest.mark.parametrize("change", [
+    lambda a, k: a.pop(k),
+    lambda a, k: a.update({k: a[k][:-1]}),
+    lambda a, k: a.update({k: a[k].astype(complex)}),
+    lambda a, k: a.update({k: np.full_like(a[k], np.nan)}),
+    lambda a, k: a.update({k: np.array(["x"] * a[k].size)}),
+])
+def test_tampered_params_are_ns302(art, change):
+    k = _key(art, "gain")
+    _rewrite_params(art, lambda a: change(a, k))
+    _ns302(art)
+
+
+def test_truncated_or_foreign_params_are_ns302(art):
+    p = art / "params.npz"
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+    _ns302(art)
+    np.save(art / "x.npy", np.ones(3))
+    shutil.move(art / "x.npy", p)  # a .npy where an .npz belongs
+    _ns302(art)
+    p.write_bytes(b"not a zip at all")
+    _ns302(art)
+
+
+def test_params_header_checked_before_decompressing(art):
+    """A member whose header claims 1e12 rows is refused without being read."""
+    header = {"descr": "<f8", "fortran_order": False, "shape": (10 ** 12,)}
+    body = _npy_header(header)
+    with zipfile.ZipFile(art / "params.npz", "a") as z:
+        z.writestr("bomb.npy", body)
+    _ns302(art)
+
+
+def _npy_header(header: dict) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, header)
+    return buf.getvalue()
+
+
+def test_symlinks_out_of_the_artifact_are_not_read(art, tmp_path):
+    secret = tmp_path / "secret.json"
+    secret.write_text((art / "manifest.json").read_text())
+    (art / "manifest.json").unlink()
+    (art / "manifest.json").symlink_to(secret)
+    _ns302(art)
+
+
+def test_report_symlink_is_not_followed(art, tmp_path, capsys):
+    secret = tmp_path / "secret.txt"
+    secret.write_text("TOKEN=hunter2\n")
+    (art / "report.txt").unlink()
+    (art / "report.txt").symlink_to(secret)
+    assert main(["report", str(art)]) == 1
+    out = capsys.readouterr()
+    assert "hunter2" not in out.out + out.err and "NS302" in out.err
+
+
+def test_cli_run_of_tampered_artifact_exits_1(art, tmp_path, capsys):
+    m = _manifest(art)
+    m["target"] = "nope"
+    _write(art, m)
+    assert main(["run", str(art), "--duration", "0.01", "-o", str(tmp_path / "o"), "--quiet"]) == 1
+    assert "NS302" in capsys.readouterr().err
