@@ -172,7 +172,10 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
     ctx = Context(target=target, capabilities=module.CAPABILITIES, options=opts,
                   cache=DecoderCache() if cache else None, source=sources)
     log = log if log is not None else PassLog()
-    built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
+    try:
+        built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
+    finally:
+        log.warnings.extend(ctx.cache.warnings if ctx.cache is not None else ())
     return Artifact(graph=built, target=target, options=opts, log=log, robot=_robot_section(ls))
 
 

@@ -123,6 +123,8 @@ def _compile(spec_path: str, target: str, args: argparse.Namespace):
     log = PassLog()
     art = compile_spec(spec_path, target, cache=not getattr(args, "no_cache", False),
                        print_after_each=getattr(args, "print_after_each", False), log=log)
+    if log.warnings:
+        print(render_text(log.warnings, color=sys.stderr.isatty()), file=sys.stderr)
     for name, dump in log.dumps:
         print(f"// after {name}\n{dump}", end="")
     if getattr(args, "time_passes", False):

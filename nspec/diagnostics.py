@@ -76,6 +76,8 @@ CODES: dict[str, str] = {
     "NS302": "artifact problem",
     "NS303": "training data problem",
     "NS304": "layer weights problem",
+    "NS305": "decoder cache cannot be used (warning)",
+    "NS306": "results file problem",
     # NS4xx: targets and hardware fit
     "NS400": "unknown target",
     "NS401": "feature not supported by the target",

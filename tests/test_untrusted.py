@@ -198,3 +198,100 @@ def test_cli_run_of_tampered_artifact_exits_1(art, tmp_path, capsys):
     _write(art, m)
     assert main(["run", str(art), "--duration", "0.01", "-o", str(tmp_path / "o"), "--quiet"]) == 1
     assert "NS302" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- decoder cache
+
+
+def _decoders(a) -> list[np.ndarray]:
+    from nspec import ir
+
+    return [np.asarray(c.decoders) for c in a.graph.of_type(ir.Connection) if c.decoders is not None]
+
+
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch) -> Path:
+    d = tmp_path / "cache"
+    monkeypatch.setenv("NSPEC_CACHE_DIR", str(d))
+    return d
+
+
+def _entries(root: Path) -> list[Path]:
+    return sorted(root.glob("*/*.npz"))
+
+
+def test_cache_entry_with_wrong_values_is_resolved(cache_dir):
+    ref = _decoders(nspec.compile(str(CHANNEL), cache=False))
+    nspec.compile(str(CHANNEL))
+    entries = _entries(cache_dir)
+    assert entries
+    for p in entries:
+        with np.load(p) as z:
+            D = z["decoders"]
+        np.savez(p, decoders=D + 1.0, check=np.array("0" * 64))  # right shape, wrong values
+    got = _decoders(nspec.compile(str(CHANNEL)))
+    for a, b in zip(ref, got):
+        np.testing.assert_allclose(a, b)
+    for p in _entries(cache_dir):  # replaced by good entries
+        from nspec.nef.cache import checksum
+
+        with np.load(p) as z:
+            assert str(z["check"]) == checksum(p.stem, z["decoders"])
+
+
+@pytest.mark.parametrize("bad", [
+    lambda D, key: dict(decoders=D[:-1], check=np.array(_check(key, D[:-1]))),  # wrong shape, honest checksum
+    lambda D, key: dict(decoders=D.astype(np.float32), check=np.array(_check(key, D.astype(np.float32)))),
+    lambda D, key: dict(decoders=np.full_like(D, np.nan), check=np.array(_check(key, np.full_like(D, np.nan)))),
+    lambda D, key: dict(decoders=D),  # no checksum
+])
+def test_bad_cache_entries_are_replaced(cache_dir, bad):
+    nspec.compile(str(CHANNEL))
+    assert _entries(cache_dir)
+    for p in _entries(cache_dir):
+        with np.load(p) as z:
+            D = z["decoders"]
+        np.savez(p, **bad(D, p.stem))
+    nspec.compile(str(CHANNEL))  # does not fail ...
+    nspec.compile(str(CHANNEL))  # ... nor does the next one: the entries were replaced
+    from nspec.nef.cache import DecoderCache
+
+    c = DecoderCache(cache_dir)
+    assert all(c.get(p.stem) is not None for p in _entries(cache_dir))
+
+
+def _check(key, D):
+    from nspec.nef.cache import checksum
+
+    return checksum(key, D)
+
+
+@pytest.mark.parametrize("make", [
+    lambda d: d.write_text("a file where the cache folder should be"),
+    lambda d: (d.parent / "blocker").write_text("x") or None,
+])
+def test_unusable_cache_dir_warns_once_and_compiles(tmp_path, monkeypatch, capsys, make):
+    d = tmp_path / "cache"
+    make(d)
+    if not d.exists():  # the cache's parent is a file: the folder cannot be made
+        d = tmp_path / "blocker" / "cache"
+    monkeypatch.setenv("NSPEC_CACHE_DIR", str(d))
+    a = nspec.compile(str(CHANNEL))
+    assert [w.code for w in a.log.warnings] == ["NS305"]
+    assert main(["compile", str(CHANNEL), "-o", str(tmp_path / "art")]) == 0
+    assert capsys.readouterr().err.count("NS305") == 1
+
+
+def test_cache_never_deletes_what_it_did_not_make(cache_dir, tmp_path):
+    from nspec.nef.cache import DecoderCache
+
+    nspec.compile(str(CHANNEL))
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me")
+    entry = _entries(cache_dir)[0]
+    entry.unlink()
+    entry.symlink_to(precious)  # a link at an entry's path
+    assert DecoderCache(cache_dir).get(entry.stem) is None
+    assert precious.read_text() == "keep me"
+    nspec.compile(str(CHANNEL))
+    assert precious.read_text() == "keep me"

@@ -2,25 +2,36 @@
 
 key = sha256 over SOLVER_VERSION and every named input, in sorted name order:
 arrays by dtype, shape and bytes; scalars, strings and None by type and repr;
-dicts, lists and tuples recursively.  Entries are ``<root>/<key[:2]>/<key>.npy``,
-written to a temp file in the same directory and moved in with os.replace, so a
-reader sees either nothing or a whole file.  An unreadable file is a miss and
-is removed.
+dicts, lists and tuples recursively.  Entries are ``<root>/<key[:2]>/<key>.npz``
+holding ``decoders`` and ``check``, a sha256 over the key and the decoders'
+dtype, shape and bytes; each is written to a temp file in the same directory
+and moved in with os.replace, so a reader sees either nothing or a whole file.
+
+The cache is untrusted: an entry that is unreadable, of another key, dtype or
+shape, not finite or failing its checksum is a miss, re-solved and replaced
+(only a regular file with the cache's own name is ever removed). A cache
+directory that cannot be used (a file in its place, read-only, not creatable)
+turns the cache off for the rest of the compile, with one NS305 warning in
+:attr:`DecoderCache.warnings`; decoders are then solved without it.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
+import stat
 import tempfile
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from ..diagnostics import Diagnostic, Severity
 from .solvers import SolveInfo, solve_lstsq
 
 SOLVER_VERSION = "nspec-nef-solver-1"  # bump when solver numerics change
+ENTRY_RE = re.compile(r"[0-9a-f]{64}\.npz")
 
 
 def default_root() -> Path:
@@ -53,11 +64,20 @@ def _feed(h, value) -> None:
         raise TypeError(f"cannot hash a {type(value).__name__} into a cache key")
 
 
+def checksum(key: str, decoders: np.ndarray) -> str:
+    """sha256 over the entry's key and the decoders' dtype, shape and bytes."""
+    h = hashlib.sha256(key.encode())
+    _feed(h, np.ascontiguousarray(decoders))
+    return h.hexdigest()
+
+
 class DecoderCache:
     """Decoder arrays on disk under ``root`` (default :func:`default_root`)."""
 
     def __init__(self, root=None):
         self.root = Path(root) if root is not None else default_root()
+        self.usable = True
+        self.warnings: list[Diagnostic] = []
 
     @staticmethod
     def key(**parts) -> str:
@@ -70,52 +90,88 @@ class DecoderCache:
         return h.hexdigest()
 
     def path(self, key: str) -> Path:
-        return self.root / key[:2] / f"{key}.npy"
+        return self.root / key[:2] / f"{key}.npz"
 
-    def get(self, key: str) -> np.ndarray | None:
-        """The stored array, or None on a miss (a corrupt file is removed)."""
+    def get(self, key: str, shape: tuple[int, ...] | None = None) -> np.ndarray | None:
+        """The stored decoders (of ``shape``, if given), or None on a miss; a bad entry is removed."""
+        if not self.usable:
+            return None
         p = self.path(key)
         try:
-            with open(p, "rb") as f:
-                return np.load(f, allow_pickle=False)
-        except FileNotFoundError:
+            with np.load(p, allow_pickle=False) as z:
+                D, check = z["decoders"], str(z["check"])
+        except OSError:  # missing, or a file where the cache's folder should be, or unreadable
             return None
-        except Exception:  # truncated / corrupt / not an .npy file
-            p.unlink(missing_ok=True)
+        except Exception:  # noqa: BLE001 - any failure to parse the bytes (zip, zlib, npy, keys) is a bad entry
+            self._discard(p)
             return None
+        good = (D.dtype == np.float64 and (shape is None or D.shape == tuple(shape))
+                and bool(np.all(np.isfinite(D))) and check == checksum(key, D))
+        if not good:
+            self._discard(p)
+            return None
+        return D
 
-    def put(self, key: str, array) -> Path:
-        """Store array atomically (temp file + fsync + os.replace)."""
+    def _discard(self, p: Path) -> None:
+        """Remove a bad entry: only a regular file named like one of ours, under the root."""
+        try:
+            if stat.S_ISREG(os.lstat(p).st_mode) and ENTRY_RE.fullmatch(p.name) and p.parent.parent == self.root:
+                p.unlink()
+        except OSError:
+            pass
+
+    def put(self, key: str, array) -> Path | None:
+        """Store array atomically (temp file + fsync + os.replace); None if the cache is unusable."""
+        if not self.usable:
+            return None
         p = self.path(key)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{key[:8]}.", suffix=".tmp")
+        D = np.asarray(array, dtype=np.float64)
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{key[:8]}.", suffix=".tmp")
+        except OSError as e:
+            self._unusable(e)
+            return None
         try:
             with os.fdopen(fd, "wb") as f:
-                np.save(f, np.asarray(array), allow_pickle=False)
+                np.savez(f, decoders=D, check=np.array(checksum(key, D)))
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, p)
+        except OSError as e:
+            Path(tmp).unlink(missing_ok=True)
+            self._unusable(e)
+            return None
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
         return p
 
+    def _unusable(self, err: OSError) -> None:
+        self.usable = False
+        self.warnings.append(Diagnostic(
+            "NS305", f"the decoder cache {self.root} cannot be used ({err.strerror or err}); "
+            "decoders are solved without it", severity=Severity.WARNING,
+            notes=("set NSPEC_CACHE_DIR to a writable folder, or compile with --no-cache",)))
+
 
 def cached_solve(cache: DecoderCache | None, A_fn: Callable[[], np.ndarray], Y,
-                 reg: float = 0.1, method: str = "cholesky",
+                 reg: float = 0.1, method: str = "cholesky", n_neurons: int | None = None,
                  **key_parts) -> tuple[np.ndarray, SolveInfo]:
     """Decoders for solve_lstsq(A_fn(), Y, reg, method), via the cache.
 
     ``key_parts`` must determine A_fn() completely (e.g. kind, params, dt,
     gain, bias, encoders, radius, eval_points); Y, reg and method are added to
-    the key here.  On a hit A_fn is never called and info.rmse is NaN,
-    info.cached True.  ``cache=None`` solves without caching.
+    the key here.  ``n_neurons`` (the columns of A), when given, is checked
+    against a cached entry's shape.  On a hit A_fn is never called and
+    info.rmse is NaN, info.cached True.  ``cache=None`` solves without caching.
     """
     if cache is None:
         return solve_lstsq(A_fn(), Y, reg=reg, method=method)
     Y = np.asarray(Y)
     key = cache.key(Y=Y, reg=reg, method=method, **key_parts)
-    D = cache.get(key)
+    shape = None if n_neurons is None else (n_neurons, *Y.shape[1:])
+    D = cache.get(key, shape)
     k = 1 if Y.ndim == 1 else Y.shape[1]
     if D is not None:
         return D, SolveInfo(np.full(k, np.nan), method, "cache", 0.0, 0, cached=True)

@@ -43,10 +43,11 @@ class Context:
 
 @dataclass
 class PassLog:
-    """Timings and, when asked, the graph text after every pass."""
+    """Timings, warnings (e.g. an unusable decoder cache) and, when asked, the graph text after every pass."""
 
     timings: list[tuple[str, float]] = field(default_factory=list)
     dumps: list[tuple[str, str]] = field(default_factory=list)
+    warnings: list[Diagnostic] = field(default_factory=list)
 
 
 def get(name: str) -> Callable[[Graph, Context], Graph]:

@@ -109,7 +109,7 @@ def solve(c: Connection, e: Ensemble, b: Built, dt: float, params: dict[str, flo
     def activities() -> np.ndarray:
         return neurons.activities(e.neuron.kind, e.gain, e.bias, e.encoders, b.eval_points, e.neuron.params(), dt)
 
-    D, _ = cached_solve(cache, activities, Y, reg=c.solver.reg, method=c.solver.method,
+    D, _ = cached_solve(cache, activities, Y, reg=c.solver.reg, method=c.solver.method, n_neurons=e.n_neurons,
                         kind=e.neuron.kind, params=e.neuron.params(), dt=dt, gain=e.gain, bias=e.bias,
                         encoders=e.encoders, eval_points=b.eval_points)
     return np.asarray(D).reshape(e.n_neurons, -1).T

@@ -111,8 +111,8 @@ def test_put_is_atomic(tmp_path, monkeypatch):
 
     k2 = c.key(x="fail")
     monkeypatch.setattr(C.os, "replace", boom)
-    with pytest.raises(OSError):
-        c.put(k2, big)
+    assert c.put(k2, big) is None  # an unusable cache is a warning, not a failed compile
+    assert [w.code for w in c.warnings] == ["NS305"]
     assert not c.path(k2).exists()
     assert not [f for f in c.path(k2).parent.iterdir() if f.suffix == ".tmp"]
 
