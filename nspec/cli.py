@@ -1,6 +1,7 @@
 """The ``nspec`` command line: argument parsing, output formats and exit codes.
 
-Exit codes: 0 ok, 1 findings (errors in a spec, a failed run), 2 usage error.
+Exit codes: 0 ok, 1 findings (errors in a spec, a failed run), 2 usage error,
+3 internal error (a bug in nspec: one line, the traceback with NSPEC_DEBUG=1).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ import argparse
 import glob
 import importlib
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -16,7 +18,7 @@ from pathlib import Path
 from . import __version__
 from .diagnostics import Diagnostic, NSpecError, render_github, render_json, render_sarif, render_text
 
-EXIT_OK, EXIT_FINDINGS, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FINDINGS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 
 # Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...).
 COMMAND_MODULES: list[str] = ["nspec.experiments.cli", "nspec.targets.torch.train", "nspec.robots.cli"]
@@ -35,6 +37,25 @@ def _expand(patterns: list[str]) -> list[str]:
 
 class UsageError(Exception):
     pass
+
+
+def number(kind: type = float, minimum: float = 0.0, *, strict: bool = True, maximum: float | None = None):
+    """An argparse ``type``: a finite number of ``kind`` above ``minimum`` (or equal, if not strict), at most maximum."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}")
+        low_ok = value > minimum if strict else value >= minimum
+        if not math.isfinite(value) or not low_ok or (maximum is not None and value > maximum):
+            bound = f"> {minimum:g}" if strict else f">= {minimum:g}"
+            bound += f" and <= {maximum:g}" if maximum is not None else ""
+            raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
 
 
 def _emit(diags: list[Diagnostic], fmt: str, files: list[str], sources: dict[str, str],
@@ -244,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--format", choices=("text", "json", "sarif", "github"), default="text")
     li.add_argument("--select", type=_codes, metavar="CODES", help="only these rules, e.g. W101,W108")
     li.add_argument("--ignore", type=_codes, metavar="CODES", help="skip these rules")
-    li.add_argument("--max-rmse", type=float, metavar="X", help="W101 threshold (default 0.05)")
+    li.add_argument("--max-rmse", type=number(), metavar="X", help="W101 threshold (default 0.05)")
     li.add_argument("--list-rules", action="store_true", help="list the rules and exit")
     li.set_defaults(func=cmd_lint)
 
@@ -269,13 +290,13 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a spec or artifact and write its probes and plots",
                        description="Run a spec (compiled on the fly) or an artifact directory.")
     r.add_argument("spec", metavar="SPEC|DIR")
-    r.add_argument("--duration", type=float, default=1.0, help="simulated seconds (default 1)")
+    r.add_argument("--duration", type=number(), default=1.0, help="simulated seconds (default 1)")
     r.add_argument("-o", "--output", default="out", metavar="DIR", help="where to write probes.npz and PNGs")
     r.add_argument("--no-plots", action="store_true", help="write probes.npz only")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--video", action="store_true", help="robot specs: an mp4 of the tracking camera")
     r.add_argument("--video-camera", metavar="CAMERA", help="robot specs: the camera to film (default: track)")
-    r.add_argument("--seed", type=int, help="robot specs: seed of the task (default: the spec's)")
+    r.add_argument("--seed", type=number(int, 0, strict=False), help="robot specs: seed of the task (default: the spec's)")
     compile_flags(r)
     r.set_defaults(func=cmd_run)
 
@@ -313,7 +334,25 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print("nspec: out of memory: the spec or its inputs need more memory than this machine has; "
+              "make the model smaller", file=sys.stderr)
+        return EXIT_FINDINGS
+    except Exception as e:  # noqa: BLE001 - the last resort: never a traceback for a user
+        return _internal_error(e)
     return EXIT_OK
+
+
+def _internal_error(e: Exception) -> int:
+    """One line for an unexpected exception (a bug); the traceback only with NSPEC_DEBUG=1."""
+    if os.environ.get("NSPEC_DEBUG") == "1":
+        import traceback
+
+        traceback.print_exc()
+    message = " ".join(str(e).split())[:300]
+    print(f"nspec: internal error: {type(e).__name__}: {message} "
+          "(a bug in nspec; please report it with the command and the spec)", file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -78,6 +78,7 @@ CODES: dict[str, str] = {
     "NS304": "layer weights problem",
     "NS305": "decoder cache cannot be used (warning)",
     "NS306": "results file problem",
+    "NS307": "lint configuration problem",
     # NS4xx: targets and hardware fit
     "NS400": "unknown target",
     "NS401": "feature not supported by the target",

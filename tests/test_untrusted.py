@@ -295,3 +295,101 @@ def test_cache_never_deletes_what_it_did_not_make(cache_dir, tmp_path):
     assert precious.read_text() == "keep me"
     nspec.compile(str(CHANNEL))
     assert precious.read_text() == "keep me"
+
+
+# --------------------------------------------------------------------------- the command line and the API
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf", "0", "-inf", "1e400", "soon"])
+def test_run_duration_must_be_a_positive_finite_number(value, tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["run", str(CHANNEL), "--duration", value, "-o", str(tmp_path), "--quiet"])
+    assert e.value.code == 2
+    assert "--duration" in capsys.readouterr().err
+
+
+def test_unexpected_exception_is_one_line_exit_3(monkeypatch, capsys):
+    import nspec.cli as cli
+
+    def boom(args):
+        raise RuntimeError("something\nbroke")
+
+    monkeypatch.setattr(cli, "cmd_validate", boom)
+    monkeypatch.delenv("NSPEC_DEBUG", raising=False)
+    assert main(["validate", str(CHANNEL)]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error: RuntimeError: something broke" in err
+    assert "Traceback" not in err
+    monkeypatch.setenv("NSPEC_DEBUG", "1")
+    assert main(["validate", str(CHANNEL)]) == 3
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_memory_error_is_a_clear_message(monkeypatch, capsys):
+    import nspec.cli as cli
+
+    def boom(args):
+        raise MemoryError()
+
+    monkeypatch.setattr(cli, "cmd_validate", boom)
+    assert main(["validate", str(CHANNEL)]) == 1
+    err = capsys.readouterr().err
+    assert "out of memory" in err and "Traceback" not in err
+
+
+def test_loads_accepts_a_dict_with_the_same_checks():
+    import yaml
+
+    data = yaml.safe_load(CHANNEL.read_text())
+    assert nspec.loads(data).spec.name == "channel"
+    data["ensembles"]["a"]["n_neuron"] = 3
+    with pytest.raises(NSpecError) as e:
+        nspec.loads(data)
+    assert codes(e) == ["NS110"] and e.value.diagnostics[0].loc.line > 1
+    data["ensembles"]["a"] = {"n_neurons": object(), "dimensions": 1}
+    with pytest.raises(NSpecError) as e:
+        nspec.loads(data)
+    assert codes(e) == ["NS112"]
+    with pytest.raises(NSpecError) as e:
+        nspec.loads(42)
+    assert codes(e) == ["NS108"]
+
+
+@pytest.mark.parametrize("config, line", [
+    ('[lint]\nmax_rmse = "abc"\n', 2),
+    ('[lint]\nmax_rmse = 0.1\nselect = "W101"\n', 3),  # a string is not a list of codes
+    ('[lint]\nignore = ["W999"]\n', 2),
+    ('[lint]\nmax-rsme = 0.1\n', 2),
+    ('[lint]\nmin_rate = -5\n', 2),
+    ('[lint\nx = 1\n', 1),
+])
+def test_mistyped_lint_config_is_located(tmp_path, config, line):
+    from nspec.lint import load_settings
+
+    (tmp_path / "nspec.toml").write_text(config)
+    with pytest.raises(NSpecError) as e:
+        load_settings(tmp_path)
+    (d,) = e.value.diagnostics
+    assert d.code == "NS307" and d.loc.file.endswith("nspec.toml") and d.loc.line == line
+
+
+def _chain(n: int) -> str:
+    lines = ["nspec: 1", "name: chain", "inputs:", "  u: {value: 1.0}", "nodes:"]
+    lines += [f"  n{i}: {{dimensions: 1}}" for i in range(n)]
+    lines += ["connections:", "  - {from: u, to: n0, synapse: null}"]
+    lines += [f"  - {{from: n{i}, to: n{i + 1}, synapse: null}}" for i in range(n - 1)]
+    lines += ["probes:", f"  p: {{of: n{n - 1}}}"]
+    return "\n".join(lines) + "\n"
+
+
+def test_long_same_step_chain_does_not_recurse():
+    from nspec.ir.verify import verify
+    from nspec.lower import lower
+
+    ls = nspec.loads(_chain(3000))
+    verify(lower(ls))
+    loop = _chain(3000) + "  - {from: n2999, to: n0, synapse: null}\n"
+    loop = loop.replace("probes:\n  p: {of: n2999}\n", "") + "probes:\n  p: {of: n2999}\n"
+    with pytest.raises(NSpecError) as e:
+        nspec.loads(loop)
+    assert "NS205" in codes(e)

@@ -92,6 +92,8 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
+    from ..cli import number
+
     s = sub.add_parser("sweep", help="run an experiment's trials on Dask, resuming where a previous run stopped",
                        description="Run every trial of an experiment file (overrides x seeds x targets) on a "
                        "Dask cluster; finished trials in the results directory are skipped.")
@@ -99,7 +101,7 @@ def register(sub) -> None:
     s.add_argument("--dry-run", action="store_true", help="check the experiment and list its trials; run nothing")
     s.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786) "
                    "instead of a local cluster")
-    s.add_argument("--workers", type=int, metavar="N", help="local cluster size (default: one per core)")
+    s.add_argument("--workers", type=number(int), metavar="N", help="local cluster size (default: one per core)")
     s.add_argument("--retry-failed", action="store_true", help="rerun only the trials recorded as failed")
     s.add_argument("-o", "--output", metavar="DIR", help="results directory (default: results/NAME)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -10,13 +10,14 @@ are suppressed. Settings come from ``[tool.nspec.lint]`` in pyproject.toml or
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
-from ..diagnostics import Diagnostic, NSpecError, Severity
+from ..diagnostics import Diagnostic, NSpecError, Severity, SourceLoc
 from ..schema import LoadedSpec
 
 SUPPRESS = re.compile(r"#\s*nspec:\s*ignore(?:\[([A-Z0-9,\s]+)\])?")
@@ -69,33 +70,75 @@ class Context:
 
 
 def load_settings(start: Path) -> Settings:
-    """Settings from the nearest pyproject.toml ([tool.nspec.lint]) or nspec.toml ([lint])."""
+    """Settings from the nearest pyproject.toml ([tool.nspec.lint]) or nspec.toml ([lint]).
+
+    A file that is not valid TOML, or a lint table with an unknown key or a value of
+    the wrong type, is an NS307 error at its line (never silently ignored).
+    """
     for d in [start, *start.parents]:
         for name, keys in (("nspec.toml", ("lint",)), ("pyproject.toml", ("tool", "nspec", "lint"))):
             f = d / name
             if not f.is_file():
                 continue
+            text = f.read_text(encoding="utf-8", errors="replace")
             try:
-                table = tomllib.loads(f.read_text(encoding="utf-8"))
-            except (tomllib.TOMLDecodeError, UnicodeDecodeError):
-                continue
+                table = tomllib.loads(text)
+            except tomllib.TOMLDecodeError as e:
+                where = re.search(r"line (\d+), column (\d+)", str(e))
+                loc = SourceLoc(str(f), int(where[1]), int(where[2])) if where else SourceLoc(str(f), 1, 1)
+                raise _config_error(f"{f.name} is not valid TOML: {str(e).split(' (at')[0]}", loc, text) from None
             for k in keys:
                 table = table.get(k, {}) if isinstance(table, dict) else {}
             if table:
-                return settings_from(table)
+                return settings_from(table, str(f), text)
     return Settings()
 
 
-def settings_from(table: dict) -> Settings:
+NUMBERS = ("max_rmse", "min_rate", "max_quantisation")
+
+
+def _config_error(message: str, loc: SourceLoc | None, text: str, *notes: str | None) -> NSpecError:
+    d = Diagnostic("NS307", message, loc, notes=tuple(n for n in notes if n))
+    return NSpecError([d], {loc.file: text} if loc else {})
+
+
+def _key_loc(file: str | None, text: str, key: str) -> SourceLoc | None:
+    """Where ``key = ...`` is set in the file (the last such line: the lint table comes late in pyproject)."""
+    if file is None:
+        return None
+    hits = [i for i, line in enumerate(text.splitlines(), 1) if re.match(rf"\s*{re.escape(key)}\s*=", line)]
+    if not hits:
+        return SourceLoc(file, 1, 1)
+    line = text.splitlines()[hits[-1] - 1]
+    return SourceLoc(file, hits[-1], len(line) - len(line.lstrip()) + 1)
+
+
+def settings_from(table: dict, file: str | None = None, text: str = "") -> Settings:
+    """Settings from a lint table; raises NSpecError (NS307) at the bad key."""
+    from ..diagnostics import did_you_mean, one_of
+
     s = Settings()
-    if "select" in table:
-        s = replace(s, select=frozenset(table["select"]))
-    if "ignore" in table:
-        s = replace(s, ignore=frozenset(table["ignore"]))
-    for key in ("max_rmse", "min_rate", "max_quantisation"):
-        for spelled in (key, key.replace("_", "-")):
-            if spelled in table:
-                s = replace(s, **{key: float(table[spelled])})
+    known = {r.code for r in iter_rules()}
+    spellings = {k: k for k in ("select", "ignore", *NUMBERS)} | {k.replace("_", "-"): k for k in NUMBERS}
+    for spelled, value in table.items():
+        loc = _key_loc(file, text, spelled)
+        key = spellings.get(spelled)
+        if key is None:
+            raise _config_error(f"unknown lint setting '{spelled}'", loc, text, did_you_mean(spelled, spellings),
+                                one_of(spellings))
+        if key in ("select", "ignore"):
+            if not isinstance(value, list) or not all(isinstance(c, str) for c in value):
+                raise _config_error(f"'{spelled}' must be a list of rule codes, e.g. [\"W101\"]", loc, text)
+            bad = [c for c in value if c not in known]
+            if bad:
+                raise _config_error(f"'{spelled}' names unknown rule '{bad[0]}'", loc, text,
+                                    did_you_mean(bad[0], known), one_of(known))
+            s = replace(s, **{key: frozenset(value)})
+        else:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value <= 0:
+                raise _config_error(f"'{spelled}' must be a finite number > 0, not {str(value)[:40]!r}", loc, text)
+            s = replace(s, **{key: float(value)})
     return s
 
 

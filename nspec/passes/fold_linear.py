@@ -65,9 +65,13 @@ def fold_once(graph: Graph) -> Graph | None:
         for s in o.reads:
             readers.setdefault(s, []).append(o)
     errors = {o.error for o in graph.ops if isinstance(o, PES)}
+    into: dict[str, list[Connection]] = {}
+    out_of: dict[str, list[Connection]] = {}
+    for c in conns:
+        into.setdefault(c.post, []).append(c)
+        out_of.setdefault(c.pre, []).append(c)
     for n in graph.of_type(Node):
-        ins = [c for c in conns if c.post == n.name]
-        outs = [c for c in conns if c.pre == n.name]
+        ins, outs = into.get(n.name, []), out_of.get(n.name, [])
         others = any(not isinstance(o, Connection) for o in readers.get(n.name, ())) or n.name in errors
         others |= any(isinstance(o, Probe) for o in readers.get(f"{n.name}.in", ()))
         if not _foldable(n, ins, outs, others):

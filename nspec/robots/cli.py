@@ -143,19 +143,21 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
+    from ..cli import number
+
     d = sub.add_parser("dataset", help="record camera frames and ground truth while the ideal controller drives",
                        description="Drive a robot spec with its host controller (or the ideal rover law) and "
                                    "record one camera sensor's frames with the task's ground truth: arrays x "
                                    "(N, h, w * cameras, 3) in [0, 1] and y (N, 2) = target (x, y) / pi.")
     d.add_argument("spec", metavar="SPEC")
-    d.add_argument("--frames", type=int, required=True, metavar="N")
+    d.add_argument("--frames", type=number(int), required=True, metavar="N")
     d.add_argument("-o", "--output", required=True, metavar="DATA.npz")
-    d.add_argument("--every", type=int, default=20, help="network steps between frames (default 20)")
+    d.add_argument("--every", type=number(int), default=20, help="network steps between frames (default 20)")
     d.add_argument("--sensor", help="which camera sensor (needed when the spec has several)")
-    d.add_argument("--seed", type=int, help="seed of the target sequence (default: the spec's)")
-    d.add_argument("--val-frames", type=int, default=0, metavar="M",
+    d.add_argument("--seed", type=number(int, 0, strict=False), help="seed of the target sequence (default: the spec's)")
+    d.add_argument("--val-frames", type=number(int, 0, strict=False), default=0, metavar="M",
                    help="also record M held-out frames on --val-seed, as x_val / y_val")
-    d.add_argument("--val-seed", type=int, help="seed of the held-out trial (default: the training seed + 1)")
-    d.add_argument("--steer-noise", type=float, default=0.0, help="noise added to the commands (varied views)")
+    d.add_argument("--val-seed", type=number(int, 0, strict=False), help="seed of the held-out trial (default: the training seed + 1)")
+    d.add_argument("--steer-noise", type=number(float, 0, strict=False), default=0.0, help="noise added to the commands (varied views)")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=cmd_dataset)

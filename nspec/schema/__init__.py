@@ -104,6 +104,26 @@ def load(path: str | os.PathLike, limits: Limits = Limits()) -> LoadedSpec:
     return _finish(load_file(path, limits))
 
 
-def loads(text: str, path: str = "<string>", limits: Limits = Limits()) -> LoadedSpec:
-    """Check spec text; ``path`` names it in diagnostics and anchors relative file paths."""
+def loads(text: str | bytes | dict, path: str = "<string>", limits: Limits = Limits()) -> LoadedSpec:
+    """Check spec text (or a dict of plain data); ``path`` names it in diagnostics and anchors relative paths.
+
+    A dict is written out as YAML first, so it passes exactly the checks a file does, and
+    diagnostics point into that text.
+    """
+    if isinstance(text, dict):
+        text = _dict_text(text, str(path))
+    elif not isinstance(text, (str, bytes, bytearray)):
+        raise NSpecError([Diagnostic("NS108", f"a spec is text or a dict, not a {type(text).__name__}",
+                                     notes=("pass the YAML text, or a dict of plain data",))])
     return _finish(load_text(text, file=str(path), limits=limits))
+
+
+def _dict_text(data: dict, path: str) -> str:
+    import yaml
+
+    try:
+        return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+    except (yaml.YAMLError, RecursionError, TypeError, ValueError) as e:
+        kind = "nested too deeply" if isinstance(e, RecursionError) else str(e).split("\n")[0][:120]
+        raise NSpecError([Diagnostic("NS112", f"{path}: the dict is not plain data ({kind})",
+                                     notes=("use str, int, float, bool, None, lists and dicts only",))]) from None

@@ -451,23 +451,27 @@ class Checker:
             edges.setdefault(src, []).append((name, ("layers", name, "input")))
         state: dict[str, int] = {}  # 1 on the stack, 2 done
         reported: set[tuple] = set()
-
-        def visit(node: str, trail: list[str]) -> None:
-            state[node] = 1
-            for nxt, path in edges.get(node, []):
-                if state.get(nxt) == 1:
-                    cycle = trail[trail.index(nxt):] + [node, nxt] if nxt in trail else [node, nxt]
+        for start in list(edges):  # depth-first, with an explicit stack: chains of thousands must not recurse
+            if start in state:
+                continue
+            state[start] = 1
+            stack = [(start, iter(edges.get(start, [])))]
+            while stack:
+                node, todo = stack[-1]
+                nxt, path = next(todo, (None, None))
+                if nxt is None:
+                    state[node] = 2
+                    stack.pop()
+                elif state.get(nxt) == 1:
+                    trail = [n for n, _ in stack]
+                    cycle = trail[trail.index(nxt):] + [nxt]
                     if path not in reported:
                         reported.add(path)
                         self.err("NS205", "same-step loop: " + " -> ".join(dict.fromkeys(cycle)) + f" -> {nxt}",
                                  path, "give one connection in the loop a synapse")
                 elif state.get(nxt) is None:
-                    visit(nxt, trail + [node])
-            state[node] = 2
-
-        for start in list(edges):
-            if start not in state:
-                visit(start, [])
+                    state[nxt] = 1
+                    stack.append((nxt, iter(edges.get(nxt, []))))
 
     def run(self) -> tuple[Facts, Collector]:
         self.collect_names()

@@ -245,24 +245,26 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def register(subparsers) -> None:
+    from ...cli import number
+
     t = subparsers.add_parser("train", help="train a spec's layer stack in rate mode and write its weights file",
                               description="Train a layer stack (rate mode, MSE) and write the weights file the "
                                           "spec names, in its declared layout.")
     t.add_argument("spec", metavar="SPEC")
     t.add_argument("--data", required=True, metavar="DATA.npz", help="arrays x (N, *input) and y (N, outputs)")
-    t.add_argument("--epochs", type=int, required=True)
-    t.add_argument("--lr", type=float, default=1e-3, help="learning rate (default 1e-3)")
+    t.add_argument("--epochs", type=number(int), required=True)
+    t.add_argument("--lr", type=number(), default=1e-3, help="learning rate (default 1e-3)")
     t.add_argument("--optimizer", choices=("rmsprop", "adam"), default="rmsprop")
-    t.add_argument("--rate-reg", type=float, metavar="TARGET_HZ", help="regularise mean firing rates toward this")
-    t.add_argument("--rate-reg-weight", type=float, default=1e-2, help="weight of the rate penalty (default 0.01)")
-    t.add_argument("--batch-size", type=int, default=64)
-    t.add_argument("--val-split", type=float, default=0.2, help="held-out fraction without x_val/y_val (0.2)")
+    t.add_argument("--rate-reg", type=number(), metavar="TARGET_HZ", help="regularise mean firing rates toward this")
+    t.add_argument("--rate-reg-weight", type=number(float, 0, strict=False), default=1e-2, help="weight of the rate penalty (default 0.01)")
+    t.add_argument("--batch-size", type=number(int), default=64)
+    t.add_argument("--val-split", type=number(float, 0, strict=False, maximum=0.9), default=0.2, help="held-out fraction without x_val/y_val (0.2)")
     t.add_argument("--stack", help="which layer stack (needed when the spec has several)")
     t.add_argument("-o", "--output", metavar="FILE.npz", help="write here instead of the spec's weights file")
     t.add_argument("--plot", metavar="FILE.png", help="loss-curve PNG (default: beside the weights)")
     t.add_argument("--fresh", action="store_true", help="start from Glorot init, not the existing weights")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=number(int, 0, strict=False), default=0)
     t.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
-    t.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    t.add_argument("--threads", type=number(int), help="torch CPU threads (default: torch's choice)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_train)
