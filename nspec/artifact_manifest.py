@@ -32,13 +32,14 @@ from .diagnostics import Diagnostic, NSpecError
 MAX_MANIFEST_BYTES = 64 << 20
 MAX_PARAMS_BYTES = 8 << 30  # uncompressed, summed over the members, from their headers
 MAX_JSON_DEPTH = 200
+NOTE = "compile the spec again"
 
 
 def problem(directory: Path, file: str, message: str, key: str | None = None,
-            note: str = "compile the spec again") -> NSpecError:
-    """The NS302 error for ``file`` in the artifact at ``directory`` (``key``: the bad entry)."""
+            note: str = "compile the spec again", code: str = "NS302") -> NSpecError:
+    """The error (NS302: artifact) for ``file`` in ``directory`` (``key``: the bad entry)."""
     where = f"{directory / file}" + (f": {key}" if key else "")
-    return NSpecError([Diagnostic("NS302", f"{where}: {message}", path=key, notes=(note,))])
+    return NSpecError([Diagnostic(code, f"{where}: {message}", path=key, notes=(note,) if note else ())])
 
 
 class RobotEntry(BaseModel):
@@ -83,18 +84,21 @@ class Manifest(BaseModel):
         return v
 
 
-def regular_file(directory: Path, name: str, max_bytes: int) -> Path:
-    """``directory/name`` if it is a regular file inside ``directory`` (not a link) of at most max_bytes."""
+def regular_file(directory: Path, name: str, max_bytes: int, code: str = "NS302", note: str = NOTE) -> Path:
+    """``directory/name`` if it is a regular file inside ``directory`` (not a link) of at most max_bytes.
+
+    Otherwise raises NSpecError with ``code`` (NS302 for artifacts, NS306 for results files).
+    """
     path = directory / name
     try:
         st = os.lstat(path)
         inside = path.resolve().is_relative_to(directory.resolve())
     except OSError as e:
-        raise problem(directory, name, f"cannot be read ({e.strerror or e})") from None
+        raise problem(directory, name, f"cannot be read ({e.strerror or e})", note=note, code=code) from None
     if stat.S_ISLNK(st.st_mode) or not stat.S_ISREG(st.st_mode) or not inside:
-        raise problem(directory, name, "is not a regular file inside the artifact")
+        raise problem(directory, name, f"is not a regular file inside {directory}", note=note, code=code)
     if st.st_size > max_bytes:
-        raise problem(directory, name, f"is {st.st_size} bytes; the limit is {max_bytes}")
+        raise problem(directory, name, f"is {st.st_size} bytes; the limit is {max_bytes}", note=note, code=code)
     return path
 
 
@@ -111,16 +115,19 @@ def _depth(value: Any) -> int:
     return deepest
 
 
-def read_json(directory: Path, name: str, max_bytes: int = MAX_MANIFEST_BYTES) -> Any:
-    path = regular_file(directory, name, max_bytes)
+def read_json(directory: Path, name: str, max_bytes: int = MAX_MANIFEST_BYTES, code: str = "NS302",
+              note: str = NOTE) -> Any:
+    """The JSON in ``directory/name`` (a regular file, size and nesting bounded); raises NSpecError."""
+    path = regular_file(directory, name, max_bytes, code, note)
+    deep = f"is nested deeper than {MAX_JSON_DEPTH} levels"
     try:
         data = json.loads(path.read_bytes().decode("utf-8"))
     except RecursionError:
-        raise problem(directory, name, f"is nested deeper than {MAX_JSON_DEPTH} levels") from None
+        raise problem(directory, name, deep, note=note, code=code) from None
     except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise problem(directory, name, f"is not valid JSON ({str(e)[:80]})") from None
+        raise problem(directory, name, f"is not valid JSON ({str(e)[:80]})", note=note, code=code) from None
     if _depth(data) > MAX_JSON_DEPTH:
-        raise problem(directory, name, f"is nested deeper than {MAX_JSON_DEPTH} levels")
+        raise problem(directory, name, deep, note=note, code=code)
     return data
 
 

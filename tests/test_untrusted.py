@@ -393,3 +393,74 @@ def test_long_same_step_chain_does_not_recurse():
     with pytest.raises(NSpecError) as e:
         nspec.loads(loop)
     assert "NS205" in codes(e)
+
+
+# --------------------------------------------------------------------------- sweep results
+
+HEADER = "trial,key,status,target,seed,ensembles.a.n_neurons,rmse,wall_s,nspec_version,spec_sha256,worker,finished_at,error"
+
+
+def _results(d: Path, lines: list[str] | None = None, meta=None) -> Path:
+    d.mkdir(parents=True, exist_ok=True)
+    rows = lines if lines is not None else [
+        f"{i},k{i},ok,cpu,{i % 2},{50 * (1 + i // 2)},{0.1 + 0.01 * i},1.0,0.1,abc,w,now," for i in range(4)]
+    (d / "results.csv").write_text("\n".join([HEADER, *rows]) + "\n")
+    if meta is not None:
+        (d / "sweep.json").write_text(meta if isinstance(meta, str) else json.dumps(meta))
+    return d
+
+
+def _summary(d: Path):
+    from nspec.experiments.summary import summarize
+
+    return summarize(d, plots=False)
+
+
+def test_intact_results_summarize(tmp_path):
+    s = _summary(_results(tmp_path / "r", meta={"params": ["ensembles.a.n_neurons"], "metrics": ["rmse"]}))
+    assert s["trials"] == 4 and s["ok"] == 4 and not s["warnings"]
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe\x00garbage", b"", b"just,some,words\n1,2,3\n",
+                                     (HEADER + "\n0,k0,ok,cpu,0,\"" + "x" * 200_000 + "\"\n").encode()])
+def test_garbage_results_csv_is_ns306(tmp_path, content, capsys):
+    d = _results(tmp_path / "r")
+    (d / "results.csv").write_bytes(content)
+    with pytest.raises(NSpecError) as e:
+        _summary(d)
+    assert codes(e) == ["NS306"]
+    assert main(["summarize", str(d), "--no-plots"]) == 1
+    assert "NS306" in capsys.readouterr().err
+
+
+def test_truncated_results_csv_skips_the_line_with_a_warning(tmp_path, capsys):
+    d = _results(tmp_path / "r")
+    text = (d / "results.csv").read_text()
+    (d / "results.csv").write_text(text[: len(text) - 25])  # the last line cut short
+    s = _summary(d)
+    assert s["trials"] == 3
+    (w,) = s["warnings"]
+    assert w.code == "NS306" and w.loc.line == 5 and not w.is_error
+    assert main(["summarize", str(d), "--no-plots"]) == 0
+    assert "NS306" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("meta", ["{", "[1, 2]", json.dumps({"params": "abc", "metrics": ["rmse"]}),
+                                  "[" * 50_000 + "]" * 50_000, "\x00\x01"])
+def test_garbage_sweep_json_is_a_warning(tmp_path, meta):
+    s = _summary(_results(tmp_path / "r", meta=meta))
+    assert s["trials"] == 4 and [w.code for w in s["warnings"]] == ["NS306"]
+
+
+@pytest.mark.parametrize("row", ["{", "[]", json.dumps({"key": "other", "status": "ok"}),
+                                 json.dumps({"key": "k0", "status": ["ok"]}), "[" * 50_000 + "]" * 50_000])
+def test_garbage_row_files_are_skipped_with_a_warning(tmp_path, row):
+    from nspec.experiments.results import Store
+
+    d = tmp_path / "r"
+    (d / "rows").mkdir(parents=True)
+    (d / "rows" / "k0.json").write_text(row)
+    (d / "rows" / "k1.json").write_text(json.dumps({"key": "k1", "status": "ok"}))
+    store = Store(d)
+    assert list(store.rows()) == ["k1"]
+    assert [w.code for w in store.warnings] == ["NS306"]

@@ -44,7 +44,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                           retry_failed=args.retry_failed, progress=not args.quiet)
     except StoreBusy as e:
         raise _usage(str(e)) from None
-    counts = sweep.plan(exp, Store(out)).counts()
+    store = Store(out)
+    counts = sweep.plan(exp, store).counts()
+    if store.warnings:
+        print(render_text(store.warnings, color=sys.stderr.isatty()), file=sys.stderr)
     print(f"{exp.name}: ran {stats.ran} trial(s) in {stats.wall_s:.1f} s ({stats.ok} ok, {stats.failed} failed), "
           f"skipped {stats.skipped} finished earlier")
     print(f"{stats.total} trials: {counts['ok']} ok, {counts['failed']} failed, {counts['pending']} pending; "
@@ -82,6 +85,10 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     if not (path / "results.csv").is_file() and not path.is_file():
         raise _usage(f"{path} holds no results.csv (give a results directory written by nspec sweep)")
     s = summarize(path, args.output, plots=not args.no_plots)
+    if s["warnings"]:
+        from ..diagnostics import render_text
+
+        print(render_text(s["warnings"], color=sys.stderr.isatty()), file=sys.stderr)
     if args.format == "json":
         print(to_json(s))
     else:

@@ -10,6 +10,12 @@ Every file is written to a temporary file in the same directory, flushed to
 disk and renamed into place, so a reader (or a rerun after a crash) sees each
 file whole or not at all. A row is keyed by its trial's key, so a trial that
 runs twice (a worker died after finishing) still leaves one row.
+
+Reading treats the files as untrusted (edited, truncated, copied from
+elsewhere): only regular files of bounded size are read; a row file or
+sweep.json that is not what nspec writes is skipped with an NS306 warning
+naming it (:attr:`Store.warnings`); a results.csv that cannot be read is an
+NS306 error at its line, and a line of the wrong width is skipped with a warning.
 """
 
 from __future__ import annotations
@@ -23,7 +29,12 @@ import tempfile
 from pathlib import Path
 from typing import Any, Iterable
 
+from ..diagnostics import Diagnostic, NSpecError, Severity, SourceLoc
+
 FIRST = ("trial", "key", "status", "target", "seed")
+STATUSES = ("ok", "failed")
+MAX_ROW_BYTES = 16 << 20
+MAX_TABLE_BYTES = 1 << 30
 LAST = ("wall_s", "nspec_version", "spec_sha256", "worker", "finished_at", "error")
 
 
@@ -61,6 +72,20 @@ class Store:
         self.dir = Path(directory)
         self.rows_dir = self.dir / "rows"
         self._lock = None
+        self.warnings: list[Diagnostic] = []  # files skipped while reading
+
+    def _read_json(self, directory: Path, name: str, what: str) -> Any:
+        """The JSON of a file we wrote, or None (with a warning) if it is not readable JSON."""
+        from ..artifact_manifest import read_json
+
+        try:
+            return read_json(directory, name, MAX_ROW_BYTES, code="NS306", note=what)
+        except NSpecError as e:
+            self.warnings.extend(_warning(d) for d in e.diagnostics)
+            return None
+
+    def _skip(self, path: Path, message: str, what: str) -> None:
+        self.warnings.append(Diagnostic("NS306", f"{path}: {message}", notes=(what,), severity=Severity.WARNING))
 
     # -- locking ------------------------------------------------------------------
     def lock(self) -> None:
@@ -81,17 +106,20 @@ class Store:
 
     # -- rows -----------------------------------------------------------------------
     def rows(self) -> dict[str, dict]:
-        """Every stored row by key; an unreadable file (never written by us whole) is ignored."""
+        """Every stored row by key; a file that is not a row of ours is skipped with a warning."""
         out: dict[str, dict] = {}
         if not self.rows_dir.is_dir():
             return out
+        what = "the row is ignored; its trial runs again in the next sweep"
         for p in sorted(self.rows_dir.glob("*.json")):
-            try:
-                row = json.loads(p.read_text(encoding="utf-8"))
-            except (OSError, ValueError):
+            row = self._read_json(self.rows_dir, p.name, what)
+            if row is None:
                 continue
-            if isinstance(row, dict) and row.get("key") == p.stem:
-                out[p.stem] = row
+            if not isinstance(row, dict) or row.get("key") != p.stem or row.get("status") not in STATUSES:
+                self._skip(p, "is not a result row (an object with this file's key and a status ok or failed)",
+                           what)
+                continue
+            out[p.stem] = row
         return out
 
     def put(self, row: dict) -> None:
@@ -102,10 +130,21 @@ class Store:
         write_atomic(self.dir / "sweep.json", json.dumps(meta, indent=1) + "\n")
 
     def meta(self) -> dict:
-        try:
-            return json.loads((self.dir / "sweep.json").read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+        """sweep.json, or {} (with a warning) if it is missing or not what nspec writes."""
+        if not os.path.lexists(self.dir / "sweep.json"):
             return {}
+        what = "the columns are guessed from results.csv instead"
+        meta = self._read_json(self.dir, "sweep.json", what)
+        if meta is None:
+            return {}
+        lists = ("params", "metrics", "targets")
+        if not isinstance(meta, dict) or not all(
+                meta.get(k) is None or isinstance(meta[k], list) and all(isinstance(x, str) for x in meta[k])
+                for k in lists):
+            self._skip(self.dir / "sweep.json", "is not a sweep description (params, metrics: lists of names)",
+                       what)
+            return {}
+        return meta
 
     def write_table(self, trials: Iterable, rows: dict[str, dict], params: list[str], metrics: list[str]) -> int:
         """results.csv: one line per trial that has a row, in trial order; returns the number of lines."""
@@ -125,22 +164,60 @@ class Store:
         return n
 
 
-def read_table(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Rows of a results.csv (or of RESULTS/results.csv), numbers as floats, empty cells as None."""
+def _warning(d: Diagnostic) -> Diagnostic:
+    return Diagnostic(d.code, d.message, d.loc, d.path, d.notes, Severity.WARNING)
+
+
+def read_table(path: str | os.PathLike, warnings: list[Diagnostic] | None = None) -> list[dict[str, Any]]:
+    """Rows of a results.csv (or of RESULTS/results.csv), numbers as floats, empty cells as None.
+
+    Raises NSpecError (NS306) if the file cannot be read as CSV; a line with the wrong
+    number of cells is skipped and, if ``warnings`` is given, reported there.
+    """
+    from ..artifact_manifest import regular_file
+
     p = Path(path)
     if p.is_dir():
         p = p / "results.csv"
-    with open(p, newline="", encoding="utf-8") as f:
-        out = []
-        for raw in csv.DictReader(f):
-            row: dict[str, Any] = {}
-            for k, v in raw.items():
-                if v == "":
-                    row[k] = None
-                    continue
-                try:
-                    row[k] = float(v) if k not in ("key", "spec_sha256", "nspec_version") else v
-                except ValueError:
-                    row[k] = v
-            out.append(row)
+    what = "rerun the sweep to write it again"
+    raw = regular_file(p.parent, p.name, MAX_TABLE_BYTES, code="NS306", note=what).read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise _table_error(p, raw.count(b"\n", 0, e.start) + 1, "is not UTF-8 text", what, echo=False) from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    out = []
+    try:
+        header = next(reader, None)
+        if not header or "key" not in header or "status" not in header:
+            raise _table_error(p, 1, "has no header line naming the columns (key, status, ...)", what, echo=False)
+        for cells in reader:
+            if len(cells) != len(header):
+                if warnings is not None and cells:
+                    warnings.append(_warning(_table_error(p, reader.line_num, f"has {len(cells)} cells where the "
+                                                          f"header names {len(header)}; the line is skipped",
+                                                          what).diagnostics[0]))
+                continue
+            out.append({k: _value(k, v) for k, v in zip(header, cells)})
+    except csv.Error as e:
+        raise _table_error(p, reader.line_num, f"is not valid CSV ({e})", what) from None
     return out
+
+
+def _value(column: str, cell: str) -> Any:
+    if cell == "":
+        return None
+    if column in ("key", "spec_sha256", "nspec_version"):
+        return cell
+    try:
+        return float(cell)
+    except ValueError:
+        return cell
+
+
+def _table_error(path: Path, line: int, message: str, note: str, echo: bool = True) -> NSpecError:
+    """NS306 at a line of a results table; echo=False (a file that may be no table at all) names it only."""
+    if not echo:
+        return NSpecError([Diagnostic("NS306", f"{path} (line {line}) {message}", notes=(note,))])
+    return NSpecError([Diagnostic("NS306", f"{path.name} {message}", SourceLoc(str(path), max(line, 1), 1),
+                                  notes=(note,))])

@@ -76,8 +76,11 @@ def summarize(results, plots_dir=None, plots: bool = True) -> dict:
     """Group the results in RESULTS (a directory or its results.csv); draw plots unless plots=False."""
     path = Path(results)
     directory = path if path.is_dir() else path.parent
-    rows = read_table(path)
-    meta = Store(directory).meta()
+    warnings: list = []
+    rows = read_table(path, warnings)
+    store = Store(directory)
+    meta = store.meta()
+    warnings += store.warnings
     params, metrics = _columns(rows, meta)
     groups: dict[tuple, Group] = {}
     values: dict[tuple, dict[str, list[float]]] = {}
@@ -98,7 +101,8 @@ def summarize(results, plots_dir=None, plots: bool = True) -> dict:
                 g.stats[m] = (*bootstrap_ci(xs), len(xs))
     out = {"name": meta.get("name", directory.name), "params": params, "metrics": metrics,
            "trials": len(rows), "ok": sum(g.n_ok for g in groups.values()),
-           "failed": sum(g.n_failed for g in groups.values()), "groups": list(groups.values()), "plots": []}
+           "failed": sum(g.n_failed for g in groups.values()), "groups": list(groups.values()), "plots": [],
+           "warnings": warnings}
     if plots and rows and metrics:
         out["plots"] = draw(out, Path(plots_dir) if plots_dir else directory / "plots")
     return out
@@ -129,7 +133,10 @@ def to_json(summary: dict) -> str:
     groups = [{"target": g.target, "params": g.params, "ok": g.n_ok, "failed": g.n_failed,
                "metrics": {m: {"mean": s[0], "ci95": [s[1], s[2]], "n": s[3]} for m, s in g.stats.items()}}
               for g in summary["groups"]]
-    return json.dumps({**summary, "groups": groups, "plots": [str(p) for p in summary["plots"]]}, indent=2)
+    from ..diagnostics import to_dict
+
+    return json.dumps({**summary, "groups": groups, "plots": [str(p) for p in summary["plots"]],
+                       "warnings": [to_dict(w) for w in summary.get("warnings", ())]}, indent=2)
 
 
 def _x_axis(summary: dict) -> str | None:
