@@ -334,6 +334,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except OSError as e:  # the machine, not nspec: a missing folder, no permission, a full disk
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"nspec: error: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_FINDINGS
     except MemoryError:
         print("nspec: out of memory: the spec or its inputs need more memory than this machine has; "
               "make the model smaller", file=sys.stderr)

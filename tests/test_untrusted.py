@@ -192,6 +192,24 @@ def test_report_symlink_is_not_followed(art, tmp_path, capsys):
     assert "hunter2" not in out.out + out.err and "NS302" in out.err
 
 
+@pytest.mark.mujoco
+@pytest.mark.parametrize("edit, key", [
+    (lambda r: r.update(mjcf="../../../etc/passwd"), "robot.mjcf"),
+    (lambda r: r.update(mjcf="/etc/passwd"), "robot.mjcf"),
+    (lambda r: r.update(mjcf=5), "robot.mjcf"),
+    (lambda r: r["block"].update(substeps="many"), "robot.block.substeps"),
+    (lambda r: r.pop("block"), "robot.block"),
+])
+def test_tampered_robot_section_is_ns302(tmp_path, edit, key):
+    pytest.importorskip("mujoco")
+    d = tmp_path / "rover"
+    nspec.compile(str(ROOT / "specs" / "rover" / "rover_ideal.yaml")).save(d)
+    m = _manifest(d)
+    edit(m["robot"])
+    _write(d, m)
+    _ns302(d, key)
+
+
 def test_cli_run_of_tampered_artifact_exits_1(art, tmp_path, capsys):
     m = _manifest(art)
     m["target"] = "nope"
@@ -464,3 +482,9 @@ def test_garbage_row_files_are_skipped_with_a_warning(tmp_path, row):
     store = Store(d)
     assert list(store.rows()) == ["k1"]
     assert [w.code for w in store.warnings] == ["NS306"]
+
+
+def test_os_errors_are_one_line_not_a_traceback(tmp_path, capsys):
+    assert main(["schema", "-o", str(tmp_path / "no" / "such" / "schema.json")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("nspec: error: ") and err.count("\n") == 1
