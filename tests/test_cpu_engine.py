@@ -107,7 +107,7 @@ def test_float32_runs_close_to_float64(artifacts):
 def test_warm_build_reuses_cached_decoders(tmp_path, monkeypatch):
     monkeypatch.setenv("NSPEC_CACHE_DIR", str(tmp_path))
     first = nspec.compile(EXAMPLES / "functions.yaml")
-    assert list(tmp_path.rglob("*.npy"))
+    assert list(tmp_path.rglob("*.npz"))
     second = nspec.compile(EXAMPLES / "functions.yaml")
     for a, b in zip(first.graph.of_type(ir.Connection), second.graph.of_type(ir.Connection)):
         if a.decoders is not None:
