@@ -197,7 +197,33 @@ def read_graph(directory: Path, manifest: Manifest):
         raise problem(directory, "manifest.json", e.message, e.where) from None
     except VerifyError as e:
         raise problem(directory, "manifest.json", f"the graph does not fit its arrays: {e}", "graph") from None
+    _check_functions(directory, graph)
     return graph
+
+
+def _check_functions(directory: Path, graph) -> None:
+    """Every function string parses in the expression language and gives the width its op declares."""
+    from . import expr, ir
+
+    params = {name: 1 for name, _ in graph.params}
+    for o in graph.ops:
+        text = getattr(o, "function", None)
+        if text is None:
+            continue
+        if isinstance(o, ir.Connection):
+            widths, out = {"x": len(o.pre_index) if o.pre_index is not None else o.pre_size}, o.mid_size
+        elif isinstance(o, ir.Node):
+            widths, out = {"x": o.size_in, "t": 1}, o.size_out
+        else:
+            widths, out = {"t": 1}, getattr(o, "size", None)
+        try:
+            f = expr.parse(text, set(widths) | set(params))
+            width = f.output_size({**widths, **params})
+        except expr.ExprError as e:
+            raise problem(directory, "manifest.json", f"{e.code} {e.message}", f"graph.ops.{o.name}.function") from None
+        if out is not None and width not in (1, out) and not (isinstance(o, ir.Connection) and o.from_ensemble):
+            raise problem(directory, "manifest.json", f"the function gives {width} values, the op declares {out}",
+                          f"graph.ops.{o.name}.function")
 
 
 def read_options(directory: Path, manifest: Manifest) -> dict[str, Any]:

@@ -93,6 +93,9 @@ def _op(m: dict, type_: str) -> dict:
     (lambda m: _ops(m).append({"$type": "Ensemble"}), None),
     (lambda m: m["graph"].update(ops={"$tuple": "x"}), None),
     (lambda m: m.update(format_version=99), "format_version"),
+    (lambda m: _op(m, "Source").update(function="__import__('os')"), None),
+    (lambda m: _op(m, "Source").update(function="sin(2 * pi * t"), None),
+    (lambda m: _op(m, "Source").update(function="[t, t, t]"), None),
 ])
 def test_tampered_manifest_is_ns302(art, edit, key):
     m = _manifest(art)
