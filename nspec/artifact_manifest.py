@@ -30,7 +30,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 from .diagnostics import Diagnostic, NSpecError
 
 MAX_MANIFEST_BYTES = 64 << 20
-MAX_PARAMS_BYTES = 8 << 30  # uncompressed, summed over the members, from their headers
+MAX_PARAMS_BYTES = 2 << 30  # uncompressed, summed over the members, from their headers
 MAX_JSON_DEPTH = 200
 NOTE = "compile the spec again"
 

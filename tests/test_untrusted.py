@@ -90,6 +90,7 @@ def _op(m: dict, type_: str) -> dict:
     (lambda m: _op(m, "Connection").update(decoders={"$array": "nope"}), None),
     (lambda m: _op(m, "Probe").update(index={"$tuple": [10 ** 6]}), None),
     (lambda m: _op(m, "Probe").update(size=-5), None),
+    (lambda m: m["graph"]["signals"]["$tuple"][0].update(size=10 ** 15), None),
     (lambda m: _ops(m).append({"$type": "Ensemble"}), None),
     (lambda m: m["graph"].update(ops={"$tuple": "x"}), None),
     (lambda m: m.update(format_version=99), "format_version"),

@@ -20,6 +20,7 @@ from .layers import Reshape
 from .learning import PES
 from .probe import Probe
 
+MAX_SIZE = 2**31  # no signal or object is wider (a larger one is a damaged graph, not a model)
 SIZE_FIELDS = ("size", "pre_size", "post_size", "mid_size", "n_neurons", "dimensions", "n_pre",
                "size_in", "size_out", "in_size")
 
@@ -39,8 +40,8 @@ def verify(g: Graph) -> None:
     sizes = g.signal_sizes()
     written = {s for o in g.ops for s in o.writes}
     ops = g.by_name()
-    if any(s.size < 0 for s in g.signals):
-        raise VerifyError("a signal has a negative size")
+    if any(not 0 <= s.size <= MAX_SIZE for s in g.signals):
+        raise VerifyError(f"a signal has a size outside [0, {MAX_SIZE}]")
     for o in g.ops:
         for s in o.reads + o.writes:
             if s not in sizes:
@@ -66,8 +67,8 @@ def verify(g: Graph) -> None:
 
 def _check_sizes(o: Op, sizes: dict[str, int]) -> None:
     for name in SIZE_FIELDS:
-        if getattr(o, name, 0) < 0:
-            raise VerifyError(f"{o.name}: {name} is negative")
+        if not 0 <= getattr(o, name, 0) <= MAX_SIZE:
+            raise VerifyError(f"{o.name}: {name} is outside [0, {MAX_SIZE}]")
     indexed = {Connection: (("pre_index", o.pre_size if isinstance(o, Connection) else 0),
                             ("post_index", o.post_size if isinstance(o, Connection) else 0)),
                Probe: (("index", sizes.get(getattr(o, "target", ""), 0)),),
