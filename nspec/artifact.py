@@ -35,10 +35,19 @@ class Artifact:
     options: dict[str, Any]
     log: PassLog = field(default_factory=PassLog)
     robot: Any = None  # nspec.robots.artifact.RobotSection for specs with a robot block; see _robot_* below
+    directory: Path | None = None  # where it was read from (untrusted), None when compiled here
 
     # -- what the artifact offers --------------------------------------------------
     def simulator(self, **options):
-        return self.target_module().simulator(self.graph, {**self.options, **options})
+        if self.directory is None:
+            return self.target_module().simulator(self.graph, {**self.options, **options})
+        try:  # a read-back graph passed its checks; the target's own tables (graph.meta) are checked here
+            return self.target_module().simulator(self.graph, {**self.options, **options})
+        except (TypeError, ValueError, LookupError, AttributeError, ArithmeticError, StopIteration) as e:
+            from .artifact_manifest import problem
+
+            raise problem(self.directory, "manifest.json", f"the {self.target} target's tables do not fit "
+                          f"together ({type(e).__name__}: {str(e)[:100]})", "graph.meta") from None
 
     def io(self) -> dict[str, Any]:
         g = self.graph
@@ -146,7 +155,7 @@ def open_artifact(directory: str | os.PathLike) -> Artifact:
     d = Path(directory)
     manifest = read_manifest(d)
     return Artifact(graph=read_graph(d, manifest), target=manifest.target, options=read_options(d, manifest),
-                    robot=_robot_read(d, manifest))
+                    robot=_robot_read(d, manifest), directory=d)
 
 
 def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,

@@ -198,7 +198,39 @@ def read_graph(directory: Path, manifest: Manifest):
     except VerifyError as e:
         raise problem(directory, "manifest.json", f"the graph does not fit its arrays: {e}", "graph") from None
     _check_functions(directory, graph)
+    _check_built(directory, graph)
     return graph
+
+
+def _check_built(directory: Path, graph) -> None:
+    """A graph from an artifact is built (arrays present) and its physical constants make sense."""
+    from . import ir
+
+    def bad(o, field: str, message: str) -> NSpecError:
+        return problem(directory, "manifest.json", message, f"graph.ops.{o.name}.{field}")
+
+    if not graph.dt > 0:
+        raise problem(directory, "manifest.json", "dt must be > 0", "graph.dt")
+    for o in graph.ops:
+        if isinstance(o, ir.Ensemble):
+            if o.gain is None:
+                raise bad(o, "gain", "the ensemble was never built")
+            if not o.radius > 0:
+                raise bad(o, "radius", "radius must be > 0")
+            n = o.neuron
+            if not (0 < n.tau_rc <= 1e3 and 0 <= n.tau_ref <= 1e3 and n.tau_ref / n.tau_rc < 700):
+                raise bad(o, "neuron", f"time constants tau_rc {n.tau_rc:g}, tau_ref {n.tau_ref:g} are out of range")
+        if isinstance(o, ir.Connection) and o.from_ensemble and o.decoders is None and o.weights is None:
+            raise bad(o, "decoders", "a connection from an ensemble has neither decoders nor weights")
+        if isinstance(o, ir.Source) and o.value is not None and o.value.size != o.size:
+            raise bad(o, "value", f"{o.value.size} values for a source of size {o.size}")
+        needs = {"constant": "value", "function": "function"}.get(o.source) if isinstance(o, ir.Source) else None
+        if needs and getattr(o, needs) is None:
+            raise bad(o, needs, f"a {o.source} source without its {needs}")
+        for field in ("synapse", "pre_synapse"):
+            tau = getattr(o, field, None)
+            if tau is not None and not tau > 0:
+                raise bad(o, field, "a synapse time constant must be > 0 (or null)")
 
 
 def _check_functions(directory: Path, graph) -> None:

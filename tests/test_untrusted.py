@@ -196,6 +196,45 @@ def test_report_symlink_is_not_followed(art, tmp_path, capsys):
     assert "hunter2" not in out.out + out.err and "NS302" in out.err
 
 
+def _leaves(v, path=()):
+    if isinstance(v, dict):
+        for k, x in v.items():
+            yield from _leaves(x, (*path, k))
+    elif isinstance(v, list):
+        for i, x in enumerate(v):
+            yield from _leaves(x, (*path, i))
+    if path:
+        yield path
+
+
+@pytest.mark.parametrize("spec, target", [("channel.yaml", "cpu"), ("pes.yaml", "loihi")])
+def test_mutated_manifests_never_traceback(tmp_path, spec, target):
+    """One leaf of the manifest changed (type, sign, size) or removed: NS302 or a working artifact."""
+    import random
+
+    base = tmp_path / "base"
+    nspec.compile(str(ROOT / "specs" / "examples" / spec), target).save(base)
+    original = _manifest(base)
+    leaves = list(_leaves(original))
+    rng = random.Random(13)
+    values = ["x", -1, 0, 10 ** 9, 1e300, None, [], {}, True, [1, 2], {"$array": "nope"}, {"$tuple": []}]
+    for i in range(40):
+        m = json.loads(json.dumps(original))
+        path = rng.choice(leaves)
+        node = m
+        for p in path[:-1]:
+            node = node[p]
+        if isinstance(node, dict) and rng.random() < 0.2:
+            node.pop(path[-1])
+        else:
+            node[path[-1]] = rng.choice(values)
+        _write(base, m)
+        try:
+            open_artifact(base).simulator().run(0.002, progress=False)
+        except NSpecError as e:
+            assert set(e.codes) <= {"NS302", "NS403"}  # NS403: the loihi target checks its stored profile
+
+
 @pytest.mark.mujoco
 @pytest.mark.parametrize("edit, key", [
     (lambda r: r.update(mjcf="../../../etc/passwd"), "robot.mjcf"),

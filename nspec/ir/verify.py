@@ -16,8 +16,10 @@ import numpy as np
 from .connection import Connection
 from .core import Graph, Op
 from .ensemble import Ensemble
+from .io import Sink, Source
 from .layers import Reshape
 from .learning import PES
+from .node import Node
 from .probe import Probe
 
 MAX_SIZE = 2**31  # no signal or object is wider (a larger one is a damaged graph, not a model)
@@ -65,10 +67,30 @@ def verify(g: Graph) -> None:
     _check_acyclic(g)
 
 
+def _declared(o: Op) -> tuple[tuple[str, int], ...]:
+    """(signal, size) pairs an op's own fields declare."""
+    if isinstance(o, Source):
+        return ((o.name, o.size),)
+    if isinstance(o, Node):
+        return ((o.name, o.size_out), (f"{o.name}.in", o.size_in))
+    if isinstance(o, (Sink, Probe)):
+        return ((f"{o.name}.in" if isinstance(o, Sink) else o.target, o.size),)
+    if isinstance(o, Ensemble):
+        return ((f"{o.name}.in", o.dimensions), (f"{o.name}.act", o.n_neurons))
+    if isinstance(o, Connection) and o.weights is None:
+        return ((f"{o.post}.in", o.post_size),)
+    if isinstance(o, PES):
+        return ((f"{o.pre}.act", o.n_pre),)
+    return ()
+
+
 def _check_sizes(o: Op, sizes: dict[str, int]) -> None:
     for name in SIZE_FIELDS:
         if not 0 <= getattr(o, name, 0) <= MAX_SIZE:
             raise VerifyError(f"{o.name}: {name} is outside [0, {MAX_SIZE}]")
+    for signal, size in _declared(o):
+        if signal in sizes and sizes[signal] != size:
+            raise VerifyError(f"{o.name}: declares {signal} of size {size}, the graph {sizes[signal]}")
     indexed = {Connection: (("pre_index", o.pre_size if isinstance(o, Connection) else 0),
                             ("post_index", o.post_size if isinstance(o, Connection) else 0)),
                Probe: (("index", sizes.get(getattr(o, "target", ""), 0)),),
