@@ -449,6 +449,8 @@ def test_long_same_step_chain_does_not_recurse():
 
     ls = nspec.loads(_chain(3000))
     verify(lower(ls))
+    out = nspec.compile(ls).simulator().run(0.003, progress=False)  # folding is linear in the chain, too
+    assert out["p"][-1] == pytest.approx([1.0])
     loop = _chain(3000) + "  - {from: n2999, to: n0, synapse: null}\n"
     loop = loop.replace("probes:\n  p: {of: n2999}\n", "") + "probes:\n  p: {of: n2999}\n"
     with pytest.raises(NSpecError) as e:

@@ -58,42 +58,76 @@ def _foldable(n: Node, ins: list[Connection], outs: list[Connection], other_read
     return all(a.synapse is None or b.synapse is None for a in ins for b in outs)
 
 
-def fold_once(graph: Graph) -> Graph | None:
-    conns = graph.of_type(Connection)
-    readers = {}
-    for o in graph.ops:
-        for s in o.reads:
-            readers.setdefault(s, []).append(o)
-    errors = {o.error for o in graph.ops if isinstance(o, PES)}
-    into: dict[str, list[Connection]] = {}
-    out_of: dict[str, list[Connection]] = {}
-    for c in conns:
-        into.setdefault(c.post, []).append(c)
-        out_of.setdefault(c.pre, []).append(c)
-    for n in graph.of_type(Node):
-        ins, outs = into.get(n.name, []), out_of.get(n.name, [])
-        others = any(not isinstance(o, Connection) for o in readers.get(n.name, ())) or n.name in errors
-        others |= any(isinstance(o, Probe) for o in readers.get(f"{n.name}.in", ()))
-        if not _foldable(n, ins, outs, others):
-            continue
-        L = _node_map(n)
-        new = []
-        for b in outs:
-            for a in ins:
-                T = _matrix(b) @ _select(b, n.size_out) @ L @ _place(a) @ _matrix(a)
-                new.append(dataclasses.replace(
-                    a, name=f"{a.name}+{b.name}", post=b.post, post_size=b.post_size, post_index=b.post_index,
-                    transform=frozen_array(T), synapse=a.synapse if a.synapse is not None else b.synapse,
-                    loc=b.loc, path=b.path))
-        gone = {n.name} | {c.name for c in ins + outs}
-        ops = [o for o in graph.ops if o.name not in gone] + new
-        dropped = {f"{n.name}.in", n.name}
-        return dataclasses.replace(graph, ops=tuple(ops), signals=tuple(s for s in graph.signals
-                                                                      if s.name not in dropped))
-    return None
+def _fixed_readers(graph: Graph) -> tuple[set[str], set[str]]:
+    """Signals read by ops other than connections (and PES error signals), and signals probes read.
+
+    Folding removes only nodes and connections and adds connections, so these stay true
+    for the whole pass (a removed node read only its own input).
+    """
+    others = {s for o in graph.ops if not isinstance(o, Connection) for s in o.reads}
+    others |= {o.error for o in graph.ops if isinstance(o, PES)}
+    probed = {s for o in graph.ops if isinstance(o, Probe) for s in o.reads}
+    return others, probed
+
+
+def _compose(n: Node, ins: list[Connection], outs: list[Connection]) -> list[Connection]:
+    """The connections that replace node n: one per (c_in, c_out) pair."""
+    L = _node_map(n)
+    new = []
+    for b in outs:
+        for a in ins:
+            T = _matrix(b) @ _select(b, n.size_out) @ L @ _place(a) @ _matrix(a)
+            new.append(dataclasses.replace(
+                a, name=f"{a.name}+{b.name}", post=b.post, post_size=b.post_size, post_index=b.post_index,
+                transform=frozen_array(T), synapse=a.synapse if a.synapse is not None else b.synapse,
+                loc=b.loc, path=b.path))
+    return new
+
+
+class _Wiring:
+    """The ops by name (in graph order) and the connections into and out of each object, kept up to date."""
+
+    def __init__(self, graph: Graph):
+        self.ops = {o.name: o for o in graph.ops}
+        self.into: dict[str, dict[str, Connection]] = {}
+        self.out_of: dict[str, dict[str, Connection]] = {}
+        for o in graph.ops:
+            if isinstance(o, Connection):
+                self.add(o)
+
+    def add(self, c: Connection) -> None:
+        self.ops[c.name] = c
+        self.into.setdefault(c.post, {})[c.name] = c
+        self.out_of.setdefault(c.pre, {})[c.name] = c
+
+    def remove(self, o) -> None:
+        del self.ops[o.name]
+        if isinstance(o, Connection):
+            del self.into[o.post][o.name]
+            del self.out_of[o.pre][o.name]
 
 
 def run(graph: Graph, ctx) -> Graph:
-    while (folded := fold_once(graph)) is not None:
-        graph = folded
-    return graph
+    """Fold the first foldable node (in graph order), again and again, until none is left."""
+    other_reads, probed = _fixed_readers(graph)
+    w = _Wiring(graph)
+    nodes = graph.of_type(Node)
+    dropped: set[str] = set()
+    while True:
+        for n in nodes:
+            if n.name not in w.ops:
+                continue
+            ins, outs = list(w.into.get(n.name, {}).values()), list(w.out_of.get(n.name, {}).values())
+            if _foldable(n, ins, outs, n.name in other_reads or f"{n.name}.in" in probed):
+                break
+        else:
+            break
+        for o in dict.fromkeys((n, *ins, *outs)):  # a self-loop is in both lists
+            w.remove(o)
+        for c in _compose(n, ins, outs):
+            w.add(c)
+        dropped |= {f"{n.name}.in", n.name}
+    if not dropped:
+        return graph
+    return dataclasses.replace(graph, ops=tuple(w.ops.values()),
+                               signals=tuple(s for s in graph.signals if s.name not in dropped))
