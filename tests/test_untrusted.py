@@ -253,6 +253,15 @@ def test_tampered_robot_section_is_ns302(tmp_path, edit, key):
     _ns302(d, key)
 
 
+@pytest.mark.mujoco
+def test_links_in_the_robot_folder_are_refused(tmp_path):
+    pytest.importorskip("mujoco")
+    d = tmp_path / "rover"
+    nspec.compile(str(ROOT / "specs" / "rover" / "rover_ideal.yaml")).save(d)
+    (d / "robot" / "extra.xml").symlink_to("/etc/hostname")
+    _ns302(d, "robot")
+
+
 def test_cli_run_of_tampered_artifact_exits_1(art, tmp_path, capsys):
     m = _manifest(art)
     m["target"] = "nope"

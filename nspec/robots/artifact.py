@@ -8,6 +8,7 @@ their parameters) and ``seed``; ``nspec run DIR`` needs nothing else.
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
@@ -76,6 +77,18 @@ def from_spec(loaded) -> RobotSection | None:
     return RobotSection(manifest, src, files)
 
 
+def _no_links(directory: Path) -> None:
+    """Everything under robot/ (what MuJoCo reads: the model, its includes, meshes) is a plain file or folder."""
+    from ..artifact_manifest import problem
+
+    for root, dirs, files in os.walk(directory / FOLDER):
+        for name in dirs + files:
+            p = Path(root, name)
+            if p.is_symlink() or not (p.is_dir() or p.is_file()):
+                raise problem(directory, str(p.relative_to(directory)), "is a link or a special file; "
+                              "an artifact holds plain files only", "robot")
+
+
 def from_artifact(directory: Path, manifest: dict) -> RobotSection:
     """The robot section of an artifact: its model must be a regular file under robot/, its block valid."""
     from pydantic import ValidationError
@@ -88,6 +101,7 @@ def from_artifact(directory: Path, manifest: dict) -> RobotSection:
         raise problem(directory, "manifest.json", f"names the robot model {str(rel)[:80]!r}, which is not "
                       f"a path under {FOLDER}/", "robot.mjcf")
     path = regular_file(directory, str(rel), 256 << 20)
+    _no_links(directory)
     try:
         m.Robot.model_validate(manifest["block"])
     except ValidationError as e:
