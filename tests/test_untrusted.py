@@ -7,6 +7,7 @@ diagnostic (its code), never a traceback.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import zipfile
 from pathlib import Path
@@ -363,6 +364,10 @@ def test_cache_never_deletes_what_it_did_not_make(cache_dir, tmp_path):
     entry.symlink_to(precious)  # a link at an entry's path
     assert DecoderCache(cache_dir).get(entry.stem) is None
     assert precious.read_text() == "keep me"
+    fifo = _entries(cache_dir)[0]
+    fifo.unlink()
+    os.mkfifo(fifo)  # would block a reader forever
+    assert DecoderCache(cache_dir).get(fifo.stem) is None and fifo.exists()
     nspec.compile(str(CHANNEL))
     assert precious.read_text() == "keep me"
 

@@ -98,6 +98,8 @@ class DecoderCache:
             return None
         p = self.path(key)
         try:
+            if not stat.S_ISREG(os.lstat(p).st_mode):  # a link, a FIFO, a folder: not ours, never opened
+                return None
             with np.load(p, allow_pickle=False) as z:
                 D, check = z["decoders"], str(z["check"])
         except OSError:  # missing, or a file where the cache's folder should be, or unreadable
