@@ -40,7 +40,7 @@ class UsageError(Exception):
 
 
 def number(kind: type = float, minimum: float = 0.0, *, strict: bool = True, maximum: float | None = None):
-    """An argparse ``type``: a finite number of ``kind`` above ``minimum`` (or equal, if not strict), at most maximum."""
+    """An argparse ``type``: a finite ``kind`` above ``minimum`` (or equal, if not strict), at most ``maximum``."""
 
     def parse(text: str):
         try:
@@ -296,7 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--video", action="store_true", help="robot specs: an mp4 of the tracking camera")
     r.add_argument("--video-camera", metavar="CAMERA", help="robot specs: the camera to film (default: track)")
-    r.add_argument("--seed", type=number(int, 0, strict=False), help="robot specs: seed of the task (default: the spec's)")
+    r.add_argument("--seed", type=number(int, 0, strict=False),
+                   help="robot specs: seed of the task (default: the spec's)")
     compile_flags(r)
     r.set_defaults(func=cmd_run)
 

@@ -474,7 +474,8 @@ def test_long_same_step_chain_does_not_recurse():
 
 # --------------------------------------------------------------------------- sweep results
 
-HEADER = "trial,key,status,target,seed,ensembles.a.n_neurons,rmse,wall_s,nspec_version,spec_sha256,worker,finished_at,error"
+HEADER = ("trial,key,status,target,seed,ensembles.a.n_neurons,rmse,"
+          "wall_s,nspec_version,spec_sha256,worker,finished_at,error")
 
 
 def _results(d: Path, lines: list[str] | None = None, meta=None) -> Path:
