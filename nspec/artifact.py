@@ -22,7 +22,7 @@ import numpy as np
 
 from . import __version__, ir, outputs
 from .diagnostics import Collector, NSpecError
-from .ir.serialize import graph_from_data, graph_to_data
+from .ir.serialize import graph_to_data
 from .passes import Context, PassLog, run_pipeline
 
 FORMAT_VERSION = 1
@@ -35,10 +35,19 @@ class Artifact:
     options: dict[str, Any]
     log: PassLog = field(default_factory=PassLog)
     robot: Any = None  # nspec.robots.artifact.RobotSection for specs with a robot block; see _robot_* below
+    directory: Path | None = None  # where it was read from (untrusted), None when compiled here
 
     # -- what the artifact offers --------------------------------------------------
     def simulator(self, **options):
-        return self.target_module().simulator(self.graph, {**self.options, **options})
+        if self.directory is None:
+            return self.target_module().simulator(self.graph, {**self.options, **options})
+        try:  # a read-back graph passed its checks; the target's own tables (graph.meta) are checked here
+            return self.target_module().simulator(self.graph, {**self.options, **options})
+        except (TypeError, ValueError, LookupError, AttributeError, ArithmeticError, StopIteration) as e:
+            from .artifact_manifest import problem
+
+            raise problem(self.directory, "manifest.json", f"the {self.target} target's tables do not fit "
+                          f"together ({type(e).__name__}: {str(e)[:100]})", "graph.meta") from None
 
     def io(self) -> dict[str, Any]:
         g = self.graph
@@ -135,22 +144,13 @@ def is_artifact(path: str | os.PathLike) -> bool:
 
 
 def open_artifact(directory: str | os.PathLike) -> Artifact:
+    """The artifact in ``directory``, every file checked (nspec.artifact_manifest); raises NSpecError (NS302)."""
+    from .artifact_manifest import read_graph, read_manifest, read_options
+
     d = Path(directory)
-    out = Collector()
-    try:
-        manifest = json.loads((d / "manifest.json").read_text())
-        if manifest.get("format_version") != FORMAT_VERSION:
-            out.add("NS302", f"{d} has artifact format {manifest.get('format_version')}; this nspec reads "
-                    f"format {FORMAT_VERSION}", notes=["compile the spec again"])
-            raise NSpecError(out.diagnostics)
-        with np.load(d / "params.npz", allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-        graph = graph_from_data(manifest["graph"], arrays)
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        out.add("NS302", f"{d} is not a readable nspec artifact: {e}")
-        raise NSpecError(out.diagnostics) from e
-    return Artifact(graph=graph, target=manifest["target"], options=manifest.get("options", {}),
-                    robot=_robot_read(d, manifest))
+    manifest = read_manifest(d)
+    return Artifact(graph=read_graph(d, manifest), target=manifest.target, options=read_options(d, manifest),
+                    robot=_robot_read(d, manifest), directory=d)
 
 
 def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,
@@ -178,7 +178,10 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
     ctx = Context(target=target, capabilities=module.CAPABILITIES, options=opts,
                   cache=DecoderCache() if cache else None, source=sources, root=ls.root, locate=ls.loc)
     log = log if log is not None else PassLog()
-    built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
+    try:
+        built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
+    finally:
+        log.warnings.extend(ctx.cache.warnings if ctx.cache is not None else ())
     return Artifact(graph=built, target=target, options=opts, log=log, robot=_robot_section(ls))
 
 
@@ -209,9 +212,9 @@ def _robot_section(ls):
     return from_spec(ls)
 
 
-def _robot_read(d: Path, manifest: dict):
-    if "robot" not in manifest:
+def _robot_read(d: Path, manifest):
+    if manifest.robot is None:
         return None
     from .robots.artifact import from_artifact
 
-    return from_artifact(d, manifest["robot"])
+    return from_artifact(d, manifest.robot.model_dump())

@@ -44,7 +44,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                           retry_failed=args.retry_failed, progress=not args.quiet)
     except StoreBusy as e:
         raise _usage(str(e)) from None
-    counts = sweep.plan(exp, Store(out)).counts()
+    store = Store(out)
+    counts = sweep.plan(exp, store).counts()
+    if store.warnings:
+        print(render_text(store.warnings, color=sys.stderr.isatty()), file=sys.stderr)
     print(f"{exp.name}: ran {stats.ran} trial(s) in {stats.wall_s:.1f} s ({stats.ok} ok, {stats.failed} failed), "
           f"skipped {stats.skipped} finished earlier")
     print(f"{stats.total} trials: {counts['ok']} ok, {counts['failed']} failed, {counts['pending']} pending; "
@@ -82,6 +85,10 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     if not (path / "results.csv").is_file() and not path.is_file():
         raise _usage(f"{path} holds no results.csv (give a results directory written by nspec sweep)")
     s = summarize(path, args.output, plots=not args.no_plots)
+    if s["warnings"]:
+        from ..diagnostics import render_text
+
+        print(render_text(s["warnings"], color=sys.stderr.isatty()), file=sys.stderr)
     if args.format == "json":
         print(to_json(s))
     else:
@@ -92,7 +99,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
-    from ..cli import add_root
+    from ..cli import add_root, number
 
     s = sub.add_parser("sweep", help="run an experiment's trials on Dask, resuming where a previous run stopped",
                        description="Run every trial of an experiment file (overrides x seeds x targets) on a "
@@ -101,7 +108,7 @@ def register(sub) -> None:
     s.add_argument("--dry-run", action="store_true", help="check the experiment and list its trials; run nothing")
     s.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786) "
                    "instead of a local cluster")
-    s.add_argument("--workers", type=int, metavar="N", help="local cluster size (default: one per core)")
+    s.add_argument("--workers", type=number(int), metavar="N", help="local cluster size (default: one per core)")
     s.add_argument("--retry-failed", action="store_true", help="rerun only the trials recorded as failed")
     s.add_argument("-o", "--output", metavar="DIR", help="results directory (default: results/NAME)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -1,0 +1,272 @@
+"""Reading an artifact directory as untrusted input.
+
+An artifact may have been copied, tampered with or truncated, so everything in
+it is checked before use, and every failure is one NS302 diagnostic naming the
+file and the key:
+
+- only regular files directly inside the directory are read (no symlinks, no
+  paths that leave it), each with a size cap checked before reading;
+- ``manifest.json`` is parsed with a bound on nesting, then validated by the
+  pydantic :class:`Manifest` (types of every key, a known target, finite dt);
+- ``params.npz``: each member's ``.npy`` header (shape, dtype) is read and
+  checked before anything is decompressed; the arrays are then checked, field
+  by field, against the graph that names them (nspec.ir.serialize) and the IR
+  verifier (shapes against the sizes they connect).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import stat
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+
+from .diagnostics import Diagnostic, NSpecError
+
+MAX_MANIFEST_BYTES = 64 << 20
+MAX_PARAMS_BYTES = 2 << 30  # uncompressed, summed over the members, from their headers
+MAX_JSON_DEPTH = 200
+NOTE = "compile the spec again"
+
+
+def problem(directory: Path, file: str, message: str, key: str | None = None,
+            note: str = "compile the spec again", code: str = "NS302") -> NSpecError:
+    """The error (NS302: artifact) for ``file`` in ``directory`` (``key``: the bad entry)."""
+    where = f"{directory / file}" + (f": {key}" if key else "")
+    return NSpecError([Diagnostic(code, f"{where}: {message}", path=key, notes=(note,) if note else ())])
+
+
+class RobotEntry(BaseModel):
+    model_config = ConfigDict(extra="ignore", strict=True)
+    mjcf: str
+    block: dict[str, Any]
+    seed: int = 0
+
+
+class Manifest(BaseModel):
+    """The keys of manifest.json that nspec reads back (others are ignored)."""
+
+    model_config = ConfigDict(extra="ignore", strict=True)
+    format_version: int
+    nspec_version: str = "unknown"
+    name: str
+    target: str
+    options: dict[str, Any] = {}
+    dt: float
+    seed: int = 0
+    spec: str | None = None
+    spec_sha256: str | None = None
+    io: dict[str, Any] = {}
+    capabilities_used: dict[str, Any] = {}
+    graph: dict[str, Any]
+    robot: RobotEntry | None = None
+
+    @field_validator("target")
+    @classmethod
+    def _known_target(cls, v: str) -> str:
+        from .targets import TARGETS
+
+        if v not in TARGETS:
+            raise ValueError(f"unknown target {v[:40]!r}; known: {', '.join(TARGETS)}")
+        return v
+
+    @field_validator("dt")
+    @classmethod
+    def _finite_dt(cls, v: float) -> float:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError("dt must be a finite number > 0")
+        return v
+
+
+def regular_file(directory: Path, name: str, max_bytes: int, code: str = "NS302", note: str = NOTE) -> Path:
+    """``directory/name`` if it is a regular file inside ``directory`` (not a link) of at most max_bytes.
+
+    Otherwise raises NSpecError with ``code`` (NS302 for artifacts, NS306 for results files).
+    """
+    path = directory / name
+    try:
+        st = os.lstat(path)
+        inside = path.resolve().is_relative_to(directory.resolve())
+    except OSError as e:
+        raise problem(directory, name, f"cannot be read ({e.strerror or e})", note=note, code=code) from None
+    if stat.S_ISLNK(st.st_mode) or not stat.S_ISREG(st.st_mode) or not inside:
+        raise problem(directory, name, f"is not a regular file inside {directory}", note=note, code=code)
+    if st.st_size > max_bytes:
+        raise problem(directory, name, f"is {st.st_size} bytes; the limit is {max_bytes}", note=note, code=code)
+    return path
+
+
+def _depth(value: Any) -> int:
+    """Nesting depth of parsed JSON, without recursion."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        v, d = stack.pop()
+        deepest = max(deepest, d)
+        if isinstance(v, dict):
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            stack.extend((x, d + 1) for x in v)
+    return deepest
+
+
+def read_json(directory: Path, name: str, max_bytes: int = MAX_MANIFEST_BYTES, code: str = "NS302",
+              note: str = NOTE) -> Any:
+    """The JSON in ``directory/name`` (a regular file, size and nesting bounded); raises NSpecError."""
+    path = regular_file(directory, name, max_bytes, code, note)
+    deep = f"is nested deeper than {MAX_JSON_DEPTH} levels"
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except RecursionError:
+        raise problem(directory, name, deep, note=note, code=code) from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise problem(directory, name, f"is not valid JSON ({str(e)[:80]})", note=note, code=code) from None
+    if _depth(data) > MAX_JSON_DEPTH:
+        raise problem(directory, name, deep, note=note, code=code)
+    return data
+
+
+def read_manifest(directory: Path) -> Manifest:
+    from . import artifact
+    from .schema.errors import data_path, dotted
+
+    data = read_json(directory, "manifest.json")
+    if not isinstance(data, dict):
+        raise problem(directory, "manifest.json", f"holds a JSON {type(data).__name__}, not an object")
+    version = data.get("format_version")
+    if version != artifact.FORMAT_VERSION:
+        raise problem(directory, "manifest.json", f"has artifact format {str(version)[:20]}; this nspec reads "
+                      f"format {artifact.FORMAT_VERSION}", "format_version")
+    try:
+        return Manifest.model_validate(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        key = dotted(data_path(data, err["loc"])[0]) or None
+        raise problem(directory, "manifest.json", err["msg"], key) from None
+
+
+def _headers(npz: zipfile.ZipFile, directory: Path) -> None:
+    """Check every member's .npy header (shape, dtype, total size) before decompressing anything."""
+    total = 0
+    for info in npz.infolist():
+        key = info.filename.removesuffix(".npy")
+        try:
+            with npz.open(info) as f:
+                major, _ = np.lib.format.read_magic(f)
+                read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+                shape, _, dtype = read(f)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise problem(directory, "params.npz", f"member is not a readable array ({str(e)[:80]})", key) from None
+        if dtype.hasobject or dtype.kind not in "biuf":
+            raise problem(directory, "params.npz", f"has dtype {dtype}; numbers were expected", key)
+        total += math.prod(shape) * dtype.itemsize
+        if total > MAX_PARAMS_BYTES:
+            raise problem(directory, "params.npz", f"declares more than {MAX_PARAMS_BYTES} bytes of arrays", key)
+
+
+def read_params(directory: Path) -> dict[str, np.ndarray]:
+    path = regular_file(directory, "params.npz", MAX_PARAMS_BYTES)
+    try:
+        with zipfile.ZipFile(path) as z:
+            _headers(z, directory)
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except NSpecError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise problem(directory, "params.npz", f"is not a readable .npz archive ({str(e)[:80]})") from None
+    except Exception as e:  # zlib.error and other decompression failures
+        raise problem(directory, "params.npz", f"cannot be decompressed ({type(e).__name__})") from None
+
+
+def read_graph(directory: Path, manifest: Manifest):
+    """The built graph of the manifest with the arrays of params.npz, checked against each other."""
+    from .ir.serialize import DecodeError, graph_from_data
+    from .ir.verify import VerifyError, verify
+
+    arrays = read_params(directory)
+    try:
+        graph = graph_from_data(manifest.graph, arrays)
+        verify(graph)
+    except DecodeError as e:
+        raise problem(directory, "manifest.json", e.message, e.where) from None
+    except VerifyError as e:
+        raise problem(directory, "manifest.json", f"the graph does not fit its arrays: {e}", "graph") from None
+    _check_functions(directory, graph)
+    _check_built(directory, graph)
+    return graph
+
+
+def _check_built(directory: Path, graph) -> None:
+    """A graph from an artifact is built (arrays present) and its physical constants make sense."""
+    from . import ir
+
+    def bad(o, field: str, message: str) -> NSpecError:
+        return problem(directory, "manifest.json", message, f"graph.ops.{o.name}.{field}")
+
+    if not graph.dt > 0:
+        raise problem(directory, "manifest.json", "dt must be > 0", "graph.dt")
+    for o in graph.ops:
+        if isinstance(o, ir.Ensemble):
+            if o.gain is None:
+                raise bad(o, "gain", "the ensemble was never built")
+            if not o.radius > 0:
+                raise bad(o, "radius", "radius must be > 0")
+            n = o.neuron
+            if not (0 < n.tau_rc <= 1e3 and 0 <= n.tau_ref <= 1e3 and n.tau_ref / n.tau_rc < 700):
+                raise bad(o, "neuron", f"time constants tau_rc {n.tau_rc:g}, tau_ref {n.tau_ref:g} are out of range")
+        if isinstance(o, ir.Connection) and o.from_ensemble and o.decoders is None and o.weights is None:
+            raise bad(o, "decoders", "a connection from an ensemble has neither decoders nor weights")
+        if isinstance(o, ir.Source) and o.value is not None and o.value.size != o.size:
+            raise bad(o, "value", f"{o.value.size} values for a source of size {o.size}")
+        needs = {"constant": "value", "function": "function"}.get(o.source) if isinstance(o, ir.Source) else None
+        if needs and getattr(o, needs) is None:
+            raise bad(o, needs, f"a {o.source} source without its {needs}")
+        for field in ("synapse", "pre_synapse"):
+            tau = getattr(o, field, None)
+            if tau is not None and not tau > 0:
+                raise bad(o, field, "a synapse time constant must be > 0 (or null)")
+
+
+def _check_functions(directory: Path, graph) -> None:
+    """Every function string parses in the expression language and gives the width its op declares."""
+    from . import expr, ir
+
+    params = {name: 1 for name, _ in graph.params}
+    for o in graph.ops:
+        text = getattr(o, "function", None)
+        if text is None:
+            continue
+        if isinstance(o, ir.Connection):
+            widths, out = {"x": len(o.pre_index) if o.pre_index is not None else o.pre_size}, o.mid_size
+        elif isinstance(o, ir.Node):
+            widths, out = {"x": o.size_in, "t": 1}, o.size_out
+        else:
+            widths, out = {"t": 1}, getattr(o, "size", None)
+        try:
+            f = expr.parse(text, set(widths) | set(params))
+            width = f.output_size({**widths, **params})
+        except expr.ExprError as e:
+            raise problem(directory, "manifest.json", f"{e.code} {e.message}", f"graph.ops.{o.name}.function") from None
+        if out is not None and width not in (1, out) and not (isinstance(o, ir.Connection) and o.from_ensemble):
+            raise problem(directory, "manifest.json", f"the function gives {width} values, the op declares {out}",
+                          f"graph.ops.{o.name}.function")
+
+
+def read_options(directory: Path, manifest: Manifest) -> dict[str, Any]:
+    """The target options, checked by the spec's own model of them (extra keys are kept as they are)."""
+    from .schema import models as m
+
+    model = m.Targets.model_fields[manifest.target].annotation
+    known = {k: v for k, v in manifest.options.items() if k in model.model_fields}
+    try:
+        model.model_validate(known)
+    except ValidationError as e:
+        key = ".".join(["options", *(str(p) for p in e.errors()[0]["loc"])])
+        raise problem(directory, "manifest.json", e.errors()[0]["msg"], key) from None
+    return dict(manifest.options)
