@@ -6,6 +6,13 @@ it is about (``ensembles.steer.n_neurons``) and, where known, a
 :class:`SourceLoc` into the spec file. Renderers turn lists of diagnostics into
 text (with the source line and a caret), JSON or SARIF 2.1.0.
 
+Output stays small whatever the input: every renderer shows at most
+:data:`MAX_PER_FILE` diagnostics per file and then says how many it left out
+(text: one line per file; JSON: ``not_shown``; SARIF: the run's
+``properties.notShown``), and an echoed source line is cut to a window of
+:data:`MAX_LINE_WIDTH` characters around the caret. Only a regular file of at
+most :data:`MAX_SOURCE_BYTES` is read to echo a line.
+
 Code ranges: NS1xx schema (file, YAML, structure), NS2xx semantics, NS3xx
 lowering and passes, NS4xx targets and hardware fit, NS5xx robots, W... lint.
 """
@@ -13,7 +20,10 @@ lowering and passes, NS4xx targets and hardware fit, NS5xx robots, W... lint.
 from __future__ import annotations
 
 import difflib
+import functools
 import json
+import os
+import stat
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -82,6 +92,8 @@ CODES: dict[str, str] = {
     "NS402": "model does not fit the hardware",
     "NS403": "hardware profile problem",
     "NS404": "allocation failed",
+    "NS405": "memory estimate over the budget",
+    "NS406": "too many steps",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",
@@ -162,15 +174,34 @@ def one_of(options: Iterable[str]) -> str:
 # --------------------------------------------------------------------------- text
 
 
+MAX_PER_FILE = 100  # diagnostics shown per file; the rest are counted
+MAX_LINE_WIDTH = 200  # characters of an echoed source line, around the caret
+MAX_SOURCE_BYTES = 8 * 1024 * 1024  # a larger file (or one that is not a regular file) is not echoed
+
+
+def _read_source(file: str) -> str | None:
+    try:
+        st = os.stat(file)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_SOURCE_BYTES:
+            return None
+        return Path(file).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+
+
+@functools.lru_cache(maxsize=8)
+def _lines(text: str) -> list[str]:
+    return text.splitlines()
+
+
 def _source_line(sources: dict[str, str], loc: SourceLoc) -> str | None:
     text = sources.get(loc.file)
     if text is None:
-        try:
-            text = Path(loc.file).read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError):
+        text = _read_source(loc.file)
+        if text is None:
             return None
         sources[loc.file] = text
-    lines = text.splitlines()
+    lines = _lines(text)
     if 1 <= loc.line <= len(lines):
         return lines[loc.line - 1]
     return None
@@ -190,19 +221,53 @@ def render_one(d: Diagnostic, sources: dict[str, str], color: bool = False) -> s
     if d.loc:
         src = _source_line(sources, d.loc)
         if src is not None:
-            out.append(f"  {d.loc.line:>4} | {src}")
             width = 1
             if d.loc.end_line == d.loc.line and d.loc.end_col and d.loc.end_col > d.loc.col:
                 width = d.loc.end_col - d.loc.col
-            out.append("       | " + " " * (d.loc.col - 1) + sev_color + "^" + "~" * (width - 1) + reset)
+            src, col, width = clip_line(src, d.loc.col, width)
+            out.append(f"  {d.loc.line:>4} | {src}")
+            out.append("       | " + " " * (col - 1) + sev_color + "^" + "~" * (width - 1) + reset)
     for note in d.notes:
         out.append(f"       = {note}")
     return "\n".join(out)
 
 
+def clip_line(src: str, col: int, width: int = 1) -> tuple[str, int, int]:
+    """A source line cut to MAX_LINE_WIDTH characters around column ``col`` (1-based), with '...'
+    where text was cut; returns (line, caret column, caret width) in the cut line."""
+    if len(src) <= MAX_LINE_WIDTH:
+        return src, col, width
+    start = min(max(0, col - 1 - MAX_LINE_WIDTH // 2), len(src) - MAX_LINE_WIDTH)
+    start = max(start, 0)
+    end = start + MAX_LINE_WIDTH
+    head, tail = ("..." if start > 0 else ""), ("..." if end < len(src) else "")
+    col = col - start + len(head)
+    width = max(1, min(width, MAX_LINE_WIDTH - (col - 1 - len(head))))
+    return head + src[start:end] + tail, col, width
+
+
+def capped(diags: Sequence[Diagnostic], limit: int = MAX_PER_FILE) -> tuple[list[Diagnostic], dict[str, int]]:
+    """The first ``limit`` diagnostics of each file (those without a file count as one), in order,
+    and how many were left out per file."""
+    seen: dict[str, int] = {}
+    kept: list[Diagnostic] = []
+    for d in diags:
+        key = d.loc.file if d.loc else ""
+        seen[key] = seen.get(key, 0) + 1
+        if seen[key] <= limit:
+            kept.append(d)
+    return kept, {k: n - limit for k, n in seen.items() if n > limit}
+
+
+def _not_shown_line(file: str, n: int) -> str:
+    return f"{n} more diagnostic(s) not shown" + (f" in {file}" if file else "")
+
+
 def render_text(diags: Sequence[Diagnostic], sources: dict[str, str] | None = None, color: bool = False) -> str:
     sources = {} if sources is None else sources
-    return "\n".join(render_one(d, sources, color) for d in diags)
+    kept, dropped = capped(diags)
+    return "\n".join([*(render_one(d, sources, color) for d in kept),
+                      *(_not_shown_line(f, n) for f, n in dropped.items())])
 
 
 # --------------------------------------------------------------------------- JSON / SARIF
@@ -220,12 +285,15 @@ def to_dict(d: Diagnostic) -> dict:
 
 
 def render_json(diags: Sequence[Diagnostic], files: Sequence[str] = ()) -> str:
-    return json.dumps(
-        {"files": list(files), "diagnostics": [to_dict(d) for d in diags]}, indent=2
-    )
+    kept, dropped = capped(diags)
+    doc: dict = {"files": list(files), "diagnostics": [to_dict(d) for d in kept]}
+    if dropped:
+        doc["not_shown"] = dropped  # file ("" for none) -> how many diagnostics were left out
+    return json.dumps(doc, indent=2)
 
 
 def render_sarif(diags: Sequence[Diagnostic], tool_version: str, titles: dict[str, str] | None = None) -> str:
+    diags, dropped = capped(diags)
     used = sorted({d.code for d in diags})
     titles = {**CODES, **(titles or {})}
     rules = [
@@ -267,6 +335,7 @@ def render_sarif(diags: Sequence[Diagnostic], tool_version: str, titles: dict[st
                     }
                 },
                 "results": results,
+                **({"properties": {"notShown": sum(dropped.values())}} if dropped else {}),
             }
         ],
     }
@@ -280,11 +349,13 @@ def render_github(diags: Sequence[Diagnostic]) -> str:
     def esc(text: str) -> str:
         return text.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
 
+    diags, dropped = capped(diags)
     lines = []
     for d in diags:
         where = f" file={d.loc.file},line={d.loc.line},col={d.loc.col}," if d.loc else " "
         msg = d.message + (f" [{d.path}]" if d.path else "") + "".join(f"; {n}" for n in d.notes)
         lines.append(f"::{level[d.severity]}{where}title={d.code}::{esc(msg)}".replace(" ,title", " title"))
+    lines.extend(f"::notice::{_not_shown_line(f, n)}" for f, n in dropped.items())
     return "\n".join(lines)
 
 

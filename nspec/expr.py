@@ -25,7 +25,12 @@ mean, prod, min, max, dot) act on the last axis and give width 1. A result
 with one row is broadcast to the largest batch among the 2-D array inputs.
 Allowed names shadow the constants pi and e; function names are separate.
 
-Bounds: at most 2000 characters, 1000 nodes and nesting depth 64.
+Bounds: at most 2000 characters, 1000 nodes and nesting depth 64. Before an
+expression is evaluated, the width of every intermediate result is inferred
+from the input widths (:meth:`Expr.cost`, no arrays involved): a result wider
+than MAX_WIDTH, or more than MAX_CELLS values per row over all intermediates,
+is an NS234 error, so evaluating a checked expression on B rows allocates at
+most B * MAX_CELLS floats.
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ from numpy.typing import ArrayLike
 from nspec.diagnostics import did_you_mean
 
 MAX_CHARS, MAX_NODES, MAX_DEPTH, MAX_EXPONENT = 2000, 1000, 64, 64
+MAX_WIDTH, MAX_CELLS = 100_000, 2_000_000  # widest result; values per row over all intermediates
+REDUCTIONS = frozenset({"norm", "sum", "mean", "prod", "min", "max", "dot"})
 CONSTANTS: dict[str, float] = {"pi": np.pi, "e": np.e}
 
 
@@ -315,6 +322,49 @@ class _Compiler:
     c_Tuple = c_List
 
 
+def _widths(node: ast.AST, sizes: Mapping[str, int], allowed: frozenset[str], out: list[tuple[int, ast.AST]]) -> int:
+    """The width of ``node``'s value for inputs of the given widths; appends every node's width to out.
+
+    Mirrors the evaluation rules (broadcasting takes the wider, reductions give 1,
+    concatenation adds, an index picks its columns) on a checked tree."""
+    def sub(n: ast.AST) -> int:
+        return _widths(n, sizes, allowed, out)
+
+    if isinstance(node, ast.Name):
+        w = int(sizes.get(node.id, 1)) if node.id in allowed else 1
+    elif isinstance(node, ast.BinOp):
+        w = max(sub(node.left), 1 if isinstance(node.op, ast.Pow) else sub(node.right))
+    elif isinstance(node, ast.UnaryOp):
+        w = sub(node.operand)
+    elif isinstance(node, (ast.BoolOp, ast.Compare, ast.IfExp, ast.Call)):
+        args = {ast.BoolOp: lambda: node.values, ast.Compare: lambda: [node.left, *node.comparators],
+                ast.IfExp: lambda: [node.test, node.body, node.orelse], ast.Call: lambda: node.args}[type(node)]()
+        ws = [sub(a) for a in args]
+        w = 1 if isinstance(node, ast.Call) and node.func.id in REDUCTIONS else max(ws, default=1)
+    elif isinstance(node, (ast.List, ast.Tuple)):
+        w = sum(sub(e) for e in node.elts)
+    elif isinstance(node, ast.Subscript):
+        k = sub(node.value)
+        s = node.slice
+        parts = [_index_part(p) for p in (s.elts if isinstance(s, ast.Tuple) and s.elts else [s])]
+        try:
+            cols = _columns(parts, k)
+            w = len(range(k)[cols]) if isinstance(cols, slice) else len(cols)
+        except IndexError:
+            w = 1  # evaluation reports it
+    else:
+        w = 1
+    out.append((w, node))
+    return w
+
+
+def _index_part(node: ast.AST) -> int | tuple:
+    """A checked index literal: an int, or (lo, hi, step) of a slice."""
+    if isinstance(node, ast.Slice):
+        return tuple(None if b is None else _index_part(b) for b in (node.lower, node.upper, node.step))
+    return _number(node, (int,))
+
+
 @dataclass(frozen=True)
 class Expr:
     """A checked, compiled expression; call it with an env of input values."""
@@ -323,6 +373,7 @@ class Expr:
     names: frozenset[str]
     _fn: Callable[[dict], np.ndarray] = field(repr=False, compare=False)
     _uses: Mapping[str, int] = field(repr=False, compare=False, default_factory=dict)
+    _tree: ast.AST | None = field(repr=False, compare=False, default=None)
 
     def __call__(self, env: Mapping[str, ArrayLike]) -> np.ndarray:
         vals = {}
@@ -347,11 +398,33 @@ class Expr:
             out = out.copy()
         return out
 
+    def cost(self, sizes: Mapping[str, int]) -> tuple[int, int]:
+        """(width of the result, values per row over all intermediates) for inputs of the given
+        widths, inferred without evaluating; raises NS234 past MAX_WIDTH or MAX_CELLS."""
+        widths: list[tuple[int, ast.AST]] = []
+        width = _widths(self._tree, sizes, self.names, widths) if self._tree is not None else 1
+        cells = sum(w for w, _ in widths)
+        wide = next((n for w, n in widths if w > MAX_WIDTH), None)
+        if wide is not None:
+            raise ExprError("NS234", f"a value in the expression is {max(w for w, _ in widths)} wide; the limit "
+                            f"is {MAX_WIDTH}", self._offset(wide),
+                            ("select fewer elements, or reduce them (sum, norm, ...)",))
+        if cells > MAX_CELLS:
+            raise ExprError("NS234", f"the expression computes {cells} values per evaluation; the limit is "
+                            f"{MAX_CELLS}", 0, ("use fewer operations on wide inputs",))
+        return width, cells
+
+    def _offset(self, node: ast.AST) -> int:
+        """Approximate offset of a node in the text (exact on a one-line ASCII expression)."""
+        lead = len(self.text) - len(self.text.lstrip())
+        return lead + node.col_offset if getattr(node, "lineno", 0) == 1 else 0
+
     def output_size(self, sizes: Mapping[str, int]) -> int:
-        """The width of the result for inputs of the given widths."""
+        """The width of the result for inputs of the given widths (bounded by :meth:`cost` first)."""
         missing = sorted(self.names - set(sizes))
         if missing:
             raise ExprError("NS235", f"no size given for '{missing[0]}'", self._uses.get(missing[0], 0))
+        self.cost(sizes)
         return self({n: np.full((1, int(sizes[n])), 0.5) for n in self.names}).shape[1]
 
     def __reduce__(self):
@@ -392,7 +465,7 @@ def parse(text: str, allowed_names: Iterable[str]) -> Expr:
         raise ExprError("NS234", "expression is too complex to parse", 0) from None
     comp.check_size(tree.body)
     fn = comp.build(tree.body)
-    return Expr(text, frozenset(comp.uses), fn, dict(comp.uses))
+    return Expr(text, frozenset(comp.uses), fn, dict(comp.uses), tree.body)
 
 
 def constant(text: str, params: Mapping[str, float]) -> float | np.ndarray:
