@@ -159,14 +159,21 @@ def open_artifact(directory: str | os.PathLike) -> Artifact:
 
 
 def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,
-                 print_after_each: bool = False, log: PassLog | None = None) -> Artifact:
-    """Check (if given a path), lower and run the target's pipeline; returns the artifact."""
+                 print_after_each: bool = False, log: PassLog | None = None,
+                 max_memory: int | str | None = None, budget=None) -> Artifact:
+    """Check (if given a path), lower and run the target's pipeline; returns the artifact.
+
+    Nothing is built when the spec's memory estimate is over the budget (NS405): ``budget`` (an
+    nspec.budget.Budget) or ``max_memory`` (bytes, or a size like "8G"), else the default."""
+    from . import budget as budgets
     from . import targets
     from .lower import lower
     from .nef.cache import DecoderCache
     from .schema import LoadedSpec, load
 
-    ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec)
+    plan = budgets.resolve(budget, max_memory)
+    ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec, budget=plan)
+    budgets.enforce_spec(ls, plan)
     sources = {ls.source.file: ls.source.text}
     try:
         module = targets.get(target)

@@ -50,11 +50,31 @@ def _emit(diags: list[Diagnostic], fmt: str, files: list[str], sources: dict[str
         print(render_text(diags, sources, color=sys.stdout.isatty() and not os.environ.get("NO_COLOR")))
 
 
+def budget_of(args: argparse.Namespace):
+    """The memory and step budget from --max-memory / --max-steps (else the environment, else the default)."""
+    from .budget import Budget
+
+    try:
+        return Budget.default(getattr(args, "max_memory", None), getattr(args, "max_steps", None))
+    except ValueError as e:
+        raise UsageError(f"--max-memory/--max-steps: {e}") from None
+
+
+def budget_flags(p: argparse.ArgumentParser, steps: bool = False) -> None:
+    p.add_argument("--max-memory", metavar="SIZE",
+                   help="refuse specs estimated to need more memory, e.g. 4G (default: $NSPEC_MAX_MEMORY, "
+                        "else half the RAM)")
+    if steps:
+        p.add_argument("--max-steps", metavar="N",
+                       help="refuse runs of more steps (x robot substeps), e.g. 1e8 (default: $NSPEC_MAX_STEPS, "
+                            "else 1e7)")
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from .schema import check_files
 
     files = _expand(args.files)
-    specs, diags, sources = check_files(files)
+    specs, diags, sources = check_files(files, budget_of(args))
     if any(ls.spec.robot is not None for ls in specs):  # robot names against the MJCF (needs mujoco)
         from . import robots
 
@@ -117,12 +137,16 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def _compile(spec_path: str, target: str, args: argparse.Namespace):
+    """(artifact, the LoadedSpec it came from)."""
     from .artifact import compile_spec
     from .passes import PassLog
+    from .schema import load
 
     log = PassLog()
-    art = compile_spec(spec_path, target, cache=not getattr(args, "no_cache", False),
-                       print_after_each=getattr(args, "print_after_each", False), log=log)
+    budget = budget_of(args)
+    ls = load(spec_path, budget=budget)
+    art = compile_spec(ls, target, cache=not getattr(args, "no_cache", False),
+                       print_after_each=getattr(args, "print_after_each", False), log=log, budget=budget)
     for name, dump in log.dumps:
         print(f"// after {name}\n{dump}", end="")
     if getattr(args, "time_passes", False):
@@ -130,11 +154,11 @@ def _compile(spec_path: str, target: str, args: argparse.Namespace):
         for name, t in log.timings:
             print(f"{t * 1e3:10.1f} ms  {name}", file=sys.stderr)
         print(f"{total * 1e3:10.1f} ms  total", file=sys.stderr)
-    return art
+    return art, ls
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
-    art = _compile(args.spec, args.target, args)
+    art, _ = _compile(args.spec, args.target, args)
     out = art.save(args.output)
     print(art.report(), end="")
     print(f"wrote {out}/ ({', '.join(sorted(p.name for p in out.iterdir()))})")
@@ -142,10 +166,11 @@ def cmd_compile(args: argparse.Namespace) -> int:
 
 
 def _artifact_or_spec(path: str, target: str, args: argparse.Namespace):
+    """(artifact, its LoadedSpec or None for an artifact directory)."""
     from .artifact import is_artifact, open_artifact
 
     if is_artifact(path):
-        return open_artifact(path)
+        return open_artifact(path), None
     if Path(path).is_dir():
         raise UsageError(f"{path} is a directory without manifest.json: not an nspec artifact")
     return _compile(path, target, args)
@@ -156,7 +181,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from .plots import probe_plot
 
-    art = _artifact_or_spec(args.spec, args.target, args)
+    from .budget import enforce_run
+
+    art, ls = _artifact_or_spec(args.spec, args.target, args)
+    enforce_run(art, args.duration, budget_of(args), ls)
     if art.robot is not None:  # closed loop with MuJoCo
         from .robots.cli import run_robot
 
@@ -197,7 +225,7 @@ def cmd_plot_tuning(args: argparse.Namespace) -> int:
     from .nef import neurons
     from .plots import tuning_plot
 
-    art = _artifact_or_spec(args.spec, "cpu", args)
+    art, _ = _artifact_or_spec(args.spec, "cpu", args)
     ens = {e.name: e for e in art.graph.of_type(ir.Ensemble)}
     if args.ensemble not in ens:
         from .diagnostics import did_you_mean
@@ -231,6 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Check spec files (paths or globs) and report every problem found.")
     v.add_argument("files", nargs="+", metavar="FILE", help="spec files or globs such as 'specs/**/*.yaml'")
     v.add_argument("--format", choices=("text", "json", "sarif"), default="text", help="output format")
+    budget_flags(v)
     v.set_defaults(func=cmd_validate)
 
     li = sub.add_parser("lint", help="predict accuracy and fit: warnings about specs that validate but may not work",
@@ -253,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--no-cache", action="store_true", help="solve decoders again instead of using the cache")
         c.add_argument("--print-after-each", action="store_true", help="print the IR after every pass")
         c.add_argument("--time-passes", action="store_true", help="print how long each pass took")
+        budget_flags(c, steps=c.prog.endswith(" run"))
 
     c = sub.add_parser("compile", help="compile a spec for a target into an artifact directory",
                        description="Check, lower and optimise a spec, and write an artifact directory.")

@@ -33,6 +33,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise _usage("--workers must be at least 1")
     if args.workers is not None and args.scheduler:
         raise _usage("--workers sizes the local cluster; it cannot be used with --scheduler")
+    _budget_env(args)
     exp = experiment.load(args.experiment)
     if exp.warnings:
         print(render_text(exp.warnings, exp.sources, color=sys.stderr.isatty()), file=sys.stderr)
@@ -53,6 +54,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"rerun the failed ones with: nspec sweep {args.experiment} --retry-failed"
               + (f" -o {args.output}" if args.output else ""), file=sys.stderr)
     return EXIT_FINDINGS if counts["failed"] else EXIT_OK
+
+
+def _budget_env(args: argparse.Namespace) -> None:
+    """--max-memory / --max-steps, checked, handed to every trial (local or Dask worker) as the environment."""
+    import os
+
+    from ..cli import budget_of
+
+    budget_of(args)  # a malformed size is a usage error here, not a failed trial
+    for flag, env in (("max_memory", "NSPEC_MAX_MEMORY"), ("max_steps", "NSPEC_MAX_STEPS")):
+        if getattr(args, flag, None) is not None:
+            os.environ[env] = str(getattr(args, flag))
 
 
 def _dry_run(exp, plan, out: Path) -> int:
@@ -103,6 +116,9 @@ def register(sub) -> None:
     s.add_argument("--retry-failed", action="store_true", help="rerun only the trials recorded as failed")
     s.add_argument("-o", "--output", metavar="DIR", help="results directory (default: results/NAME)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    from ..cli import budget_flags
+
+    budget_flags(s, steps=True)
     s.set_defaults(func=cmd_sweep)
 
     m = sub.add_parser("summarize", help="means with bootstrap 95%% CIs of a sweep's results, and plots",

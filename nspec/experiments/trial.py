@@ -35,15 +35,18 @@ def describe(exc: BaseException, sources: dict[str, str]) -> str:
 def run_trial(trial: Trial) -> dict[str, Any]:
     """Check, compile, run and measure one trial; any exception becomes a failed row."""
     from .. import compile as compile_spec
+    from ..budget import Budget, enforce_run
     from ..schema import check
 
     row = base_row(trial)
     start = time.perf_counter()
     try:
-        ls, diags = check(trial.spec)
+        budget = Budget.default()  # the sweep's --max-memory / --max-steps reach workers as the environment
+        ls, diags = check(trial.spec, budget)
         if ls is None:
             raise NSpecError(diags, trial.sources)
-        art = compile_spec(ls, trial.target, cache=trial.decoder_cache)
+        art = compile_spec(ls, trial.target, cache=trial.decoder_cache, budget=budget)
+        enforce_run(art, trial.duration, budget, ls)
         sim = art.simulator()
         built = time.perf_counter()
         task_metrics: dict[str, Any] = {}

@@ -59,8 +59,11 @@ def _params(raw) -> dict[str, float]:
     return out
 
 
-def check(loaded: Loaded) -> tuple[LoadedSpec | None, list[Diagnostic]]:
-    """Validate loaded YAML; returns the spec (None on errors) and every diagnostic found."""
+def check(loaded: Loaded, budget=None) -> tuple[LoadedSpec | None, list[Diagnostic]]:
+    """Validate loaded YAML; returns the spec (None on errors) and every diagnostic found.
+
+    A spec that would not fit the memory ``budget`` (a :class:`nspec.budget.Budget`; None: the
+    default one) once compiled is an error too (NS405), found from its declared sizes alone."""
     data = loaded.data
     context = {"params": _params(data.get("params"))}
     try:
@@ -70,10 +73,16 @@ def check(loaded: Loaded) -> tuple[LoadedSpec | None, list[Diagnostic]]:
     facts, found = Checker(spec, loaded).run()
     if found.has_errors:
         return None, found.diagnostics
-    return LoadedSpec(spec, loaded, facts, tuple(found.diagnostics)), found.diagnostics
+    from .. import budget as budgets
+
+    result = LoadedSpec(spec, loaded, facts, tuple(found.diagnostics))
+    over = budgets.check_spec(result, budgets.resolve(budget))
+    if over:
+        return None, found.diagnostics + over
+    return result, found.diagnostics
 
 
-def check_files(files: list[str]) -> tuple[list[LoadedSpec], list[Diagnostic], dict[str, str]]:
+def check_files(files: list[str], budget=None) -> tuple[list[LoadedSpec], list[Diagnostic], dict[str, str]]:
     """Read and check several files: the valid specs, every diagnostic, and the sources read."""
     specs: list[LoadedSpec] = []
     diags: list[Diagnostic] = []
@@ -85,25 +94,25 @@ def check_files(files: list[str]) -> tuple[list[LoadedSpec], list[Diagnostic], d
             diags.extend(e.diagnostics)
             continue
         sources[f] = loaded.text
-        ls, found = check(loaded)
+        ls, found = check(loaded, budget)
         diags.extend(found)
         if ls is not None:
             specs.append(ls)
     return specs, diags, sources
 
 
-def _finish(loaded: Loaded) -> LoadedSpec:
-    result, diags = check(loaded)
+def _finish(loaded: Loaded, budget=None) -> LoadedSpec:
+    result, diags = check(loaded, budget)
     if result is None:
         raise NSpecError(diags, {loaded.file: loaded.text})
     return result
 
 
-def load(path: str | os.PathLike, limits: Limits = Limits()) -> LoadedSpec:
+def load(path: str | os.PathLike, limits: Limits = Limits(), budget=None) -> LoadedSpec:
     """Read and check a spec file; raises NSpecError carrying every diagnostic."""
-    return _finish(load_file(path, limits))
+    return _finish(load_file(path, limits), budget)
 
 
-def loads(text: str, path: str = "<string>", limits: Limits = Limits()) -> LoadedSpec:
+def loads(text: str, path: str = "<string>", limits: Limits = Limits(), budget=None) -> LoadedSpec:
     """Check spec text; ``path`` names it in diagnostics and anchors relative file paths."""
-    return _finish(load_text(text, file=str(path), limits=limits))
+    return _finish(load_text(text, file=str(path), limits=limits), budget)

@@ -1,0 +1,304 @@
+"""Budgets: the memory and the steps a spec needs, estimated before anything is allocated.
+
+What this module guarantees:
+
+- :func:`check_spec` looks only at a checked spec's declared sizes and what the
+  semantic checks inferred (:class:`nspec.schema.check.Facts`), and does
+  arithmetic on them: it allocates nothing that grows with the spec. When the
+  estimated peak memory of compiling the spec (and holding the result) is over
+  the budget, it returns an NS405 error located at the field that dominates
+  the estimate, with the estimate, the budget and the largest parts.
+- :func:`check_run` does the same for a run of ``duration`` seconds of a
+  compiled graph: more network steps (times the robot's ``substeps``) than the
+  step budget is NS406 at ``dt`` (or ``robot.substeps``); probe buffers over
+  the memory budget are NS405 at the largest probe.
+- :func:`enforce_spec` and :func:`enforce_run` raise those as NSpecError.
+
+The memory budget is ``--max-memory`` (``max_memory=`` in the Python API),
+else ``$NSPEC_MAX_MEMORY``, else half the physical memory; the step budget is
+``--max-steps``, else ``$NSPEC_MAX_STEPS``, else 10 million. Both accept
+sizes such as ``512M``, ``8G`` or ``1e7``.
+
+The estimates follow where the code allocates (see the ``_ensemble`` and
+``_layers`` notes) and were calibrated against peak RSS on the shipped specs;
+they aim to be within a factor of 2 of the truth, above rather than below.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from typing import Callable
+
+from . import expr
+from .diagnostics import Collector, Diagnostic, NSpecError, SourceLoc
+
+BASE_BYTES = 128 * 2**20  # the interpreter with numpy, scipy, numba and pydantic loaded (measured: 118 MiB)
+DEFAULT_STEPS = 10_000_000
+F8 = 8  # bytes of a float64
+ARRAY_OVERHEAD = 112  # bytes of a small numpy array object (the closed loop keeps one per value per step)
+_UNITS = {"": 1, "b": 1, "k": 2**10, "kb": 2**10, "m": 2**20, "mb": 2**20, "g": 2**30, "gb": 2**30,
+          "t": 2**40, "tb": 2**40}
+
+
+def parse_size(text: str | int | float) -> int:
+    """Bytes (or a count) from ``4096``, ``1e7``, ``512M``, ``8G``, ``1.5GB``; raises ValueError."""
+    if isinstance(text, (int, float)) and not isinstance(text, bool):
+        value, unit = float(text), ""
+    else:
+        m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([a-zA-Z]*)\s*", str(text))
+        if not m or m.group(2).lower() not in _UNITS:
+            raise ValueError(f"'{text}' is not a size like 4096, 1e7, 512M or 8G")
+        value, unit = float(m.group(1)), m.group(2).lower()
+    out = value * _UNITS[unit]
+    if not math.isfinite(out) or out < 1:
+        raise ValueError(f"'{text}' is not a positive size")
+    return int(out)
+
+
+def physical_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def human(n: float) -> str:
+    """``n`` bytes in the largest unit that keeps it at least 1, e.g. 3.2 GiB."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(n) < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} PiB"
+
+
+@dataclass(frozen=True)
+class Budget:
+    """The most memory (bytes) and steps a command may use."""
+
+    memory: int
+    steps: int = DEFAULT_STEPS
+
+    @classmethod
+    def default(cls, memory: int | str | None = None, steps: int | str | None = None) -> "Budget":
+        """The given values, else $NSPEC_MAX_MEMORY / $NSPEC_MAX_STEPS, else half the RAM and 10 million
+        steps. A malformed environment variable is an NSpecError."""
+        def pick(given, env: str, fallback: int) -> int:
+            if given is not None:
+                return parse_size(given)
+            if os.environ.get(env):
+                try:
+                    return parse_size(os.environ[env])
+                except ValueError as e:
+                    raise NSpecError([Diagnostic("NS117", f"${env}: {e}", path=env)]) from None
+            return fallback
+
+        ram = physical_memory() or 8 * 2**30
+        return cls(pick(memory, "NSPEC_MAX_MEMORY", ram // 2), pick(steps, "NSPEC_MAX_STEPS", DEFAULT_STEPS))
+
+
+def resolve(budget: "Budget | None", max_memory: int | str | None = None) -> Budget:
+    """The budget to use: an explicit one, else the default with ``max_memory`` if given."""
+    if budget is not None:
+        return budget if max_memory is None else Budget(parse_size(max_memory), budget.steps)
+    return Budget.default(memory=max_memory)
+
+
+@dataclass
+class Estimate:
+    """Bytes held for the whole build (``kept``) and the largest transient peak, each with its field."""
+
+    kept: list[tuple[int, tuple, str]] = field(default_factory=list)  # (bytes, spec path, what)
+    transient: list[tuple[int, tuple, str]] = field(default_factory=list)
+
+    def hold(self, nbytes: float, path: tuple, what: str) -> None:
+        self.kept.append((int(nbytes), path, what))
+
+    def peak(self, nbytes: float, path: tuple, what: str) -> None:
+        self.transient.append((int(nbytes), path, what))
+
+    @property
+    def total(self) -> int:
+        return BASE_BYTES + sum(b for b, _, _ in self.kept) + max((b for b, _, _ in self.transient), default=0)
+
+    def largest(self) -> list[tuple[int, tuple, str]]:
+        peak = max(self.transient, default=None)
+        return sorted(self.kept + ([peak] if peak else []), reverse=True)
+
+
+# --------------------------------------------------------------------------- the spec
+
+
+def estimate_spec(ls) -> Estimate:
+    """The memory of compiling ``ls`` (a LoadedSpec) and holding the artifact, part by part."""
+    from .schema import models as m
+
+    est = Estimate()
+    spec, facts = ls.spec, ls.facts
+    params = {p: 1 for p in spec.params}
+    for i, conn in enumerate(spec.connections):
+        pre, _ = m.parse_ref(conn.from_)
+        post, _ = m.parse_ref(conn.to)
+        width, cells = _function_cost(conn.function, {"x": _picked(conn.from_, facts.sizes), **params})
+        if pre in spec.ensembles:
+            _solve(est, spec.ensembles[pre], pre, i, width, cells,
+                   spec.ensembles.get(post) if conn.solver.weights else None)
+        elif conn.function is not None:
+            est.peak(cells * F8, ("connections", i, "function"), f"evaluating connections[{i}].function")
+    for name, ens in spec.ensembles.items():
+        n, d = ens.n_neurons, ens.dimensions + (1 if ens.input_projection else 0)
+        est.hold(3 * n * (d + 6) * F8, ("ensembles", name, "n_neurons"),
+                 f"ensemble {name}: {n} neurons' encoders, gains and state")
+    for name, node in spec.nodes.items():
+        if node.function is not None:
+            _, cells = _function_cost(node.function, {"x": node.dimensions, "t": 1, **params})
+            est.peak(cells * F8, ("nodes", name, "function"), f"evaluating nodes.{name}.function")
+    for name, stack in spec.layers.items():
+        _layers(est, name, stack, facts.layer_shapes.get(name))
+    robot = spec.robot
+    for name, sensor in (robot.sensors if robot else {}).items():
+        if isinstance(sensor, m.CameraSensor):
+            h, w = sensor.size
+            # one RGB image per camera and their float copy, plus the renderer's colour and depth buffers
+            est.hold(h * w * (len(sensor.cameras) * 3 * 9 + 8), ("robot", "sensors", name, "size"),
+                     f"camera sensor {name}: {len(sensor.cameras)} x {h} x {w} images")
+    return est
+
+
+def _picked(ref: str, sizes: dict[str, int]) -> int:
+    from .schema import models as m
+    from .schema.check import index_length
+
+    name, index = m.parse_ref(ref)
+    picked = index_length(index, sizes.get(name, 1))
+    return len(picked) if picked else 1
+
+
+def _function_cost(text: str | None, sizes: dict[str, int]) -> tuple[int, int]:
+    """(output width, values computed per row) of a function; the input width twice when there is none."""
+    if text is None:
+        return sizes.get("x", 1), sizes.get("x", 1)
+    try:
+        return expr.parse(text, set(sizes)).cost(sizes)
+    except expr.ExprError:  # reported by the checks; bounded by expr.MAX_CELLS
+        return expr.MAX_WIDTH, expr.MAX_CELLS
+
+
+def _solve(est: Estimate, ens, name: str, i: int, width: int, cells: int, post) -> None:
+    """A decoder solve (nspec.nef.solvers): eval points (m, d) and their inputs, the rates A (m, n), the
+    targets (m, k) and the function evaluated on them, and the Gram matrix of the smaller side: in float64,
+    or from 1024 unknowns a float32 copy of A and a float32 Gram (the mixed-precision path)."""
+    from .nef.dists import n_eval_points
+
+    n, d = ens.n_neurons, ens.dimensions + (1 if ens.input_projection else 0)
+    mm = ens.n_eval_points or n_eval_points(d, n)
+    small = min(mm, n)
+    solver = mm * n * 4 + small * small * 4 if small >= 1024 else small * small * F8
+    nbytes = mm * n * F8 + solver + mm * (2 * d + 2 * cells) * F8
+    field_ = "n_eval_points" if ens.n_eval_points is not None and mm >= n else "n_neurons"
+    est.peak(nbytes, ("ensembles", name, field_),
+             f"decoder solve of connections[{i}]: rates of {n} neurons at {mm} eval points")
+    est.hold(n * width * F8 * 2, ("connections", i), f"decoders of connections[{i}]")
+    if post is not None:  # full weights (n_post, n_pre), formed through one temporary of the same size
+        est.hold(3 * post.n_neurons * n * F8, ("connections", i, "solver", "weights"),
+                 f"full weights of connections[{i}]: {post.n_neurons} x {n}")
+
+
+def _layers(est: Estimate, name: str, stack, shapes: list[tuple[int, ...]] | None) -> None:
+    """Weights (read, in the graph, in the engine) and per-layer state of a stack; conv2d also keeps
+    its im2col gather table (out positions x kernel size, int64)."""
+    if not shapes:
+        return
+    for i, layer in enumerate(stack.stack):
+        before, after = shapes[i], shapes[i + 1]
+        path = ("layers", name, "stack", i)
+        n_out = math.prod(after)
+        weights = 0
+        if layer.type == "dense":
+            weights = math.prod(before) * layer.units + layer.units
+            path += ("units",)
+        elif layer.type == "conv2d":
+            kh, kw = (layer.kernel, layer.kernel) if isinstance(layer.kernel, int) else layer.kernel
+            weights = kh * kw * before[-1] * layer.filters + layer.filters
+            est.hold(after[0] * after[1] * kh * kw * before[-1] * F8, path, f"layers.{name}[{i}] im2col table")
+            path += ("filters",)
+        est.hold(3 * weights * F8 + 6 * n_out * F8, path, f"layers.{name}[{i}]: {weights} weights, {n_out} units")
+
+
+def check_spec(ls, budget: Budget) -> list[Diagnostic]:
+    """NS405 when compiling ``ls`` would need more memory than the budget; else nothing."""
+    est = estimate_spec(ls)
+    if est.total <= budget.memory:
+        return []
+    parts = est.largest()
+    _, path, _ = parts[0]
+    out = Collector()
+    out.add("NS405", f"compiling this spec needs about {human(est.total)} of memory; the budget is "
+            f"{human(budget.memory)}", ls.loc(path), _dotted(path),
+            ["largest parts: " + "; ".join(f"{what} ~{human(b)}" for b, _, what in parts[:3]),
+             "make it smaller, or raise the budget with --max-memory (or $NSPEC_MAX_MEMORY)"])
+    return out.diagnostics
+
+
+def enforce_spec(ls, budget: Budget) -> None:
+    diags = check_spec(ls, budget)
+    if diags:
+        raise NSpecError(diags, {ls.source.file: ls.source.text})
+
+
+# --------------------------------------------------------------------------- a run
+
+
+def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], SourceLoc] | None = None
+              ) -> list[Diagnostic]:
+    """NS406 when a run of ``duration`` seconds of ``art`` (an Artifact) takes more steps than the budget,
+    NS405 when its recorded probes would not fit in the memory budget. ``locate`` maps a spec path to
+    its place in the spec (``LoadedSpec.loc``) when the spec is at hand."""
+    from . import ir
+
+    g = art.graph
+    out = Collector()
+    if not duration >= 0:  # NaN and negative durations are the caller's usage errors
+        return []
+    steps = duration / g.dt
+    substeps = art.robot.robot.substeps if art.robot is not None else 1
+    if steps * substeps > budget.steps:
+        what = f"{_count(steps)} steps of dt = {g.dt:g} s" + (f" x {substeps} substeps" if substeps > 1 else "")
+        where = ("robot", "substeps") if substeps > 1 and steps <= budget.steps else ("dt",)
+        out.add("NS406", f"a run of {duration:g} s is {what}; the step budget is {_count(budget.steps)}",
+                locate(where) if locate else None, _dotted(where),
+                ["run for less time, raise dt" + (" or lower robot.substeps" if substeps > 1 else "")
+                 + ", or raise the budget with --max-steps (or $NSPEC_MAX_STEPS)"])
+        return out.diagnostics
+    steps = int(round(steps))
+    probes = g.of_type(ir.Probe)
+    per_step = [((len(p.index) if p.index else p.size) * F8, p) for p in probes]
+    total = BASE_BYTES + steps * (F8 + sum(b for b, _ in per_step)) * 2
+    if art.robot is not None:  # the closed loop keeps one small array per recorded value per step
+        total += steps * (len(per_step) + 4) * ARRAY_OVERHEAD
+    if total > budget.memory and per_step:
+        _, widest = max(per_step, key=lambda bp: bp[0])
+        out.add("NS405", f"recording {len(probes)} probe(s) for {steps} steps needs about {human(total)} of "
+                f"memory; the budget is {human(budget.memory)}", widest.loc, widest.path,
+                [f"probe '{widest.name.removeprefix('probe:')}' is {widest.size} wide",
+                 "run for less time, probe fewer values, or raise the budget with --max-memory"])
+    return out.diagnostics
+
+
+def enforce_run(art, duration: float, budget: Budget, ls=None) -> None:
+    """Raise check_run's diagnostics as an NSpecError; ``ls`` (the LoadedSpec, if any) locates them."""
+    diags = check_run(art, duration, budget, ls.loc if ls is not None else None)
+    if diags:
+        raise NSpecError(diags, {ls.source.file: ls.source.text} if ls is not None else {})
+
+
+def _count(n: float) -> str:
+    return f"{n:.3g}" if n >= 1e6 else f"{n:.0f}"
+
+
+def _dotted(path: tuple) -> str:
+    from .schema.errors import dotted
+
+    return dotted(path)
