@@ -94,6 +94,7 @@ CODES: dict[str, str] = {
     "NS404": "allocation failed",
     "NS405": "memory estimate over the budget",
     "NS406": "too many steps",
+    "NS407": "work limited to a budget",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",

@@ -39,7 +39,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(render_text(exp.warnings, exp.sources, color=sys.stderr.isatty()), file=sys.stderr)
     out = _results_dir(args, exp)
     if args.dry_run:
-        return _dry_run(exp, sweep.plan(exp, Store(out), args.retry_failed), out)
+        return _dry_run(exp, Store(out), args.retry_failed, out)
     try:
         stats = sweep.run(exp, out, scheduler=args.scheduler, workers=args.workers,
                           retry_failed=args.retry_failed, progress=not args.quiet)
@@ -68,23 +68,40 @@ def _budget_env(args: argparse.Namespace) -> None:
             os.environ[env] = str(getattr(args, flag))
 
 
-def _dry_run(exp, plan, out: Path) -> int:
+DRY_RUN_ROWS = 50  # trials listed by --dry-run; the rest are counted
+
+
+def _dry_run(exp, store, retry_failed: bool, out: Path) -> int:
+    """The first DRY_RUN_ROWS trials and the counts. With nothing recorded yet only those trials are built
+    (a large grid is listed at once); otherwise every trial is planned to know what it would rerun."""
+    from . import sweep
+
+    total = exp.n_trials
+    if not store.rows():
+        shown = exp.trials(limit=DRY_RUN_ROWS)
+        plan = sweep.Plan(shown, [] if retry_failed else shown, {})
+        counts = {"ok": 0, "failed": 0, "pending": total}
+        todo_n = 0 if retry_failed else total
+    else:
+        plan = sweep.plan(exp, store, retry_failed)
+        shown, counts, todo_n = plan.trials[:DRY_RUN_ROWS], plan.counts(), len(plan.todo)
     names = exp.param_names
     header = ["#", "key", "status", "target", "seed", *names]
     rows = [header]
     todo = {t.key for t in plan.todo}
-    for t in plan.trials:
+    for t in shown:
         status = plan.status(t) + (" (will run)" if t.key in todo and plan.status(t) != "pending" else "")
         rows.append([str(t.index), t.key[:12], status, t.target, "-" if t.seed is None else str(t.seed),
                      *(_fmt(t.params.get(n, "-")) for n in names)])
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     seeds = len(exp.model.seed_list() or [None])
-    print(f"{exp.name}: {len(plan.trials)} trials = {len(exp.combos)} combination(s) x {seeds} seed(s) "
+    print(f"{exp.name}: {total} trials = {len(exp.combos)} combination(s) x {seeds} seed(s) "
           f"x {len(exp.model.targets)} target(s), {exp.model.duration:g} s each; results in {out}")
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
-    c = plan.counts()
-    print(f"{c['ok']} ok, {c['failed']} failed, {c['pending']} pending: {len(plan.todo)} would run")
+    if total > len(shown):
+        print(f"... and {total - len(shown)} more trial(s) not listed")
+    print(f"{counts['ok']} ok, {counts['failed']} failed, {counts['pending']} pending: {todo_n} would run")
     return EXIT_OK
 
 

@@ -36,6 +36,7 @@ from . import tasks
 from .models import METRIC_KINDS, Experiment
 
 MAX_TRIALS = 100_000
+MAX_CHECKED = 1000  # combinations checked as whole specs at load time (about 5 ms each)
 RESERVED = ("trial", "key", "status", "target", "seed", "wall_s", "nspec_version", "spec_sha256", "worker",
             "finished_at", "error")
 
@@ -80,7 +81,13 @@ class LoadedExperiment:
     def sources(self) -> dict[str, str]:
         return {self.source.file: self.source.text, self.base.file: self.base.text}
 
-    def trials(self) -> list[Trial]:
+    @property
+    def n_trials(self) -> int:
+        """How many trials the experiment has, without building them."""
+        return len(self.combos) * len(self.model.seed_list() or [None]) * len(self.model.targets)
+
+    def trials(self, limit: int | None = None) -> list[Trial]:
+        """Every trial in order (the first ``limit`` of them when given)."""
         m = self.model
         seeds = m.seed_list() or [None]
         run = {"duration": m.duration, "metrics": {k: v.model_dump(exclude_none=True) for k, v in m.metrics.items()},
@@ -95,6 +102,8 @@ class LoadedExperiment:
                 spec = ov.apply(self.base, self.source, values)
                 params = {dotted_path(v.path): v.value for v in combo}
                 for target in m.targets:
+                    if limit is not None and len(out) >= limit:
+                        return out
                     key = hashlib.sha256("\0".join((spec.text, target, __version__, settings)).encode()).hexdigest()
                     out.append(Trial(len(out), key, params, seed, target, m.duration, run["metrics"], run["task"],
                                      m.decoder_cache, spec, self.sources))
@@ -310,7 +319,12 @@ def _check_combinations(exp: LoadedExperiment, c: Collector) -> None:
     """Check every combination as a spec; problems point at the override values."""
     seeds = exp.model.seed_list()
     seen: set[tuple] = set()
-    for combo in exp.combos:
+    if len(exp.combos) > MAX_CHECKED:
+        exp.warnings.append(Diagnostic(
+            "NS407", f"checked the first {MAX_CHECKED} of {len(exp.combos)} combinations; each of the others is "
+            "checked when its trial runs (a bad one is recorded as failed)", exp.source.loc(("grid",), key=True),
+            "grid", severity=Severity.NOTE))
+    for combo in exp.combos[:MAX_CHECKED]:
         values = exp.fixed + combo
         if seeds:
             values = values + [ov.Value(("seed",), seeds[0], ("seeds",), ("seeds",))]

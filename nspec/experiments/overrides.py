@@ -165,6 +165,23 @@ def set_path(data: dict, path: tuple, value: Any) -> None:
     node[path[-1]] = copy.deepcopy(value)
 
 
+_INDEX: dict[int, tuple[dict, dict]] = {}  # id(positions) -> (positions, prefix -> paths under it)
+
+
+def _under(positions: dict, prefix: tuple) -> list[tuple]:
+    """The paths of ``positions`` that start with ``prefix``, from an index built once per positions dict
+    (so that applying each of N grid values costs the size of the value, not N)."""
+    hit = _INDEX.get(id(positions))
+    if hit is None or hit[0] is not positions:
+        index: dict[tuple, list[tuple]] = {}
+        for p in positions:
+            for i in range(len(p) + 1):
+                index.setdefault(p[:i], []).append(p)
+        _INDEX.clear()
+        _INDEX[id(positions)] = hit = (positions, index)
+    return hit[1].get(tuple(prefix), [])
+
+
 def apply(base: Loaded, exp: Loaded, values: list[Value]) -> Loaded:
     """The base spec with ``values`` set, with positions pointing at the experiment file for them."""
     data = copy.deepcopy(base.data)
@@ -175,8 +192,9 @@ def apply(base: Loaded, exp: Loaded, values: list[Value]) -> Loaded:
         for p in [p for p in positions if p[:cut] == v.path]:
             del positions[p]
         n = len(v.source)
-        for p, pos in exp.positions.items():
-            if p[:n] == v.source and pos is not None:
+        for p in _under(exp.positions, v.source):
+            pos = exp.positions[p]
+            if pos is not None:
                 key = exp.positions[v.key_source].key if len(p) == n else pos.key
                 positions[v.path + p[n:]] = Pos(key, pos.value, pos.quoted)
     text = yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=1000)
