@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -37,15 +37,16 @@ class Facts:
     layer_shapes: dict[str, list[tuple[int, ...]]] = field(default_factory=dict)  # after each layer
 
 
-def index_length(index: Any, size: int) -> list[int] | None:
-    """The element positions an index selects from a vector of ``size``, or None if out of range."""
+def index_length(index: Any, size: int) -> Sequence[int] | None:
+    """The element positions an index selects from a vector of ``size`` (a range or a list, never
+    materialised from the size alone), or None if out of range."""
     if index is None:
-        return list(range(size))
+        return range(size)
     if isinstance(index, slice):
         bounds = [b for b in (index.start, index.stop) if b is not None]
         if index.step == 0 or any(not -size <= b <= size for b in bounds):
             return None
-        picked = list(range(size))[index]
+        picked = range(size)[index]
         return picked or None
     items = index if isinstance(index, list) else [index]
     if any(not -size <= i < size for i in items):
