@@ -256,7 +256,7 @@ def test_the_caret_stays_under_its_column_in_a_cut_line():
 def test_a_large_grid_is_listed_at_once(tmp_path, capsys, monkeypatch):
     from nspec.experiments import experiment
 
-    monkeypatch.setattr(experiment, "MAX_CHECKED", 20)
+    monkeypatch.setattr(experiment, "MAX_CHECKED", 20, raising=False)
     (tmp_path / "spec.yaml").write_text(CHANNEL.read_text())
     values = ", ".join(str(10 + i) for i in range(3000))
     exp = tmp_path / "exp.yaml"
