@@ -173,7 +173,7 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
 
     plan = budgets.resolve(budget, max_memory)
     ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec, budget=plan)
-    budgets.enforce_spec(ls, plan)
+    budgets.enforce_spec(ls, plan, target)
     sources = {ls.source.file: ls.source.text}
     try:
         module = targets.get(target)

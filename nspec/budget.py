@@ -131,8 +131,9 @@ class Estimate:
 # --------------------------------------------------------------------------- the spec
 
 
-def estimate_spec(ls) -> Estimate:
-    """The memory of compiling ``ls`` (a LoadedSpec) and holding the artifact, part by part."""
+def estimate_spec(ls, target: str | None = None) -> Estimate:
+    """The memory of compiling ``ls`` (a LoadedSpec) for ``target`` and holding the artifact, part by part
+    (for torch, the state of its ``batch`` copies too)."""
     from .schema import models as m
 
     est = Estimate()
@@ -157,6 +158,11 @@ def estimate_spec(ls) -> Estimate:
             est.peak(cells * F8, ("nodes", name, "function"), f"evaluating nodes.{name}.function")
     for name, stack in spec.layers.items():
         _layers(est, name, stack, facts.layer_shapes.get(name))
+    batch = spec.targets.torch.batch if target == "torch" else 1
+    if batch > 1:  # each copy has its own neuron, synapse and layer state
+        units = sum(e.n_neurons * 4 for e in spec.ensembles.values()) + sum(
+            6 * math.prod(s[-1]) for s in facts.layer_shapes.values()) + sum(facts.sizes.values())
+        est.hold(batch * units * F8, ("targets", "torch", "batch"), f"torch state of {batch} copies")
     robot = spec.robot
     for name, sensor in (robot.sensors if robot else {}).items():
         if isinstance(sensor, m.CameraSensor):
@@ -227,9 +233,9 @@ def _layers(est: Estimate, name: str, stack, shapes: list[tuple[int, ...]] | Non
         est.hold(3 * weights * F8 + 6 * n_out * F8, path, f"layers.{name}[{i}]: {weights} weights, {n_out} units")
 
 
-def check_spec(ls, budget: Budget) -> list[Diagnostic]:
-    """NS405 when compiling ``ls`` would need more memory than the budget; else nothing."""
-    est = estimate_spec(ls)
+def check_spec(ls, budget: Budget, target: str | None = None) -> list[Diagnostic]:
+    """NS405 when compiling ``ls`` (for ``target``) would need more memory than the budget; else nothing."""
+    est = estimate_spec(ls, target)
     if est.total <= budget.memory:
         return []
     parts = est.largest()
@@ -242,8 +248,8 @@ def check_spec(ls, budget: Budget) -> list[Diagnostic]:
     return out.diagnostics
 
 
-def enforce_spec(ls, budget: Budget) -> None:
-    diags = check_spec(ls, budget)
+def enforce_spec(ls, budget: Budget, target: str | None = None) -> None:
+    diags = check_spec(ls, budget, target)
     if diags:
         raise NSpecError(diags, {ls.source.file: ls.source.text})
 
@@ -274,7 +280,8 @@ def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], So
         return out.diagnostics
     steps = int(round(steps))
     probes = g.of_type(ir.Probe)
-    per_step = [((len(p.index) if p.index else p.size) * F8, p) for p in probes]
+    copies = int(art.options.get("batch", 1)) if getattr(art, "target", None) == "torch" else 1
+    per_step = [((len(p.index) if p.index else p.size) * F8 * copies, p) for p in probes]
     total = BASE_BYTES + steps * (F8 + sum(b for b, _ in per_step)) * 2
     if art.robot is not None:  # the closed loop keeps one small array per recorded value per step
         total += steps * (len(per_step) + 4) * ARRAY_OVERHEAD

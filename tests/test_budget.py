@@ -91,6 +91,14 @@ connections:
     assert refused(text, budget=budget.Budget(memory=20 * GIB)) == [("NS405", 7, "connections[0].solver.weights")]
 
 
+def test_torch_copies_count_when_compiling_for_torch():
+    text = ONE_ENSEMBLE.format(n=1000, extra="") + "targets:\n  torch: {batch: 1e9}\n"
+    ls = nspec.loads(text)  # validate does not know the target
+    with pytest.raises(NSpecError) as e:
+        nspec.compile(ls, "torch")
+    assert codes_and_lines(e.value) == [("NS405", 10, "targets.torch.batch")]
+
+
 def test_refusing_allocates_nothing_and_is_quick():
     tracemalloc.start()
     start = time.perf_counter()
