@@ -38,6 +38,7 @@ from .diagnostics import Collector, Diagnostic, NSpecError, SourceLoc
 BASE_BYTES = 128 * 2**20  # the interpreter with numpy, scipy, numba and pydantic loaded (measured: 118 MiB)
 DEFAULT_STEPS = 10_000_000
 F8 = 8  # bytes of a float64
+TIMED_ROWS = 1024  # steps of a function-of-t input evaluated at once (the cpu engine's TABLE_STEPS)
 ARRAY_OVERHEAD = 112  # bytes of a small numpy array object (the closed loop keeps one per value per step)
 _UNITS = {"": 1, "b": 1, "k": 2**10, "kb": 2**10, "m": 2**20, "mb": 2**20, "g": 2**30, "gb": 2**30,
           "t": 2**40, "tb": 2**40}
@@ -152,6 +153,11 @@ def estimate_spec(ls, target: str | None = None) -> Estimate:
         n, d = ens.n_neurons, ens.dimensions + (1 if ens.input_projection else 0)
         est.hold(3 * n * (d + 6) * F8, ("ensembles", name, "n_neurons"),
                  f"ensemble {name}: {n} neurons' encoders, gains and state")
+    for name, inp in spec.inputs.items():
+        if isinstance(inp, m.FunctionInput):  # tabulated TIMED_ROWS steps at a time
+            _, cells = _function_cost(inp.function, {"t": 1, **params})
+            est.peak(TIMED_ROWS * cells * F8, ("inputs", name, "function"),
+                     f"tabulating inputs.{name}.function for {TIMED_ROWS} steps")
     for name, node in spec.nodes.items():
         if node.function is not None:
             _, cells = _function_cost(node.function, {"x": node.dimensions, "t": 1, **params})

@@ -277,3 +277,14 @@ def test_a_large_grid_is_listed_at_once(tmp_path, capsys, monkeypatch):
     assert "NS407" in captured.err
     lines = captured.out.splitlines()
     assert len(lines) < 60 and "2950 more trial(s)" in captured.out and "3000 pending" in lines[-1]
+
+
+@pytest.mark.mujoco
+def test_a_dataset_over_the_budget_is_refused_before_recording(tmp_path):
+    pytest.importorskip("mujoco")
+    spec = str(ROOT / "specs" / "rover" / "rover_ideal.yaml")
+    for extra in (["--frames", "1000000000"], ["--frames", "100000", "--max-memory", "1G"]):
+        with pytest.raises(SystemExit) as e:
+            main(["dataset", spec, "-o", str(tmp_path / "d.npz"), *extra])
+        assert e.value.code == 2
+    assert not (tmp_path / "d.npz").exists()

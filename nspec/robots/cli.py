@@ -125,6 +125,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     val_seed = args.val_seed if args.val_seed is not None else seed + 1
     if args.val_frames and val_seed == seed:
         raise UsageError("--val-seed must differ from the training seed")
+    _dataset_budget(args, robot, robot.sensors[name])
     arrays, reached = _record(robot, section.mjcf_path, ls.spec.dt, name, seed, args.frames, args.every,
                               args.steer_noise, args.quiet)
     arrays.update(y_scale=np.array(VISION_SCALE), seed=np.array(seed))
@@ -140,6 +141,24 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {args.frames} frames of {name} {arrays['x'].shape[1:]} every {args.every} step(s), "
           f"{reached} targets reached while recording (seed {seed}){note}")
     return EXIT_OK
+
+
+def _dataset_budget(args: argparse.Namespace, robot, sensor) -> None:
+    """Refuse --frames / --every that would step or store more than the budget, before recording."""
+    from ..budget import human
+    from ..cli import UsageError, budget_of
+
+    budget = budget_of(args)
+    frames = args.frames + args.val_frames
+    steps = frames * args.every * robot.substeps
+    if steps > budget.steps:
+        raise UsageError(f"{frames} frames every {args.every} step(s) x {robot.substeps} substeps is {steps:.3g} "
+                         f"physics steps; the step budget is {budget.steps:.3g} (--max-steps)")
+    h, w = sensor.size
+    nbytes = frames * h * w * len(sensor.cameras) * 3 * 4 * 2  # float32 frames, and their copy when saved
+    if nbytes > budget.memory:
+        raise UsageError(f"{frames} frames of {h} x {w * len(sensor.cameras)} need about {human(nbytes)}; the "
+                         f"memory budget is {human(budget.memory)} (--max-memory)")
 
 
 def register(sub) -> None:
@@ -158,4 +177,7 @@ def register(sub) -> None:
     d.add_argument("--val-seed", type=int, help="seed of the held-out trial (default: the training seed + 1)")
     d.add_argument("--steer-noise", type=float, default=0.0, help="noise added to the commands (varied views)")
     d.add_argument("--quiet", action="store_true")
+    from ..cli import budget_flags
+
+    budget_flags(d, steps=True)
     d.set_defaults(func=cmd_dataset)
