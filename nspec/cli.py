@@ -112,7 +112,7 @@ def cmd_lint(args: argparse.Namespace) -> int:
         settings = replace(settings, ignore=settings.ignore | frozenset(args.ignore))
     if args.max_rmse is not None:
         settings = replace(settings, max_rmse=args.max_rmse)
-    diags, sources = lint_files(files, settings)
+    diags, sources = lint_files(files, settings, budget_of(args))
     _emit(diags, args.format, files, sources, {c: r.summary for c, r in RULES.items()})
     if args.format == "text":
         print(f"{len(files)} file(s) linted: {len(diags)} finding(s)" if diags else f"{len(files)} file(s) linted: clean",
@@ -270,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--ignore", type=_codes, metavar="CODES", help="skip these rules")
     li.add_argument("--max-rmse", type=float, metavar="X", help="W101 threshold (default 0.05)")
     li.add_argument("--list-rules", action="store_true", help="list the rules and exit")
+    budget_flags(li)
     li.set_defaults(func=cmd_lint)
 
     s = sub.add_parser("schema", help="print the JSON Schema of the spec format (for editors and CI)",

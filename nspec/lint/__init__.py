@@ -144,11 +144,13 @@ def lint_spec(ls: LoadedSpec, settings: Settings) -> list[Diagnostic]:
     return out
 
 
-def lint_files(files: list[str], settings: Settings | None = None) -> tuple[list[Diagnostic], dict[str, str]]:
-    """Validate, then lint, every file; returns all diagnostics and the sources read."""
+def lint_files(files: list[str], settings: Settings | None = None, budget=None
+               ) -> tuple[list[Diagnostic], dict[str, str]]:
+    """Validate (within the memory ``budget``, an nspec.budget.Budget), then lint, every file; returns all
+    diagnostics and the sources read."""
     from ..schema import check_files
 
-    specs, diags, sources = check_files(files)
+    specs, diags, sources = check_files(files, budget)
     for ls in specs:
         try:
             diags.extend(lint_spec(ls, settings or load_settings(ls.base_dir.resolve())))
