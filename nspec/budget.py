@@ -244,11 +244,11 @@ def check_spec(ls, budget: Budget, target: str | None = None) -> list[Diagnostic
     est = estimate_spec(ls, target)
     if est.total <= budget.memory:
         return []
-    parts = est.largest()
+    parts = est.largest() + [(BASE_BYTES, (), "the interpreter and its libraries")]
     _, path, _ = parts[0]
     out = Collector()
     out.add("NS405", f"compiling this spec needs about {human(est.total)} of memory; the budget is "
-            f"{human(budget.memory)}", ls.loc(path), _dotted(path),
+            f"{human(budget.memory)}", ls.loc(path), _dotted(path) or None,
             ["largest parts: " + "; ".join(f"{what} ~{human(b)}" for b, _, what in parts[:3]),
              "make it smaller, or raise the budget with --max-memory (or $NSPEC_MAX_MEMORY)"])
     return out.diagnostics

@@ -288,3 +288,7 @@ def test_a_dataset_over_the_budget_is_refused_before_recording(tmp_path):
             main(["dataset", spec, "-o", str(tmp_path / "d.npz"), *extra])
         assert e.value.code == 2
     assert not (tmp_path / "d.npz").exists()
+
+
+def test_a_budget_below_the_interpreter_is_reported_at_the_file():
+    assert refused(TINY.format(dt=0.001), budget=budget.Budget(memory=2**20)) == [("NS405", 1, None)]
