@@ -263,11 +263,11 @@ def enforce_spec(ls, budget: Budget, target: str | None = None) -> None:
 # --------------------------------------------------------------------------- a run
 
 
-def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], SourceLoc] | None = None
-              ) -> list[Diagnostic]:
+def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], SourceLoc] | None = None,
+              video_bytes_per_s: float = 0.0) -> list[Diagnostic]:
     """NS406 when a run of ``duration`` seconds of ``art`` (an Artifact) takes more steps than the budget,
-    NS405 when its recorded probes would not fit in the memory budget. ``locate`` maps a spec path to
-    its place in the spec (``LoadedSpec.loc``) when the spec is at hand."""
+    NS405 when its recorded probes (and video frames, ``video_bytes_per_s``) would not fit in the memory
+    budget. ``locate`` maps a spec path to its place in the spec (``LoadedSpec.loc``) when it is at hand."""
     from . import ir
 
     g = art.graph
@@ -291,18 +291,27 @@ def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], So
     total = BASE_BYTES + steps * (F8 + sum(b for b, _ in per_step)) * 2
     if art.robot is not None:  # the closed loop keeps one small array per recorded value per step
         total += steps * (len(per_step) + 4) * ARRAY_OVERHEAD
-    if total > budget.memory and per_step:
-        _, widest = max(per_step, key=lambda bp: bp[0])
-        out.add("NS405", f"recording {len(probes)} probe(s) for {steps} steps needs about {human(total)} of "
-                f"memory; the budget is {human(budget.memory)}", widest.loc, widest.path,
-                [f"probe '{widest.name.removeprefix('probe:')}' is {widest.size} wide",
-                 "run for less time, probe fewer values, or raise the budget with --max-memory"])
+    video = duration * video_bytes_per_s
+    if total + video > budget.memory and video > total:
+        out.add("NS405", f"the video of {duration:g} s needs about {human(video)} of memory; the budget is "
+                f"{human(budget.memory)}", None, "robot", ["film a shorter run, or raise --max-memory"])
+    elif total + video > budget.memory:
+        total += video
+        msg = (f"recording {len(probes)} probe(s) for {steps} steps needs about {human(total)} of memory; the "
+               f"budget is {human(budget.memory)}")
+        hint = "run for less time, probe fewer values, or raise the budget with --max-memory"
+        if per_step:
+            _, widest = max(per_step, key=lambda bp: bp[0])
+            out.add("NS405", msg, widest.loc, widest.path,
+                    [f"probe '{widest.name.removeprefix('probe:')}' is {widest.size} wide", hint])
+        else:
+            out.add("NS405", msg, locate(("dt",)) if locate else None, "dt", [hint])
     return out.diagnostics
 
 
-def enforce_run(art, duration: float, budget: Budget, ls=None) -> None:
+def enforce_run(art, duration: float, budget: Budget, ls=None, video_bytes_per_s: float = 0.0) -> None:
     """Raise check_run's diagnostics as an NSpecError; ``ls`` (the LoadedSpec, if any) locates them."""
-    diags = check_run(art, duration, budget, ls.loc if ls is not None else None)
+    diags = check_run(art, duration, budget, ls.loc if ls is not None else None, video_bytes_per_s)
     if diags:
         raise NSpecError(diags, {ls.source.file: ls.source.text} if ls is not None else {})
 

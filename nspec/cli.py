@@ -184,7 +184,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .budget import enforce_run
 
     art, ls = _artifact_or_spec(args.spec, args.target, args)
-    enforce_run(art, args.duration, budget_of(args), ls)
+    video = 240 * 320 * 3 * 30.0 if getattr(args, "video", False) else 0.0  # robots.loop.run's frames
+    enforce_run(art, args.duration, budget_of(args), ls, video)
     if art.robot is not None:  # closed loop with MuJoCo
         from .robots.cli import run_robot
 

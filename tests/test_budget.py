@@ -292,3 +292,11 @@ def test_a_dataset_over_the_budget_is_refused_before_recording(tmp_path):
 
 def test_a_budget_below_the_interpreter_is_reported_at_the_file():
     assert refused(TINY.format(dt=0.001), budget=budget.Budget(memory=2**20)) == [("NS405", 1, None)]
+
+
+def test_the_recording_of_a_long_closed_loop_counts_without_probes():
+    b = budget.Budget(memory=GIB, steps=10**12)
+    diags = budget.check_run(_fake_art(0.001, 1), 1e7, b)
+    assert [(d.code, d.path) for d in diags] == [("NS405", "dt")]
+    diags = budget.check_run(_fake_art(0.001, 1), 1e4, b, video_bytes_per_s=240 * 320 * 3 * 30.0)
+    assert [(d.code, d.path) for d in diags] == [("NS405", "robot")]
