@@ -125,8 +125,8 @@ class Estimate:
         return BASE_BYTES + sum(b for b, _, _ in self.kept) + max((b for b, _, _ in self.transient), default=0)
 
     def largest(self) -> list[tuple[int, tuple, str]]:
-        peak = max(self.transient, default=None)
-        return sorted(self.kept + ([peak] if peak else []), reverse=True)
+        peak = max(self.transient, key=lambda part: part[0], default=None)
+        return sorted(self.kept + ([peak] if peak else []), key=lambda part: part[0], reverse=True)
 
 
 # --------------------------------------------------------------------------- the spec
@@ -275,6 +275,8 @@ def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], So
     if not duration >= 0:  # NaN and negative durations are the caller's usage errors
         return []
     steps = duration / g.dt
+    if math.isnan(steps):  # a non-finite dt is the checks' to report
+        return []
     substeps = art.robot.robot.substeps if art.robot is not None else 1
     if steps * substeps > budget.steps:
         what = f"{_count(steps)} steps of dt = {g.dt:g} s" + (f" x {substeps} substeps" if substeps > 1 else "")
