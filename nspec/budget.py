@@ -8,10 +8,12 @@ What this module guarantees:
   estimated peak memory of compiling the spec (and holding the result) is over
   the budget, it returns an NS405 error located at the field that dominates
   the estimate, with the estimate, the budget and the largest parts.
-- :func:`check_run` does the same for a run of ``duration`` seconds of a
-  compiled graph: more network steps (times the robot's ``substeps``) than the
-  step budget is NS406 at ``dt`` (or ``robot.substeps``); probe buffers over
-  the memory budget are NS405 at the largest probe.
+- :func:`check_steps` refuses a run of ``duration`` seconds with more network
+  steps (times the robot's ``substeps``) than the step budget: NS406 at ``dt``
+  (or ``robot.substeps``); it needs only the spec, so it runs before compiling.
+- :func:`check_run` checks the same for a compiled artifact, and its recorded
+  probes (and video frames) against the memory budget: NS405 at the largest
+  probe.
 - :func:`enforce_spec` and :func:`enforce_run` raise those as NSpecError.
 
 The memory budget is ``--max-memory`` (``max_memory=`` in the Python API),
@@ -263,6 +265,22 @@ def enforce_spec(ls, budget: Budget, target: str | None = None) -> None:
 # --------------------------------------------------------------------------- a run
 
 
+def check_steps(dt: float, substeps: int, duration: float, budget: Budget,
+                locate: Callable[[tuple], SourceLoc] | None = None) -> list[Diagnostic]:
+    """NS406 when ``duration / dt`` network steps (times ``substeps``) are more than the step budget."""
+    steps = duration / dt
+    if not steps * substeps > budget.steps:  # NaN (a bad dt or duration) is the checks' to report
+        return []
+    what = f"{_count(steps)} steps of dt = {dt:g} s" + (f" x {substeps} substeps" if substeps > 1 else "")
+    where = ("robot", "substeps") if substeps > 1 and steps <= budget.steps else ("dt",)
+    out = Collector()
+    out.add("NS406", f"a run of {duration:g} s is {what}; the step budget is {_count(budget.steps)}",
+            locate(where) if locate else None, _dotted(where),
+            ["run for less time, raise dt" + (" or lower robot.substeps" if substeps > 1 else "")
+             + ", or raise the budget with --max-steps (or $NSPEC_MAX_STEPS)"])
+    return out.diagnostics
+
+
 def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], SourceLoc] | None = None,
               video_bytes_per_s: float = 0.0) -> list[Diagnostic]:
     """NS406 when a run of ``duration`` seconds of ``art`` (an Artifact) takes more steps than the budget,
@@ -271,21 +289,14 @@ def check_run(art, duration: float, budget: Budget, locate: Callable[[tuple], So
     from . import ir
 
     g = art.graph
-    out = Collector()
     if not duration >= 0:  # NaN and negative durations are the caller's usage errors
         return []
-    steps = duration / g.dt
-    if math.isnan(steps):  # a non-finite dt is the checks' to report
-        return []
     substeps = art.robot.robot.substeps if art.robot is not None else 1
-    if steps * substeps > budget.steps:
-        what = f"{_count(steps)} steps of dt = {g.dt:g} s" + (f" x {substeps} substeps" if substeps > 1 else "")
-        where = ("robot", "substeps") if substeps > 1 and steps <= budget.steps else ("dt",)
-        out.add("NS406", f"a run of {duration:g} s is {what}; the step budget is {_count(budget.steps)}",
-                locate(where) if locate else None, _dotted(where),
-                ["run for less time, raise dt" + (" or lower robot.substeps" if substeps > 1 else "")
-                 + ", or raise the budget with --max-steps (or $NSPEC_MAX_STEPS)"])
-        return out.diagnostics
+    too_many = check_steps(g.dt, substeps, duration, budget, locate)
+    steps = duration / g.dt
+    if too_many or math.isnan(steps):
+        return too_many
+    out = Collector()
     steps = int(round(steps))
     probes = g.of_type(ir.Probe)
     copies = int(art.options.get("batch", 1)) if getattr(art, "target", None) == "torch" else 1

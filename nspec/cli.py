@@ -136,15 +136,21 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _compile(spec_path: str, target: str, args: argparse.Namespace):
-    """(artifact, the LoadedSpec it came from)."""
+def _compile(spec_path: str, target: str, args: argparse.Namespace, duration: float | None = None):
+    """(artifact, the LoadedSpec it came from); with ``duration``, the run's steps are checked first."""
     from .artifact import compile_spec
+    from .budget import check_steps
     from .passes import PassLog
     from .schema import load
 
     log = PassLog()
     budget = budget_of(args)
     ls = load(spec_path, budget=budget)
+    if duration is not None:
+        substeps = ls.spec.robot.substeps if ls.spec.robot is not None else 1
+        too_many = check_steps(ls.spec.dt, substeps, duration, budget, ls.loc)
+        if too_many:
+            raise NSpecError(too_many, {ls.source.file: ls.source.text})
     art = compile_spec(ls, target, cache=not getattr(args, "no_cache", False),
                        print_after_each=getattr(args, "print_after_each", False), log=log, budget=budget)
     for name, dump in log.dumps:
@@ -165,7 +171,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _artifact_or_spec(path: str, target: str, args: argparse.Namespace):
+def _artifact_or_spec(path: str, target: str, args: argparse.Namespace, duration: float | None = None):
     """(artifact, its LoadedSpec or None for an artifact directory)."""
     from .artifact import is_artifact, open_artifact
 
@@ -173,17 +179,16 @@ def _artifact_or_spec(path: str, target: str, args: argparse.Namespace):
         return open_artifact(path), None
     if Path(path).is_dir():
         raise UsageError(f"{path} is a directory without manifest.json: not an nspec artifact")
-    return _compile(path, target, args)
+    return _compile(path, target, args, duration)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .budget import enforce_run
     from .plots import probe_plot
 
-    from .budget import enforce_run
-
-    art, ls = _artifact_or_spec(args.spec, args.target, args)
+    art, ls = _artifact_or_spec(args.spec, args.target, args, args.duration)
     video = 240 * 320 * 3 * 30.0 if getattr(args, "video", False) else 0.0  # robots.loop.run's frames
     enforce_run(art, args.duration, budget_of(args), ls, video)
     if art.robot is not None:  # closed loop with MuJoCo
