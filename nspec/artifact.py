@@ -154,16 +154,22 @@ def open_artifact(directory: str | os.PathLike) -> Artifact:
 
 
 def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,
-                 print_after_each: bool = False, log: PassLog | None = None, root=None) -> Artifact:
+                 print_after_each: bool = False, log: PassLog | None = None, root=None,
+                 max_memory: int | str | None = None, budget=None) -> Artifact:
     """Check (if given a path), lower and run the target's pipeline; returns the artifact.
 
-    ``root``: the project root the spec's files must lie in (see :func:`nspec.load`)."""
+    ``root``: the project root the spec's files must lie in (see :func:`nspec.load`).
+    Nothing is built when the spec's memory estimate is over the budget (NS405): ``budget`` (an
+    nspec.budget.Budget) or ``max_memory`` (bytes, or a size like "8G"), else the default."""
+    from . import budget as budgets
     from . import targets
     from .lower import lower
     from .nef.cache import DecoderCache
     from .schema import LoadedSpec, load
 
-    ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec, root=root)
+    plan = budgets.resolve(budget, max_memory)
+    ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec, root=root, budget=plan)
+    budgets.enforce_spec(ls, plan, target)
     sources = {ls.source.file: ls.source.text}
     try:
         module = targets.get(target)

@@ -84,11 +84,31 @@ def _emit(diags: list[Diagnostic], fmt: str, files: list[str], sources: dict[str
         print(render_text(diags, sources, color=sys.stdout.isatty() and not os.environ.get("NO_COLOR")))
 
 
+def budget_of(args: argparse.Namespace):
+    """The memory and step budget from --max-memory / --max-steps (else the environment, else the default)."""
+    from .budget import Budget
+
+    try:
+        return Budget.default(getattr(args, "max_memory", None), getattr(args, "max_steps", None))
+    except ValueError as e:
+        raise UsageError(f"--max-memory/--max-steps: {e}") from None
+
+
+def budget_flags(p: argparse.ArgumentParser, steps: bool = False) -> None:
+    p.add_argument("--max-memory", metavar="SIZE",
+                   help="refuse specs estimated to need more memory, e.g. 4G (default: $NSPEC_MAX_MEMORY, "
+                        "else half the RAM)")
+    if steps:
+        p.add_argument("--max-steps", metavar="N",
+                       help="refuse runs of more steps (x robot substeps), e.g. 1e8 (default: $NSPEC_MAX_STEPS, "
+                            "else 1e7)")
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from .schema import check_files
 
     files = _expand(args.files)
-    specs, diags, sources = check_files(files, root=args.root)
+    specs, diags, sources = check_files(files, root=args.root, budget=budget_of(args))
     if any(ls.spec.robot is not None for ls in specs):  # robot names against the MJCF (needs mujoco)
         from . import robots
 
@@ -126,7 +146,7 @@ def cmd_lint(args: argparse.Namespace) -> int:
         settings = replace(settings, ignore=settings.ignore | frozenset(args.ignore))
     if args.max_rmse is not None:
         settings = replace(settings, max_rmse=args.max_rmse)
-    diags, sources = lint_files(files, settings, root=args.root)
+    diags, sources = lint_files(files, settings, root=args.root, budget=budget_of(args))
     _emit(diags, args.format, files, sources, {c: r.summary for c, r in RULES.items()})
     if args.format == "text":
         print(f"{len(files)} file(s) linted: {len(diags)} finding(s)" if diags else f"{len(files)} file(s) linted: clean",
@@ -152,13 +172,23 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _compile(spec_path: str, target: str, args: argparse.Namespace):
+def _compile(spec_path: str, target: str, args: argparse.Namespace, duration: float | None = None):
+    """(artifact, the LoadedSpec it came from); with ``duration``, the run's steps are checked first."""
     from .artifact import compile_spec
+    from .budget import check_steps
     from .passes import PassLog
+    from .schema import load
 
     log = PassLog()
-    art = compile_spec(spec_path, target, cache=not getattr(args, "no_cache", False), root=getattr(args, "root", None),
-                       print_after_each=getattr(args, "print_after_each", False), log=log)
+    budget = budget_of(args)
+    ls = load(spec_path, root=getattr(args, "root", None), budget=budget)
+    if duration is not None:
+        substeps = ls.spec.robot.substeps if ls.spec.robot is not None else 1
+        too_many = check_steps(ls.spec.dt, substeps, duration, budget, ls.loc)
+        if too_many:
+            raise NSpecError(too_many, {ls.source.file: ls.source.text})
+    art = compile_spec(ls, target, cache=not getattr(args, "no_cache", False),
+                       print_after_each=getattr(args, "print_after_each", False), log=log, budget=budget)
     if log.warnings:
         print(render_text(log.warnings, color=sys.stderr.isatty()), file=sys.stderr)
     for name, dump in log.dumps:
@@ -168,38 +198,42 @@ def _compile(spec_path: str, target: str, args: argparse.Namespace):
         for name, t in log.timings:
             print(f"{t * 1e3:10.1f} ms  {name}", file=sys.stderr)
         print(f"{total * 1e3:10.1f} ms  total", file=sys.stderr)
-    return art
+    return art, ls
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
     from .outputs import artifact_dest
 
     artifact_dest(args.output, [args.spec])  # refuse a destination before compiling (save checks again)
-    art = _compile(args.spec, args.target, args)
+    art, _ = _compile(args.spec, args.target, args)
     out = art.save(args.output)
     print(art.report(), end="")
     print(f"wrote {out}/ ({', '.join(sorted(p.name for p in out.iterdir()))})")
     return EXIT_OK
 
 
-def _artifact_or_spec(path: str, target: str, args: argparse.Namespace):
+def _artifact_or_spec(path: str, target: str, args: argparse.Namespace, duration: float | None = None):
+    """(artifact, its LoadedSpec or None for an artifact directory)."""
     from .artifact import is_artifact, open_artifact
 
     if is_artifact(path):
-        return open_artifact(path)
+        return open_artifact(path), None
     if Path(path).is_dir():
         raise UsageError(f"{path} is a directory without manifest.json: not an nspec artifact")
-    return _compile(path, target, args)
+    return _compile(path, target, args, duration)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .budget import enforce_run
     from .outputs import check_run_dir, file_name, run_dir
     from .plots import probe_plot
 
     check_run_dir(args.output)
-    art = _artifact_or_spec(args.spec, args.target, args)
+    art, ls = _artifact_or_spec(args.spec, args.target, args, args.duration)
+    video = 240 * 320 * 3 * 30.0 if getattr(args, "video", False) else 0.0  # robots.loop.run's frames
+    enforce_run(art, args.duration, budget_of(args), ls, video)
     kinds = art.io()["probes"]
     pngs = {} if args.no_plots else {name: file_name(name, ".png") for name in kinds}  # checked before running
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
@@ -240,7 +274,7 @@ def cmd_plot_tuning(args: argparse.Namespace) -> int:
     from .nef import neurons
     from .plots import tuning_plot
 
-    art = _artifact_or_spec(args.spec, "cpu", args)
+    art, _ = _artifact_or_spec(args.spec, "cpu", args)
     ens = {e.name: e for e in art.graph.of_type(ir.Ensemble)}
     if args.ensemble not in ens:
         from .diagnostics import did_you_mean
@@ -277,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("files", nargs="+", metavar="FILE", help="spec files or globs such as 'specs/**/*.yaml'")
     v.add_argument("--format", choices=("text", "json", "sarif"), default="text", help="output format")
     add_root(v)
+    budget_flags(v)
     v.set_defaults(func=cmd_validate)
 
     li = sub.add_parser("lint", help="predict accuracy and fit: warnings about specs that validate but may not work",
@@ -288,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--max-rmse", type=number(), metavar="X", help="W101 threshold (default 0.05)")
     li.add_argument("--list-rules", action="store_true", help="list the rules and exit")
     add_root(li)
+    budget_flags(li)
     li.set_defaults(func=cmd_lint)
 
     s = sub.add_parser("schema", help="print the JSON Schema of the spec format (for editors and CI)",
@@ -301,6 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--print-after-each", action="store_true", help="print the IR after every pass")
         c.add_argument("--time-passes", action="store_true", help="print how long each pass took")
         add_root(c)
+        budget_flags(c, steps=c.prog.endswith(" run"))
 
     c = sub.add_parser("compile", help="compile a spec for a target into an artifact directory",
                        description="Check, lower and optimise a spec, and write an artifact directory.")

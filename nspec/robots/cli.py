@@ -135,6 +135,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     val_seed = args.val_seed if args.val_seed is not None else seed + 1
     if args.val_frames and val_seed == seed:
         raise UsageError("--val-seed must differ from the training seed")
+    _dataset_budget(args, robot, robot.sensors[name])
     arrays, reached = _record(robot, section.mjcf_path, ls.spec.dt, name, seed, args.frames, args.every,
                               args.steer_noise, args.quiet)
     arrays.update(y_scale=np.array(VISION_SCALE), seed=np.array(seed))
@@ -150,8 +151,26 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _dataset_budget(args: argparse.Namespace, robot, sensor) -> None:
+    """Refuse --frames / --every that would step or store more than the budget, before recording."""
+    from ..budget import human
+    from ..cli import UsageError, budget_of
+
+    budget = budget_of(args)
+    frames = args.frames + args.val_frames
+    steps = frames * args.every * robot.substeps
+    if steps > budget.steps:
+        raise UsageError(f"{frames} frames every {args.every} step(s) x {robot.substeps} substeps is {steps:.3g} "
+                         f"physics steps; the step budget is {budget.steps:.3g} (--max-steps)")
+    h, w = sensor.size
+    nbytes = frames * h * w * len(sensor.cameras) * 3 * 4 * 2  # float32 frames, and their copy when saved
+    if nbytes > budget.memory:
+        raise UsageError(f"{frames} frames of {h} x {w * len(sensor.cameras)} need about {human(nbytes)}; the "
+                         f"memory budget is {human(budget.memory)} (--max-memory)")
+
+
 def register(sub) -> None:
-    from ..cli import add_root, number
+    from ..cli import add_root, budget_flags, number
 
     d = sub.add_parser("dataset", help="record camera frames and ground truth while the ideal controller drives",
                        description="Drive a robot spec with its host controller (or the ideal rover law) and "
@@ -169,4 +188,5 @@ def register(sub) -> None:
     d.add_argument("--steer-noise", type=number(float, 0, strict=False), default=0.0, help="noise added to the commands (varied views)")
     d.add_argument("--quiet", action="store_true")
     add_root(d)
+    budget_flags(d, steps=True)
     d.set_defaults(func=cmd_dataset)

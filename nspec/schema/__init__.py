@@ -70,8 +70,11 @@ def _params(raw) -> dict[str, float]:
     return out
 
 
-def check(loaded: Loaded) -> tuple[LoadedSpec | None, list[Diagnostic]]:
-    """Validate loaded YAML; returns the spec (None on errors) and every diagnostic found."""
+def check(loaded: Loaded, budget=None) -> tuple[LoadedSpec | None, list[Diagnostic]]:
+    """Validate loaded YAML; returns the spec (None on errors) and every diagnostic found.
+
+    A spec that would not fit the memory ``budget`` (a :class:`nspec.budget.Budget`; None: the
+    default one) once compiled is an error too (NS405), found from its declared sizes alone."""
     data = loaded.data
     context = {"params": _params(data.get("params"))}
     try:
@@ -81,10 +84,16 @@ def check(loaded: Loaded) -> tuple[LoadedSpec | None, list[Diagnostic]]:
     facts, found = Checker(spec, loaded).run()
     if found.has_errors:
         return None, found.diagnostics
-    return LoadedSpec(spec, loaded, facts, tuple(found.diagnostics)), found.diagnostics
+    from .. import budget as budgets
+
+    result = LoadedSpec(spec, loaded, facts, tuple(found.diagnostics))
+    over = budgets.check_spec(result, budgets.resolve(budget))
+    if over:
+        return None, found.diagnostics + over
+    return result, found.diagnostics
 
 
-def check_files(paths: list[str], root: str | os.PathLike | None = None
+def check_files(paths: list[str], root: str | os.PathLike | None = None, budget=None
                 ) -> tuple[list[LoadedSpec], list[Diagnostic], dict[str, str]]:
     """Read and check several files: the valid specs, every diagnostic, and the sources read."""
     specs: list[LoadedSpec] = []
@@ -97,30 +106,32 @@ def check_files(paths: list[str], root: str | os.PathLike | None = None
             diags.extend(e.diagnostics)
             continue
         sources[f] = loaded.text
-        ls, found = check(loaded)
+        ls, found = check(loaded, budget)
         diags.extend(found)
         if ls is not None:
             specs.append(ls)
     return specs, diags, sources
 
 
-def _finish(loaded: Loaded) -> LoadedSpec:
-    result, diags = check(loaded)
+def _finish(loaded: Loaded, budget=None) -> LoadedSpec:
+    result, diags = check(loaded, budget)
     if result is None:
         raise NSpecError(diags, {loaded.file: loaded.text})
     return result
 
 
-def load(path: str | os.PathLike, limits: Limits = Limits(), root: str | os.PathLike | None = None) -> LoadedSpec:
+def load(path: str | os.PathLike, limits: Limits = Limits(), root: str | os.PathLike | None = None,
+         budget=None) -> LoadedSpec:
     """Read and check a spec file; raises NSpecError carrying every diagnostic.
 
     Files the spec names must lie inside ``root`` (default: the nearest folder above
-    the spec holding pyproject.toml, nspec.toml or .git, else the spec's folder)."""
-    return _finish(load_file(path, limits, root=root))
+    the spec holding pyproject.toml, nspec.toml or .git, else the spec's folder); ``budget``:
+    the memory budget (an nspec.budget.Budget; None: the default)."""
+    return _finish(load_file(path, limits, root=root), budget)
 
 
 def loads(text: str | bytes | dict, path: str = "<string>", limits: Limits = Limits(),
-          root: str | os.PathLike | None = None) -> LoadedSpec:
+          root: str | os.PathLike | None = None, budget=None) -> LoadedSpec:
     """Check spec text (or a dict of plain data); ``path`` names it in diagnostics and anchors relative paths.
 
     A dict is written out as YAML first, so it passes exactly the checks a file does, and
@@ -134,7 +145,7 @@ def loads(text: str | bytes | dict, path: str = "<string>", limits: Limits = Lim
     loaded = load_text(text, file=str(path), limits=limits)
     if root is not None:
         loaded.root = str(Path(root).resolve())
-    return _finish(loaded)
+    return _finish(loaded, budget)
 
 
 def _dict_text(data: dict, path: str) -> str:
