@@ -117,16 +117,6 @@ def read_bytes(path: str | os.PathLike, limit: int = MAX_TEXT_BYTES) -> bytes:
     return data
 
 
-def read_prefix(path: str | os.PathLike, limit: int) -> bytes | None:
-    """At most ``limit`` bytes from the start of a regular file; None for anything else."""
-    try:
-        fd, _ = _open(Path(path), None)
-    except FileProblem:
-        return None
-    with os.fdopen(fd, "rb") as f:
-        return f.read(limit)
-
-
 def read_text(path: str | os.PathLike, limit: int = MAX_TEXT_BYTES) -> str:
     """A regular file's text (UTF-8); a file that is not text is a FileProblem without its content."""
     try:

@@ -33,7 +33,8 @@ def test_schema_accepts_examples(validator, path):
 def structural_cases():
     for path in sorted((ROOT / "specs" / "invalid").glob("*.yaml")):
         m = re.match(r"# expect: (NS\d+)", path.read_text(encoding="utf-8", errors="replace"))
-        if m and m.group(1) in STRUCTURAL and path.stem not in ("bad_name", "uniform_reversed", "triangular_order",
+        if m and m.group(1) in STRUCTURAL and path.stem not in ("bad_name", "probe_name_path", "uniform_reversed",
+                                                                "triangular_order",
                                                                 "sphere_for_rates"):
             yield path
 

@@ -150,14 +150,16 @@ def test_the_caret_line_never_reads_a_device_or_fifo(proj):
         assert text.count("\n") == 0  # no source line was shown
 
 
-def test_the_caret_line_reads_a_bounded_prefix(proj, monkeypatch):
+def test_the_caret_line_reads_only_a_bounded_file(proj, monkeypatch):
     import nspec.diagnostics as dg
 
-    monkeypatch.setattr(dg, "_SOURCE_PREFIX", 100)
+    small = proj / "small.yaml"
+    small.write_text("a: 1\n" * 10)
+    assert "| a: 1" in render_text([Diagnostic("NS102", "x", SourceLoc(str(small), 3, 1))])
+    monkeypatch.setattr(dg, "MAX_SOURCE_BYTES", 100)
     big = proj / "big.yaml"
     big.write_text("a: 1\n" * 1000)
-    assert "| a: 1" in render_text([Diagnostic("NS102", "x", SourceLoc(str(big), 3, 1))])
-    assert "|" not in render_text([Diagnostic("NS102", "x", SourceLoc(str(big), 900, 1))])
+    assert "|" not in render_text([Diagnostic("NS102", "x", SourceLoc(str(big), 3, 1))])
 
 
 # --------------------------------------------------------------------------- .npy / .npz headers

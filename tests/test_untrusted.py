@@ -544,7 +544,11 @@ def test_garbage_row_files_are_skipped_with_a_warning(tmp_path, row):
     assert [w.code for w in store.warnings] == ["NS306"]
 
 
-def test_os_errors_are_one_line_not_a_traceback(tmp_path, capsys):
-    assert main(["schema", "-o", str(tmp_path / "no" / "such" / "schema.json")]) == 1
+def test_os_errors_are_one_line_not_a_traceback(tmp_path, capsys, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "schema.json"))
+
+    monkeypatch.setattr("nspec.outputs.write_file", refuse)
+    assert main(["schema", "-o", str(tmp_path / "schema.json")]) == 1
     err = capsys.readouterr().err
     assert err.startswith("nspec: error: ") and err.count("\n") == 1

@@ -180,10 +180,9 @@ def test_report_does_not_follow_a_symlink_out(tmp_path, capsys):
     (tmp_path / "secret").write_text("API_KEY=hunter2")
     (tmp_path / "art" / "report.txt").unlink()
     os.symlink(tmp_path / "secret", tmp_path / "art" / "report.txt")
-    with pytest.raises(SystemExit) as e:
-        main(["report", str(tmp_path / "art")])
-    assert e.value.code == 2
-    assert "hunter2" not in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "art")]) == 1  # NS302: not a regular file inside the artifact
+    out = capsys.readouterr()
+    assert "hunter2" not in out.out + out.err
 
 
 def test_schema_output(tmp_path, capsys):
