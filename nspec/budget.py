@@ -269,6 +269,11 @@ def check_steps(dt: float, substeps: int, duration: float, budget: Budget,
                 locate: Callable[[tuple], SourceLoc] | None = None) -> list[Diagnostic]:
     """NS406 when ``duration / dt`` network steps (times ``substeps``) are more than the step budget."""
     steps = duration / dt
+    if duration > 0 and round(steps) < 1:  # the targets run round(duration / dt) steps: none would run
+        out = Collector()
+        out.add("NS406", f"a run of {duration:g} s is shorter than one step of dt = {dt:g} s: nothing would run",
+                locate(("dt",)) if locate else None, "dt", ["run for at least dt, or lower dt"])
+        return out.diagnostics
     if not steps * substeps > budget.steps:  # NaN (a bad dt or duration) is the checks' to report
         return []
     what = f"{_count(steps)} steps of dt = {dt:g} s" + (f" x {substeps} substeps" if substeps > 1 else "")

@@ -386,7 +386,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        import numpy as np
+
+        with np.errstate(all="ignore"):  # nspec reports non-finite values itself, at their source
+            return args.func(args)
     except UsageError as e:
         parser.error(str(e))  # exits 2
     except NSpecError as e:

@@ -172,8 +172,8 @@ probes:
 """
 
 
-@pytest.mark.parametrize("dt", ["1e-12", "1e-8"])
-def test_a_tiny_dt_is_refused_before_the_run(tmp_path, capsys, dt):
+@pytest.mark.parametrize("dt", ["1e-12", "1e-8", "1e300"])  # 1e300: not one step in the run (it ran 0 steps)
+def test_a_dt_that_gives_no_sane_step_count_is_refused_before_the_run(tmp_path, capsys, dt):
     spec = tmp_path / "tiny.yaml"
     spec.write_text(TINY.format(dt=dt))
     assert main(["run", str(spec), "-o", str(tmp_path / "out"), "--no-plots", "--quiet"]) == 1
