@@ -20,7 +20,6 @@ import json
 import math
 import os
 import stat
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -150,38 +149,15 @@ def read_manifest(directory: Path) -> Manifest:
         raise problem(directory, "manifest.json", err["msg"], key) from None
 
 
-def _headers(npz: zipfile.ZipFile, directory: Path) -> None:
-    """Check every member's .npy header (shape, dtype, total size) before decompressing anything."""
-    total = 0
-    for info in npz.infolist():
-        key = info.filename.removesuffix(".npy")
-        try:
-            with npz.open(info) as f:
-                major, _ = np.lib.format.read_magic(f)
-                read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
-                shape, _, dtype = read(f)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            raise problem(directory, "params.npz", f"member is not a readable array ({str(e)[:80]})", key) from None
-        if dtype.hasobject or dtype.kind not in "biuf":
-            raise problem(directory, "params.npz", f"has dtype {dtype}; numbers were expected", key)
-        total += math.prod(shape) * dtype.itemsize
-        if total > MAX_PARAMS_BYTES:
-            raise problem(directory, "params.npz", f"declares more than {MAX_PARAMS_BYTES} bytes of arrays", key)
-
-
 def read_params(directory: Path) -> dict[str, np.ndarray]:
+    """The arrays of params.npz in their stored dtypes, headers and declared sizes checked before reading."""
+    from . import files
+
     path = regular_file(directory, "params.npz", MAX_PARAMS_BYTES)
     try:
-        with zipfile.ZipFile(path) as z:
-            _headers(z, directory)
-        with np.load(path, allow_pickle=False) as npz:
-            return {k: npz[k] for k in npz.files}
-    except NSpecError:
-        raise
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise problem(directory, "params.npz", f"is not a readable .npz archive ({str(e)[:80]})") from None
-    except Exception as e:  # zlib.error and other decompression failures
-        raise problem(directory, "params.npz", f"cannot be decompressed ({type(e).__name__})") from None
+        return files.read_npz(path, MAX_PARAMS_BYTES, as_float=False)
+    except files.FileProblem as e:
+        raise NSpecError([Diagnostic("NS302", e.message, notes=(NOTE,))]) from None
 
 
 def read_graph(directory: Path, manifest: Manifest):

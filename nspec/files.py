@@ -160,14 +160,16 @@ def _header(f, where: str, size: int, limit: int) -> tuple[tuple[int, ...], bool
     return shape, fortran, dtype
 
 
-def _array(f, where: str, size: int, limit: int) -> np.ndarray:
+def _array(f, where: str, size: int, limit: int, as_float: bool = True) -> np.ndarray:
     shape, fortran, dtype = _header(f, where, size, limit)
     nbytes = math.prod(shape) * dtype.itemsize
     data = f.read(nbytes)
     if len(data) != nbytes:
         raise FileProblem(None, f"{where} is truncated")
     a = np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")
-    a = np.array(a, dtype=np.float64)
+    a = np.array(a, dtype=np.float64 if as_float else dtype)
+    if a.dtype.kind != "f":
+        return a
     bad = ~np.isfinite(a)
     if bad.any():
         index = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), a.shape))
@@ -176,9 +178,11 @@ def _array(f, where: str, size: int, limit: int) -> np.ndarray:
     return a
 
 
-def read_arrays(path: str | os.PathLike, limit: int | None = None) -> np.ndarray | dict[str, np.ndarray]:
+def read_arrays(path: str | os.PathLike, limit: int | None = None,
+                as_float: bool = True) -> np.ndarray | dict[str, np.ndarray]:
     """A .npy file's array, or a .npz file's arrays by key; headers and declared sizes are checked first.
-    ``limit``: bytes of (uncompressed) data, default :data:`MAX_ARRAY_BYTES`."""
+    ``limit``: bytes of (uncompressed) data, default :data:`MAX_ARRAY_BYTES`. Arrays come as float64,
+    or in their stored (numeric) dtype with ``as_float=False``; float values must be finite."""
     path = Path(path)
     limit = MAX_ARRAY_BYTES if limit is None else limit
     fd, size = _open(path, limit)
@@ -186,19 +190,19 @@ def read_arrays(path: str | os.PathLike, limit: int | None = None) -> np.ndarray
         magic = f.read(6)
         f.seek(0)
         if magic.startswith(_NPY_MAGIC):
-            return _array(f, f"'{path}'", size, limit)
+            return _array(f, f"'{path}'", size, limit, as_float)
         if not magic.startswith((_ZIP_MAGIC, _EMPTY_ZIP)):
             raise FileProblem(None, f"'{path}' is neither a .npy nor a .npz file",
                               ("save arrays with numpy.save or numpy.savez",))
         try:
-            return _members(zipfile.ZipFile(f), path, limit)
+            return _members(zipfile.ZipFile(f), path, limit, as_float)
         except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError, ValueError,
                 OverflowError, struct.error) as e:
             raise FileProblem(None, f"'{path}' is not a valid .npz archive ({type(e).__name__})",
                               ("it may be truncated; save it again with numpy.savez",)) from None
 
 
-def _members(z: zipfile.ZipFile, path: Path, limit: int) -> dict[str, np.ndarray]:
+def _members(z: zipfile.ZipFile, path: Path, limit: int, as_float: bool) -> dict[str, np.ndarray]:
     infos = z.infolist()
     declared = sum(i.file_size for i in infos)
     if declared > limit:
@@ -207,14 +211,15 @@ def _members(z: zipfile.ZipFile, path: Path, limit: int) -> dict[str, np.ndarray
     for info in infos:
         key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
         with z.open(info) as member:
-            out[key] = _array(io.BufferedReader(member), f"array '{key}' in '{path}'", info.file_size, limit)
+            out[key] = _array(io.BufferedReader(member), f"array '{key}' in '{path}'", info.file_size, limit,
+                              as_float)
         limit = max(limit - out[key].nbytes, 0)  # the limit holds for all arrays together
     return out
 
 
-def read_npz(path: str | os.PathLike, limit: int | None = None) -> dict[str, np.ndarray]:
+def read_npz(path: str | os.PathLike, limit: int | None = None, as_float: bool = True) -> dict[str, np.ndarray]:
     """The arrays of a .npz file; a .npy file is a FileProblem (arrays by name are expected)."""
-    arrays = read_arrays(path, limit)
+    arrays = read_arrays(path, limit, as_float)
     if isinstance(arrays, np.ndarray):
         raise FileProblem(None, f"'{path}' is a .npy file holding one array; a .npz archive of named arrays "
                           "is expected", ("save it with numpy.savez(file, name=array, ...)",))
