@@ -292,16 +292,9 @@ def _marked_files(d: Path) -> list[str] | None:
     return [f for f in files if isinstance(f, str)] if isinstance(files, list) else None
 
 
-RUN_FILES = (".npz", ".png", ".json", ".mp4", ".gif")  # what an nspec run writes
-
-
 def _earlier_run(d: Path) -> bool:
-    """A run's output: its marker, or (written before the marker existed) only the files a run writes."""
-    if _marked_files(d) is not None:
-        return True
-    entries = _entries(d)
-    return {"probes.npz", "metrics.json"} & {p.name for p in entries} != set() and all(
-        p.is_file() and not p.is_symlink() and p.suffix in RUN_FILES for p in entries)
+    """A run's output, known by the marker the run left (never guessed from file names)."""
+    return _marked_files(d) is not None
 
 
 def claim_dir(directory: str | os.PathLike, recognised: Callable[[Path], bool], what: str,

@@ -223,14 +223,16 @@ def test_robot_files_are_stored_at_normalised_paths(tmp_path):
 # --------------------------------------------------------------------------- other output folders and files
 
 
-def test_a_run_output_from_before_the_marker_is_reused(tmp_path):
+def test_a_folder_without_the_run_marker_is_not_taken_for_a_run_output(tmp_path):
+    """Only the marker says a folder is a run's: files that look like a run's output may be the user's."""
     spec = spec_in(tmp_path / "proj")
     out = tmp_path / "out"
     out.mkdir()
-    (out / "probes.npz").write_bytes(b"old")
-    (out / "a_out.png").write_bytes(b"old")
-    assert main(["run", str(spec), "--duration", "0.01", "--quiet", "-o", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == [".nspec-run.json", "a_out.png", "probes.npz"]
+    (out / "probes.npz").write_bytes(b"mine")
+    (out / "metrics.json").write_bytes(b"mine")
+    assert main(["run", str(spec), "--duration", "0.01", "--quiet", "-o", str(out)]) == 1
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "probes.npz"]
+    assert (out / "metrics.json").read_bytes() == b"mine"
 
 
 def test_sweep_results_go_only_into_a_results_folder(tmp_path):
@@ -243,9 +245,9 @@ def test_sweep_results_go_only_into_a_results_folder(tmp_path):
     assert e.value.codes == ["NS120"] and (tmp_path / "mine" / "results.csv").read_text() == "my table"
     (tmp_path / "res").mkdir()
     os.symlink(tmp_path / "mine" / "results.csv", tmp_path / "res" / ".lock")
-    with pytest.raises(NSpecError) as e:  # a .lock symlink is neither followed nor truncated
+    with pytest.raises(NSpecError) as e:  # a .lock symlink does not make a results folder, and is not followed
         Store(tmp_path / "res").lock()
-    assert e.value.codes == ["NS123"] and (tmp_path / "mine" / "results.csv").read_text() == "my table"
+    assert e.value.codes == ["NS120"] and (tmp_path / "mine" / "results.csv").read_text() == "my table"
     s = Store(tmp_path / "new")
     s.lock()
     s.write_meta({"a": 1})

@@ -95,8 +95,9 @@ class Store:
 
     @staticmethod
     def recognised(d: Path) -> bool:
-        """Whether ``d`` is a results directory a sweep wrote (its sweep.json, rows/ or .lock)."""
-        return (d / "sweep.json").is_file() or (d / "rows").is_dir() or (d / ".lock").is_file()
+        """Whether ``d`` is a results directory a sweep wrote: its sweep.json, or the .lock a sweep takes
+        before writing it (a folder that merely holds a rows/ folder may be the user's)."""
+        return any(p.is_file() and not p.is_symlink() for p in (d / "sweep.json", d / ".lock"))
 
     def unlock(self) -> None:
         if self._lock is not None:

@@ -9,6 +9,7 @@ their parameters) and ``seed``; ``nspec run DIR`` needs nothing else.
 from __future__ import annotations
 
 import os
+import posixpath
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -58,7 +59,7 @@ def from_spec(loaded) -> RobotSection | None:
                 "NS500", f"'{ref}' (named by {src.name}) is not inside the MJCF's folder, so the artifact cannot "
                 "carry it", loaded.loc(("robot", "mjcf")), "robot.mjcf",
                 ("keep the files an MJCF names in its folder or below, named by relative paths",))])
-        files[f"{FOLDER}/{path.relative_to(src.parent).as_posix()}"] = found.assets[ref]
+        files[f"{FOLDER}/{posixpath.normpath(ref)}"] = found.assets[ref]  # the name the copied MJCF uses
     manifest = {"mjcf": f"{FOLDER}/{src.name}", "block": robot.model_dump(mode="json"),
                 "seed": loaded.spec.seed}
     return RobotSection(manifest, src, files)

@@ -20,6 +20,7 @@ from .. import files
 MAX_MJCF_BYTES = 64 * 1024 * 1024  # one XML file
 MAX_ASSET_BYTES = 256 * 1024 * 1024  # one mesh, texture, ...
 MAX_FILES = 1000
+MAX_TOTAL_BYTES = 1024 * 1024 * 1024  # everything a model names, together
 _ASSET_DIR = {"mesh": "meshdir", "hfield": "meshdir", "skin": "meshdir", "texture": "texturedir"}
 _CUBE_FACES = ("fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
 
@@ -72,6 +73,8 @@ def gather(name: str, base: Path, root: Path) -> ModelFiles:
     except UnicodeDecodeError:
         raise files.FileProblem(None, f"'{main}' is not UTF-8 text, so not an MJCF file") from None
     out = ModelFiles(main, text)
+    read: dict[Path, bytes] = {main: data}  # each file once, however many names lead to it
+    total = len(data)
     todo = [(main, _parse(main, data))]
     while todo:
         where, tree = todo.pop()
@@ -81,11 +84,16 @@ def gather(name: str, base: Path, root: Path) -> ModelFiles:
             if len(out.assets) >= MAX_FILES:
                 raise files.FileProblem(None, f"'{main}' names more than {MAX_FILES} files")
             path = files.resolve(ref, main.parent, root)  # MuJoCo: every name is relative to the main model
-            try:
-                content = files.read_bytes(path, MAX_MJCF_BYTES if tag == "include" else MAX_ASSET_BYTES)
-            except files.FileProblem as e:
-                raise files.FileProblem(e.code, f"{e.message} (named by '{where.name}')", e.notes) from None
-            out.assets[ref], out.paths[ref] = content, path
-            if tag == "include":
-                todo.append((path, _parse(path, content)))
+            if path not in read:
+                try:
+                    read[path] = files.read_bytes(path, MAX_MJCF_BYTES if tag == "include" else MAX_ASSET_BYTES)
+                except files.FileProblem as e:
+                    raise files.FileProblem(e.code, f"{e.message} (named by '{where.name}')", e.notes) from None
+                total += len(read[path])
+                if total > MAX_TOTAL_BYTES:
+                    raise files.FileProblem("NS105", f"the files '{main}' names hold over {MAX_TOTAL_BYTES} "
+                                            "bytes together")
+                if tag == "include":
+                    todo.append((path, _parse(path, read[path])))
+            out.assets[ref], out.paths[ref] = read[path], path
     return out

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import os
 import sys
 from dataclasses import dataclass, field  # noqa: F401
 from pathlib import Path
@@ -61,7 +62,7 @@ def _load_for_training(spec, fresh: bool, root=None):
     dropped: dict[str, str] = {}
     base = Path(loaded.file).parent
     missing = [d for d in diags if d.is_error and d.code == "NS210" and (d.path or "").endswith(".weights")
-               and not (base / str(_get(loaded.data, d.path))).exists()]
+               and not os.path.lexists(base / str(_get(loaded.data, d.path)))]
     if result is None and len(missing) == len([d for d in diags if d.is_error]) or fresh:
         for name, stack in (loaded.data.get("layers") or {}).items():
             if isinstance(stack, dict) and "weights" in stack:
@@ -142,7 +143,17 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
         out.add("NS304", f"layers.{name} names no weights file", ls.loc(("layers", name), key=True), f"layers.{name}",
                 ["add 'weights: FILE.npz' to the stack, or pass --output"])
         raise NSpecError(out.diagnostics, {ls.source.file: ls.source.text})
-    weights_path = Path(target) if output else ls.base_dir / target
+    if output:
+        weights_path = Path(output)
+    else:  # the spec names it: inside the project root like every file a spec names
+        from ... import files
+
+        try:
+            weights_path = files.resolve(target, ls.base_dir, ls.root)
+        except files.FileProblem as e:
+            out.add(e.code or "NS125", e.message, ls.loc(("layers", name, "weights")), f"layers.{name}.weights",
+                    e.notes)
+            raise NSpecError(out.diagnostics, {ls.source.file: ls.source.text}) from None
     from ...outputs import refuse_inputs
 
     refuse_inputs(weights_path, [ls.source.file, data])  # never write the weights over the spec or the data
