@@ -299,7 +299,7 @@ def test_cache_entry_with_wrong_values_is_resolved(cache_dir):
     for p in entries:
         with np.load(p) as z:
             D = z["decoders"]
-        np.savez(p, decoders=D + 1.0, check=np.array("0" * 64))  # right shape, wrong values
+        np.savez(p, decoders=D + 1.0, check=np.zeros(32, np.uint8))  # right shape, wrong values
     got = _decoders(nspec.compile(str(CHANNEL)))
     for a, b in zip(ref, got):
         np.testing.assert_allclose(a, b)
@@ -307,7 +307,7 @@ def test_cache_entry_with_wrong_values_is_resolved(cache_dir):
         from nspec.nef.cache import checksum
 
         with np.load(p) as z:
-            assert str(z["check"]) == checksum(p.stem, z["decoders"])
+            assert np.array_equal(z["check"], checksum(p.stem, z["decoders"]))
 
 
 @pytest.mark.parametrize("bad", [

@@ -3,9 +3,11 @@
 key = sha256 over SOLVER_VERSION and every named input, in sorted name order:
 arrays by dtype, shape and bytes; scalars, strings and None by type and repr;
 dicts, lists and tuples recursively.  Entries are ``<root>/<key[:2]>/<key>.npz``
-holding ``decoders`` and ``check``, a sha256 over the key and the decoders'
-dtype, shape and bytes; each is written to a temp file in the same directory
-and moved in with os.replace, so a reader sees either nothing or a whole file.
+holding ``decoders`` and ``check`` (the 32 bytes of a sha256 over the key and the
+decoders' dtype, shape and bytes); each is written through :mod:`nspec.outputs`
+(a temp file in the same directory, fsync, rename), so a reader sees either
+nothing or a whole file, and read through :mod:`nspec.files` (a regular file,
+headers and sizes checked before any data is read).
 
 The cache is untrusted: an entry that is unreadable, of another key, dtype or
 shape, not finite or failing its checksum is a miss, re-solved and replaced
@@ -21,14 +23,14 @@ import hashlib
 import os
 import re
 import stat
-import tempfile
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from ..diagnostics import Diagnostic, Severity
-from ..outputs import file_mode
+from .. import files
+from ..diagnostics import Diagnostic, NSpecError, Severity
+from ..outputs import write_file
 from .solvers import SolveInfo, solve_lstsq
 
 SOLVER_VERSION = "nspec-nef-solver-1"  # bump when solver numerics change
@@ -65,11 +67,11 @@ def _feed(h, value) -> None:
         raise TypeError(f"cannot hash a {type(value).__name__} into a cache key")
 
 
-def checksum(key: str, decoders: np.ndarray) -> str:
-    """sha256 over the entry's key and the decoders' dtype, shape and bytes."""
+def checksum(key: str, decoders: np.ndarray) -> np.ndarray:
+    """sha256 over the entry's key and the decoders' dtype, shape and bytes, as 32 uint8."""
     h = hashlib.sha256(key.encode())
     _feed(h, np.ascontiguousarray(decoders))
-    return h.hexdigest()
+    return np.frombuffer(h.digest(), dtype=np.uint8)
 
 
 class DecoderCache:
@@ -98,18 +100,19 @@ class DecoderCache:
         if not self.usable:
             return None
         p = self.path(key)
+        limit = None if shape is None else 8 * int(np.prod(shape)) + 64  # the decoders and the checksum
         try:
             if not stat.S_ISREG(os.lstat(p).st_mode):  # a link, a FIFO, a folder: not ours, never opened
                 return None
-            with np.load(p, allow_pickle=False) as z:
-                D, check = z["decoders"], str(z["check"])
-        except OSError:  # missing, or a file where the cache's folder should be, or unreadable
+            z = files.read_npz(p, limit, as_float=False)
+            D, check = z["decoders"], z["check"]
+        except OSError:  # missing, or a file where the cache's folder should be
             return None
-        except Exception:  # noqa: BLE001 - any failure to parse the bytes (zip, zlib, npy, keys) is a bad entry
+        except (files.FileProblem, KeyError):  # unreadable, too large, not finite, other keys: a bad entry
             self._discard(p)
             return None
         good = (D.dtype == np.float64 and (shape is None or D.shape == tuple(shape))
-                and bool(np.all(np.isfinite(D))) and check == checksum(key, D))
+                and np.array_equal(check, checksum(key, D)))
         if not good:
             self._discard(p)
             return None
@@ -130,31 +133,16 @@ class DecoderCache:
         p = self.path(key)
         D = np.asarray(array, dtype=np.float64)
         try:
-            p.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{key[:8]}.", suffix=".tmp")
-        except OSError as e:
-            self._unusable(e)
+            write_file(p, lambda f: np.savez(f, decoders=D, check=checksum(key, D)), sync=True)
+        except NSpecError as e:  # NS120/NS123: a file in the folder's place, read-only, no space
+            self._unusable(e.diagnostics[0].message)
             return None
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, decoders=D, check=np.array(checksum(key, D)))
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, file_mode())  # the user's umask, not mkstemp's 0600
-            os.replace(tmp, p)
-        except OSError as e:
-            Path(tmp).unlink(missing_ok=True)
-            self._unusable(e)
-            return None
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         return p
 
-    def _unusable(self, err: OSError) -> None:
+    def _unusable(self, why: str) -> None:
         self.usable = False
         self.warnings.append(Diagnostic(
-            "NS305", f"the decoder cache {self.root} cannot be used ({err.strerror or err}); "
+            "NS305", f"the decoder cache {self.root} cannot be used ({why}); "
             "decoders are solved without it", severity=Severity.WARNING,
             notes=("set NSPEC_CACHE_DIR to a writable folder, or compile with --no-cache",)))
 
