@@ -61,11 +61,34 @@ def parse_size(text: str | int | float) -> int:
     return int(out)
 
 
+_CGROUP_LIMITS = ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes")  # v2, v1
+
+
 def physical_memory() -> int | None:
+    """The memory this process may use: the RAM, or less where a container (cgroup) or an address-space
+    limit (RLIMIT_AS) sets less."""
+    limits = []
     try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        limits.append(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
     except (AttributeError, ValueError, OSError):
-        return None
+        pass
+    for f in _CGROUP_LIMITS:
+        try:
+            with open(f, encoding="ascii") as fh:  # a kernel file of one line, "max" or bytes
+                text = fh.read(64).strip()
+        except OSError:
+            continue
+        if text.isdigit() and 0 < int(text) < 2**62:  # v1 writes a huge number for "no limit"
+            limits.append(int(text))
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY and soft > 0:
+            limits.append(soft)
+    except (ImportError, ValueError, OSError):
+        pass
+    return min(limits) if limits else None
 
 
 def human(n: float) -> str:
@@ -269,7 +292,7 @@ def check_steps(dt: float, substeps: int, duration: float, budget: Budget,
                 locate: Callable[[tuple], SourceLoc] | None = None) -> list[Diagnostic]:
     """NS406 when ``duration / dt`` network steps (times ``substeps``) are more than the step budget."""
     steps = duration / dt
-    if duration > 0 and round(steps) < 1:  # the targets run round(duration / dt) steps: none would run
+    if duration > 0 and steps <= 0.5:  # the targets run round(duration / dt) steps: none would run
         out = Collector()
         out.add("NS406", f"a run of {duration:g} s is shorter than one step of dt = {dt:g} s: nothing would run",
                 locate(("dt",)) if locate else None, "dt", ["run for at least dt, or lower dt"])

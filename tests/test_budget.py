@@ -146,6 +146,17 @@ def test_the_default_is_half_the_physical_memory(monkeypatch):
     assert budget.Budget.default().memory == budget.physical_memory() // 2
 
 
+def test_the_default_respects_a_smaller_address_space_limit():
+    """In a container or under ulimit -v the machine's RAM is not what the process may use."""
+    import subprocess
+    import sys
+
+    code = ("import resource; resource.setrlimit(resource.RLIMIT_AS, (6 << 30, 6 << 30)); "
+            "from nspec.budget import physical_memory; print(physical_memory())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert int(out.stdout) <= 6 << 30
+
+
 def test_cli_max_memory(capsys):
     assert main(["validate", str(CHANNEL), "--max-memory", "64M", "--format", "json"]) == 1
     (d,) = json.loads(capsys.readouterr().out)["diagnostics"]
