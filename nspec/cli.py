@@ -163,9 +163,9 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
     text = json.dumps(json_schema(), indent=2)
     if args.output:
-        from .outputs import write_file
+        from .outputs import SCHEMA, write_file
 
-        write_file(args.output, text + "\n")  # missing parent folders are made
+        write_file(args.output, text + "\n", replaces=SCHEMA)  # missing parent folders are made
         print(f"wrote {args.output}")
     else:
         print(text)
@@ -288,11 +288,13 @@ def cmd_plot_tuning(args: argparse.Namespace) -> int:
     if e.represented == 1:
         J = np.asarray(e.gain)[None, :] * (x[:, None] * np.asarray(e.encoders)[:, 0]) + np.asarray(e.bias)
     rates = neurons.rates(e.neuron.kind, J, e.neuron.params(), art.graph.dt)
-    from .outputs import file_name, write_file
+    from .outputs import FIGURE, file_name, refuse_inputs, write_file
 
     out = Path(args.output or file_name(args.ensemble, "_tuning.png"))
+    refuse_inputs(out, [args.spec])
     write_file(out, lambda f: tuning_plot(e.name, x * e.radius, rates, e.neuron.kind, f,
-                                          "x" if e.represented == 1 else "x along each neuron's encoder"))
+                                          "x" if e.represented == 1 else "x along each neuron's encoder"),
+               replaces=FIGURE)
     print(f"wrote {out}")
     return EXIT_OK
 
@@ -398,6 +400,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`nspec schema | head`): nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except OSError as e:  # the machine, not nspec: a missing folder, no permission, a full disk
         where = f"{e.filename}: " if e.filename else ""
         print(f"nspec: error: {where}{e.strerror or e}", file=sys.stderr)

@@ -70,16 +70,32 @@ def dir_mode() -> int:
 # --------------------------------------------------------------------------- files
 
 
-def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False) -> Path:
+def looks_like(*magics: bytes) -> Callable[[bytes], bool]:
+    """A test of a file's first bytes: whether it starts like a file of this kind that nspec writes."""
+    return lambda head: head.startswith(magics)
+
+
+FIGURE = looks_like(b"\x89PNG", b"%PDF", b"<?xml", b"<svg")  # png, pdf, svg
+NPZ = looks_like(b"PK\x03\x04", b"PK\x05\x06")
+SCHEMA = looks_like(b'{\n  "$schema": "https://json-schema.org/')
+
+
+def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False,
+               replaces: Callable[[bytes], bool] | None = None) -> Path:
     """Write ``content`` (bytes, text, or a function writing to a binary file) to ``path`` atomically.
 
     Missing parent directories are created. ``path`` itself may not be a folder or a device
-    (NS120); a symlink there is replaced, not followed. Raises NS123 when the file cannot be written.
+    (NS120); a symlink there is replaced, not followed. ``replaces``: for a file the user named, a
+    test of an existing file's first bytes (e.g. :data:`FIGURE`); a file that fails it is not one
+    nspec wrote, and is refused (NS120), never overwritten. Raises NS123 when the file cannot be written.
     """
     path = Path(path)
     if path.exists() and not path.is_symlink() and not path.is_file():  # a folder, a device, a FIFO
         raise fail("NS120", f"will not write {path}: it is {'a folder' if path.is_dir() else 'not a regular file'}",
                    "give the path of a file to write")
+    if replaces is not None and path.is_file() and not path.is_symlink() and not replaces(_head(path)):
+        raise fail("NS120", f"will not replace {path}: it is not a file of the kind nspec writes there",
+                   "give a new file name, or remove the file first")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -102,6 +118,15 @@ def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False)
             raise _cannot_write(path, e) from None
         raise
     return path
+
+
+def _head(path: Path, n: int = 64) -> bytes:
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
+        with os.fdopen(fd, "rb") as f:
+            return f.read(n)
+    except OSError:
+        return b""
 
 
 def _resolve(path: Path) -> Path:
@@ -175,7 +200,7 @@ def file_name(name: str, suffix: str) -> str:
     """``name + suffix`` for a name from a spec or artifact that becomes a file name (NS121 if not a name)."""
     from .schema.models import NAME_RE
 
-    if not NAME_RE.match(name):
+    if not NAME_RE.fullmatch(name):
         raise fail("NS121", f"'{name}' is not a valid name, so it cannot become a file name",
                    "names start with a letter or _ and hold only letters, digits and _")
     return name + suffix

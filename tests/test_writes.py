@@ -273,3 +273,29 @@ def test_an_output_file_is_never_an_input(tmp_path):
         refuse_inputs(tmp_path / "." / "spec.yaml", [spec])
     assert e.value.codes == ["NS120"]
     refuse_inputs(tmp_path / "w.npz", [spec])
+
+
+def test_a_named_output_file_replaces_only_a_file_of_its_own_kind(tmp_path):
+    """schema -o, plot -o, train and dataset outputs overwrite an earlier output of theirs, never a user's file."""
+    mine = tmp_path / "notes.md"
+    mine.write_text("precious")
+    assert main(["schema", "-o", str(mine)]) == 1
+    assert mine.read_text() == "precious"
+    schema = tmp_path / "s.json"
+    assert main(["schema", "-o", str(schema)]) == 0 and main(["schema", "-o", str(schema)]) == 0
+    spec = spec_in(tmp_path / "proj")
+    assert main(["plot", "tuning", str(spec), "a", "-o", str(mine)]) == 1
+    assert main(["plot", "tuning", str(spec), "a", "-o", str(spec)]) == 1  # the input itself
+    assert mine.read_text() == "precious" and spec.read_text().startswith("nspec: 1")
+    png = tmp_path / "a.png"
+    assert main(["plot", "tuning", str(spec), "a", "-o", str(png)]) == 0
+    assert main(["plot", "tuning", str(spec), "a", "-o", str(png)]) == 0
+
+
+def test_broken_pipe_is_quiet(tmp_path):
+    import subprocess
+    import sys
+
+    p = subprocess.run(f"{sys.executable} -m nspec.cli schema | head -c 10", shell=True, capture_output=True,
+                       text=True, cwd=Path(__file__).resolve().parents[1])
+    assert p.stderr == "" and p.stdout.startswith("{")

@@ -121,7 +121,7 @@ class Checker:
         for section, objs in self.sections():
             for name in objs:
                 path = self.section_path(section) + (name,)
-                if not m.NAME_RE.match(name):
+                if not m.NAME_RE.fullmatch(name):
                     self.err("NS117", f"'{name}' is not a valid name", path,
                              "names start with a letter or _ and hold only letters, digits and _", key=True)
                 if name in first:
@@ -134,7 +134,7 @@ class Checker:
                 first[name] = path
                 self.facts.kinds[name] = section
         for name in self.spec.probes:  # probe names become file names (probes.npz keys, <name>.png)
-            if not m.NAME_RE.match(name):
+            if not m.NAME_RE.fullmatch(name):
                 self.err("NS117", f"'{name}' is not a valid probe name", ("probes", name),
                          "names start with a letter or _ and hold only letters, digits and _", key=True)
 

@@ -33,7 +33,7 @@ from pydantic_core import PydanticCustomError
 
 from .. import expr
 
-NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # used with fullmatch ($ would allow a trailing newline)
 REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*$")
 
 # Bounds that stop absurd sizes before anything is allocated.

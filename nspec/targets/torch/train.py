@@ -201,9 +201,9 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
     _save_npz(weights_path, kernels_to_file(st, shapes, model.kernels()))
     if plot is not None and epochs:
         result.plot = Path(plot) if plot else weights_path.with_name(weights_path.stem + "_loss.png")
-        from ...outputs import write_file
+        from ...outputs import FIGURE, write_file
 
-        write_file(result.plot, lambda f: _plot(result, f))
+        write_file(result.plot, lambda f: _plot(result, f), replaces=FIGURE)
     return result
 
 
@@ -223,9 +223,9 @@ def _bar(total: int, enabled: bool):
 
 
 def _save_npz(path: Path, arrays: dict) -> None:
-    from ...outputs import write_file
+    from ...outputs import NPZ, write_file
 
-    write_file(path, lambda f: np.savez(f, **arrays))
+    write_file(path, lambda f: np.savez(f, **arrays), replaces=NPZ)
 
 
 def _plot(r: TrainResult, path) -> None:
