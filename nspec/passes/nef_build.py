@@ -79,8 +79,9 @@ def build_ensemble(e: Ensemble, dt: float) -> tuple[Ensemble, Built]:
     intercepts = draw_scalars(e.intercepts or DEFAULT_INTERCEPTS[fam], n, icpt_rng)
     gain, bias = neurons.gain_bias(e.neuron.kind, max_rates, intercepts, e.neuron.params(), dt)
     if not (np.isfinite(gain).all() and np.isfinite(bias).all() and (gain > 0).all()):
-        raise ValueError("the gains are 0 or not finite in float64: the neuron parameters are too extreme "
-                         "for these max_rates and intercepts")
+        raise NSpecError([Diagnostic(
+            "NS301", f"cannot build ensemble '{e.name}': the gains are 0 or not finite in float64: the neuron "
+            "parameters are too extreme for these max_rates and intercepts", e.loc, e.path)])
     enc = draw_points(e.encoders_dist or Dist("sphere", ("scattered",)), n, dim, enc_rng)
     enc = enc / np.maximum(np.linalg.norm(enc, axis=1, keepdims=True), 1e-300)
     default_eval = Dist("sphere" if e.projection is not None else "ball", ("scattered",))
@@ -124,11 +125,7 @@ def run(graph: Graph, ctx) -> Graph:
     built: dict[str, Built] = {}
     for o in graph.of_type(Ensemble):
         if o.gain is None:
-            try:
-                ens[o.name], built[o.name] = build_ensemble(o, graph.dt)
-            except ValueError as err:
-                raise NSpecError([Diagnostic("NS301", f"cannot build ensemble '{o.name}': {err}", o.loc, o.path)],
-                                 ctx.source) from err
+            ens[o.name], built[o.name] = build_ensemble(o, graph.dt)
         else:
             ens[o.name] = o
     ops = []
