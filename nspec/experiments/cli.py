@@ -29,8 +29,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from . import experiment, sweep
     from .results import Store, StoreBusy
 
-    if args.workers is not None and args.workers < 1:
-        raise _usage("--workers must be at least 1")
     if args.workers is not None and args.scheduler:
         raise _usage("--workers sizes the local cluster; it cannot be used with --scheduler")
     _budget_env(args)

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from ..diagnostics import Diagnostic, NSpecError, Severity, SourceLoc
+from ..outputs import write_file
 
 FIRST = ("trial", "key", "status", "target", "seed")
 STATUSES = ("ok", "failed")
@@ -39,12 +40,6 @@ LAST = ("wall_s", "nspec_version", "spec_sha256", "worker", "finished_at", "erro
 
 class StoreBusy(Exception):
     pass
-
-
-def write_atomic(path: Path, text: str) -> None:
-    from ..outputs import write_file
-
-    write_file(path, text, sync=True)
 
 
 def _cell(value: Any) -> str:
@@ -124,11 +119,11 @@ class Store:
         return out
 
     def put(self, row: dict) -> None:
-        write_atomic(self.rows_dir / f"{row['key']}.json", json.dumps(row, sort_keys=False) + "\n")
+        write_file(self.rows_dir / f"{row['key']}.json", json.dumps(row, sort_keys=False) + "\n", sync=True)
 
     # -- the table ------------------------------------------------------------------
     def write_meta(self, meta: dict) -> None:
-        write_atomic(self.dir / "sweep.json", json.dumps(meta, indent=1) + "\n")
+        write_file(self.dir / "sweep.json", json.dumps(meta, indent=1) + "\n", sync=True)
 
     def meta(self) -> dict:
         """sweep.json, or {} (with a warning) if it is missing or not what nspec writes."""
@@ -161,7 +156,7 @@ class Store:
             row = {**row, "trial": trial.index}
             w.writerow([_cell(row.get(c)) for c in columns])
             n += 1
-        write_atomic(self.dir / "results.csv", buf.getvalue())
+        write_file(self.dir / "results.csv", buf.getvalue(), sync=True)
         return n
 
 

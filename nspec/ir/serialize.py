@@ -38,11 +38,6 @@ class DecodeError(ValueError):
         super().__init__(f"{where or '(top)'}: {message}")
 
 
-def _type(name: str) -> type:
-    """An op class (looked up when needed, so ops registered later are found) or a value type."""
-    return OP_TYPES.get(name) or VALUE_TYPES[name]
-
-
 def encode(value: Any, arrays: dict[str, np.ndarray], key: str) -> Any:
     if isinstance(value, np.ndarray):
         arrays[key] = value

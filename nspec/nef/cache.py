@@ -100,7 +100,7 @@ class DecoderCache:
         if not self.usable:
             return None
         p = self.path(key)
-        limit = None if shape is None else 8 * int(np.prod(shape)) + 64  # the decoders and the checksum
+        limit = None if shape is None else 8 * int(np.prod(shape)) + 4096  # the decoders, the checksum, headers
         try:
             if not stat.S_ISREG(os.lstat(p).st_mode):  # a link, a FIFO, a folder: not ours, never opened
                 return None

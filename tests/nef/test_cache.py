@@ -70,6 +70,16 @@ def test_get_put_hit_miss(tmp_path):
     assert [f.name for f in path.parent.iterdir()] == [path.name]  # no temp files left
 
 
+def test_a_get_that_knows_the_shape_hits(tmp_path):
+    """The compile always asks with the decoders' shape: the read's size limit must admit the entry."""
+    c = C.DecoderCache(tmp_path)
+    k = c.key(x=1)
+    for shape in ((1, 1), (4096, 3)):
+        D = np.random.default_rng(0).standard_normal(shape)
+        c.put(k, D)
+        np.testing.assert_array_equal(c.get(k, shape=shape), D)
+
+
 def test_corrupt_file_is_a_miss(tmp_path):
     c = C.DecoderCache(tmp_path)
     k = c.key(x=1)

@@ -10,6 +10,8 @@ through :mod:`nspec.files`). Problems are NS403 diagnostics at the spec's
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -82,7 +84,8 @@ def check(data: Any, where: str, loc: SourceLoc | None = None) -> dict[str, Any]
             if key not in sec:
                 raise fail(f"hardware profile {where}: '{section}.{key}' is missing")
             v = sec[key]
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) if typ is float else isinstance(v, typ)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) if typ is float \
+                else isinstance(v, typ)
             if typ is int and ok and v <= 0 and key not in ("weight_exp",):
                 raise fail(f"hardware profile {where}: '{section}.{key}' must be > 0 (got {v})")
             if not ok:
