@@ -40,7 +40,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _dry_run(exp, Store(out), args.retry_failed, out)
     try:
         stats = sweep.run(exp, out, scheduler=args.scheduler, workers=args.workers,
-                          retry_failed=args.retry_failed, progress=not args.quiet)
+                          retry_failed=args.retry_failed, progress=not args.quiet, budget=budget_of(args))
     except StoreBusy as e:
         raise _usage(str(e)) from None
     store = Store(out)
@@ -58,7 +58,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _budget_env(args: argparse.Namespace) -> None:
-    """--max-memory / --max-steps, checked, handed to every trial (local or Dask worker) as the environment."""
+    """--max-memory / --max-steps, checked, for this process (loading the experiment checks its specs)."""
     import os
 
     from ..cli import budget_of

@@ -56,6 +56,7 @@ class Trial:
     decoder_cache: bool
     spec: Loaded  # the overridden spec: data, text, positions into base and experiment files
     sources: dict[str, str] = field(repr=False, default_factory=dict)  # file -> text, to render errors
+    budget: Any = None  # the sweep's nspec.budget.Budget, carried to the worker (None: the worker's default)
 
     @property
     def spec_sha256(self) -> str:

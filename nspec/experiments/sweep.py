@@ -11,6 +11,8 @@ elsewhere (a trial that kills ``allowed-failures`` workers is recorded failed).
 
 from __future__ import annotations
 
+import dataclasses
+
 import logging
 import os
 import sys
@@ -94,17 +96,18 @@ def _meta(exp: LoadedExperiment) -> dict:
 
 def run(exp: LoadedExperiment, results_dir, *, scheduler: str | None = None, workers: int | None = None,
         retry_failed: bool = False, client=None, progress: bool = True,
-        on_row: Callable[[dict, Stats, object], None] | None = None) -> Stats:
-    """Run the sweep; returns counts. Rows already written survive an interrupt (KeyboardInterrupt)."""
+        on_row: Callable[[dict, Stats, object], None] | None = None, budget=None) -> Stats:
+    """Run the sweep; returns counts. Rows already written survive an interrupt (KeyboardInterrupt).
+    ``budget`` (an nspec.budget.Budget) goes with every trial to its worker."""
     store = Store(results_dir)
     store.lock()
     try:
-        return _run(exp, store, scheduler, workers, retry_failed, client, progress, on_row)
+        return _run(exp, store, scheduler, workers, retry_failed, client, progress, on_row, budget)
     finally:
         store.unlock()
 
 
-def _run(exp, store: Store, scheduler, workers, retry_failed, client, progress, on_row) -> Stats:
+def _run(exp, store: Store, scheduler, workers, retry_failed, client, progress, on_row, budget) -> Stats:
     start = time.perf_counter()
     p = plan(exp, store, retry_failed)
     store.write_meta(_meta(exp))
@@ -130,7 +133,8 @@ def _run(exp, store: Store, scheduler, workers, retry_failed, client, progress, 
     last_table = time.perf_counter()
     try:
         for t in p.todo:
-            futures[client.submit(run_trial, t, key=f"nspec-trial-{t.key}-{__version__}", pure=False)] = t
+            task = dataclasses.replace(t, budget=budget) if budget is not None else t
+            futures[client.submit(run_trial, task, key=f"nspec-trial-{t.key}-{__version__}", pure=False)] = t
         for fut in as_completed(futures):
             trial = futures.pop(fut)
             try:

@@ -41,7 +41,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     row = base_row(trial)
     start = time.perf_counter()
     try:
-        budget = Budget.default()  # the sweep's --max-memory / --max-steps reach workers as the environment
+        budget = trial.budget or Budget.default()  # the sweep's --max-memory / --max-steps, on any worker
         ls, diags = check(trial.spec, budget)
         if ls is None:
             raise NSpecError(diags, trial.sources)
