@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import re
 import sys
 import tempfile
 import time
@@ -45,8 +46,13 @@ def case_for(seed: int, stage: str, index: int) -> F.Case:
     return case
 
 
-def _key(out: F.Outcome) -> str:
-    return f"{out.status} | {out.where} | {out.detail.split(':')[0][:60]}"
+def _key(out: F.Outcome, case: F.Case) -> str:
+    """What tells findings apart: the exception and its place, or (with no place) the kind of mutation."""
+    if out.where:
+        return f"{out.status} | {out.where} | {out.detail.split(':')[0][:60]}"
+    what = re.sub(r"\b(connections|stack)\.\d+", r"\1.N", case.what)
+    what = re.sub(r"\b(u|e|n|p|chain)\d+\b", "OBJ", what)
+    return f"{out.status} | {what[:90]}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,13 +76,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"# {case.what} (target {case.target}, must_reject={case.must_reject})\n{case.text}")
         jobs = [((args.seed, stage, int(index)), stage)]
     else:
-        jobs = [((args.seed, stage, i), stage) for stage, n in (("validate", args.validate), ("compile", args.compile))
+        jobs = [((args.seed, stage, i), stage) for stage, n in (("compile", args.compile), ("validate", args.validate))
                 for i in range(n)]
 
     from tqdm import tqdm
 
     counts = {s: collections.Counter() for s in ("validate", "compile")}
+    interrupted = False
     findings: dict[str, str] = {}
+    kinds: collections.Counter = collections.Counter()
     t0 = time.time()
     pool = F.Pool(work, jobs=args.jobs, mem_bytes=int(args.mem_gib * 2**30), limit_s=args.limit,
                   make=lambda job: case_for(*job))
@@ -86,10 +94,11 @@ def main(argv: list[str] | None = None) -> int:
             counts[stage][out.status] += 1
             if out.status in ("ok", "rejected"):
                 continue
-            key = _key(out)
+            case = case or case_for(seed, stage, index)
+            key = _key(out, case)
+            kinds[key] += 1
             if key in findings:
                 continue
-            case = case or case_for(seed, stage, index)
             name = f"{len(findings):03d}-{out.status}-{stage}-{index}.yaml"
             findings[key] = name
             header = (f"# {out.status}: {out.detail}\n# where: {out.where}\n# mutation: {case.what}\n"
@@ -99,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
             (out_dir / "findings" / name).write_text(header + text, encoding="utf-8", errors="replace")
             if args.only:
                 print(header)
+    except KeyboardInterrupt:  # stop early (Ctrl-C, timeout -s INT) and report what ran
+        interrupted = True
     finally:
         pool.close()
     elapsed = time.time() - t0
@@ -106,11 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{'stage':10}" + "".join(f"{s:>17}" for s in STATUSES))
     for stage, c in counts.items():
         print(f"{stage:10}" + "".join(f"{c[s]:>17,}" for s in STATUSES))
+    if interrupted:
+        print("\ninterrupted: the counts are of the cases that ran")
     print(f"\n{len(findings)} distinct findings in {out_dir / 'findings'}; {elapsed:.0f} s")
     for key, name in findings.items():
-        print(f"  {name}: {key}")
-    summary = {"seed": args.seed, "elapsed_s": round(elapsed), "counts": {k: dict(v) for k, v in counts.items()},
-               "findings": findings}
+        print(f"  {name} (x{kinds[key]}): {key}")
+    summary = {"seed": args.seed, "elapsed_s": round(elapsed), "interrupted": interrupted,
+               "counts": {k: dict(v) for k, v in counts.items()},
+               "findings": {name: {"key": key, "count": kinds[key]} for key, name in findings.items()}}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     fatal = sum(c[s] for c in counts.values() for s in FATAL)
     return 1 if fatal else 0

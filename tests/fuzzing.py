@@ -439,7 +439,8 @@ def _mutate_key(d: Draw, spec: dict) -> tuple[str, str | None]:
     if m and d.coin(0.5):
         key = d.choice(list(m))
         del m[key]
-        must = key in REQUIRED and not (key == "name" and path != ())
+        must = key in REQUIRED and not (key == "name" and path != ()) and \
+            not (key in ("value", "function", "host") and path[:1] != ("inputs",))
         return f"del {'.'.join(map(str, path + (key,)))}", "validate" if must else None
     key = d.choice(["n_nuerons", "unknown", "__class__", "<<", "1", "from_", "x" * 10_000])
     m[Raw("<<") if key == "<<" else key] = Raw("*a") if key == "<<" else 1
@@ -490,9 +491,9 @@ def _mutate_path(d: Draw, spec: dict) -> tuple[str, str | None]:
         spec["layers"]["net"]["weights"] = p
     elif where == "mjcf":
         spec["robot"] = {"mjcf": p}
-    else:
-        where = "profile"
+    else:  # read only by the loihi target
         spec["targets"] = {"loihi": {"profile": p}}
+        return f"profile file = {p!r}", None
     return f"{where} file = {p!r}", "compile"
 
 
