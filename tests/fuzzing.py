@@ -38,10 +38,9 @@ import re
 import shutil
 import signal
 import stat
-import sys
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -333,14 +332,14 @@ RAW_VALUES = (  # YAML oddities, as written in the file
 )
 BAD_SYNTAX = (  # rejected wherever an expression stands
     "x.__class__", "__import__('os')", "lambda: 0", "10 ** 10 ** 10", "9 ** 9 ** 9", "undefined_name", "sin()",
-    "sin(x, x)", "x +", "'string'", "x if x else x", "open('/etc/passwd')", "x[100]",
+    "sin(x, x)", "x +", "'string'", "open('/etc/passwd')", "x[100]",
 )
 NON_FINITE = (  # NaN or inf at some eval points of a radius-1 ensemble
     "sqrt(x)", "log(x - 2)", "exp(1000 * x)", "1 / (x - x)", "arcsin(2 * x)", "0 * x + 1e308 * 10",
 )
 EXPRESSIONS = BAD_SYNTAX + NON_FINITE + (
     "x[" * 50 + "0" + "]" * 50, "x[0:1000000000]", "[x] * 100000", "(" * 200 + "x" + ")" * 200, "t ** t",
-    "max(x) ** 1e10",
+    "max(x) ** 1e10", "x if x else x",
 )
 REFS = ("nowhere", "e0[", "e0[99]", "e0[0:100000000]", "e0[-5]", "e0[::0]", "e0[0, 99]", "0bad", "e0 e0", "", "u0.x")
 SIZES = {  # in the bounds of the schema, yet absurd to allocate
@@ -661,8 +660,7 @@ def _check_rejection(e, spec_path: Path, text: str) -> Outcome:
 
 
 def _guard(fn: Callable[[], Outcome]) -> Outcome:
-    from nspec.diagnostics import NSpecError  # noqa: F401 - the caller's errors are sorted in fn
-
+    """Run fn, turning whatever escapes it into an Outcome (fn itself sorts out NSpecError)."""
     try:
         return fn()
     except Hang:
@@ -753,40 +751,27 @@ def run(case: Case, box: Sandbox, stage: str, limit_s: float) -> Outcome:
 
 
 def minimize(case: Case, box: Sandbox, stage: str, limit_s: float, target: Outcome, budget: int = 60) -> Case:
-    """Greedily drop top-level entries, mapping entries and list items while the same failure repeats."""
+    """Greedily drop mapping entries and list items (outermost first) while the same failure repeats."""
     if case.spec is None:
         return case
-    spec = _copy(case.spec)
-    tries = 0
 
     def same(s: dict) -> bool:
         o = run(Case(to_yaml(s), case.what, case.must_reject, s, case.target), box, stage, limit_s)
-        return o.status == target.status and o.where == target.where and o.detail.split(":")[0] == \
-            target.detail.split(":")[0]
+        return (o.status, o.where, o.detail.split(":")[0]) == (target.status, target.where,
+                                                                target.detail.split(":")[0])
 
-    changed = True
+    spec, tries, changed = _copy(case.spec), 0, True
     while changed and tries < budget:
         changed = False
         for path in sorted(_paths(spec), key=len):
-            if tries >= budget:
-                break
-            try:
-                parent = _get(spec, path[:-1])
-            except (KeyError, IndexError, TypeError):
-                continue
-            if path[:-1] == () and path[-1] in ("nspec", "name"):
+            if path in (("nspec",), ("name",)) or tries >= budget:
                 continue
             trial = _copy(spec)
-            tp = _get(trial, path[:-1])
-            try:
-                del tp[path[-1]]
-            except (KeyError, IndexError, TypeError):
-                continue
+            del _get(trial, path[:-1])[path[-1]]
             tries += 1
             if same(trial):
                 spec, changed = trial, True
                 break
-            del parent  # keep the original
     return Case(to_yaml(spec), case.what, case.must_reject, spec, case.target)
 
 
