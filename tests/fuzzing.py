@@ -428,7 +428,7 @@ def _mutate_size(d: Draw, spec: dict) -> tuple[str, str | None]:
 
 
 REQUIRED = ("nspec", "name", "n_neurons", "dimensions", "of", "from", "to", "value", "function", "host", "error",
-            "input", "stack", "type", "units", "filters", "kernel", "uniform", "triangular", "choice", "u0", "e0")
+            "input", "stack", "type", "units", "filters", "kernel", "uniform", "triangular", "choice", "e0")
 
 
 def _mutate_key(d: Draw, spec: dict) -> tuple[str, str | None]:
