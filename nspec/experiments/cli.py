@@ -25,6 +25,7 @@ def _fmt(v) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from ..cli import budget_of
     from ..diagnostics import render_text
     from . import experiment, sweep
     from .results import Store, StoreBusy
