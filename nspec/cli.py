@@ -94,6 +94,15 @@ def budget_of(args: argparse.Namespace):
         raise UsageError(f"--max-memory/--max-steps: {e}") from None
 
 
+def figure_flags(p: argparse.ArgumentParser, default: str | None = "png") -> None:
+    """``--figure-format png|svg|pdf``: the file format of the figures a command writes."""
+    from .plots import FORMATS
+
+    p.add_argument("--figure-format", choices=FORMATS, default=default,
+                   help=f"file format of the figures ({', '.join(FORMATS)}; default {default or 'png'}"
+                        + (", or the -o file's suffix)" if default is None else ")"))
+
+
 def budget_flags(p: argparse.ArgumentParser, steps: bool = False) -> None:
     p.add_argument("--max-memory", metavar="SIZE",
                    help="refuse specs estimated to need more memory, e.g. 4G (default: $NSPEC_MAX_MEMORY, "
@@ -223,19 +232,67 @@ def _artifact_or_spec(path: str, target: str, args: argparse.Namespace, duration
     return _compile(path, target, args, duration)
 
 
+def _overlays(specs: list[str], probes, params: dict) -> dict[str, str]:
+    """``--overlay PROBE=REFERENCE`` flags as {probe: reference}, checked before running: the probe exists, and
+    the reference is another probe or an expression of t (and the spec's params)."""
+    import numpy as np
+
+    from .plots import reference_values
+
+    out = {}
+    for text in specs or ():
+        probe, sep, ref = text.partition("=")
+        probe, ref = probe.strip(), ref.strip()
+        if not sep or not ref:
+            raise UsageError(f"--overlay '{text}': give PROBE=EXPRESSION (of t) or PROBE=OTHER_PROBE")
+        if probe not in probes:
+            from .diagnostics import did_you_mean
+
+            hint = did_you_mean(probe, probes)
+            raise UsageError(f"--overlay '{text}': no probe '{probe}'" + (f"; {hint}" if hint else "")
+                             + f" (probes: {', '.join(probes) or 'none'})")
+        if ref not in probes:
+            reference_values(ref, np.zeros(1), params)  # NS23x now, not after the run
+        out[probe] = ref
+    return out
+
+
+def _probe_figures(art, data, kinds, overlays: dict[str, str], fmt: str, names: dict[str, str], out) -> list:
+    """One figure per probe and one per ``--overlay``, saved into the run folder ``out``."""
+    from .outputs import file_name
+    from .plots import overlay_figure, probe_figure, save
+
+    common = {"spec": art.graph.name, "target": art.target}
+    written = []
+    for name, rel in names.items():
+        if name not in data:
+            continue
+        k = kinds[name]
+        if name in overlays:
+            ref = overlays[name]
+            other = data[ref] if ref in kinds and ref in data else ref
+            fig = overlay_figure(data["t"], data[name], other, name, k["what"], synapse=k["synapse"],
+                                 reference_label=ref, params=dict(art.graph.params), **common)
+            written.append(out.write(file_name(name, f"_overlay.{fmt}"), lambda f: save(fig, f, fmt)))
+        fig = probe_figure(data["t"], data[name], name, k["what"], synapse=k["synapse"], **common)
+        written.append(out.write(rel, lambda f: save(fig, f, fmt)))
+    return written
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .budget import enforce_run
     from .outputs import check_run_dir, file_name, run_dir
-    from .plots import probe_plot
 
     check_run_dir(args.output)
     art, ls = _artifact_or_spec(args.spec, args.target, args, args.duration)
     video = 240 * 320 * 3 * 30.0 if getattr(args, "video", False) else 0.0  # robots.loop.run's frames
     enforce_run(art, args.duration, budget_of(args), ls, video)
     kinds = art.io()["probes"]
-    pngs = {} if args.no_plots else {name: file_name(name, ".png") for name in kinds}  # checked before running
+    fmt = args.figure_format
+    overlays = _overlays(args.overlay, kinds, dict(art.graph.params))
+    figures = {} if args.no_plots else {name: file_name(name, f".{fmt}") for name in kinds}  # checked before running
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
         from .robots.cli import run_robot
@@ -244,13 +301,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     sim = art.simulator()
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))
-    written = [out.write(png, lambda f: probe_plot(name, data["t"], data[name], kinds[name]["what"], f))
-               for name, png in pngs.items() if name in data]
+    written = _probe_figures(art, data, kinds, overlays, fmt, figures, out)
     print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
     rates = sim.layer_rates() if hasattr(sim, "layer_rates") else {}
     if rates:
         print("mean firing rate per layer: " + ", ".join(f"{k} {v:.1f} Hz" for k, v in rates.items()))
-    print(f"wrote {out.root / 'probes.npz'}" + (f" and {len(written)} plot(s)" if written else ""))
+    print(f"wrote {out.root / 'probes.npz'}" + (f" and {len(written)} figure(s) ({fmt})" if written else ""))
     if len(data) == 1:
         print("note: the spec has no probes, so nothing was recorded", file=sys.stderr)
     return EXIT_OK
@@ -272,7 +328,7 @@ def cmd_plot_tuning(args: argparse.Namespace) -> int:
 
     from . import ir
     from .nef import neurons
-    from .plots import tuning_plot
+    from .plots import FORMATS, save, tuning_figure
 
     art, _ = _artifact_or_spec(args.spec, "cpu", args)
     ens = {e.name: e for e in art.graph.of_type(ir.Ensemble)}
@@ -290,9 +346,12 @@ def cmd_plot_tuning(args: argparse.Namespace) -> int:
     rates = neurons.rates(e.neuron.kind, J, e.neuron.params(), art.graph.dt)
     from .outputs import file_name, write_file
 
-    out = Path(args.output or file_name(args.ensemble, "_tuning.png"))
-    write_file(out, lambda f: tuning_plot(e.name, x * e.radius, rates, e.neuron.kind, f,
-                                          "x" if e.represented == 1 else "x along each neuron's encoder"))
+    suffix = Path(args.output).suffix.lstrip(".") if args.output else ""
+    fmt = args.figure_format or (suffix if suffix in FORMATS else "png")
+    out = Path(args.output or file_name(args.ensemble, f"_tuning.{fmt}"))
+    fig = tuning_figure(x * e.radius, rates, e.name, e.neuron.kind, spec=art.graph.name,
+                        xlabel="x" if e.represented == 1 else "x along each neuron's encoder")
+    write_file(out, lambda f: save(fig, f, fmt))
     print(f"wrote {out}")
     return EXIT_OK
 
@@ -350,8 +409,12 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run a spec (compiled on the fly) or an artifact directory.")
     r.add_argument("spec", metavar="SPEC|DIR")
     r.add_argument("--duration", type=number(), default=1.0, help="simulated seconds (default 1)")
-    r.add_argument("-o", "--output", default="out", metavar="DIR", help="where to write probes.npz and PNGs")
+    r.add_argument("-o", "--output", default="out", metavar="DIR", help="where to write probes.npz and figures")
     r.add_argument("--no-plots", action="store_true", help="write probes.npz only")
+    r.add_argument("--overlay", action="append", metavar="PROBE=REF",
+                   help="also draw PROBE against REF, an expression of t (e.g. 'sin(2*pi*t)') or another probe; "
+                        "repeatable")
+    figure_flags(r)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--video", action="store_true", help="robot specs: an mp4 of the tracking camera")
     r.add_argument("--video-camera", metavar="CAMERA", help="robot specs: the camera to film (default: track)")
@@ -370,7 +433,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = plots.add_parser("tuning", help="tuning curves of an ensemble's neurons")
     t.add_argument("spec", metavar="SPEC|DIR")
     t.add_argument("ensemble", metavar="ENSEMBLE")
-    t.add_argument("-o", "--output", metavar="FILE.png")
+    t.add_argument("-o", "--output", metavar="FILE", help="default ENSEMBLE_tuning.png (or .svg, .pdf)")
+    figure_flags(t, default=None)
     add_root(t)
     t.set_defaults(func=cmd_plot_tuning)
 

@@ -113,6 +113,7 @@ CODES: dict[str, str] = {
     "NS405": "memory estimate over the budget",
     "NS406": "too many steps",
     "NS407": "work limited to a budget",
+    "NS420": "figure reference does not fit its probe",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",

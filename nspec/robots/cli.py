@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 EXIT_OK = 0
-VISION_SCALE = 1 / np.pi  # vision nets predict the target's rover-frame (x, y) / pi
+from .plots import VISION_SCALE  # vision nets predict the target's rover-frame (x, y) / pi
 
 
 def run_robot(art, args: argparse.Namespace, out) -> int:
@@ -32,15 +32,23 @@ def run_robot(art, args: argparse.Namespace, out) -> int:
     out.write("data.npz", lambda f: np.savez(f, **res.data))
     written = []
     if not args.no_plots:
-        if "rover_xy" in res.data:
-            written.append(out.write("trajectory.png", lambda f: plots.trajectory(res.data, res.metrics, f,
-                                                                                  art.graph.name)))
-        if "ctrl" in res.data and len(res.data["actuators"]):
-            written.append(out.write("controls.png", lambda f: plots.controls(res.data, f)))
+        from ..plots import save
+
+        fmt = getattr(args, "figure_format", None) or "png"
+        name = f"{art.graph.name} · {art.target}"
         vis = getattr(args, "vision_probe", None) or "vision"
-        if f"probe:{vis}" in res.data and "target_rel" in res.data:
-            written.append(out.write("vision.png", lambda f: plots.vision(
-                res.data["t"], res.data[f"probe:{vis}"], res.data["target_rel"] * VISION_SCALE, f, f"probe {vis}")))
+        figures = {}
+        if "rover_xy" in res.data:
+            figures["trajectory"] = lambda: plots.trajectory(res.data, res.metrics, name)
+            figures["rover_figure"] = lambda: plots.rover_figure(res.data, metrics, vis)
+        if "ctrl" in res.data and len(res.data["actuators"]):
+            figures["controls"] = lambda: plots.controls(res.data, title=name)
+        traces = plots.vision_traces(res.data, vis)
+        if traces is not None:
+            figures["vision"] = lambda: plots.vision(res.data["t"], *traces, f"probe {vis}", name)
+        for stem, draw in figures.items():
+            fig = draw()
+            written.append(out.write(f"{stem}.{fmt}", lambda f: save(fig, f, fmt)))
     if video and res.frames:
         import tempfile
 
