@@ -114,7 +114,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     path = Path(args.results)
     if not (path / "results.csv").is_file() and not path.is_file():
         raise _usage(f"{path} holds no results.csv (give a results directory written by nspec sweep)")
-    s = summarize(path, args.output, plots=not args.no_plots)
+    s = summarize(path, args.output, plots=not args.no_plots, figure_format=args.figure_format)
     if s["warnings"]:
         from ..diagnostics import render_text
 
@@ -129,7 +129,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
-    from ..cli import add_root, budget_flags, number
+    from ..cli import add_root, budget_flags, figure_flags, number
 
     s = sub.add_parser("sweep", help="run an experiment's trials on Dask, resuming where a previous run stopped",
                        description="Run every trial of an experiment file (overrides x seeds x targets) on a "
@@ -148,9 +148,10 @@ def register(sub) -> None:
 
     m = sub.add_parser("summarize", help="means with bootstrap 95%% CIs of a sweep's results, and plots",
                        description="Group a sweep's results by target and swept parameters; print means with "
-                       "bootstrap 95%% confidence intervals and draw one comparison PNG per metric.")
+                       "bootstrap 95%% confidence intervals and draw one comparison figure per metric.")
     m.add_argument("results", metavar="RESULTS", help="results directory (or its results.csv)")
     m.add_argument("-o", "--output", metavar="DIR", help="where to write the plots (default: RESULTS/plots)")
     m.add_argument("--no-plots", action="store_true", help="print the table only")
+    figure_flags(m)
     m.add_argument("--format", choices=("text", "json"), default="text", help="output format")
     m.set_defaults(func=cmd_summarize)

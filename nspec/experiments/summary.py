@@ -72,8 +72,13 @@ def _columns(rows: list[dict], meta: dict) -> tuple[list[str], list[str]]:
     return [c for c in cols if c not in numeric], numeric  # a guess without sweep.json
 
 
-def summarize(results, plots_dir=None, plots: bool = True) -> dict:
-    """Group the results in RESULTS (a directory or its results.csv); draw plots unless plots=False."""
+def summarize(results, plots_dir=None, plots: bool = True, figure_format: str = "png") -> dict:
+    """Group the results in RESULTS (a directory or its results.csv).
+
+    Unless plots=False, one Figure per metric is in the result's "figures" (metric -> Figure) and is
+    saved into ``plots_dir`` (default RESULTS/plots) as ``figure_format``; "plots" lists the files.
+    matplotlib's backend is left as it is, so the figures show inline in a notebook.
+    """
     path = Path(results)
     directory = path if path.is_dir() else path.parent
     warnings: list = []
@@ -102,9 +107,10 @@ def summarize(results, plots_dir=None, plots: bool = True) -> dict:
     out = {"name": meta.get("name", directory.name), "params": params, "metrics": metrics,
            "trials": len(rows), "ok": sum(g.n_ok for g in groups.values()),
            "failed": sum(g.n_failed for g in groups.values()), "groups": list(groups.values()), "plots": [],
+           "figures": {},
            "warnings": warnings}
     if plots and rows and metrics:
-        out["plots"] = draw(out, Path(plots_dir) if plots_dir else directory / "plots")
+        out["plots"] = draw(out, Path(plots_dir) if plots_dir else directory / "plots", figure_format)
     return out
 
 
@@ -135,6 +141,7 @@ def to_json(summary: dict) -> str:
               for g in summary["groups"]]
     from ..diagnostics import to_dict
 
+    summary = {k: v for k, v in summary.items() if k != "figures"}
     return json.dumps({**summary, "groups": groups, "plots": [str(p) for p in summary["plots"]],
                        "warnings": [to_dict(w) for w in summary.get("warnings", ())]}, indent=2)
 
@@ -149,23 +156,18 @@ def _x_axis(summary: dict) -> str | None:
     return numeric[0] if len(numeric) == 1 else None
 
 
-def draw(summary: dict, directory: Path) -> list[Path]:
-    """One PNG per metric: mean and 95% CI against the swept parameter, or as bars per group."""
-    import matplotlib
+def figures(summary: dict) -> dict[str, object]:
+    """One Figure per metric: mean and 95% CI against the swept parameter, or as bars per group."""
+    from ..plots import new_figure
 
-    from ..outputs import claim_dir, write_file
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    claim_dir(directory, lambda d: all(p.is_file() and p.suffix == ".png" for p in d.iterdir()), "plots")
     x_param = _x_axis(summary)
-    written = []
+    out = {}
     for m in summary["metrics"]:
         groups = [g for g in summary["groups"] if m in g.stats]
         if not groups:
             continue
-        fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+        fig = new_figure(6.4, 4.0)
+        ax = fig.add_subplot()
         if x_param is not None:
             lines: dict[str, list[Group]] = {}
             for g in groups:
@@ -191,8 +193,18 @@ def draw(summary: dict, directory: Path) -> list[Path]:
         ax.set_ylabel(m)
         ax.set_title(f"{summary['name']}: {m} (mean, 95% CI)")
         ax.grid(alpha=0.3)
-        path = directory / f"{re.sub(r'[^A-Za-z0-9_.-]', '_', m)}.png"
-        write_file(path, lambda f: fig.savefig(f, dpi=110, format="png"))
-        plt.close(fig)
-        written.append(path)
-    return written
+        out[m] = fig
+    return out
+
+
+def draw(summary: dict, directory: Path, fmt: str = "png") -> list[Path]:
+    """Save :func:`figures` into ``directory`` (one file per metric, in ``fmt``); sets summary["figures"]."""
+    from ..outputs import OutputDir, claim_dir
+    from ..plots import FORMATS, save
+
+    claim_dir(directory, lambda d: all(p.is_file() and p.suffix.lstrip(".") in FORMATS for p in d.iterdir()),
+              "plots")
+    out = OutputDir(directory)
+    summary["figures"] = figures(summary)
+    return [out.write(f"{re.sub(r'[^A-Za-z0-9_.-]', '_', m)}.{fmt}", lambda f: save(fig, f, fmt, dpi=110))
+            for m, fig in summary["figures"].items()]

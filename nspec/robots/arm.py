@@ -501,19 +501,15 @@ def _label(row: dict) -> str:
     return f"adaptive ({row['target']})" if adapt else ctrl
 
 
-def plot_learning_curve(results_dirs, path) -> Path:
+def learning_curve_figure(results_dirs):
     """Normalised error against reach number, one line per controller (PD/PID once), 95% bootstrap bands.
 
     Reads the sweep's results.csv (one or more results directories); the
     points are reach 1, the means of reaches 1-10, ..., 41-50 (at their
-    centres) and reach 50.
+    centres) and reach 50. Returns a Figure.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ..experiments.results import read_table
+    from ..plots import new_figure
     from ..experiments.summary import bootstrap_ci
 
     groups: dict[str, list[dict]] = {}
@@ -521,7 +517,8 @@ def plot_learning_curve(results_dirs, path) -> Path:
         for r in read_table(Path(d)):
             if r.get("status") == "ok":
                 groups.setdefault(_label(r), []).append(r)
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+    fig = new_figure(6.4, 4.0)
+    ax = fig.add_subplot()
     for label, rows in sorted(groups.items()):
         if label in ("PD", "PID"):  # no network: identical on every target and seed
             rows = [r for r in rows if r["target"] == rows[0]["target"]]
@@ -535,11 +532,17 @@ def plot_learning_curve(results_dirs, path) -> Path:
     ax.set_title("adaptive arm, 0.9 kg payload: mean and 95% CI over seeds")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
-    from ..outputs import write_file
+    return fig
 
-    path = write_file(path, lambda f: fig.savefig(f, dpi=110, format="png"))
-    plt.close(fig)
-    return path
+
+def plot_learning_curve(results_dirs, path) -> Path:
+    """:func:`learning_curve_figure` saved to ``path`` (png, svg or pdf by its suffix)."""
+    from ..outputs import write_file
+    from ..plots import FORMATS, save
+
+    fmt = Path(path).suffix.lstrip(".").lower()
+    fig = learning_curve_figure(results_dirs)
+    return write_file(path, lambda f: save(fig, f, fmt if fmt in FORMATS else "png", dpi=110))
 
 
 if __name__ == "__main__":  # python -m nspec.robots.arm RESULTS_DIR... OUT.png

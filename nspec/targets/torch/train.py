@@ -113,6 +113,7 @@ def stack_ops(graph, name: str) -> list:
 def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "rmsprop",
           rate_reg: float | None = None, rate_reg_weight: float = 1e-2, batch_size: int = 64,
           val_split: float = 0.2, stack: str | None = None, output: str | None = None, plot: str | None = "",
+          figure_format: str | None = None,
           fresh: bool = False, seed: int = 0, device: str = "cpu", dtype: str = "float32",
           progress: bool = True, threads: int | None = None, root=None) -> TrainResult:
     """Train one layer stack of ``spec`` on ``data``; returns where the weights went and the curves.
@@ -189,10 +190,13 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
         result.rates = {o.name: float(r.mean()) for o, r in zip(neuron_ops, model.rates)}
     _save_npz(weights_path, kernels_to_file(st, shapes, model.kernels()))
     if plot is not None and epochs:
-        result.plot = Path(plot) if plot else weights_path.with_name(weights_path.stem + "_loss.png")
         from ...outputs import write_file
+        from ...plots import FORMATS
 
-        write_file(result.plot, lambda f: _plot(result, f))
+        suffix = Path(plot).suffix.lstrip(".").lower() if plot else ""
+        fmt = figure_format or (suffix if suffix in FORMATS else "png")
+        result.plot = Path(plot) if plot else weights_path.with_name(f"{weights_path.stem}_loss.{fmt}")
+        write_file(result.plot, lambda f: _plot(result, f, fmt))
     return result
 
 
@@ -217,22 +221,25 @@ def _save_npz(path: Path, arrays: dict) -> None:
     write_file(path, lambda f: np.savez(f, **arrays))
 
 
-def _plot(r: TrainResult, path) -> None:
-    import matplotlib
+def loss_figure(r: TrainResult):
+    """Training and held-out MSE per epoch (a Figure)."""
+    from ...plots import new_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig = new_figure(6.0, 3.5)
+    ax = fig.add_subplot()
     epochs = np.arange(1, len(r.train_loss) + 1)
     ax.semilogy(epochs, r.train_loss, label="training MSE")
     ax.semilogy(epochs, np.square(r.val_rmse), label="held-out MSE")
     ax.set_xlabel("epoch")
     ax.set_ylabel("MSE (rate mode)")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100, format="png")
-    plt.close(fig)
+    return fig
+
+
+def _plot(r: TrainResult, f, fmt: str) -> None:
+    from ...plots import save
+
+    save(loss_figure(r), f, fmt, dpi=100)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -241,7 +248,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     torch_target.require_torch()
     r = train(args.spec, args.data, args.epochs, lr=args.lr, optimizer=args.optimizer, rate_reg=args.rate_reg,
               rate_reg_weight=args.rate_reg_weight, batch_size=args.batch_size, val_split=args.val_split,
-              stack=args.stack, output=args.output, plot=args.plot or "", fresh=args.fresh, seed=args.seed,
+              stack=args.stack, output=args.output, plot=args.plot or "", figure_format=args.figure_format,
+              fresh=args.fresh, seed=args.seed,
               device=args.device, progress=not args.quiet, threads=args.threads, root=args.root)
     if r.train_loss:
         print(f"trained {args.epochs} epochs: training MSE {r.train_loss[-1]:.5g}, "
@@ -269,13 +277,14 @@ def register(subparsers) -> None:
     t.add_argument("--val-split", type=number(float, 0, strict=False, maximum=0.9), default=0.2, help="held-out fraction without x_val/y_val (0.2)")
     t.add_argument("--stack", help="which layer stack (needed when the spec has several)")
     t.add_argument("-o", "--output", metavar="FILE.npz", help="write here instead of the spec's weights file")
-    t.add_argument("--plot", metavar="FILE.png", help="loss-curve PNG (default: beside the weights)")
+    t.add_argument("--plot", metavar="FILE", help="loss-curve figure (default: beside the weights, _loss.png)")
     t.add_argument("--fresh", action="store_true", help="start from Glorot init, not the existing weights")
     t.add_argument("--seed", type=number(int, 0, strict=False), default=0)
     t.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     t.add_argument("--threads", type=number(int), help="torch CPU threads (default: torch's choice)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
-    from ...cli import add_root
+    from ...cli import add_root, figure_flags
 
+    figure_flags(t, default=None)
     add_root(t)
     t.set_defaults(func=cmd_train)
