@@ -292,7 +292,7 @@ def _marked_files(d: Path) -> list[str] | None:
     return [f for f in files if isinstance(f, str)] if isinstance(files, list) else None
 
 
-RUN_FILES = (".npz", ".png", ".json", ".mp4", ".gif")  # what an nspec run writes
+RUN_FILES = (".npz", ".png", ".svg", ".pdf", ".json", ".mp4", ".gif")  # what an nspec run writes
 
 
 def _earlier_run(d: Path) -> bool:
