@@ -298,3 +298,14 @@ def test_no_module_switches_the_backend():
     for path in (ROOT / "nspec").rglob("*.py"):
         text = path.read_text(encoding="utf-8")
         assert "matplotlib.use(" not in text and "matplotlib.pyplot" not in text and "import pyplot" not in text, path
+
+
+@pytest.mark.mujoco
+def test_robot_run_writes_its_figures_in_the_chosen_format(tmp_path):
+    pytest.importorskip("mujoco")
+    out = tmp_path / "out"
+    assert main(["run", str(ROOT / "specs" / "rover" / "rover_ideal.yaml"), "--duration", "1", "--quiet",
+                 "-o", str(out), "--figure-format", "svg"]) == 0
+    names = sorted(p.name for p in out.iterdir() if p.suffix == ".svg")
+    assert names == ["controls.svg", "rover_figure.svg", "trajectory.svg"]
+    assert all((out / n).read_bytes().startswith(MAGIC["svg"]) for n in names)
