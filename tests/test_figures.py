@@ -1,11 +1,9 @@
 """Figures: helpers return matplotlib Figures (titles, legends, lines), overlays against expressions and
 probes, sorted and subsampled rasters, svg/pdf output, the rover paper figure, and no backend switch."""
 
-import json
 import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
