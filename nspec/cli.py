@@ -99,8 +99,8 @@ def figure_flags(p: argparse.ArgumentParser, default: str | None = "png") -> Non
     from .plots import FORMATS
 
     p.add_argument("--figure-format", choices=FORMATS, default=default,
-                   help=f"file format of the figures ({', '.join(FORMATS)}; default {default or 'png'}"
-                        + (", or the -o file's suffix)" if default is None else ")"))
+                   help=f"file format of the figures ({', '.join(FORMATS)}; default "
+                        + ("the output file's suffix if it is one, else png)" if default is None else f"{default})"))
 
 
 def budget_flags(p: argparse.ArgumentParser, steps: bool = False) -> None:
@@ -251,8 +251,13 @@ def _overlays(specs: list[str], probes, params: dict) -> dict[str, str]:
             hint = did_you_mean(probe, probes)
             raise UsageError(f"--overlay '{text}': no probe '{probe}'" + (f"; {hint}" if hint else "")
                              + f" (probes: {', '.join(probes) or 'none'})")
-        if ref not in probes:
-            reference_values(ref, np.zeros(1), params)  # NS23x now, not after the run
+        size = probes[probe]["size"]
+        width = probes[ref]["size"] if ref in probes else reference_values(ref, np.zeros(1), params).shape[1]
+        if width not in (1, size):  # NS23x above and NS420 here come before the run
+            from .outputs import fail
+
+            raise fail("NS420", f"--overlay '{text}': the reference has {width} values per step; the probe "
+                       f"{probe} has {size}", "give a reference with one value per step or one per probe dimension")
         out[probe] = ref
     return out
 
@@ -292,6 +297,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     kinds = art.io()["probes"]
     fmt = args.figure_format
     overlays = _overlays(args.overlay, kinds, dict(art.graph.params))
+    if overlays and art.robot is not None:
+        raise UsageError("--overlay draws probes of a network run; a robot run draws its own figures "
+                         "(trajectory, controls, vision, rover_figure)")
     figures = {} if args.no_plots else {name: file_name(name, f".{fmt}") for name in kinds}  # checked before running
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo

@@ -196,6 +196,9 @@ def test_cli_run_writes_figures_in_the_chosen_format(tmp_path, capsys):
     assert main(["run", str(spec), "--duration", "0.05", "--quiet", "-o", str(out),
                  "--overlay", "a_out=sin(t"]) == 1
     assert "NS230" in capsys.readouterr().err
+    assert main(["run", str(spec), "--duration", "0.05", "--quiet", "-o", str(out),
+                 "--overlay", "a_out=[sin(t), cos(t)]"]) == 1
+    assert "NS420" in capsys.readouterr().err
 
 
 def test_cli_plot_tuning_format_from_flag_or_suffix(tmp_path):
