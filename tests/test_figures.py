@@ -310,3 +310,26 @@ def test_robot_run_writes_its_figures_in_the_chosen_format(tmp_path):
     names = sorted(p.name for p in out.iterdir() if p.suffix == ".svg")
     assert names == ["controls.svg", "rover_figure.svg", "trajectory.svg"]
     assert all((out / n).read_bytes().startswith(MAGIC["svg"]) for n in names)
+
+
+def test_loss_and_learning_curves_are_figures(tmp_path):
+    from nspec.targets.torch.train import TrainResult, loss_figure
+
+    r = TrainResult(weights=tmp_path / "w.npz", plot=None, train_loss=[1.0, 0.5, 0.25], val_rmse=[1.0, 0.8, 0.6])
+    ax = loss_figure(r).axes[0]
+    assert [line.get_label() for line in ax.lines] == ["training MSE", "held-out MSE"]
+    np.testing.assert_allclose(ax.lines[1].get_ydata(), [1.0, 0.64, 0.36])
+    from nspec.robots.arm import CURVE, learning_curve_figure, plot_learning_curve
+
+    d = tmp_path / "res"
+    d.mkdir()
+    cols = [c for c, _ in CURVE]
+    rows = ["trial,key,status,target,seed,robot.task.adapt,robot.controller.type," + ",".join(cols)]
+    for i, (adapt, ctrl) in enumerate([("true", "osc_pd")] * 3 + [("false", "osc_pd")] * 2):
+        rows.append(f"{i},k{i},ok,cpu,{i},{adapt},{ctrl}," + ",".join(str(100 - 10 * k) for k in range(len(cols))))
+    (d / "results.csv").write_text("\n".join(rows) + "\n")
+    ax = learning_curve_figure([d]).axes[0]
+    assert [line.get_label() for line in ax.lines[:2]] == ["PD (n=2)", "adaptive (cpu) (n=3)"]
+    np.testing.assert_allclose(ax.lines[1].get_ydata(), [100 - 10 * k for k in range(len(cols))])
+    path = plot_learning_curve([d], tmp_path / "curve.pdf")
+    assert path.read_bytes().startswith(MAGIC["pdf"])
