@@ -599,6 +599,9 @@ def _where(exc: BaseException) -> str:
     return f"{f.filename.split('/nspec/')[-1] if '/nspec/' in f.filename else f.filename}:{f.lineno} ({f.name})"
 
 
+MAX_CASE_STEPS = 200_000  # steps of a case's 50 ms run: dt >= 0.25 us
+
+
 class Sandbox:
     """A folder per worker: ``case/`` (the cwd of a case, holding spec.yaml), ``sentinel/`` (must stay untouched)."""
 
@@ -611,6 +614,9 @@ class Sandbox:
         if not (self.sentinel / "fifo").exists():
             os.mkfifo(self.sentinel / "fifo")
         os.environ["NSPEC_CACHE_DIR"] = str(root / "cache")
+        # a case has seconds, not minutes: a run longer than this is refused by nspec's own step budget
+        # (NS406, a rejection), as a user's would be under --max-steps
+        os.environ["NSPEC_MAX_STEPS"] = str(MAX_CASE_STEPS)
         self.before = self.listing()
 
     def listing(self) -> dict[str, tuple]:
