@@ -10,6 +10,7 @@ except PackageNotFoundError:  # running from a source tree without an install
 
 from .diagnostics import NSpecError  # noqa: E402
 from .schema import LoadedSpec, load, loads  # noqa: E402
+from .builder import Builder  # noqa: E402
 
 
 def compile(spec, target: str = "cpu", **kwargs):  # noqa: A001 - the natural name for users
@@ -26,4 +27,4 @@ def open(directory):  # noqa: A001
     return open_artifact(directory)
 
 
-__all__ = ["NSpecError", "LoadedSpec", "compile", "load", "loads", "open", "__version__"]
+__all__ = ["Builder", "NSpecError", "LoadedSpec", "compile", "load", "loads", "open", "__version__"]

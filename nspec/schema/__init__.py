@@ -2,22 +2,25 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import inspect
 import math
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from pydantic import ValidationError
 
 from .. import expr, files
-from ..diagnostics import Diagnostic, NSpecError
+from ..diagnostics import Diagnostic, NSpecError, SourceLoc
 from .check import Checker, Facts
 from .errors import from_validation_error
-from .loader import Limits, Loaded, load_file, load_text
+from .loader import Limits, Loaded, Pos, load_file, load_text
 from .models import Spec, finite
 
-__all__ = ["LoadedSpec", "Spec", "check", "check_files", "load", "loads", "Limits"]
+__all__ = ["LoadedSpec", "Spec", "check", "check_files", "load", "loads", "to_yaml", "Limits"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,19 @@ class LoadedSpec:
 
     def loc(self, path: tuple, key: bool = False):
         return self.source.loc(path, key=key)
+
+    def to_yaml(self) -> str:
+        """The spec as YAML text that loads to an equal spec (see :func:`to_yaml`)."""
+        return to_yaml(self.spec)
+
+
+def to_yaml(spec: Spec) -> str:
+    """``spec`` written back as YAML: the keys it was given (defaults left out), in the schema's
+    order, so that loading the text gives an equal spec. Comments are not kept."""
+    import yaml
+
+    data = spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
+    return yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100)
 
 
 def _params(raw) -> dict[str, float]:
@@ -130,30 +146,75 @@ def load(path: str | os.PathLike, limits: Limits = Limits(), root: str | os.Path
     return _finish(load_file(path, limits, root=root), budget)
 
 
-def loads(text: str | bytes | dict, path: str = "<string>", limits: Limits = Limits(),
+def loads(text: str | bytes | dict, path: str | None = None, limits: Limits = Limits(),
           root: str | os.PathLike | None = None, budget=None) -> LoadedSpec:
     """Check spec text (or a dict of plain data); ``path`` names it in diagnostics and anchors relative paths.
 
-    A dict is written out as YAML first, so it passes exactly the checks a file does, and
-    diagnostics point into that text.
+    A dict is written out as YAML first, so it passes exactly the checks a file does; its
+    diagnostics point at the Python line that called ``loads`` and name the dict path
+    (``ensembles.a.n_neurons``). Its name is ``<dict>`` unless ``path`` is given.
     """
     if isinstance(text, dict):
-        text = _dict_text(text, str(path))
+        loaded = loaded_dict(text, path or "<dict>", {(): call_site()}, limits)
     elif not isinstance(text, (str, bytes, bytearray)):
         raise NSpecError([Diagnostic("NS108", f"a spec is text or a dict, not a {type(text).__name__}",
-                                     notes=("pass the YAML text, or a dict of plain data",))])
-    loaded = load_text(text, file=str(path), limits=limits)
+                                     call_site(), notes=("pass the YAML text, or a dict of plain data",))])
+    else:
+        loaded = load_text(text, file=str(path or "<string>"), limits=limits)
     if root is not None:
         loaded.root = str(Path(root).resolve())
     return _finish(loaded, budget)
 
 
-def _dict_text(data: dict, path: str) -> str:
+def call_site() -> SourceLoc | None:
+    """Where the first frame outside nspec is (the user's call): file, line and column."""
+    frame = sys._getframe(1)
+    while frame is not None and frame.f_globals.get("__name__", "").partition(".")[0] == "nspec":
+        frame = frame.f_back
+    if frame is None:
+        return None
+    col = inspect.getframeinfo(frame, context=0).positions.col_offset
+    # No end column: a diagnostic inside a value (an expression's column) must not shift into Python text.
+    return SourceLoc(frame.f_code.co_filename, frame.f_lineno, (col or 0) + 1)
+
+
+def loaded_dict(data: dict, name: str, sites: dict[tuple, SourceLoc | None], limits: Limits = Limits()) -> Loaded:
+    """A dict of plain data loaded as a file would be (through its YAML text), with every position
+    moved to the Python call site of the nearest enclosing path in ``sites`` (``()`` for the rest)."""
+    here = sites.get(()) or SourceLoc(name, 1, 1)
+    try:
+        loaded = load_text(_dict_text(data, name, here), file=name, limits=limits)
+    except NSpecError as e:  # a limit met while reading the text: at the call too
+        raise NSpecError([dataclasses.replace(d, loc=here) if d.loc and d.loc.file == name else d
+                          for d in e.diagnostics]) from None
+
+    def site(path: tuple) -> SourceLoc:
+        for i in range(len(path), 0, -1):
+            if sites.get(path[:i]) is not None:
+                return sites[path[:i]]
+        return here
+
+    loaded.positions = {p: Pos(site(p), site(p), False) for p in loaded.positions}
+    return loaded
+
+
+def _plain(value):
+    """Python data as YAML's plain types: tuples as lists, numpy arrays and scalars as their values."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist") and type(value).__module__ == "numpy":
+        return value.tolist()
+    return value
+
+
+def _dict_text(data: dict, path: str, loc: SourceLoc | None = None) -> str:
     import yaml
 
     try:
-        return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+        return yaml.safe_dump(_plain(data), sort_keys=False, allow_unicode=True)
     except (yaml.YAMLError, RecursionError, TypeError, ValueError) as e:
         kind = "nested too deeply" if isinstance(e, RecursionError) else str(e).split("\n")[0][:120]
-        raise NSpecError([Diagnostic("NS112", f"{path}: the dict is not plain data ({kind})",
+        raise NSpecError([Diagnostic("NS112", f"{path}: the dict is not plain data ({kind})", loc,
                                      notes=("use str, int, float, bool, None, lists and dicts only",))]) from None
