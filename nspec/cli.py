@@ -104,11 +104,18 @@ def budget_flags(p: argparse.ArgumentParser, steps: bool = False) -> None:
                             "else 1e7)")
 
 
+def _other_kinds() -> dict:
+    """Files that validate and lint check as another kind, by their top-level key."""
+    from .experiments import experiment
+
+    return {experiment.KEY: experiment.diagnostics}
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from .schema import check_files
 
     files = _expand(args.files)
-    specs, diags, sources = check_files(files, root=args.root, budget=budget_of(args))
+    specs, diags, sources = check_files(files, root=args.root, budget=budget_of(args), kinds=_other_kinds())
     if any(ls.spec.robot is not None for ls in specs):  # robot names against the MJCF (needs mujoco)
         from . import robots
 
@@ -146,7 +153,7 @@ def cmd_lint(args: argparse.Namespace) -> int:
         settings = replace(settings, ignore=settings.ignore | frozenset(args.ignore))
     if args.max_rmse is not None:
         settings = replace(settings, max_rmse=args.max_rmse)
-    diags, sources = lint_files(files, settings, root=args.root, budget=budget_of(args))
+    diags, sources = lint_files(files, settings, root=args.root, budget=budget_of(args), kinds=_other_kinds())
     _emit(diags, args.format, files, sources, {c: r.summary for c, r in RULES.items()})
     if args.format == "text":
         print(f"{len(files)} file(s) linted: {len(diags)} finding(s)" if diags else f"{len(files)} file(s) linted: clean",
@@ -309,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check spec files and report every problem with its location",
                        description="Check spec files (paths or globs) and report every problem found.")
     v.add_argument("files", nargs="+", metavar="FILE", help="spec files or globs such as 'specs/**/*.yaml'")
-    v.add_argument("--format", choices=("text", "json", "sarif"), default="text", help="output format")
+    v.add_argument("--format", choices=("text", "json", "sarif", "github"), default="text", help="output format")
     add_root(v)
     budget_flags(v)
     v.set_defaults(func=cmd_validate)

@@ -128,6 +128,17 @@ def loads(text: str, path: str = "<string>") -> LoadedExperiment:
     return _check(load_text(text, file=str(path)))
 
 
+KEY = "nspec_experiment"  # the top-level key that makes a YAML file an experiment file
+
+
+def diagnostics(source: Loaded) -> list[Diagnostic]:
+    """Every diagnostic of an experiment file already read (for ``nspec validate`` and ``lint``)."""
+    try:
+        return list(_check(source).warnings)
+    except NSpecError as e:
+        return e.diagnostics
+
+
 def _check(source: Loaded) -> LoadedExperiment:
     sources = {source.file: source.text}
     c = Collector()

@@ -191,13 +191,13 @@ def lint_spec(ls: LoadedSpec, settings: Settings) -> list[Diagnostic]:
     return out
 
 
-def lint_files(paths: list[str], settings: Settings | None = None, root=None, budget=None
+def lint_files(paths: list[str], settings: Settings | None = None, root=None, budget=None, kinds=None
                ) -> tuple[list[Diagnostic], dict[str, str]]:
     """Validate (within the memory ``budget``, an nspec.budget.Budget), then lint, every file; returns all
-    diagnostics and the sources read."""
+    diagnostics and the sources read. ``kinds``: checkers of other files, as for check_files."""
     from ..schema import check_files
 
-    specs, diags, sources = check_files(paths, root=root, budget=budget)
+    specs, diags, sources = check_files(paths, root=root, budget=budget, kinds=kinds)
     for ls in specs:
         try:
             diags.extend(lint_spec(ls, settings or load_settings(ls.base_dir.resolve())))

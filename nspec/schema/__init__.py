@@ -10,6 +10,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from pydantic import ValidationError
 
@@ -109,9 +110,13 @@ def check(loaded: Loaded, budget=None) -> tuple[LoadedSpec | None, list[Diagnost
     return result, found.diagnostics
 
 
-def check_files(paths: list[str], root: str | os.PathLike | None = None, budget=None
+def check_files(paths: list[str], root: str | os.PathLike | None = None, budget=None,
+                kinds: dict[str, Callable[[Loaded], list[Diagnostic]]] | None = None
                 ) -> tuple[list[LoadedSpec], list[Diagnostic], dict[str, str]]:
-    """Read and check several files: the valid specs, every diagnostic, and the sources read."""
+    """Read and check several files: the valid specs, every diagnostic, and the sources read.
+
+    ``kinds`` maps a top-level key to the checker of files of another kind: a file whose
+    mapping has that key (``nspec_experiment``) is checked by it instead of as a spec."""
     specs: list[LoadedSpec] = []
     diags: list[Diagnostic] = []
     sources: dict[str, str] = {}
@@ -122,6 +127,10 @@ def check_files(paths: list[str], root: str | os.PathLike | None = None, budget=
             diags.extend(e.diagnostics)
             continue
         sources[f] = loaded.text
+        other = next((k for k in (kinds or {}) if k in loaded.data), None)
+        if other is not None:
+            diags.extend(kinds[other](loaded))
+            continue
         ls, found = check(loaded, budget)
         diags.extend(found)
         if ls is not None:
