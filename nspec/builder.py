@@ -21,7 +21,7 @@ from __future__ import annotations
 import os
 
 from .diagnostics import Collector, NSpecError, SourceLoc
-from .schema import Limits, LoadedSpec, call_site, check, loaded_dict
+from .schema import Limits, LoadedSpec, call_site, check, loaded_dict, site_sources
 
 
 class Builder:
@@ -88,7 +88,7 @@ class Builder:
         result, diags = check(loaded, budget)
         diags = self._early.diagnostics + diags
         if result is None or self._early.has_errors:
-            raise NSpecError(diags, {loaded.file: loaded.text})
+            raise NSpecError(diags, site_sources(diags))
         return result
 
 

@@ -150,3 +150,48 @@ def test_validate_format_github(capsys):
     assert main(["validate", "--format", "github", bad]) == 1
     out = capsys.readouterr().out.strip().splitlines()
     assert out == [l for l in out if l.startswith("::error ")] and f"file={bad},line=5,col=7,title=NS110" in out[0]
+
+
+def test_pre_commit_hooks_pass_on_specs_and_experiments(capsys):
+    """Each hook's entry, given the files its pattern picks (as pre-commit passes them), exits 0."""
+    import re
+
+    import yaml
+
+    hooks = yaml.safe_load((ROOT / ".pre-commit-hooks.yaml").read_text())
+    staged = [str(Path(p).relative_to(ROOT)) for p in [EXAMPLES[1], *EXPERIMENTS]]  # channel.yaml
+    for hook in hooks:
+        argv = hook["entry"].split()
+        picked = [f for f in staged if re.search(hook["files"], f)]
+        assert argv[0] == "nspec" and picked == staged
+        assert main([*argv[1:], *(str(ROOT / f) for f in picked)]) == 0, hook["id"]
+
+
+def test_a_call_over_several_lines_is_reported_at_its_first():
+    b = nspec.Builder("multi")
+    at = line() + 1
+    b.ensemble(
+        "a",
+        n_neurons=0,
+        dimensions=1,
+    )
+    with pytest.raises(nspec.NSpecError) as e:
+        b.build()
+    assert e.value.diagnostics[0].loc.line == at
+
+
+def test_a_notebook_cell_gets_its_caret_line():
+    """Cells are not files; their text is in linecache, as IPython puts it there."""
+    import linecache
+
+    src = 'import nspec\nb = nspec.Builder("x")\nb.ensemble("a", n_neurons=0, dimensions=1)\nb.build()\n'
+    name = "/nonexistent/ipykernel_1/123.py"
+    linecache.cache[name] = (len(src), None, src.splitlines(True), name)
+    try:
+        with pytest.raises(nspec.NSpecError) as e:
+            exec(compile(src, name, "exec"), {"__name__": "__main__"})
+    finally:
+        linecache.cache.pop(name, None)
+    (d,) = e.value.diagnostics
+    assert (d.loc.file, d.loc.line) == (name, 3)
+    assert '   3 | b.ensemble("a", n_neurons=0, dimensions=1)' in str(e.value)

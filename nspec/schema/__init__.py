@@ -138,10 +138,11 @@ def check_files(paths: list[str], root: str | os.PathLike | None = None, budget=
     return specs, diags, sources
 
 
-def _finish(loaded: Loaded, budget=None) -> LoadedSpec:
+def _finish(loaded: Loaded, budget=None, python: bool = False) -> LoadedSpec:
+    """The checked spec, or NSpecError; ``python``: its diagnostics point at Python lines."""
     result, diags = check(loaded, budget)
     if result is None:
-        raise NSpecError(diags, {loaded.file: loaded.text})
+        raise NSpecError(diags, site_sources(diags) if python else {loaded.file: loaded.text})
     return result
 
 
@@ -165,14 +166,14 @@ def loads(text: str | bytes | dict, path: str | None = None, limits: Limits = Li
     """
     if isinstance(text, dict):
         loaded = loaded_dict(text, path or "<dict>", {(): call_site()}, limits)
-    elif not isinstance(text, (str, bytes, bytearray)):
+    elif isinstance(text, (str, bytes, bytearray)):
+        loaded = load_text(text, file=str(path or "<string>"), limits=limits)
+    else:
         raise NSpecError([Diagnostic("NS108", f"a spec is text or a dict, not a {type(text).__name__}",
                                      call_site(), notes=("pass the YAML text, or a dict of plain data",))])
-    else:
-        loaded = load_text(text, file=str(path or "<string>"), limits=limits)
     if root is not None:
         loaded.root = str(Path(root).resolve())
-    return _finish(loaded, budget)
+    return _finish(loaded, budget, python=isinstance(text, dict))
 
 
 def call_site() -> SourceLoc | None:
@@ -182,9 +183,22 @@ def call_site() -> SourceLoc | None:
         frame = frame.f_back
     if frame is None:
         return None
-    col = inspect.getframeinfo(frame, context=0).positions.col_offset
+    at = inspect.getframeinfo(frame, context=0).positions  # the call expression, from its first line
     # No end column: a diagnostic inside a value (an expression's column) must not shift into Python text.
-    return SourceLoc(frame.f_code.co_filename, frame.f_lineno, (col or 0) + 1)
+    return SourceLoc(frame.f_code.co_filename, at.lineno or frame.f_lineno, (at.col_offset or 0) + 1)
+
+
+def site_sources(diags: list[Diagnostic]) -> dict[str, str]:
+    """The Python source of each file the diagnostics point into, for their caret lines (from
+    linecache, which also holds notebook cells that are not files)."""
+    import linecache
+
+    out = {}
+    for f in {d.loc.file for d in diags if d.loc}:
+        text = "".join(linecache.getlines(f))
+        if text:
+            out[f] = text
+    return out
 
 
 def loaded_dict(data: dict, name: str, sites: dict[tuple, SourceLoc | None], limits: Limits = Limits()) -> Loaded:
@@ -194,8 +208,8 @@ def loaded_dict(data: dict, name: str, sites: dict[tuple, SourceLoc | None], lim
     try:
         loaded = load_text(_dict_text(data, name, here), file=name, limits=limits)
     except NSpecError as e:  # a limit met while reading the text: at the call too
-        raise NSpecError([dataclasses.replace(d, loc=here) if d.loc and d.loc.file == name else d
-                          for d in e.diagnostics]) from None
+        diags = [dataclasses.replace(d, loc=here) if d.loc and d.loc.file == name else d for d in e.diagnostics]
+        raise NSpecError(diags, site_sources(diags)) from None
 
     def site(path: tuple) -> SourceLoc:
         for i in range(len(path), 0, -1):
