@@ -195,3 +195,12 @@ def test_a_notebook_cell_gets_its_caret_line():
     (d,) = e.value.diagnostics
     assert (d.loc.file, d.loc.line) == (name, 3)
     assert '   3 | b.ensemble("a", n_neurons=0, dimensions=1)' in str(e.value)
+
+
+@pytest.mark.parametrize("name", ["1e3", "-2e-4", ".5", "2001-12-14", "yes", "0b11", "null", "a: b"])
+def test_strings_that_read_as_other_types_stay_strings(name):
+    """A dict (and to_yaml) write strings the loader would read as a number or a YAML 1.1 form quoted."""
+    ls = nspec.loads({"nspec": 1, "name": name, "inputs": {"u": {"function": "1e-3"}}})
+    assert ls.spec.name == name and ls.spec.inputs["u"].function == "1e-3"
+    again = nspec.loads(ls.to_yaml())
+    assert again.spec.name == name and again.spec.inputs["u"].function == "1e-3"

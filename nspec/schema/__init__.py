@@ -18,7 +18,7 @@ from .. import expr, files
 from ..diagnostics import Diagnostic, NSpecError, SourceLoc
 from .check import Checker, Facts
 from .errors import from_validation_error
-from .loader import Limits, Loaded, Pos, load_file, load_text
+from .loader import _FLOAT_12, Limits, Loaded, Pos, load_file, load_text
 from .models import Spec, finite
 
 __all__ = ["LoadedSpec", "Spec", "check", "check_files", "load", "loads", "to_yaml", "Limits"]
@@ -58,10 +58,23 @@ class LoadedSpec:
 def to_yaml(spec: Spec) -> str:
     """``spec`` written back as YAML: the keys it was given (defaults left out), in the schema's
     order, so that loading the text gives an equal spec. Comments are not kept."""
+    return yaml_text(spec.model_dump(mode="json", by_alias=True, exclude_unset=True))
+
+
+def yaml_text(data: dict) -> str:
+    """Plain data as YAML text that the loader reads back to the same data: PyYAML's safe dump,
+    with the strings the loader would read as numbers (YAML 1.2 floats such as ``1e3``) quoted."""
     import yaml
 
-    data = spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
-    return yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100)
+    class Dumper(yaml.SafeDumper):
+        pass
+
+    def text(dumper, value: str):
+        style = "'" if _FLOAT_12.match(value) else None
+        return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+    Dumper.add_representer(str, text)
+    return yaml.dump(data, Dumper=Dumper, sort_keys=False, allow_unicode=True, width=100)
 
 
 def _params(raw) -> dict[str, float]:
@@ -236,7 +249,7 @@ def _dict_text(data: dict, path: str, loc: SourceLoc | None = None) -> str:
     import yaml
 
     try:
-        return yaml.safe_dump(_plain(data), sort_keys=False, allow_unicode=True)
+        return yaml_text(_plain(data))
     except (yaml.YAMLError, RecursionError, TypeError, ValueError) as e:
         kind = "nested too deeply" if isinstance(e, RecursionError) else str(e).split("\n")[0][:120]
         raise NSpecError([Diagnostic("NS112", f"{path}: the dict is not plain data ({kind})", loc,
