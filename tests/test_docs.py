@@ -113,3 +113,17 @@ def test_documented_commands_run(block, workdir):
 def test_the_command_parser():
     assert commands("$ nspec a  # note\n\n# only a comment\nnspec b \\\n  --c 1\n") == ["nspec a", "nspec b --c 1"]
     assert commands("$ nspec a\noutput # not a command\n", console=True) == ["nspec a"]
+
+
+def test_the_readme_error_example_is_what_nspec_says(workdir):
+    """The README says where a bad value in its Python session is reported: check the claim."""
+    (block,) = [b for b in RUNNABLE if b[0].name == "README.md" and "nspec.Builder(" in b[4]]
+    cwd, env = workdir
+    script = cwd / "session.py"
+    script.write_text(block[4].replace("n_neurons=100", "n_neurons=0"))
+    r = subprocess.run([sys.executable, "session.py"], cwd=cwd, env=env, capture_output=True, text=True,
+                       timeout=TIMEOUT)
+    assert r.returncode == 1
+    claim = re.search(r"`(session\.py:\d+:\d+: NS\d+ [^`]*)`", (ROOT / "README.md").read_text()).group(1)
+    assert claim in r.stderr, r.stderr[-2000:]
+    assert 'a = b.ensemble("a", n_neurons=0, dimensions=1)' in r.stderr  # the line under it
