@@ -204,3 +204,14 @@ def test_strings_that_read_as_other_types_stay_strings(name):
     assert ls.spec.name == name and ls.spec.inputs["u"].function == "1e-3"
     again = nspec.loads(ls.to_yaml())
     assert again.spec.name == name and again.spec.inputs["u"].function == "1e-3"
+
+
+def test_build_path_anchors_the_files_a_spec_names(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    b = nspec.Builder("files")
+    b.ensemble("a", n_neurons=30, dimensions=2, encoders={"file": "data/encoders_30x2.npy"}); at = line()  # noqa: E702
+    with pytest.raises(nspec.NSpecError) as e:  # relative to the working folder: not there
+        b.build(root=tmp_path)
+    assert [(d.code, d.loc.line) for d in e.value.diagnostics] == [("NS210", at)]
+    ls = b.build(path=ROOT / "specs" / "examples" / "from_python.yaml")
+    assert ls.base_dir == ROOT / "specs" / "examples" and ls.spec.ensembles["a"].n_neurons == 30
