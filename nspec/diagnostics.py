@@ -95,6 +95,8 @@ CODES: dict[str, str] = {
     "NS240": "unknown override path",
     "NS241": "invalid sweep",
     "NS242": "unknown metric",
+    "NS243": "confidence interval from fewer than 5 seeds (warning)",
+    "NS244": "no confidence interval: a single seed (warning)",
     # NS3xx: lowering and passes
     "NS300": "internal IR verification failure",
     "NS301": "decoder solve failed",

@@ -4,6 +4,14 @@ Rows are grouped by target and the swept parameters (so seeds are the
 replicates); each metric's mean over a group's ok rows gets a percentile
 bootstrap interval (2000 resamples of the rows, a fixed generator seed, so a
 summary is reproducible). A group of one row has the interval [x, x].
+
+An interval from fewer than MIN_SEEDS replicates is reported, not hidden: a
+percentile bootstrap of n values has only n^n distinct resamples (4 for n = 2),
+so its "95%" interval is far narrower than the true one (for n = 2 it is the
+range of the two values, which covers the mean about half the time). Each
+metric with such groups gets one warning, NS243 for 2-4 seeds and NS244 for a
+single seed (no interval at all), naming the metric and the seed counts; the
+text table marks those cells with '*'.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ import numpy as np
 from .results import FIRST, LAST, Store, read_table
 
 RESAMPLES = 2000
+MIN_SEEDS = 5  # fewer replicates than this: the interval is flagged (NS243, NS244)
 
 
 @dataclass
@@ -99,12 +108,40 @@ def summarize(results, plots_dir=None, plots: bool = True) -> dict:
             xs = values.get(key, {}).get(m, [])
             if xs:
                 g.stats[m] = (*bootstrap_ci(xs), len(xs))
+    warnings += few_seeds(list(groups.values()), metrics)
     out = {"name": meta.get("name", directory.name), "params": params, "metrics": metrics,
            "trials": len(rows), "ok": sum(g.n_ok for g in groups.values()),
            "failed": sum(g.n_failed for g in groups.values()), "groups": list(groups.values()), "plots": [],
            "warnings": warnings}
     if plots and rows and metrics:
         out["plots"] = draw(out, Path(plots_dir) if plots_dir else directory / "plots")
+    return out
+
+
+def few_seeds(groups: list[Group], metrics: list[str]) -> list:
+    """One warning per metric whose interval comes from fewer than MIN_SEEDS seeds in some group:
+    NS244 where a group has a single seed (its interval is [x, x]), else NS243."""
+    from ..diagnostics import Diagnostic, Severity
+
+    out = []
+    for m in metrics:
+        few = [g for g in groups if m in g.stats and g.stats[m][3] < MIN_SEEDS]
+        if not few:
+            continue
+        counts = sorted({g.stats[m][3] for g in few})
+        seeds = f"{counts[0]} seed{'s' if counts[0] > 1 else ''}" if len(counts) == 1 else \
+            f"{counts[0]}-{counts[-1]} seeds"
+        of = f"{len(few)} of {sum(m in g.stats for g in groups)} group(s)"
+        if counts[0] == 1:
+            single = sum(g.stats[m][3] == 1 for g in few)
+            code, msg = "NS244", (f"metric '{m}': no confidence interval in {single} group(s) of a single seed "
+                                  f"(shown as [x, x]); {seeds} in {of}")
+        else:
+            code, msg = "NS243", f"metric '{m}': 95% confidence interval from only {seeds} in {of}"
+        out.append(Diagnostic(code, msg, notes=(
+            f"an interval from fewer than {MIN_SEEDS} seeds is much narrower than the truth; "
+            f"run at least {MIN_SEEDS} (seeds: {{count: {MIN_SEEDS}}})", f"first: {few[0].label()}"),
+            severity=Severity.WARNING))
     return out
 
 
@@ -115,17 +152,23 @@ def render(summary: dict) -> str:
             "means with bootstrap 95% confidence intervals over seeds"]
     header = ["target", *params, "ok", "failed", *metrics]
     table = [header]
+    flagged = False
     for g in summary["groups"]:
         cells = [g.target, *(_fmt(g.params[p]) for p in params), str(g.n_ok), str(g.n_failed)]
         for m in metrics:
             if m in g.stats:
-                mean, lo, hi, _ = g.stats[m]
-                cells.append(f"{mean:.4g} [{lo:.4g}, {hi:.4g}]")
+                mean, lo, hi, n = g.stats[m]
+                mark = "*" if n < MIN_SEEDS else ""
+                flagged |= bool(mark)
+                cells.append(f"{mean:.4g} [{lo:.4g}, {hi:.4g}]{mark}")
             else:
                 cells.append("-")
         table.append(cells)
     widths = [max(len(row[i]) for row in table) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in table]
+    if flagged:
+        lines.append(f"* from fewer than {MIN_SEEDS} seeds: the interval is unreliable")
+        lines += [f"  {w.code}: {w.message}" for w in summary.get("warnings", ()) if w.code in ("NS243", "NS244")]
     return "\n".join(head + lines)
 
 
