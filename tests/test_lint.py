@@ -59,7 +59,8 @@ def test_clean_spec_has_no_findings():
 @pytest.mark.parametrize("code, kwargs", [
     ("W101", {"conn_out": ', function: "sign(x)", synapse: 0.002'}),
     ("W102", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [0.6, 0.9]}", "conn_in": ", transform: 0.5"}),
-    ("W103", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [-0.9, -0.6]}", "conn_in": ", transform: 0.5"}),
+    ("W103", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [-0.9, -0.6]}", "conn_in": ", transform: 0.5",
+              "conn_out": ', function: "x ** 2"'}),
     ("W104", {"ens": "n_neurons: 50, dimensions: 1, max_rates: {uniform: [20, 40]}"}),
     ("W105", {"ens": "n_neurons: 50, dimensions: 1, neuron: loihi_lif, max_rates: {uniform: [300, 400]}"}),
     ("W106", {"conn_in": ", transform: 1.5"}),
@@ -89,6 +90,16 @@ def test_rule_fires(code, kwargs):
 ])
 def test_rule_stays_quiet(code, kwargs):
     assert code not in findings(**kwargs)
+
+
+@pytest.mark.parametrize("function, fires", [("", False), (', function: "2 * x - 0.3"', False),
+                                             (', function: "x ** 2"', True), (', function: "abs(x)"', True)])
+def test_saturated_neurons_are_fine_in_a_relay(function, fires):
+    """Input amplitude 0.5 with intercepts U(-1, 0.9): the ~25% of neurons with intercepts below -0.5 fire
+    everywhere. They decode x and any affine L x + b exactly as well as others do, so only a nonlinear
+    readout is W103."""
+    ens = "n_neurons: 100, dimensions: 1, intercepts: {uniform: [-1, 0.9]}"
+    assert ("W103" in findings(ens=ens, conn_in=", transform: 0.5", conn_out=function)) == fires
 
 
 def test_unfiltered_spikes_between_ensembles():

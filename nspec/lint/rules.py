@@ -80,13 +80,40 @@ def silent_neurons(ctx: Context):
                         "their intercepts lie beyond what the inputs reach; they cost time and decode nothing")
 
 
-@rule("W103", "saturated-neurons", "many neurons fire everywhere in the input range, so they add no nonlinearity")
+def _affine(ctx: Context, c: ir.Connection) -> np.ndarray | None:
+    """The matrix L (mid, d) with f(x[pre_index]) = L x + b over the pre ensemble's eval points, if the
+    decoded function is affine there (to 1e-9 of its scale); None if it is not, or is learned."""
+    e = ctx.graph.by_name()[c.pre]
+    if c.learned:
+        return None  # what PES will learn is not known
+    X = ctx.points[e.name].inputs
+    if c.function is None:
+        L = np.eye(e.dimensions)
+        return L if c.pre_index is None else L[list(c.pre_index)]
+    Y = nef_build.targets(c, X, dict(ctx.graph.params))
+    X1 = np.hstack([X, np.ones((len(X), 1))])
+    coef, *_ = np.linalg.lstsq(X1, Y, rcond=None)
+    scale = max(float(np.max(np.abs(Y))), 1e-12)
+    return coef[:-1].T if float(np.max(np.abs(X1 @ coef - Y))) <= 1e-9 * scale else None
+
+
+def _readouts_linear(ctx: Context, e: ir.Ensemble) -> bool:
+    """Whether every value decoded from ``e`` (connections out of it; probes read x) is affine in x."""
+    return all(_affine(ctx, c) is not None for c in ctx.graph.of_type(ir.Connection)
+               if c.from_ensemble and c.pre == e.name)
+
+
+@rule("W103", "saturated-neurons",
+      "many neurons fire everywhere in the input range, so they add no nonlinearity where a nonlinear function is decoded")
 def saturated_neurons(ctx: Context):
     for e in ctx.graph.of_type(ir.Ensemble):
+        if _readouts_linear(ctx, e):
+            continue  # a relay: neurons linear over the range decode x (or any L x + b) as well as any
         always = int(np.sum(_range_activity(ctx, e)[1]))
         if always > 0.1 * e.n_neurons:
             yield _warn(e, "W103", f"{always} of {e.n_neurons} neurons fire everywhere over the input range",
-                        "intercepts below what the inputs reach make neurons linear; nonlinear functions decode worse")
+                        "intercepts below what the inputs reach make neurons linear; the nonlinear functions "
+                        "decoded from this ensemble decode worse")
 
 
 @rule("W104", "low-rates", "spiking neurons whose peak rate is below the useful band (they barely spike)")
