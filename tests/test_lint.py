@@ -102,6 +102,70 @@ def test_saturated_neurons_are_fine_in_a_relay(function, fires):
     assert ("W103" in findings(ens=ens, conn_in=", transform: 0.5", conn_out=function)) == fires
 
 
+LOOP = """
+nspec: 1
+name: loop
+dt: 0.001
+inputs:
+  kick: {{function: "{kick}"}}
+  host: {{host: 1}}
+ensembles:
+  a: {{n_neurons: 200, dimensions: {d}}}
+  b: {{n_neurons: 100, dimensions: 1}}
+connections:
+  - {{from: {src}, to: "a[0]", transform: {t_in}, synapse: 0.1}}
+  - {{from: a, to: a, transform: {rec}, synapse: 0.1}}
+  - {{from: kick, to: b}}
+probes:
+  p: {{of: a, synapse: 0.02}}
+  q: {{of: b}}
+"""
+
+
+def loop_context(kick="1 if t < 0.1 else 0", d=2, src="kick", t_in=1, rec="[[1, 0.6283], [-0.6283, 1]]"):
+    from nspec.lint import build_context
+
+    ls = nspec.loads(LOOP.format(kick=kick, d=d, src=src, t_in=t_in, rec=rec), path="loop.yaml")
+    return [x.code for x in lint_spec(ls, Settings())], build_context(ls, Settings())
+
+
+def test_oscillator_is_bounded_by_its_driven_amplitude():
+    """The classic oscillator (w = 2 pi, tau = 0.1, a kick of 1 for 0.1 s): R - I has eigenvalues +-i w tau,
+    the exactly discretised loop is a rotation, and the norm stays at the amplitude the kick gave it.
+    Predicted 0.984; measured on cpu (probe lowpass 0.02, 10 s): 0.996. The old |T| x radius bound said 3.08."""
+    from nspec.lint.rules import _reach
+
+    codes, ctx = loop_context()
+    assert "W106" not in codes
+    assert 0.97 < _reach(ctx, ctx.graph.by_name()["a"]) < 1.0
+
+
+def test_integrator_holds_the_integral_of_its_input():
+    """R = 1, input 0.1 sin(2 pi t) through tau = 0.1: x = int sin(2 pi s) ds peaks at 1/pi (measured 0.36)."""
+    from nspec.lint.rules import _reach
+
+    codes, ctx = loop_context(kick="sin(2 * pi * t)", d=1, t_in=0.1, rec=1)
+    assert "W106" not in codes
+    assert abs(_reach(ctx, ctx.graph.by_name()["a"]) * np.pi - 1) < 0.03
+
+
+@pytest.mark.parametrize("src", ["kick", "host"])
+def test_unstable_loop_warns_whatever_feeds_it(src):
+    """R = 1.5: R - I has eigenvalue 0.5 > 0, so x grows as exp(0.5 t / tau), from any input or spike noise."""
+    codes, _ = loop_context(kick="sin(2 * pi * t)", d=1, src=src, t_in=0.1, rec=1.5)
+    assert "W106" in codes
+
+
+@pytest.mark.parametrize("t_in, fires", [(0.05, False), (0.2, True)])
+def test_stable_loop_with_a_bounded_feed_uses_its_fixed_point(t_in, fires):
+    """A decoded feed |u| <= t_in (from b, over its radius) into R = 0.9: the fixed point is t_in / (1 - 0.9)."""
+    from nspec.lint.rules import _reach
+
+    codes, ctx = loop_context(d=1, src="b", t_in=t_in, rec=0.9)
+    assert ("W106" in codes) == fires
+    assert _reach(ctx, ctx.graph.by_name()["a"]) == pytest.approx(t_in / 0.1, rel=0.02)
+
+
 def test_unfiltered_spikes_between_ensembles():
     text = BASE.format(ens="n_neurons: 100, dimensions: 1", conn_in="", conn_out="", extra="").replace(
         "ensembles:\n", "ensembles:\n  b: {n_neurons: 100, dimensions: 1}\n").replace(

@@ -62,6 +62,7 @@ class Context:
     graph: object = None  # the IR after the NEF build (cpu pipeline, without pruning)
     points: dict = field(default_factory=dict)  # ensemble name -> nef_build.Built
     cache: object = None  # the decoder cache the build used
+    memo: dict = field(default_factory=dict)  # values several rules derive (input bounds), computed once
 
     def warn(self, code: str, message: str, path: tuple, *notes: str) -> Diagnostic:
         from ..schema.errors import dotted

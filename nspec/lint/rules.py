@@ -44,8 +44,8 @@ def _range_activity(ctx: Context, e: ir.Ensemble) -> tuple[np.ndarray, np.ndarra
     if explicit:
         A = _activities(ctx, e)
         return np.any(A > 0, axis=0), np.all(A > 0, axis=0)
-    box = None if e.projection is not None else _bounds(ctx).get(e.name)
-    reach = 1.0 if box is None else min(1.0, float(np.linalg.norm(box)) / e.radius)
+    size = None if e.projection is not None else _reach(ctx, e)
+    reach = 1.0 if size is None else min(1.0, size / e.radius)
     rate = lambda J: neurons.rates(e.neuron.kind, J, e.neuron.params(), ctx.graph.dt)  # noqa: E731
     return rate(e.gain * reach + e.bias) > 0, rate(e.bias - e.gain * reach) > 0
 
@@ -80,8 +80,8 @@ def silent_neurons(ctx: Context):
                         "their intercepts lie beyond what the inputs reach; they cost time and decode nothing")
 
 
-def _affine(ctx: Context, c: ir.Connection) -> np.ndarray | None:
-    """The matrix L (mid, d) with f(x[pre_index]) = L x + b over the pre ensemble's eval points, if the
+def _affine_fit(ctx: Context, c: ir.Connection) -> tuple[np.ndarray, np.ndarray] | None:
+    """(L (mid, d), b (mid,)) with f(x[pre_index]) = L x + b over the pre ensemble's eval points, if the
     decoded function is affine there (to 1e-9 of its scale); None if it is not, or is learned."""
     e = ctx.graph.by_name()[c.pre]
     if c.learned:
@@ -89,17 +89,18 @@ def _affine(ctx: Context, c: ir.Connection) -> np.ndarray | None:
     X = ctx.points[e.name].inputs
     if c.function is None:
         L = np.eye(e.dimensions)
-        return L if c.pre_index is None else L[list(c.pre_index)]
+        L = L if c.pre_index is None else L[list(c.pre_index)]
+        return L, np.zeros(len(L))
     Y = nef_build.targets(c, X, dict(ctx.graph.params))
     X1 = np.hstack([X, np.ones((len(X), 1))])
     coef, *_ = np.linalg.lstsq(X1, Y, rcond=None)
     scale = max(float(np.max(np.abs(Y))), 1e-12)
-    return coef[:-1].T if float(np.max(np.abs(X1 @ coef - Y))) <= 1e-9 * scale else None
+    return (coef[:-1].T, coef[-1]) if float(np.max(np.abs(X1 @ coef - Y))) <= 1e-9 * scale else None
 
 
 def _readouts_linear(ctx: Context, e: ir.Ensemble) -> bool:
     """Whether every value decoded from ``e`` (connections out of it; probes read x) is affine in x."""
-    return all(_affine(ctx, c) is not None for c in ctx.graph.of_type(ir.Connection)
+    return all(_affine_fit(ctx, c) is not None for c in ctx.graph.of_type(ir.Connection)
                if c.from_ensemble and c.pre == e.name)
 
 
@@ -148,29 +149,136 @@ def loihi_quantisation(ctx: Context):
                         "rates snap to 1000/k Hz at dt = 1 ms: lower rates (100-120 Hz) snap less, or use a smaller dt")
 
 
-def _source_bound(ctx: Context, name: str) -> np.ndarray | None:
-    """Largest |value| of each element of a source, where derivable; None where it is not."""
+HORIZON = np.linspace(0.0, 10.0, 10001)  # times at which functions of t are sampled (1 ms apart)
+
+
+def _source_series(ctx: Context, name: str) -> np.ndarray | None:
+    """The value of a source over HORIZON, (len(HORIZON), size), where it is a constant or a function of t."""
     spec = ctx.ls.spec
-    if name in spec.inputs:
-        inp = spec.inputs[name]
-        if isinstance(inp, m.ConstantInput):
-            return np.abs(np.atleast_1d(np.asarray(inp.value, dtype=float)))
-        if isinstance(inp, m.FunctionInput):
-            t = np.linspace(0.0, 10.0, 10001)[:, None]
-            vals = expr.parse(inp.function, {"t"} | set(spec.params))({"t": t, **spec.params})
-            return np.max(np.abs(vals), axis=0)
+    inp = spec.inputs.get(name)
+    if isinstance(inp, m.ConstantInput):
+        v = np.atleast_1d(np.asarray(inp.value, dtype=float))
+        return np.broadcast_to(v, (len(HORIZON), len(v)))
+    if isinstance(inp, m.FunctionInput):
+        vals = expr.parse(inp.function, {"t"} | set(spec.params))({"t": HORIZON[:, None], **spec.params})
+        return np.broadcast_to(vals, (len(HORIZON), np.shape(vals)[-1]))
     return None
 
 
+def _source_bound(ctx: Context, name: str) -> np.ndarray | None:
+    """Largest |value| of each element of a source, where derivable; None where it is not."""
+    series = _source_series(ctx, name)
+    return None if series is None else np.max(np.abs(series), axis=0)
+
+
+def _placed(c: ir.Connection, vals: np.ndarray, size: int) -> np.ndarray:
+    """``vals`` (..., mid) through the connection's transform, placed at its post_index in a vector of ``size``."""
+    T = np.asarray(c.transform, dtype=float) if c.transform is not None else np.eye(vals.shape[-1])
+    out = np.zeros(vals.shape[:-1] + (size,))
+    out[..., list(c.post_index) if c.post_index is not None else slice(None)] = vals @ T.T
+    return out
+
+
+def _self_loop(ctx: Context, e: ir.Ensemble, conns: list[ir.Connection]) -> tuple[np.ndarray, float] | None:
+    """(R, tau) when the connections from ``e`` back into itself together decode R x (linear, no offset)
+    through one lowpass tau; None when there are none, or they are not of that form."""
+    loop = [c for c in conns if c.pre == e.name]
+    if not loop or len({c.synapse for c in loop}) != 1 or loop[0].synapse is None or loop[0].synapse <= 0:
+        return None
+    R = np.zeros((e.dimensions, e.dimensions))
+    for c in loop:
+        fit = _affine_fit(ctx, c)
+        if fit is None or np.any(np.abs(fit[1]) > 1e-9):
+            return None
+        R += _placed(c, fit[0].T, e.dimensions).T  # rows of fit[0].T are x's unit vectors
+    return R, float(loop[0].synapse)
+
+
+def _lowpass(u: np.ndarray, tau: float | None, h: float) -> np.ndarray:
+    """u (steps, d) through a unit-gain lowpass tau, sampled every h (exact for inputs held over a step)."""
+    if tau is None or tau <= 0:
+        return u
+    from scipy.signal import lfilter
+
+    a = np.exp(-h / tau)
+    return lfilter([0.0, 1.0 - a], [1.0, -a], u, axis=0)
+
+
+def _loop_bound(R: np.ndarray, tau: float, feed: np.ndarray | None, series: np.ndarray | None
+                ) -> tuple[np.ndarray | None, float]:
+    """(bound on |x| elementwise, bound on the norm of x) of an ensemble with a linear recurrent loop; see
+    :func:`_bounds`. inf: unstable; (None, inf): not derivable."""
+    from scipy.linalg import expm
+
+    d = len(R)
+    growth = float(np.max(np.linalg.eigvals(R - np.eye(d)).real))
+    if growth > 1e-9:
+        return np.full(d, np.inf), np.inf
+    if feed is None:
+        return None, np.inf
+    if series is not None:  # the feed over the horizon is known: run the ideal loop on it
+        h = float(HORIZON[1] - HORIZON[0])
+        big = np.zeros((2 * d, 2 * d))
+        big[:d, :d], big[:d, d:] = (R - np.eye(d)) / tau, R / tau
+        E = expm(big * h)
+        Phi, Gam = E[:d, :d], E[:d, d:]
+        xr, peak, norm = np.zeros(d), np.zeros(d), 0.0
+        for u in series:
+            x = xr + u
+            np.maximum(peak, np.abs(x), out=peak)
+            norm = max(norm, float(x @ x))
+            xr = Phi @ xr + Gam @ u
+        return peak, float(np.sqrt(norm))  # a rotation's elements peak at different times: the norm is less
+    if growth < -1e-9:  # stable: the fixed point x* = (I - R)^-1 u of the largest feed
+        box = np.abs(np.linalg.inv(np.eye(d) - R)) @ feed
+        return box, float(np.linalg.norm(box))
+    return None, np.inf  # marginal (an integrator or oscillator) with a feed only bounded: not derivable
+
+
 def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
-    """Elementwise bound on |value| of every ensemble's input, propagated from derivable sources."""
+    """Elementwise bound on |value| of every ensemble's input, propagated from derivable sources.
+
+    Feed-forward, a connection adds |T| times the bound of what it carries (a source's
+    range, or a decoded function over the part of the upstream range the inputs reach).
+
+    An ensemble whose connections back into itself decode R x through a lowpass tau is a
+    linear loop (the NEF dynamics mapping): with u the sum of the other inputs, each
+    through its own synapse, x = x_r + u and
+
+        tau dx_r/dt = (R - I) x_r + R u,
+
+    the continuous form of x = h_tau * (R x) + u. Its eigenvalues are those of R - I
+    (over tau). Where one has a positive real part the loop is unstable: any input,
+    or spike noise, grows as exp(Re(lambda) t / tau) until the neurons saturate, so
+    the bound is inf. Otherwise, where the feed u is known over time (constants and
+    functions of t, through linear transforms and their synapses), the loop is run
+    on it over the 10 s horizon, exactly discretised (x_r(k+1) = Phi x_r(k) + Gam u(k)
+    with [[Phi, Gam], [0, I]] = expm([[R - I, R], [0, 0]] h / tau), h = 1 ms), and the
+    bound is the largest |x| reached. For an oscillator (R = [[1, w tau], [-w tau, 1]],
+    eigenvalues of R - I at +-i w tau, so Phi is a rotation: on the unit circle) the
+    norm stays at the amplitude the input drove it to; an integrator (R = I) holds
+    the integral of its input. Where the feed is only bounded, a stable loop
+    (all Re(lambda) < 0) is bounded by its fixed point x* = (I - R)^-1 u at the
+    worst constant u, |(I - R)^-1| |u| (exact for a 1-D loop, whose impulse response
+    is positive); a marginal one (an integrator, an oscillator) is not derivable.
+    Cycles through other ensembles stay at what the iteration below reaches.
+
+    ``ctx.memo["norms"]`` holds, where the loop was run, the largest norm of x, which is
+    less than the norm of the elementwise bound when the elements peak at different
+    times (an oscillator's by a factor sqrt(2)); :func:`_reach` uses the smaller.
+    """
+    if "bounds" in ctx.memo:
+        return ctx.memo["bounds"]
     ens = {e.name: e for e in ctx.graph.of_type(ir.Ensemble)}
     params = dict(ctx.graph.params)
     incoming: dict[str, list] = {}
     for c, _ in _spec_connections(ctx):
         if c.post in ens and c.weights is None:
             incoming.setdefault(c.post, []).append(c)
+    loops = {name: _self_loop(ctx, ens[name], incoming.get(name, [])) for name in ens}
     bounds: dict[str, np.ndarray | None] = {}
+    series: dict[str, np.ndarray | None] = {}
+    norms: dict[str, float] = {}
 
     def decoded(c: ir.Connection) -> np.ndarray:
         e = ens[c.pre]
@@ -181,10 +289,25 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
             pts = pts[inside] if inside.any() else pts
         return np.abs(nef_build.targets(c, pts, params)).max(axis=0)
 
-    for _ in range(len(ens) + 1):  # longest chain; cycles through synapses stay unknown
+    def feed_series(name: str) -> np.ndarray | None:
+        """The sum of the inputs into ``name`` outside its loop, over HORIZON, each through its synapse."""
+        total = np.zeros((len(HORIZON), ens[name].dimensions))
+        for c in incoming.get(name, []):
+            if c.pre == name:
+                continue
+            vals = None if c.from_ensemble or c.function is not None else _source_series(ctx, c.pre)
+            if vals is None:
+                return None
+            vals = vals if c.pre_index is None else vals[:, list(c.pre_index)]
+            total += _lowpass(_placed(c, vals, ens[name].dimensions), c.synapse, HORIZON[1] - HORIZON[0])
+        return total
+
+    for _ in range(len(ens) + 1):  # longest chain; cycles through other ensembles as the iteration leaves them
         for name in ens:
             total = np.zeros(ens[name].dimensions)
             for c in incoming.get(name, []):
+                if loops[name] is not None and c.pre == name:
+                    continue  # bounded below, as a loop
                 if c.learned:  # what PES will learn is not derivable
                     total = None
                     break
@@ -196,21 +319,47 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
                         total = None
                         break
                     vals = vals if c.pre_index is None else vals[list(c.pre_index)]
-                T = np.abs(np.asarray(c.transform)) if c.transform is not None else np.eye(len(vals))
-                idx = list(c.post_index) if c.post_index is not None else slice(None)
-                total[idx] += T @ vals
+                total += _placed_abs(c, vals, len(total))
+            if loops[name] is not None:  # an unstable loop is reported whatever feeds it
+                if name not in series:
+                    series[name] = feed_series(name)
+                total, norms[name] = _loop_bound(*loops[name], total, series[name])
             bounds[name] = total
+    ctx.memo.update(bounds=bounds, loops=loops, norms=norms)
     return bounds
+
+
+def _reach(ctx: Context, e: ir.Ensemble) -> float | None:
+    """Largest norm the values reaching ``e`` can have, where derivable (inf: an unstable loop)."""
+    box = _bounds(ctx).get(e.name)
+    if box is None:
+        return None
+    return min(float(np.linalg.norm(box)), ctx.memo["norms"].get(e.name, np.inf))
+
+
+def _placed_abs(c: ir.Connection, vals: np.ndarray, size: int) -> np.ndarray:
+    """Bound on |T v| placed at the post_index, for |v| <= vals elementwise: |T| vals."""
+    T = np.abs(np.asarray(c.transform, dtype=float)) if c.transform is not None else np.eye(len(vals))
+    out = np.zeros(size)
+    out[list(c.post_index) if c.post_index is not None else slice(None)] = T @ vals
+    return out
 
 
 @rule("W106", "radius", "the values reaching an ensemble can exceed its radius (where derivable from upstream)")
 def radius(ctx: Context):
     for e in ctx.graph.of_type(ir.Ensemble):
-        box = _bounds(ctx).get(e.name)
-        if box is None or e.projection is not None:
+        size = _reach(ctx, e)
+        if size is None or e.projection is not None:
             continue
-        size = float(np.linalg.norm(box))
-        if size > 1.05 * e.radius:
+        if not np.isfinite(size):
+            R, tau = ctx.memo["loops"][e.name]
+            lam = np.linalg.eigvals(R - np.eye(len(R)))
+            worst = lam[np.argmax(lam.real)]
+            yield _warn(e, "W106", f"its recurrent loop is unstable: the value grows as exp({worst.real:.3g} t / "
+                        f"{tau:g} s) until the neurons saturate far beyond the radius {e.radius:g}",
+                        "the recurrent transform has an eigenvalue with real part above 1 "
+                        f"({1 + worst.real:.3g}); an integrator uses 1, a leaky one less")
+        elif size > 1.05 * e.radius:
             yield _warn(e, "W106", f"inputs can reach a norm of {size:.3g}, beyond the radius {e.radius:g}",
                         "values past the radius decode poorly: raise the radius or scale the inputs down")
 
