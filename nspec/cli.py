@@ -146,6 +146,8 @@ def cmd_lint(args: argparse.Namespace) -> int:
         settings = replace(settings, ignore=settings.ignore | frozenset(args.ignore))
     if args.max_rmse is not None:
         settings = replace(settings, max_rmse=args.max_rmse)
+    if args.target:
+        settings = replace(settings, targets=frozenset(args.target))
     diags, sources = lint_files(files, settings, root=args.root, budget=budget_of(args))
     _emit(diags, args.format, files, sources, {c: r.summary for c, r in RULES.items()})
     if args.format == "text":
@@ -321,6 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--select", type=_codes, metavar="CODES", help="only these rules, e.g. W101,W108")
     li.add_argument("--ignore", type=_codes, metavar="CODES", help="skip these rules")
     li.add_argument("--max-rmse", type=number(), metavar="X", help="W101 threshold (default 0.05)")
+    li.add_argument("--target", action="append", choices=("cpu", "torch", "loihi"),
+                    help="lint for this target too (repeatable), as if the spec configured it")
     li.add_argument("--list-rules", action="store_true", help="list the rules and exit")
     add_root(li)
     budget_flags(li)

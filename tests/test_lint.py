@@ -166,6 +166,35 @@ def test_stable_loop_with_a_bounded_feed_uses_its_fixed_point(t_in, fires):
     assert _reach(ctx, ctx.graph.by_name()["a"]) == pytest.approx(t_in / 0.1, rel=0.02)
 
 
+LOIHI = "targets:\n  loihi: {profile: tiny.yaml}"
+
+
+@pytest.mark.parametrize("ens, extra, settings, fires", [
+    ("n_neurons: 50, dimensions: 1", LOIHI, Settings(), True),  # lif's U(200, 400) on the chip
+    ("n_neurons: 50, dimensions: 1", "", Settings(targets=frozenset({"loihi"})), True),  # nspec lint --target loihi
+    ("n_neurons: 50, dimensions: 1, neuron: spiking_relu", LOIHI, Settings(), True),
+    ("n_neurons: 50, dimensions: 1", "", Settings(), False),  # cpu only: lif keeps its rates
+    ("n_neurons: 50, dimensions: 1, max_rates: {uniform: [100, 120]}", LOIHI, Settings(), False),
+    ("n_neurons: 50, dimensions: 1, neuron: loihi_lif", LOIHI, Settings(), False),  # chosen: W105's business
+])
+def test_loihi_rate_snap(ens, extra, settings, fires):
+    assert ("W112" in findings(ens=ens, extra=extra, settings=settings)) == fires
+
+
+def test_loihi_rate_snap_names_the_rates_the_chip_gives():
+    """At dt = 1 ms, lif's max rates U(200, 400) give 1000/k Hz for k = 3, 4, 5 only; at dt = 0.25 ms 4000/k (k = 11..20)."""
+    from nspec.lint import build_context
+    from nspec.lint.rules import chip_rates
+
+    for dt, levels in ((0.001, {333, 250, 200}), (0.00025, {4000 // k for k in range(11, 21)})):
+        text = BASE.format(ens="n_neurons: 200, dimensions: 1", conn_in="", conn_out="", extra="").replace(
+            "dt: 0.001", f"dt: {dt}")
+        ctx = build_context(nspec.loads(text, path="s.yaml"), Settings())
+        asked, given = chip_rates(ctx.graph.by_name()["a"], "loihi_lif", dt)
+        assert 200 <= asked.min() and asked.max() <= 400 and np.all(given <= asked + 1e-9)
+        assert {int(r) for r in np.floor(given)} == levels
+
+
 def test_unfiltered_spikes_between_ensembles():
     text = BASE.format(ens="n_neurons: 100, dimensions: 1", conn_in="", conn_out="", extra="").replace(
         "ensembles:\n", "ensembles:\n  b: {n_neurons: 100, dimensions: 1}\n").replace(

@@ -30,7 +30,8 @@ class Settings:
     ignore: frozenset[str] = frozenset()
     max_rmse: float = 0.05  # W101 threshold, in the units of the decoded value
     min_rate: float = 50.0  # W104: below this spiking neurons barely fire
-    max_quantisation: float = 0.05  # W105: relative error of Loihi's snapped rates
+    max_quantisation: float = 0.05  # W105, W112: relative error of Loihi's snapped rates
+    targets: frozenset[str] = frozenset()  # lint for these targets too, beside those the spec configures
 
     def enabled(self, code: str) -> bool:
         return (self.select is None or code in self.select) and code not in self.ignore
@@ -63,6 +64,11 @@ class Context:
     points: dict = field(default_factory=dict)  # ensemble name -> nef_build.Built
     cache: object = None  # the decoder cache the build used
     memo: dict = field(default_factory=dict)  # values several rules derive (input bounds), computed once
+
+    def for_target(self, name: str) -> bool:
+        """Whether the spec is linted for target ``name``: it configures it (``targets: NAME: ...``), or the
+        lint was asked (``nspec lint --target NAME``)."""
+        return name in self.ls.spec.targets.model_fields_set or name in self.settings.targets
 
     def warn(self, code: str, message: str, path: tuple, *notes: str) -> Diagnostic:
         from ..schema.errors import dotted

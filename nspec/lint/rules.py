@@ -152,6 +152,40 @@ def loihi_quantisation(ctx: Context):
 HORIZON = np.linspace(0.0, 10.0, 10001)  # times at which functions of t are sampled (1 ms apart)
 
 
+def chip_rates(e: ir.Ensemble, chip: str, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(max rates the ensemble asks for, the rates the chip kind gives at x = radius), per neuron: the same
+    max rates and intercepts, solved and evaluated with the chip kind's rate curve."""
+    p = e.neuron.params()
+    asked, c = neurons.max_rates_intercepts(e.neuron.kind, e.gain, e.bias, p, dt)
+    return asked, neurons.rates(chip, np.sum(neurons.gain_bias(chip, asked, c, p, dt), axis=0), p, dt)
+
+
+@rule("W112", "loihi-rate-snap",
+      "lif or spiking_relu neurons compiled for loihi run as the chip's, whose rates snap to 1/(k dt)")
+def loihi_rate_snap(ctx: Context):
+    """Each neuron keeps its max rate m and intercept c, but the chip gives 1/(dt ceil(1/(m dt))) at x = radius
+    (the loihi rate curves of nef.neurons): at dt = 1 ms, 200-400 Hz land on 333, 250 and 200 Hz only."""
+    from ..targets.loihi.passes.loihi_neurons import CHIP_KIND
+
+    if not ctx.for_target("loihi"):
+        return
+    dt = ctx.graph.dt
+    for e in ctx.graph.of_type(ir.Ensemble):
+        chip = CHIP_KIND.get(e.neuron.kind)
+        if chip is None:
+            continue
+        asked, given = chip_rates(e, chip, dt)
+        err = float(np.mean(np.abs(given - asked) / asked))
+        if err <= ctx.settings.max_quantisation:
+            continue
+        levels = sorted({float(r) for r in np.round(given)}, reverse=True)
+        shown = ", ".join(f"{r:.0f}" for r in levels[:6]) + (f" and {len(levels) - 6} more" if len(levels) > 6 else "")
+        yield _warn(e, "W112", f"on loihi these {e.neuron.kind} neurons run as {chip}: max_rates "
+                    f"{asked.min():.0f}-{asked.max():.0f} Hz give only {shown} Hz (off by {err:.1%} on average)",
+                    f"rates snap to 1/(k dt) = {1 / dt:.0f}/k Hz; use neuron: {chip} with max_rates: "
+                    f"{{uniform: [100, 120]}}, which snap less, or a smaller dt")
+
+
 def _source_series(ctx: Context, name: str) -> np.ndarray | None:
     """The value of a source over HORIZON, (len(HORIZON), size), where it is a constant or a function of t."""
     spec = ctx.ls.spec
@@ -411,7 +445,7 @@ def short_synapse(ctx: Context):
 @rule("W111", "unfiltered-spikes", "spikes reach an ensemble with no synapse: raw spike noise drives its neurons")
 def unfiltered_spikes(ctx: Context):
     spec = ctx.ls.spec
-    loihi = "loihi" in spec.targets.model_fields_set
+    loihi = ctx.for_target("loihi")
     for i, c in enumerate(spec.connections):
         pre, post = m.parse_ref(c.from_)[0], m.parse_ref(c.to)[0]
         if c.synapse is not None or post not in spec.ensembles:
@@ -437,7 +471,7 @@ def hardware_fit(ctx: Context):
     from ..artifact import compile_spec
     from ..diagnostics import NSpecError
 
-    if "loihi" not in ctx.ls.spec.targets.model_fields_set:
+    if not ctx.for_target("loihi"):
         return
     try:
         compile_spec(ctx.ls, "loihi")

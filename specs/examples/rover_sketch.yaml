@@ -38,8 +38,8 @@ layers:
       - {type: dense, units: 32}
       - {type: dense, units: 2, neuron: null}
 ensembles:
-  accel: {n_neurons: 400, dimensions: 2, max_rates: {uniform: [175, 220]}}
-  steer: {n_neurons: 400, dimensions: 3, radius: 1.414}
+  accel: {n_neurons: 400, dimensions: 2, max_rates: {uniform: [175, 220]}}  # nspec: ignore[W112] (snaps to 200, 167 Hz)
+  steer: {n_neurons: 400, dimensions: 3, radius: 1.414}  # nspec: ignore[W112] (as the paper: lif on loihi)
 connections:
   - {from: vision, to: accel, synapse: 0.05}
   - {from: vision, to: "steer[1:3]", synapse: 0.05}
