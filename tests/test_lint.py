@@ -181,6 +181,14 @@ def test_loihi_rate_snap(ens, extra, settings, fires):
     assert ("W112" in findings(ens=ens, extra=extra, settings=settings)) == fires
 
 
+def test_cli_target_lints_for_loihi(capsys, tmp_path):
+    spec = tmp_path / "s.yaml"
+    spec.write_text(BASE.format(ens="n_neurons: 50, dimensions: 1", conn_in="", conn_out="", extra=""))
+    assert main(["lint", str(spec)]) == 0
+    assert main(["lint", "--target", "loihi", str(spec)]) == 1
+    assert "W112" in capsys.readouterr().out
+
+
 def test_loihi_rate_snap_names_the_rates_the_chip_gives():
     """At dt = 1 ms, lif's max rates U(200, 400) give 1000/k Hz for k = 3, 4, 5 only; at dt = 0.25 ms 4000/k (k = 11..20)."""
     from nspec.lint import build_context
