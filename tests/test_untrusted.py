@@ -494,9 +494,14 @@ def _summary(d: Path):
     return summarize(d, plots=False)
 
 
+def _read_warnings(s: dict) -> list:
+    """The summary's warnings about the files read (not NS243/NS244: these tables have 2 seeds a group)."""
+    return [w for w in s["warnings"] if w.code not in ("NS243", "NS244")]
+
+
 def test_intact_results_summarize(tmp_path):
     s = _summary(_results(tmp_path / "r", meta={"params": ["ensembles.a.n_neurons"], "metrics": ["rmse"]}))
-    assert s["trials"] == 4 and s["ok"] == 4 and not s["warnings"]
+    assert s["trials"] == 4 and s["ok"] == 4 and [w.code for w in s["warnings"]] == ["NS243"]
 
 
 @pytest.mark.parametrize("content", [b"\xff\xfe\x00garbage", b"", b"just,some,words\n1,2,3\n",
@@ -517,7 +522,7 @@ def test_truncated_results_csv_skips_the_line_with_a_warning(tmp_path, capsys):
     (d / "results.csv").write_text(text[: len(text) - 25])  # the last line cut short
     s = _summary(d)
     assert s["trials"] == 3
-    (w,) = s["warnings"]
+    (w,) = _read_warnings(s)
     assert w.code == "NS306" and w.loc.line == 5 and not w.is_error
     assert main(["summarize", str(d), "--no-plots"]) == 0
     assert "NS306" in capsys.readouterr().err
@@ -527,7 +532,7 @@ def test_truncated_results_csv_skips_the_line_with_a_warning(tmp_path, capsys):
                                   "[" * 50_000 + "]" * 50_000, "\x00\x01"])
 def test_garbage_sweep_json_is_a_warning(tmp_path, meta):
     s = _summary(_results(tmp_path / "r", meta=meta))
-    assert s["trials"] == 4 and [w.code for w in s["warnings"]] == ["NS306"]
+    assert s["trials"] == 4 and [w.code for w in _read_warnings(s)] == ["NS306"]
 
 
 @pytest.mark.parametrize("row", ["{", "[]", json.dumps({"key": "other", "status": "ok"}),
