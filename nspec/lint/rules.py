@@ -313,6 +313,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
     bounds: dict[str, np.ndarray | None] = {}
     series: dict[str, np.ndarray | None] = {}
     norms: dict[str, float] = {}
+    run: dict[str, tuple] = {}  # loops whose feed is known over time: their bounds, from one run
 
     def decoded(c: ir.Connection) -> np.ndarray:
         e = ens[c.pre]
@@ -357,7 +358,9 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
             if loops[name] is not None:  # an unstable loop is reported whatever feeds it
                 if name not in series:
                     series[name] = feed_series(name)
-                total, norms[name] = _loop_bound(*loops[name], total, series[name])
+                    if series[name] is not None:  # the run does not change from one iteration to the next
+                        run[name] = _loop_bound(*loops[name], total, series[name])
+                total, norms[name] = run[name] if name in run else _loop_bound(*loops[name], total, None)
             bounds[name] = total
     ctx.memo.update(bounds=bounds, loops=loops, norms=norms)
     return bounds
