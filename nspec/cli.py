@@ -323,7 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--select", type=_codes, metavar="CODES", help="only these rules, e.g. W101,W108")
     li.add_argument("--ignore", type=_codes, metavar="CODES", help="skip these rules")
     li.add_argument("--max-rmse", type=number(), metavar="X", help="W101 threshold (default 0.05)")
-    li.add_argument("--target", action="append", choices=("cpu", "torch", "loihi"),
+    from .targets import TARGETS
+
+    li.add_argument("--target", action="append", choices=sorted(TARGETS),
                     help="lint for this target too (repeatable), as if the spec configured it")
     li.add_argument("--list-rules", action="store_true", help="list the rules and exit")
     add_root(li)
