@@ -59,7 +59,8 @@ def test_clean_spec_has_no_findings():
 @pytest.mark.parametrize("code, kwargs", [
     ("W101", {"conn_out": ', function: "sign(x)", synapse: 0.002'}),
     ("W102", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [0.6, 0.9]}", "conn_in": ", transform: 0.5"}),
-    ("W103", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [-0.9, -0.6]}", "conn_in": ", transform: 0.5"}),
+    ("W103", {"ens": "n_neurons: 20, dimensions: 1, intercepts: {uniform: [-0.9, -0.6]}", "conn_in": ", transform: 0.5",
+              "conn_out": ', function: "x ** 2"'}),
     ("W104", {"ens": "n_neurons: 50, dimensions: 1, max_rates: {uniform: [20, 40]}"}),
     ("W105", {"ens": "n_neurons: 50, dimensions: 1, neuron: loihi_lif, max_rates: {uniform: [300, 400]}"}),
     ("W106", {"conn_in": ", transform: 1.5"}),
@@ -89,6 +90,117 @@ def test_rule_fires(code, kwargs):
 ])
 def test_rule_stays_quiet(code, kwargs):
     assert code not in findings(**kwargs)
+
+
+@pytest.mark.parametrize("function, fires", [("", False), (', function: "2 * x - 0.3"', False),
+                                             (', function: "x ** 2"', True), (', function: "abs(x)"', True)])
+def test_saturated_neurons_are_fine_in_a_relay(function, fires):
+    """Input amplitude 0.5 with intercepts U(-1, 0.9): the ~25% of neurons with intercepts below -0.5 fire
+    everywhere. They decode x and any affine L x + b exactly as well as others do, so only a nonlinear
+    readout is W103."""
+    ens = "n_neurons: 100, dimensions: 1, intercepts: {uniform: [-1, 0.9]}"
+    assert ("W103" in findings(ens=ens, conn_in=", transform: 0.5", conn_out=function)) == fires
+
+
+LOOP = """
+nspec: 1
+name: loop
+dt: 0.001
+inputs:
+  kick: {{function: "{kick}"}}
+  host: {{host: 1}}
+ensembles:
+  a: {{n_neurons: 200, dimensions: {d}}}
+  b: {{n_neurons: 100, dimensions: 1}}
+connections:
+  - {{from: {src}, to: "a[0]", transform: {t_in}, synapse: 0.1}}
+  - {{from: a, to: a, transform: {rec}, synapse: 0.1}}
+  - {{from: kick, to: b}}
+probes:
+  p: {{of: a, synapse: 0.02}}
+  q: {{of: b}}
+"""
+
+
+def loop_context(kick="1 if t < 0.1 else 0", d=2, src="kick", t_in=1, rec="[[1, 0.6283], [-0.6283, 1]]"):
+    from nspec.lint import build_context
+
+    ls = nspec.loads(LOOP.format(kick=kick, d=d, src=src, t_in=t_in, rec=rec), path="loop.yaml")
+    return [x.code for x in lint_spec(ls, Settings())], build_context(ls, Settings())
+
+
+def test_oscillator_is_bounded_by_its_driven_amplitude():
+    """The classic oscillator (w = 2 pi, tau = 0.1, a kick of 1 for 0.1 s): R - I has eigenvalues +-i w tau,
+    the exactly discretised loop is a rotation, and the norm stays at the amplitude the kick gave it.
+    Predicted 0.984; measured on cpu (probe lowpass 0.02, 10 s): 0.996. The old |T| x radius bound said 3.08."""
+    from nspec.lint.rules import _reach
+
+    codes, ctx = loop_context()
+    assert "W106" not in codes
+    assert 0.97 < _reach(ctx, ctx.graph.by_name()["a"]) < 1.0
+
+
+def test_integrator_holds_the_integral_of_its_input():
+    """R = 1, input 0.1 sin(2 pi t) through tau = 0.1: x = int sin(2 pi s) ds peaks at 1/pi (measured 0.36)."""
+    from nspec.lint.rules import _reach
+
+    codes, ctx = loop_context(kick="sin(2 * pi * t)", d=1, t_in=0.1, rec=1)
+    assert "W106" not in codes
+    assert abs(_reach(ctx, ctx.graph.by_name()["a"]) * np.pi - 1) < 0.03
+
+
+@pytest.mark.parametrize("src", ["kick", "host"])
+def test_unstable_loop_warns_whatever_feeds_it(src):
+    """R = 1.5: R - I has eigenvalue 0.5 > 0, so x grows as exp(0.5 t / tau), from any input or spike noise."""
+    codes, _ = loop_context(kick="sin(2 * pi * t)", d=1, src=src, t_in=0.1, rec=1.5)
+    assert "W106" in codes
+
+
+@pytest.mark.parametrize("t_in, fires", [(0.05, False), (0.2, True)])
+def test_stable_loop_with_a_bounded_feed_uses_its_fixed_point(t_in, fires):
+    """A decoded feed |u| <= t_in (from b, over its radius) into R = 0.9: the fixed point is t_in / (1 - 0.9)."""
+    from nspec.lint.rules import _reach
+
+    codes, ctx = loop_context(d=1, src="b", t_in=t_in, rec=0.9)
+    assert ("W106" in codes) == fires
+    assert _reach(ctx, ctx.graph.by_name()["a"]) == pytest.approx(t_in / 0.1, rel=0.02)
+
+
+LOIHI = "targets:\n  loihi: {profile: tiny.yaml}"
+
+
+@pytest.mark.parametrize("ens, extra, settings, fires", [
+    ("n_neurons: 50, dimensions: 1", LOIHI, Settings(), True),  # lif's U(200, 400) on the chip
+    ("n_neurons: 50, dimensions: 1", "", Settings(targets=frozenset({"loihi"})), True),  # nspec lint --target loihi
+    ("n_neurons: 50, dimensions: 1, neuron: spiking_relu", LOIHI, Settings(), True),
+    ("n_neurons: 50, dimensions: 1", "", Settings(), False),  # cpu only: lif keeps its rates
+    ("n_neurons: 50, dimensions: 1, max_rates: {uniform: [100, 120]}", LOIHI, Settings(), False),
+    ("n_neurons: 50, dimensions: 1, neuron: loihi_lif", LOIHI, Settings(), False),  # chosen: W105's business
+])
+def test_loihi_rate_snap(ens, extra, settings, fires):
+    assert ("W112" in findings(ens=ens, extra=extra, settings=settings)) == fires
+
+
+def test_cli_target_lints_for_loihi(capsys, tmp_path):
+    spec = tmp_path / "s.yaml"
+    spec.write_text(BASE.format(ens="n_neurons: 50, dimensions: 1", conn_in="", conn_out="", extra=""))
+    assert main(["lint", str(spec)]) == 0
+    assert main(["lint", "--target", "loihi", str(spec)]) == 1
+    assert "W112" in capsys.readouterr().out
+
+
+def test_loihi_rate_snap_names_the_rates_the_chip_gives():
+    """At dt = 1 ms, lif's max rates U(200, 400) give 1000/k Hz for k = 3, 4, 5 only; at dt = 0.25 ms 4000/k (k = 11..20)."""
+    from nspec.lint import build_context
+    from nspec.lint.rules import chip_rates
+
+    for dt, levels in ((0.001, {333, 250, 200}), (0.00025, {4000 // k for k in range(11, 21)})):
+        text = BASE.format(ens="n_neurons: 200, dimensions: 1", conn_in="", conn_out="", extra="").replace(
+            "dt: 0.001", f"dt: {dt}")
+        ctx = build_context(nspec.loads(text, path="s.yaml"), Settings())
+        asked, given = chip_rates(ctx.graph.by_name()["a"], "loihi_lif", dt)
+        assert 200 <= asked.min() and asked.max() <= 400 and np.all(given <= asked + 1e-9)
+        assert {int(r) for r in np.floor(given)} == levels
 
 
 def test_unfiltered_spikes_between_ensembles():
