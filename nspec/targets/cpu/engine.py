@@ -32,6 +32,7 @@ import scipy.sparse as sp
 
 from ... import expr
 from .. import check_finite_run
+from ..simulator import F64, STEP_ROWS, SimulatorBase, initial_voltages
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
@@ -521,19 +522,30 @@ class Plan:
         self.learned_D = {name: (views[id(D)], pre_lo) for name, (D, pre_lo) in self.learned_D.items()}
 
 
-class Simulator:
-    """Runs a built graph on the cpu: ``step(inputs) -> outputs`` and ``run(duration) -> probes``."""
+class Simulator(SimulatorBase):
+    """Runs a built graph on the cpu: ``step(inputs) -> outputs`` and ``run(duration) -> probes``.
+
+    The shared API (``data``, ``trange``, ``reset``, ``close``, host input checks) is
+    :class:`nspec.targets.simulator.SimulatorBase`'s. step() records its probe row
+    straight into a block of ``STEP_ROWS`` rows that goes into the data when full.
+    """
 
     def __init__(self, graph: Graph, dtype=np.float64):
         self.plan = Plan(graph, dtype)
-        self.dt = graph.dt
-        self.n_steps = 0
         p = self.plan
-        self._probe_row = np.zeros((1, len(p.probe_pos)), p.dtype)
+        self.n_steps = 0
         self._table_start = None  # step the timed-source table's first row is for
         self.probe_names = list(p.probe_slices)
         self.input_names = list(p.host)
         self.output_names = list(p.outputs)
+        self._init_api(graph.dt, {name: (0, s.stop - s.start) for name, s in p.probe_slices.items()},
+                       [o for o in graph.of_type(Source) if o.name in p.host])
+        self._fast_inputs = {name: (s, (s.stop - s.start,)) for name, s in p.host.items()}
+        spans = [(s.start, s.stop) for s in p.host.values()]
+        self._host_span = (min((a for a, _ in spans), default=0), max((b for _, b in spans), default=0))
+        self._built = (p.buf.copy(), p.F.copy(), p.I.copy())  # the t = 0 state reset() restores
+        self._new_block()
+        self._last = (self._block, -1)  # where probes() reads outside the block: a record and its row
 
     @property
     def time(self) -> float:
@@ -543,6 +555,43 @@ class Simulator:
         """Mean firing rate (Hz, over neurons and steps so far) of every neuron layer, by op name."""
         steps = max(self.n_steps, 1)
         return {s.op.name: s.total / (steps * s.op.size) for s in self.plan.neuron_layers}
+
+    # -- state ------------------------------------------------------------------------
+    def _reset(self, seed: int | None) -> None:
+        p = self.plan
+        buf, F, I = self._built
+        p.buf[:], p.F[:], p.I[:] = buf, F, I  # in place: the step program holds views of the pools
+        spiking = [e for e in p.graph.of_type(Ensemble) if e.neuron.spiking]
+        for k, s in enumerate(p.neuron_layers):
+            s.v[:] = s.v0 if seed is None or not s.op.neuron.spiking else initial_voltages(s.v.size, seed, 1, k)
+            s.ref[:] = 0.0
+            s.total = 0.0
+        if seed is not None:
+            for k, e in enumerate(spiking):
+                p.buf[p.layout.slice(f"{e.name}.state")] = initial_voltages(e.n_neurons, seed, 0, k)
+        self.n_steps = 0
+        self._table_start = None
+        self._new_block()
+        self._last = (self._block, -1)
+
+    def _new_block(self) -> None:
+        n = len(self.plan.probe_pos)
+        self._block = np.zeros((max(1, min(STEP_ROWS, (1 << 20) // max(n, 1))), n), self.plan.dtype)
+        self._block_n = len(self._block)
+        self._block_i = 0  # rows of the block that step() filled
+        self._block_first = self.n_steps
+
+    def _flush_steps(self) -> None:
+        if self._block_i:
+            b, i, first = self._block, self._block_i, self._block_first
+            chunk = {name: b[:i, s] for name, s in self.plan.probe_slices.items()}
+            chunk["t"] = np.arange(first + 1, first + i + 1) * self.dt
+            self._data.append(chunk)
+            self._last = (b, i - 1)
+            self._new_block()
+
+    def _free(self) -> None:
+        self._flush_steps()
 
     # -- inputs ------------------------------------------------------------------------
     def _table_row(self) -> int:
@@ -560,12 +609,10 @@ class Simulator:
         return step - self._table_start
 
     def _set_inputs(self, inputs: dict) -> None:
-        p = self.plan
+        """Checked host values (flat) into the buffer."""
+        buf, host = self.plan.buf, self.plan.host
         for name, value in inputs.items():
-            s = p.host.get(name)
-            if s is None:
-                raise KeyError(f"'{name}' is not a host input of this network; inputs: {', '.join(p.host) or 'none'}")
-            p.buf[s] = value
+            buf[host[name]] = value
 
     # -- the step --------------------------------------------------------------------------
     def _advance(self, rec: np.ndarray, i: int) -> None:
@@ -597,24 +644,41 @@ class Simulator:
             buf[dst] = fn({"x": buf[pre], **p.params})[0]
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
-        """Advance one dt with the given host values; returns every output and actuator by name."""
-        if inputs:
-            self._set_inputs(inputs)
-        self._advance(self._probe_row, 0)
+        """Advance one dt with the given host values; returns every output and actuator by name.
+
+        SimulatorBase.step written out: this is the hot path of a host loop."""
+        if self._closed:
+            self._check_open()
+        if inputs:  # the common case (flat float64 arrays) inline, the rest through HostInputs
+            buf, fast = self.plan.buf, self._fast_inputs
+            for name, value in inputs.items():
+                f = fast.get(name)
+                if f is not None and type(value) is np.ndarray and value.dtype is F64 and value.shape == f[1]:
+                    buf[f[0]] = value
+                else:
+                    self._set_inputs(self._inputs.check({name: value}, finite=False))
+            if not K.all_finite(buf, *self._host_span):
+                self._inputs.check_finite(inputs)
+        i = self._block_i
+        if i == 0:
+            self._block_first = self.n_steps
+        self._advance(self._block, i)
+        self._block_i = i + 1
+        if i + 1 == self._block_n:
+            self._flush_steps()
         buf = self.plan.buf
         return {name: buf[s].copy() for name, s in self.plan.outputs.items()}
 
     def probes(self) -> dict[str, np.ndarray]:
-        """Every probe's value after the last step()."""
-        return {name: self._probe_row[0, s].copy() for name, s in self.plan.probe_slices.items()}
+        """Every probe's value after the last step() (zeros before the first)."""
+        self._check_open()
+        rec, i = (self._block, self._block_i - 1) if self._block_i else self._last
+        row = rec[i] if i >= 0 else np.zeros(rec.shape[1], rec.dtype)
+        return {name: row[s].copy() for name, s in self.plan.probe_slices.items()}
 
-    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
-        """Run for ``duration`` seconds (constant host inputs); returns probe data and 't'."""
-        steps = int(round(duration / self.dt))
+    def _run_steps(self, steps: int, progress: bool) -> dict[str, np.ndarray]:
         p = self.plan
         record = np.zeros((steps, len(p.probe_pos)), p.dtype)
-        if inputs:
-            self._set_inputs(inputs)
         first = self.n_steps
         bar = _progress(steps, progress)
         for i in range(steps):
@@ -624,7 +688,7 @@ class Simulator:
         if bar is not None:
             bar.close()
         if steps:
-            self._probe_row[0] = record[-1]
+            self._last = (record, steps - 1)
         out = {name: record[:, s] for name, s in p.probe_slices.items()}
         check_finite_run(p.graph, out, first)
         out["t"] = (np.arange(first + 1, first + steps + 1) * self.dt)

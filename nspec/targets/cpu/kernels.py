@@ -338,3 +338,12 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
             k, n = c[2], c[3]
             pes(buf, F[c[1]:c[1] + k * n].reshape((k, n)), F[c[4]:c[4] + n], c[5], I[c[6]:c[6] + k], F[c[7]],
                 F[c[7] + 1])
+
+
+@njit(cache=True, nogil=True)
+def all_finite(buf, lo, hi):
+    """Whether buf[lo:hi] holds no NaN or inf (the host inputs' span, checked each step they are set)."""
+    for i in range(lo, hi):
+        if not math.isfinite(buf[i]):
+            return False
+    return True

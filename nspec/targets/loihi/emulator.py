@@ -31,6 +31,7 @@ from ...ir import Connection, Graph, Probe, Sink, Source
 from ...ir.verify import verify
 from .. import check_finite_run
 from ..cpu.engine import Simulator as CpuSimulator
+from ..simulator import SimulatorBase
 from . import kernels as K
 from . import meta
 from . import profile as profiles
@@ -88,8 +89,12 @@ def host_graph(graph: Graph, split: dict, chip: dict) -> tuple[Graph, dict]:
     return hg, io
 
 
-class Emulator:
-    """``step(inputs) -> outputs`` and ``run(duration) -> probes``, as every target's simulator."""
+class Emulator(SimulatorBase):
+    """``step(inputs) -> outputs`` and ``run(duration) -> probes``, as every target's simulator.
+
+    The shared API (``data``, ``trange``, ``reset``, ``close``, host input checks) is
+    :class:`nspec.targets.simulator.SimulatorBase`'s.
+    """
 
     def __init__(self, graph: Graph, seed: int | None = None):
         self.graph = graph
@@ -106,8 +111,14 @@ class Emulator:
         self._plan_compartments()
         self._plan_synapses()
         self._plan_inputs()
-        self._plan_learning(graph.seed if seed is None else seed)
+        self._feed = None  # run()'s checked host values
+        self._seed = graph.seed if seed is None else seed
+        self._plan_learning(self._seed)
         self._plan_probes(split)
+        hp = self.host.plan
+        shapes = {name: (0, s.stop - s.start) for name, s in hp.probe_slices.items()}
+        shapes.update({p[0]: (0, p[2].size) for p in self.chip_probes})
+        self._init_api(graph.dt, shapes, [o for o in graph.of_type(Source) if o.name in self.input_names])
 
     # -- planning ----------------------------------------------------------------
     def _plan_compartments(self) -> None:
@@ -154,7 +165,7 @@ class Emulator:
             pre = self._pre_offset(t)
             if t["learned"]:
                 self.learned_tables[t["name"]] = dict(
-                    w=w.copy(), pre_off=pre, rows=np.arange(post, post + w.shape[0], dtype=INT),
+                    w=w.copy(), w0=w.copy(), pre_off=pre, rows=np.arange(post, post + w.shape[0], dtype=INT),
                     shift=np.full(w.shape[0], 7 + t["exp"], INT))
                 continue
             r, k = np.nonzero(w)
@@ -247,6 +258,26 @@ class Emulator:
     def time(self) -> float:
         return self.n_steps * self.dt
 
+    def _reset(self, seed: int | None) -> None:
+        """Chip state to zeros, learned tables to their built weights, the learning streams re-seeded."""
+        for a in (self.u, self.v, self.cnt, self.acc, self.sv, self.y, self.gen_v):
+            a[:] = 0
+        for t in self.learned_tables.values():
+            t["w"][:] = t["w0"]
+        self._plan_learning(self._seed if seed is None else seed)
+        for *_, state in self.chip_probes:
+            state[:] = 0.0
+        self.fromchip = {name: np.zeros(d) for name, d in self.io["fromchip"]}
+        self.host.reset(seed)
+        self.n_steps = 0
+
+    def _free(self) -> None:
+        self._flush_steps()
+        self.host.close()
+
+    def _set_inputs(self, inputs: dict) -> None:
+        self._feed = inputs
+
     # -- the step ------------------------------------------------------------------------
     def _advance(self, inputs: dict | None) -> dict:
         feed = dict(inputs) if inputs else {}
@@ -277,12 +308,15 @@ class Emulator:
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
         """Advance one dt with the given host values; returns every output and actuator by name."""
-        outs = self._advance(inputs)
-        self._chip_probe_row()
+        self._check_open()
+        outs = self._advance(self._inputs.check(inputs) if inputs else None)
+        rows = self._chip_probe_row()
+        self._record_step({**self.host.probes(), **{p[0]: r.copy() for p, r in zip(self.chip_probes, rows)}})
         return {n: outs[n] for n in self.user_outputs}
 
     def probes(self) -> dict[str, np.ndarray]:
         """Every probe's value after the last step(), host and chip ones alike."""
+        self._check_open()
         chip = {name: state.copy() for name, _, _, _, state in self.chip_probes}
         return {**self.host.probes(), **chip}
 
@@ -295,8 +329,8 @@ class Emulator:
             rows.append(state)
         return rows
 
-    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
-        steps = int(round(duration / self.dt))
+    def _run_steps(self, steps: int, progress: bool) -> dict[str, np.ndarray]:
+        inputs, self._feed = self._feed, None
         hp = self.host.plan
         record = {name: np.zeros((steps, s.stop - s.start)) for name, s in hp.probe_slices.items()}
         chip_rec = {p[0]: np.zeros((steps, p[2].size)) for p in self.chip_probes}

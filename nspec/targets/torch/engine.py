@@ -33,6 +33,7 @@ import torch
 
 from ... import expr
 from .. import check_finite_run
+from ..simulator import SimulatorBase, initial_voltages
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir import layers as L
 from ...ir.verify import same_step_edges
@@ -143,23 +144,28 @@ class Network(torch.nn.Module):
         return plan
 
     # -- state ------------------------------------------------------------------------
-    def reset(self) -> None:
-        """Back to t = 0: signals, neuron and synapse states, learned decoders, probe filters."""
+    def reset(self, seed: int | None = None) -> None:
+        """Back to t = 0: signals, neuron and synapse states, learned decoders, probe filters.
+
+        With ``seed``, initial voltages are drawn from it (as the cpu engine's reset(seed))."""
         B = self.B
         z = lambda n: torch.zeros((B, n), dtype=self.dtype, device=self.device)  # noqa: E731
         self.sig = {name: z(size) for name, size in self.sizes.items()}
         for name, value in self.constants:
             self.sig[name][:] = value
         self.v, self.ref = {}, {}
+        spiking = [e.name for e in self.graph.of_type(Ensemble) if e.neuron.spiking]
         for name, p in self.ens.items():
-            self.v[name] = self.T(p["v0"]).expand(B, -1).clone()
+            v0 = p["v0"] if seed is None or name not in spiking else \
+                initial_voltages(len(p["v0"]), seed, 0, spiking.index(name))
+            self.v[name] = self.T(v0).expand(B, -1).clone()
             self.ref[name] = torch.zeros_like(self.v[name])
         self.layer_rate_sum: dict[str, float] = {}
-        for o in self.graph.ops:
-            if isinstance(o, L.LayerNeuron):
-                self.v[o.name] = self.T(L.initial_voltage(o)).expand(B, -1).clone()
-                self.ref[o.name] = torch.zeros_like(self.v[o.name])
-                self.layer_rate_sum[o.name] = 0.0
+        for k, o in enumerate(o for o in self.graph.ops if isinstance(o, L.LayerNeuron)):
+            v0 = L.initial_voltage(o) if seed is None or not o.neuron.spiking else initial_voltages(o.size, seed, 1, k)
+            self.v[o.name] = self.T(v0).expand(B, -1).clone()
+            self.ref[o.name] = torch.zeros_like(self.v[o.name])
+            self.layer_rate_sum[o.name] = 0.0
         self.y = {c.name: z(self._out_size(c)) for c in self.synaptic}
         self.D = {name: self.T(p["D0"]).expand(B, -1, -1).clone() for name, p in self.conns.items() if "D0" in p}
         self.trace = {r.name: z(r.n_pre) for r in self.pes}
@@ -177,14 +183,9 @@ class Network(torch.nn.Module):
 
     # -- host values ------------------------------------------------------------------
     def set_inputs(self, inputs: dict | None) -> None:
+        """Host values checked and flattened by nspec.targets.simulator.HostInputs: (size,) or (B, size)."""
         for name, value in (inputs or {}).items():
-            if name not in self.host:
-                raise KeyError(f"'{name}' is not a host input of this network; inputs: {', '.join(self.host) or 'none'}")
-            v = torch.as_tensor(np.array(value) if isinstance(value, np.ndarray) else value, dtype=self.dtype,
-                                device=self.device)
-            size = self.sizes[name]
-            v = v.reshape(size) if v.numel() == size else v.reshape(v.shape[0], size)
-            self.sig[name][:] = v
+            self.sig[name][:] = torch.as_tensor(value, dtype=self.dtype, device=self.device)
 
     def _numpy(self, t: torch.Tensor) -> np.ndarray:
         return t.detach().to("cpu", torch.float64, copy=True).numpy()
@@ -312,17 +313,23 @@ class Network(torch.nn.Module):
         self.n_steps += 1
 
 
-class Simulator:
-    """``step(inputs) -> outputs`` and ``run(duration) -> probes`` for B copies; arrays lead with the batch."""
+class Simulator(SimulatorBase):
+    """``step(inputs) -> outputs`` and ``run(duration) -> probes`` for B copies; arrays lead with the batch.
+
+    The shared API (``data`` as (B, steps, size) arrays, ``trange``, ``reset``,
+    ``close``, host input checks) is :class:`nspec.targets.simulator.SimulatorBase`'s.
+    """
 
     def __init__(self, graph: Graph, batch: int = 1, device="cpu", dtype="float32", layer_mode: str = "spiking"):
         dt = {"float32": torch.float32, "float64": torch.float64}[str(dtype)]
         self.net = Network(graph, batch, device, dt, layer_mode)
-        self.dt = graph.dt
         self.batch = self.net.B
         self.probe_names = [p.name.removeprefix("probe:") for p in self.net.probes]
         self.input_names = list(self.net.host)
         self.output_names = list(self.net.outputs)
+        self._init_api(graph.dt, {p.name.removeprefix("probe:"): (self.batch, 0, self.net._probe_size(p))
+                                  for p in self.net.probes},
+                       [o for o in graph.of_type(Source) if o.name in self.net.host], batch=self.batch)
 
     @property
     def n_steps(self) -> int:
@@ -332,30 +339,41 @@ class Simulator:
     def time(self) -> float:
         return self.net.n_steps * self.dt
 
-    def reset(self) -> None:
-        self.net.reset()
+    def _reset(self, seed: int | None) -> None:
+        self.net.reset(seed)
+
+    def _free(self) -> None:
+        self._flush_steps()
+        self.net = None  # its tensors go with it
+
+    def _set_inputs(self, inputs: dict) -> None:
+        self.net.set_inputs(inputs)
+
+    def _stack(self, rows: list) -> np.ndarray:
+        return self.net._numpy(torch.stack(rows, dim=1))
 
     def layer_rates(self) -> dict[str, float]:
         """Mean firing rate (Hz, over neurons, copies and steps so far) of every neuron layer, by op name."""
+        self._check_open()
         n = {o.name: o.size for o in self.net.graph.ops if isinstance(o, L.LayerNeuron)}
         steps = max(self.net.n_steps, 1)
         return {k: v / (steps * self.batch * n[k]) for k, v in self.net.layer_rate_sum.items()}
 
-    def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
+    def _step(self) -> dict[str, np.ndarray]:
         """Advance one dt; inputs are (B, size) or (size,) for all copies; returns (B, size) outputs."""
-        self.net.set_inputs(inputs)
-        self.net()
-        return {name: self.net._numpy(self.net.sig[f"{name}.in"]) for name in self.net.outputs}
+        net = self.net
+        net()
+        self._record_step({p.name.removeprefix("probe:"): net.probe_state[p.name].clone() for p in net.probes})
+        return {name: net._numpy(net.sig[f"{name}.in"]) for name in net.outputs}
 
     def probes(self) -> dict[str, np.ndarray]:
         """Every probe's value after the last step(), (B, size) each."""
+        self._check_open()
         return {name.removeprefix("probe:"): self.net._numpy(s) for name, s in self.net.probe_state.items()}
 
-    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
-        """Run for ``duration`` seconds with constant host inputs; probe data (B, steps, size) and 't' (steps,)."""
-        steps = int(round(duration / self.dt))
+    def _run_steps(self, steps: int, progress: bool) -> dict[str, np.ndarray]:
+        """Probe data (B, steps, size) and 't' (steps,)."""
         net = self.net
-        net.set_inputs(inputs)
         record = {p.name: torch.zeros((steps, net.B, net._probe_size(p)), dtype=net.dtype, device=net.device)
                   for p in net.probes}
         first = net.n_steps

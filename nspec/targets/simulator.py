@@ -1,0 +1,263 @@
+"""What every target's simulator shares: recorded data, reset, closing, host input checks.
+
+A target's simulator subclasses :class:`SimulatorBase` and supplies the engine
+part: ``_run_steps(steps, inputs, progress) -> dict`` (this run's probe data and
+'t'), ``_step(inputs) -> outputs``, ``_set_inputs(checked)``, ``_reset(seed)`` and,
+where it holds resources, ``_free()``. The base gives the API, the same on every
+target, Nengo-like:
+
+- ``run(duration)`` returns this run's probes and 't' and appends them to
+  ``sim.data``, a mapping probe name -> every sample since the last reset ('t'
+  included), concatenated on access; ``sim.trange()`` is ``sim.data['t']``;
+- ``step(inputs)`` returns the outputs and records the step's probe values there too;
+- ``reset(seed=None)`` goes back to t = 0 and the built state (learned weights
+  included), clears the data; with a seed, the random initial state (initial
+  voltages) is drawn from that seed instead of the built one;
+- ``with art.simulator() as sim:`` closes it on exit; a closed simulator raises
+  :class:`SimulatorClosed`;
+- host inputs are taken in their declared shape (``host: [32, 128, 3]``) or flat
+  (the input's size), a scalar for a size-1 input; with a batch (torch), also with
+  a leading batch axis. Anything else, and any NaN or inf, is an NS410/NS411
+  error naming the input.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+
+import numpy as np
+
+from ..diagnostics import Diagnostic, NSpecError
+
+STEP_ROWS = 1024  # step() records are stacked this many steps at a time
+F64 = np.dtype(np.float64)
+
+
+class SimulatorClosed(RuntimeError):
+    """A closed simulator was used."""
+
+
+class HostInputError(NSpecError, ValueError):
+    """A host input given to step() or run() that does not fit its declaration (NS410, NS411)."""
+
+
+class SimData(Mapping):
+    """Probe name -> every sample recorded since the last reset, 't' included.
+
+    Chunks (one a run, one a block of steps) are kept as recorded and joined on
+    first access, so recording costs nothing per step beyond the copy itself.
+    """
+
+    def __init__(self, empty: dict[str, tuple[int, ...]], step_axis: int = 0, flush=None):
+        self._empty = {**empty, "t": (0,)}  # each array's shape with no steps recorded
+        self._axis = {name: step_axis for name in empty} | {"t": 0}
+        self._flush = flush  # called before reading: moves pending step() rows in
+        self.clear()
+
+    def clear(self) -> None:
+        self._chunks: dict[str, list[np.ndarray]] = {name: [] for name in self._empty}
+
+    def append(self, chunk: dict[str, np.ndarray]) -> None:
+        for name, parts in self._chunks.items():
+            parts.append(chunk[name])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._chunks:
+            raise KeyError(f"no probe '{name}'; recorded: {', '.join(self._chunks)}")
+        if self._flush is not None:
+            self._flush()
+        parts = self._chunks[name]
+        if not parts:
+            return np.zeros(self._empty[name])
+        if len(parts) > 1:
+            parts[:] = [np.concatenate(parts, axis=self._axis[name])]
+        return parts[0]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._chunks)
+
+    def __len__(self) -> int:
+        return len(self._chunks)
+
+    def __repr__(self) -> str:
+        return f"SimData({', '.join(self._chunks)}; {len(self['t'])} steps)"
+
+
+class HostInputs:
+    """Checks host values against the sources' declared sizes and shapes, and flattens them."""
+
+    def __init__(self, sources, batch: int | None = None):
+        self.sources = {s.name: s for s in sources}
+        self.batch = batch
+        self.flat = {s.name: (s.size,) for s in sources}  # the fast path: already flat
+        self.names = list(self.sources)
+
+    def check(self, inputs: dict, finite: bool = True) -> dict[str, np.ndarray]:
+        """``{name: flat float array}``: (size,) or, with a batch, (B, size) too.
+
+        ``finite=False`` leaves the NaN/inf check to the caller (the cpu engine checks
+        the buffer span of all its inputs at once, then calls :meth:`check_finite`)."""
+        out = {}
+        for name, value in inputs.items():
+            flat = self.flat.get(name)
+            if flat is None:
+                raise KeyError(f"'{name}' is not a host input of this network; inputs: {', '.join(self.names) or 'none'}")
+            if type(value) is np.ndarray and value.dtype is F64 and value.shape == flat:
+                out[name] = value
+            else:
+                out[name] = self._reshape(name, value)
+        if finite:
+            self.check_finite(out)
+        return out
+
+    def check_finite(self, checked: dict[str, np.ndarray]) -> None:
+        """NS411 at the first input holding a NaN or inf."""
+        for name, a in checked.items():  # one product a value: an inf or NaN makes it non-finite
+            f = np.asarray(a, dtype=float).ravel()
+            if not math.isfinite(f.dot(f)) and not np.isfinite(f).all():
+                self._fail("NS411", name, "holds NaN or inf", ("host values must be finite",))
+
+    def _reshape(self, name: str, value) -> np.ndarray:
+        src = self.sources[name]
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            self._fail("NS410", name, f"is not an array of numbers ({type(value).__name__})", self._expected(src))
+        declared = tuple(src.shape) or (src.size,)
+        shapes = {declared, (src.size,)} | ({()} if src.size == 1 else set())
+        if a.shape in shapes:
+            return a.reshape(src.size)
+        B = self.batch
+        if B is not None and a.ndim >= 1 and a.shape[0] == B and a.shape[1:] in shapes - {()}:
+            return a.reshape(B, src.size)
+        self._fail("NS410", name, f"has shape {_shape(a.shape)}", self._expected(src))
+
+    def _expected(self, src) -> tuple[str, ...]:
+        declared = tuple(src.shape) or (src.size,)
+        forms = [_shape(declared)] + ([_shape((src.size,))] if declared != (src.size,) else [])
+        if self.batch is not None:
+            forms += [_shape((self.batch, *f)) for f in ([declared] + ([(src.size,)] if len(declared) > 1 else []))]
+        return (f"expected shape {' or '.join(forms)} (declared as host: "
+                f"{list(src.shape) if src.shape else src.size})",)
+
+    def _fail(self, code: str, name: str, what: str, notes: tuple[str, ...]):
+        src = self.sources[name]
+        raise HostInputError([Diagnostic(code, f"host input '{name}' {what}", src.loc, src.path, notes)])
+
+
+def _shape(shape: tuple[int, ...]) -> str:
+    return "(" + ", ".join(map(str, shape)) + ("," if len(shape) == 1 else "") + ")"
+
+
+def initial_voltages(n: int, seed: int, stream: int, k: int) -> np.ndarray:
+    """U(0, 1) initial voltages of the k-th ensemble (stream 0) or layer (stream 1) after reset(seed)."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream, k)))
+    return rng.uniform(0.0, 1.0, size=n)
+
+
+def check_seed(seed) -> int | None:
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2 ** 63:
+        raise ValueError(f"reset(seed=...) takes an integer from 0 to 2**63 - 1 or None, not {seed!r}")
+    return int(seed)
+
+
+class SimulatorBase:
+    """The API every target's simulator shares; see the module docstring."""
+
+    _closed = False
+
+    def _init_api(self, dt: float, probe_shapes: dict[str, tuple[int, ...]], host_sources,
+                  batch: int | None = None) -> None:
+        """``probe_shapes``: each probe's recorded shape with no steps (steps on axis 0, or 1 with a batch)."""
+        self.dt = dt
+        self._inputs = HostInputs(host_sources, batch)
+        self._data = SimData(probe_shapes, 0 if batch is None else 1, self._flush_steps)
+        self._step_axis = 0 if batch is None else 1
+        self._pending: list[dict] = []  # step() records not yet in the data
+        self._pending_first = 0  # the step before the first pending one
+
+    # -- the API -------------------------------------------------------------------
+    @property
+    def data(self) -> SimData:
+        """Probe name -> every sample since the last reset ('t' included)."""
+        self._check_open()
+        return self._data
+
+    def trange(self) -> np.ndarray:
+        """The time of every recorded step since the last reset."""
+        return self.data["t"]
+
+    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
+        """Run for ``duration`` seconds with constant host inputs; returns this run's probes and 't'."""
+        self._check_open()
+        if inputs:
+            self._set_inputs(self._inputs.check(inputs))
+        self._flush_steps()
+        out = self._run_steps(int(round(duration / self.dt)), progress)
+        self._data.append(out)
+        return out
+
+    def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
+        """Advance one dt with the given host values; returns every output and actuator by name."""
+        if self._closed:
+            self._check_open()
+        if inputs:
+            self._set_inputs(self._inputs.check(inputs))
+        return self._step()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Back to t = 0 and the built state; recorded data cleared. A seed redraws the initial voltages."""
+        self._check_open()
+        self._reset(check_seed(seed))
+        self._pending.clear()
+        self._pending_first = 0
+        self._data.clear()
+
+    def close(self) -> None:
+        """Free what the simulator holds; using it afterwards raises SimulatorClosed."""
+        if not self._closed:
+            self._free()
+            self._closed = True
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self):
+        self._check_open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- for the targets -------------------------------------------------------------
+    def _check_open(self) -> None:
+        if self._closed:
+            raise SimulatorClosed(f"this {type(self).__module__.split('.')[2]} simulator is closed; "
+                                  "make a new one with art.simulator()")
+
+    def _record_step(self, values: dict) -> None:
+        """Keep one step()'s probe values (copies) for the data."""
+        if not self._pending:
+            self._pending_first = self.n_steps - 1
+        self._pending.append(values)
+        if len(self._pending) >= STEP_ROWS:
+            self._flush_steps()
+
+    def _flush_steps(self) -> None:
+        if not self._pending:
+            return
+        rows, first = self._pending, self._pending_first
+        self._pending = []
+        chunk = {name: self._stack([r[name] for r in rows]) for name in rows[0]}
+        chunk["t"] = np.arange(first + 1, first + len(rows) + 1) * self.dt
+        self._data.append(chunk)
+
+    def _stack(self, rows: list) -> np.ndarray:
+        return np.stack(rows, axis=self._step_axis)
+
+    def _free(self) -> None:
+        pass
