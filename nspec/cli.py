@@ -241,6 +241,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .robots.cli import run_robot
 
         return run_robot(art, args, out)
+    from .ir import Source
+
+    host = [o.name for o in art.graph.of_type(Source) if o.source == "host"]
+    if host:
+        print(f"warning: host input(s) {', '.join(host)} stay at 0: `nspec run` has no values for them "
+              "(give them from Python with sim.step({name: value}) or sim.run(duration, inputs={...}))",
+              file=sys.stderr)
     sim = art.simulator()
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))

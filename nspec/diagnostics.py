@@ -113,6 +113,8 @@ CODES: dict[str, str] = {
     "NS405": "memory estimate over the budget",
     "NS406": "too many steps",
     "NS407": "work limited to a budget",
+    "NS410": "host input of the wrong shape or type",
+    "NS411": "host input not finite",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",
