@@ -97,12 +97,13 @@ class HostInputs:
         """``{name: flat float array}``: (size,) or, with a batch, (B, size) too.
 
         ``finite=False`` leaves the NaN/inf check to the caller (the cpu engine checks
-        the buffer span of all its inputs at once, then calls :meth:`check_finite`)."""
+        its host values in the step program, then calls :meth:`check_finite` to name one)."""
         out = {}
         for name, value in inputs.items():
             flat = self.flat.get(name)
             if flat is None:
-                raise KeyError(f"'{name}' is not a host input of this network; inputs: {', '.join(self.names) or 'none'}")
+                raise KeyError(f"'{name}' is not a host input of this network; "
+                               f"inputs: {', '.join(self.names) or 'none'}")
             if type(value) is np.ndarray and value.dtype is F64 and value.shape == flat:
                 out[name] = value
             else:
@@ -173,6 +174,7 @@ class SimulatorBase:
                   batch: int | None = None) -> None:
         """``probe_shapes``: each probe's recorded shape with no steps (steps on axis 0, or 1 with a batch)."""
         self.dt = dt
+        self._closed = False  # an instance attribute: step() reads it every call
         self._inputs = HostInputs(host_sources, batch)
         self._data = SimData(probe_shapes, 0 if batch is None else 1, self._flush_steps)
         self._step_axis = 0 if batch is None else 1

@@ -5,7 +5,8 @@ writes a step as a program of compiled kernel instructions (``Plan._assemble``,
 ``kernels.run``), run by one call where no host Python (nodes, layer ops)
 interrupts it:
 
-1. sources write their values (host values, a precomputed table for functions of t);
+1. host values (set by step() or run(), kept until set again) are checked finite,
+   then sources write their values (a precomputed table for functions of t);
 2. every synapse delivers last step's state into its post accumulator
    (accumulators are zeroed first): the one-step delay of a synapse;
 3. level by level through the same-step graph (``synapse: null`` links):
@@ -468,6 +469,9 @@ class Plan:
         self.sp = P.i(np.zeros(self.n_sp))  # the step's spike list (buffer positions)
         self.ns = P.i([0])
         y, u = keep(self, "y"), keep(self, "u")
+        if self.host:  # host values persist until set again: checked each step, before anything reads them
+            pos = np.concatenate([np.arange(s.start, s.stop) for s in self.host.values()])
+            code.append(_row(K.CHECK, len(pos), P.i(pos)))
         if self.timed:
             pos = np.concatenate([np.arange(s.start, s.stop) for s, _, _ in self.timed])
             self.table = np.zeros((TABLE_STEPS, len(pos)), self.dtype)
@@ -541,8 +545,6 @@ class Simulator(SimulatorBase):
         self._init_api(graph.dt, {name: (0, s.stop - s.start) for name, s in p.probe_slices.items()},
                        [o for o in graph.of_type(Source) if o.name in p.host])
         self._fast_inputs = {name: (s, (s.stop - s.start,)) for name, s in p.host.items()}
-        spans = [(s.start, s.stop) for s in p.host.values()]
-        self._host_span = (min((a for a, _ in spans), default=0), max((b for _, b in spans), default=0))
         self._built = (p.buf.copy(), p.F.copy(), p.I.copy())  # the t = 0 state reset() restores
         self._new_block()
         self._last = (self._block, -1)  # where probes() reads outside the block: a record and its row
@@ -621,7 +623,8 @@ class Simulator(SimulatorBase):
         k = self._table_row()
         for item in p.schedule:
             if type(item) is tuple:
-                K.run(p.code, p.I, p.F, p.buf, item[0], item[1], self.dt, p.sp, p.n_sp, p.ns, k, rec, i)
+                if not K.run(p.code, p.I, p.F, p.buf, item[0], item[1], self.dt, p.sp, p.n_sp, p.ns, k, rec, i):
+                    self._inputs.check_finite({name: p.buf[s] for name, s in p.host.items()})  # NS411 names it
             else:
                 self._host(item)
         self.n_steps += 1
@@ -652,13 +655,14 @@ class Simulator(SimulatorBase):
         if inputs:  # the common case (flat float64 arrays) inline, the rest through HostInputs
             buf, fast = self.plan.buf, self._fast_inputs
             for name, value in inputs.items():
-                f = fast.get(name)
-                if f is not None and type(value) is np.ndarray and value.dtype is F64 and value.shape == f[1]:
-                    buf[f[0]] = value
-                else:
-                    self._set_inputs(self._inputs.check({name: value}, finite=False))
-            if not K.all_finite(buf, *self._host_span):
-                self._inputs.check_finite(inputs)
+                try:
+                    at, flat = fast[name]
+                    if value.shape == flat and value.dtype is F64:  # a flat float64 array
+                        buf[at] = value
+                        continue
+                except (KeyError, AttributeError):  # checked (and named) by HostInputs
+                    pass
+                self._set_inputs(self._inputs.check({name: value}, finite=False))
         i = self._block_i
         if i == 0:
             self._block_first = self.n_steps

@@ -288,14 +288,16 @@ def project(buf, src, dst, d, means, scales):
 # between the pieces of host Python (nodes, layers) a network may have.
 
 WIDTH = 16
-SOURCES, DELIVER, PROJECT, ENSEMBLES, ACCUMULATE, DENSE_OUT, LOWPASS, PES, PROBE = range(1, 10)
+SOURCES, DELIVER, PROJECT, ENSEMBLES, ACCUMULATE, DENSE_OUT, LOWPASS, PES, PROBE, CHECK = range(1, 11)
 
 
 @njit(cache=True, nogil=True)
 def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
     """Execute code[lo:hi]; I[sp:sp + n_sp] holds the step's spike list, I[ns] its length.
 
-    k: the row of the timed-source table this step reads; probes write row i of ``rec``."""
+    k: the row of the timed-source table this step reads; probes write row i of ``rec``.
+    Returns False, having changed nothing, where a CHECK (the program's first
+    instruction) finds a host input value that is NaN or inf."""
     spikes = I[sp:sp + n_sp]
     n_spikes = I[ns:ns + 1]
     for pc in range(lo, hi):
@@ -338,12 +340,9 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
             k, n = c[2], c[3]
             pes(buf, F[c[1]:c[1] + k * n].reshape((k, n)), F[c[4]:c[4] + n], c[5], I[c[6]:c[6] + k], F[c[7]],
                 F[c[7] + 1])
-
-
-@njit(cache=True, nogil=True)
-def all_finite(buf, lo, hi):
-    """Whether buf[lo:hi] holds no NaN or inf (the host inputs' span, checked each step they are set)."""
-    for i in range(lo, hi):
-        if not math.isfinite(buf[i]):
-            return False
+        elif op == CHECK:  # n, positions: the host inputs, finite before anything runs
+            for j in range(c[2], c[2] + c[1]):
+                if not math.isfinite(buf[I[j]]):
+                    return False
     return True
+
