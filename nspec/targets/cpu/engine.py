@@ -546,6 +546,7 @@ class Simulator(SimulatorBase):
                        [o for o in graph.of_type(Source) if o.name in p.host])
         self._fast_inputs = {name: (s, (s.stop - s.start,)) for name, s in p.host.items()}
         self._built = (p.buf.copy(), p.F.copy(), p.I.copy())  # the t = 0 state reset() restores
+        self.keep_data = True  # False: step() records only what probes() reads (the loihi emulator's host part)
         self._new_block()
         self._last = (self._block, -1)  # where probes() reads outside the block: a record and its row
 
@@ -588,7 +589,8 @@ class Simulator(SimulatorBase):
             b, i, first = self._block, self._block_i, self._block_first
             chunk = {name: b[:i, s] for name, s in self.plan.probe_slices.items()}
             chunk["t"] = np.arange(first + 1, first + i + 1) * self.dt
-            self._data.append(chunk)
+            if self.keep_data:
+                self._data.append(chunk)
             self._last = (b, i - 1)
             self._new_block()
 

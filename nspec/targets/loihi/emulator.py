@@ -105,6 +105,7 @@ class Emulator(SimulatorBase):
         self.n_steps = 0
         hg, self.io = host_graph(graph, split, chip)
         self.host = CpuSimulator(hg)
+        self.host.keep_data = False  # the emulator's own data holds the host probes too
         self.user_outputs = [o.name for o in graph.of_type(Sink) if o.sink in ("output", "actuator")]
         self.input_names = [n for n in self.host.input_names if not n.endswith(":fromchip")]
         self.output_names = list(self.user_outputs)

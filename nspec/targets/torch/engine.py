@@ -333,11 +333,12 @@ class Simulator(SimulatorBase):
 
     @property
     def n_steps(self) -> int:
+        self._check_open()
         return self.net.n_steps
 
     @property
     def time(self) -> float:
-        return self.net.n_steps * self.dt
+        return self.n_steps * self.dt
 
     def _reset(self, seed: int | None) -> None:
         self.net.reset(seed)
