@@ -233,7 +233,7 @@ def test_loihi_host_inputs_are_checked():
 # -- torch --------------------------------------------------------------------------------
 @pytest.mark.torch
 def test_torch_data_reset_inputs_and_close():
-    pytest.importorskip("torch")
+    torch = pytest.importorskip("torch")
     art = compiled(SHAPES, "torch", batch=2, dtype="float64")
     sim = art.simulator()
     img = np.stack([np.linspace(-0.8, 0.8, 12), np.linspace(0.8, -0.8, 12)])
@@ -249,6 +249,9 @@ def test_torch_data_reset_inputs_and_close():
     with pytest.raises(HostInputError) as e:
         sim.step({"img": np.zeros((3, 12))})
     assert e.value.codes == ["NS410"] and "(2, 2, 3, 2)" in e.value.diagnostics[0].notes[0]
+    sim.reset()
+    tensors = {"img": torch.as_tensor(img.reshape(2, 2, 3, 2)), "k": torch.tensor([0.3])}
+    assert same(sim.run(0.1, inputs=tensors), first)  # tensors too, in the same shapes
     sim.reset(seed=4)
     seeded = sim.run(0.1, inputs={"img": img, "k": 0.3})
     assert not np.array_equal(seeded["a"], first["a"])

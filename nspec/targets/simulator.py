@@ -121,6 +121,8 @@ class HostInputs:
 
     def _reshape(self, name: str, value) -> np.ndarray:
         src = self.sources[name]
+        if hasattr(value, "detach") and hasattr(value, "cpu"):  # a torch tensor, on any device
+            value = value.detach().cpu().numpy()
         try:
             a = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
@@ -238,8 +240,9 @@ class SimulatorBase:
     # -- for the targets -------------------------------------------------------------
     def _check_open(self) -> None:
         if self._closed:
-            raise SimulatorClosed(f"this {type(self).__module__.split('.')[2]} simulator is closed; "
-                                  "make a new one with art.simulator()")
+            parts = type(self).__module__.split(".")
+            what = parts[2] if len(parts) > 2 and parts[:2] == ["nspec", "targets"] else type(self).__name__
+            raise SimulatorClosed(f"this {what} simulator is closed; make a new one with art.simulator()")
 
     def _record_step(self, values: dict) -> None:
         """Keep one step()'s probe values (copies) for the data."""
