@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from ... import expr
 from .. import check_finite_run
-from ..simulator import F64, STEP_ROWS, SimulatorBase, initial_voltages
+from ..simulator import F64, SimulatorBase, initial_voltages
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
@@ -42,6 +42,9 @@ from . import layers as layer_kernels
 
 INT = np.int64
 TABLE_STEPS = 1024  # function-of-t sources are evaluated this many steps at a time
+# step() records into blocks of this size: numpy gives arrays of 4 MiB and more transparent huge
+# pages where the kernel allows, so keeping every step's probes faults once per 2 MiB, not per 4 KiB
+STEP_BLOCK_BYTES = 1 << 23
 
 
 class Layout:
@@ -574,25 +577,33 @@ class Simulator(SimulatorBase):
                 p.buf[p.layout.slice(f"{e.name}.state")] = initial_voltages(e.n_neurons, seed, 0, k)
         self.n_steps = 0
         self._table_start = None
-        self._new_block()
+        self._block_i = 0  # the block is reused: the data that held its rows is cleared
         self._last = (self._block, -1)
 
     def _new_block(self) -> None:
         n = len(self.plan.probe_pos)
-        self._block = np.zeros((max(1, min(STEP_ROWS, (1 << 20) // max(n, 1))), n), self.plan.dtype)
-        self._block_n = len(self._block)
+        rows = max(1, min(1 << 16, STEP_BLOCK_BYTES // (self.plan.dtype.itemsize * max(n, 1))))
+        self._block = np.zeros((rows, n), self.plan.dtype)  # pages are committed as step() writes them
+        self._block_n = rows
         self._block_i = 0  # rows of the block that step() filled
         self._block_first = self.n_steps
 
     def _flush_steps(self) -> None:
-        if self._block_i:
-            b, i, first = self._block, self._block_i, self._block_first
-            chunk = {name: b[:i, s] for name, s in self.plan.probe_slices.items()}
-            chunk["t"] = np.arange(first + 1, first + i + 1) * self.dt
-            if self.keep_data:
-                self._data.append(chunk)
-            self._last = (b, i - 1)
+        """Move step()'s rows into the data: a full block as it is, a partial one as a copy (the block is reused)."""
+        i = self._block_i
+        if not i:
+            return
+        full = i == self._block_n
+        rows = self._block if full else self._block[:i].copy()
+        if self.keep_data:
+            chunk = {name: rows[:, s] for name, s in self.plan.probe_slices.items()}
+            chunk["t"] = np.arange(self._block_first + 1, self._block_first + i + 1) * self.dt
+            self._data.append(chunk)
+        self._last = (rows, i - 1)
+        if full:
             self._new_block()
+        else:
+            self._block_i = 0
 
     def _free(self) -> None:
         self._flush_steps()
