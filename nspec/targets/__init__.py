@@ -5,6 +5,10 @@ A target module exposes ``CAPABILITIES`` (a :class:`Capabilities`),
 ``report(artifact) -> str`` (appended to the artifact's text report) and
 ``artifact_files(artifact) -> dict[name, str | bytes]`` (extra files written
 into the artifact directory, atomically with the rest).
+
+Every target's simulator subclasses :class:`nspec.targets.simulator.SimulatorBase`,
+which gives them one API: ``run``, ``step``, ``data``, ``trange``, ``reset(seed)``,
+``close`` (and ``with``), and host inputs checked against their declared shapes.
 """
 
 from __future__ import annotations

@@ -533,8 +533,10 @@ class Simulator(SimulatorBase):
     """Runs a built graph on the cpu: ``step(inputs) -> outputs`` and ``run(duration) -> probes``.
 
     The shared API (``data``, ``trange``, ``reset``, ``close``, host input checks) is
-    :class:`nspec.targets.simulator.SimulatorBase`'s. step() records its probe row
-    straight into a block of ``STEP_ROWS`` rows that goes into the data when full.
+    :class:`nspec.targets.simulator.SimulatorBase`'s. step() has the kernel write its
+    probe row straight into a block (``STEP_BLOCK_BYTES``) that goes into the data
+    when full, or as a copy when the data is read; reset() restores the pools
+    (buffer, float and int state) copied after planning, in place.
     """
 
     def __init__(self, graph: Graph, dtype=np.float64):
