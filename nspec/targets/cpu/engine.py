@@ -5,7 +5,8 @@ writes a step as a program of compiled kernel instructions (``Plan._assemble``,
 ``kernels.run``), run by one call where no host Python (nodes, layer ops)
 interrupts it:
 
-1. sources write their values (host values, a precomputed table for functions of t);
+1. host values (set by step() or run(), kept until set again) are checked finite,
+   then sources write their values (a precomputed table for functions of t);
 2. every synapse delivers last step's state into its post accumulator
    (accumulators are zeroed first): the one-step delay of a synapse;
 3. level by level through the same-step graph (``synapse: null`` links):
@@ -32,6 +33,7 @@ import scipy.sparse as sp
 
 from ... import expr
 from .. import check_finite_run
+from ..simulator import F64, SimulatorBase, initial_voltages
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
@@ -40,6 +42,9 @@ from . import layers as layer_kernels
 
 INT = np.int64
 TABLE_STEPS = 1024  # function-of-t sources are evaluated this many steps at a time
+# step() records into blocks of this size: numpy gives arrays of 4 MiB and more transparent huge
+# pages where the kernel allows, so keeping every step's probes faults once per 2 MiB, not per 4 KiB
+STEP_BLOCK_BYTES = 1 << 23
 
 
 class Layout:
@@ -467,6 +472,9 @@ class Plan:
         self.sp = P.i(np.zeros(self.n_sp))  # the step's spike list (buffer positions)
         self.ns = P.i([0])
         y, u = keep(self, "y"), keep(self, "u")
+        if self.host:  # host values persist until set again: checked each step, before anything reads them
+            pos = np.concatenate([np.arange(s.start, s.stop) for s in self.host.values()])
+            code.append(_row(K.CHECK, len(pos), P.i(pos)))
         if self.timed:
             pos = np.concatenate([np.arange(s.start, s.stop) for s, _, _ in self.timed])
             self.table = np.zeros((TABLE_STEPS, len(pos)), self.dtype)
@@ -521,19 +529,31 @@ class Plan:
         self.learned_D = {name: (views[id(D)], pre_lo) for name, (D, pre_lo) in self.learned_D.items()}
 
 
-class Simulator:
-    """Runs a built graph on the cpu: ``step(inputs) -> outputs`` and ``run(duration) -> probes``."""
+class Simulator(SimulatorBase):
+    """Runs a built graph on the cpu: ``step(inputs) -> outputs`` and ``run(duration) -> probes``.
+
+    The shared API (``data``, ``trange``, ``reset``, ``close``, host input checks) is
+    :class:`nspec.targets.simulator.SimulatorBase`'s. step() has the kernel write its
+    probe row straight into a block (``STEP_BLOCK_BYTES``) that goes into the data
+    when full, or as a copy when the data is read; reset() restores the pools
+    (buffer, float and int state) copied after planning, in place.
+    """
 
     def __init__(self, graph: Graph, dtype=np.float64):
         self.plan = Plan(graph, dtype)
-        self.dt = graph.dt
-        self.n_steps = 0
         p = self.plan
-        self._probe_row = np.zeros((1, len(p.probe_pos)), p.dtype)
+        self.n_steps = 0
         self._table_start = None  # step the timed-source table's first row is for
         self.probe_names = list(p.probe_slices)
         self.input_names = list(p.host)
         self.output_names = list(p.outputs)
+        self._init_api(graph.dt, {name: (0, s.stop - s.start) for name, s in p.probe_slices.items()},
+                       [o for o in graph.of_type(Source) if o.name in p.host])
+        self._fast_inputs = {name: (s, (s.stop - s.start,)) for name, s in p.host.items()}
+        self._built = (p.buf.copy(), p.F.copy(), p.I.copy())  # the t = 0 state reset() restores
+        self.keep_data = True  # False: step() records only what probes() reads (the loihi emulator's host part)
+        self._new_block()
+        self._last = (self._block, -1)  # where probes() reads outside the block: a record and its row
 
     @property
     def time(self) -> float:
@@ -543,6 +563,52 @@ class Simulator:
         """Mean firing rate (Hz, over neurons and steps so far) of every neuron layer, by op name."""
         steps = max(self.n_steps, 1)
         return {s.op.name: s.total / (steps * s.op.size) for s in self.plan.neuron_layers}
+
+    # -- state ------------------------------------------------------------------------
+    def _reset(self, seed: int | None) -> None:
+        p = self.plan
+        buf, F, I = self._built
+        p.buf[:], p.F[:], p.I[:] = buf, F, I  # in place: the step program holds views of the pools
+        spiking = [e for e in p.graph.of_type(Ensemble) if e.neuron.spiking]
+        for k, s in enumerate(p.neuron_layers):
+            s.v[:] = s.v0 if seed is None or not s.op.neuron.spiking else initial_voltages(s.v.size, seed, 1, k)
+            s.ref[:] = 0.0
+            s.total = 0.0
+        if seed is not None:
+            for k, e in enumerate(spiking):
+                p.buf[p.layout.slice(f"{e.name}.state")] = initial_voltages(e.n_neurons, seed, 0, k)
+        self.n_steps = 0
+        self._table_start = None
+        self._block_i = 0  # the block is reused: the data that held its rows is cleared
+        self._last = (self._block, -1)
+
+    def _new_block(self) -> None:
+        n = len(self.plan.probe_pos)
+        rows = max(1, min(1 << 16, STEP_BLOCK_BYTES // (self.plan.dtype.itemsize * max(n, 1))))
+        self._block = np.zeros((rows, n), self.plan.dtype)  # pages are committed as step() writes them
+        self._block_n = rows
+        self._block_i = 0  # rows of the block that step() filled
+        self._block_first = self.n_steps
+
+    def _flush_steps(self) -> None:
+        """Move step()'s rows into the data: a full block as it is, a partial one as a copy (the block is reused)."""
+        i = self._block_i
+        if not i:
+            return
+        full = i == self._block_n
+        rows = self._block if full else self._block[:i].copy()
+        if self.keep_data:
+            chunk = {name: rows[:, s] for name, s in self.plan.probe_slices.items()}
+            chunk["t"] = np.arange(self._block_first + 1, self._block_first + i + 1) * self.dt
+            self._data.append(chunk)
+        self._last = (rows, i - 1)
+        if full:
+            self._new_block()
+        else:
+            self._block_i = 0
+
+    def _free(self) -> None:
+        self._flush_steps()
 
     # -- inputs ------------------------------------------------------------------------
     def _table_row(self) -> int:
@@ -560,12 +626,10 @@ class Simulator:
         return step - self._table_start
 
     def _set_inputs(self, inputs: dict) -> None:
-        p = self.plan
+        """Checked host values (flat) into the buffer."""
+        buf, host = self.plan.buf, self.plan.host
         for name, value in inputs.items():
-            s = p.host.get(name)
-            if s is None:
-                raise KeyError(f"'{name}' is not a host input of this network; inputs: {', '.join(p.host) or 'none'}")
-            p.buf[s] = value
+            buf[host[name]] = value
 
     # -- the step --------------------------------------------------------------------------
     def _advance(self, rec: np.ndarray, i: int) -> None:
@@ -574,7 +638,8 @@ class Simulator:
         k = self._table_row()
         for item in p.schedule:
             if type(item) is tuple:
-                K.run(p.code, p.I, p.F, p.buf, item[0], item[1], self.dt, p.sp, p.n_sp, p.ns, k, rec, i)
+                if not K.run(p.code, p.I, p.F, p.buf, item[0], item[1], self.dt, p.sp, p.n_sp, p.ns, k, rec, i):
+                    self._inputs.check_finite({name: p.buf[s] for name, s in p.host.items()})  # NS411 names it
             else:
                 self._host(item)
         self.n_steps += 1
@@ -597,24 +662,42 @@ class Simulator:
             buf[dst] = fn({"x": buf[pre], **p.params})[0]
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
-        """Advance one dt with the given host values; returns every output and actuator by name."""
-        if inputs:
-            self._set_inputs(inputs)
-        self._advance(self._probe_row, 0)
+        """Advance one dt with the given host values; returns every output and actuator by name.
+
+        SimulatorBase.step written out: this is the hot path of a host loop."""
+        if self._closed:
+            self._check_open()
+        if inputs:  # the common case (flat float64 arrays) inline, the rest through HostInputs
+            buf, fast = self.plan.buf, self._fast_inputs
+            for name, value in inputs.items():
+                try:
+                    at, flat = fast[name]
+                    if value.shape == flat and value.dtype is F64:  # a flat float64 array
+                        buf[at] = value
+                        continue
+                except (KeyError, AttributeError):  # checked (and named) by HostInputs
+                    pass
+                self._set_inputs(self._inputs.check({name: value}, finite=False))
+        i = self._block_i
+        if i == 0:
+            self._block_first = self.n_steps
+        self._advance(self._block, i)
+        self._block_i = i + 1
+        if i + 1 == self._block_n:
+            self._flush_steps()
         buf = self.plan.buf
         return {name: buf[s].copy() for name, s in self.plan.outputs.items()}
 
     def probes(self) -> dict[str, np.ndarray]:
-        """Every probe's value after the last step()."""
-        return {name: self._probe_row[0, s].copy() for name, s in self.plan.probe_slices.items()}
+        """Every probe's value after the last step() (zeros before the first)."""
+        self._check_open()
+        rec, i = (self._block, self._block_i - 1) if self._block_i else self._last
+        row = rec[i] if i >= 0 else np.zeros(rec.shape[1], rec.dtype)
+        return {name: row[s].copy() for name, s in self.plan.probe_slices.items()}
 
-    def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
-        """Run for ``duration`` seconds (constant host inputs); returns probe data and 't'."""
-        steps = int(round(duration / self.dt))
+    def _run_steps(self, steps: int, progress: bool) -> dict[str, np.ndarray]:
         p = self.plan
         record = np.zeros((steps, len(p.probe_pos)), p.dtype)
-        if inputs:
-            self._set_inputs(inputs)
         first = self.n_steps
         bar = _progress(steps, progress)
         for i in range(steps):
@@ -624,7 +707,7 @@ class Simulator:
         if bar is not None:
             bar.close()
         if steps:
-            self._probe_row[0] = record[-1]
+            self._last = (record, steps - 1)
         out = {name: record[:, s] for name, s in p.probe_slices.items()}
         check_finite_run(p.graph, out, first)
         out["t"] = (np.arange(first + 1, first + steps + 1) * self.dt)
