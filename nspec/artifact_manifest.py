@@ -117,10 +117,14 @@ def _depth(value: Any) -> int:
 def read_json(directory: Path, name: str, max_bytes: int = MAX_MANIFEST_BYTES, code: str = "NS302",
               note: str = NOTE) -> Any:
     """The JSON in ``directory/name`` (a regular file, size and nesting bounded); raises NSpecError."""
+    from . import files
+
     path = regular_file(directory, name, max_bytes, code, note)
     deep = f"is nested deeper than {MAX_JSON_DEPTH} levels"
     try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
+        data = json.loads(files.read_bytes(path, max_bytes).decode("utf-8"))  # never blocks on a swapped-in FIFO
+    except files.FileProblem as e:
+        raise problem(directory, name, e.message, note=note, code=code) from None
     except RecursionError:
         raise problem(directory, name, deep, note=note, code=code) from None
     except (OSError, UnicodeDecodeError, ValueError) as e:

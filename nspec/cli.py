@@ -343,7 +343,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not os.path.lexists(directory / "report.txt"):
         raise UsageError(f"{args.artifact} is not an nspec artifact (no report.txt)")
     path = regular_file(directory, "report.txt", 16 << 20)  # no links out of the artifact
-    print(path.read_text(encoding="utf-8", errors="replace"), end="")
+    from . import files
+
+    try:
+        text = files.read_bytes(path, 16 << 20).decode("utf-8", errors="replace")  # never blocks on a FIFO
+    except files.FileProblem as e:
+        raise NSpecError([Diagnostic("NS302", e.message, notes=("compile the spec again",))]) from None
+    print(text, end="")
     return EXIT_OK
 
 
