@@ -175,9 +175,14 @@ def estimate_spec(ls, target: str | None = None) -> Estimate:
         elif conn.function is not None:
             est.peak(cells * F8, ("connections", i, "function"), f"evaluating connections[{i}].function")
     for name, ens in spec.ensembles.items():
+        from .nef.dists import n_eval_points
+
         n, d = ens.n_neurons, ens.dimensions + (1 if ens.input_projection else 0)
         est.hold(3 * n * (d + 6) * F8, ("ensembles", name, "n_neurons"),
                  f"ensemble {name}: {n} neurons' encoders, gains and state")
+        mm = ens.n_eval_points or n_eval_points(d, n)  # drawn for every ensemble, through a few (m, d) copies
+        est.peak(3 * mm * d * F8, ("ensembles", name, "n_eval_points" if ens.n_eval_points else "dimensions"),
+                 f"ensemble {name}: {mm} eval points in {d} dimensions")
     for name, inp in spec.inputs.items():
         if isinstance(inp, m.FunctionInput):  # tabulated TIMED_ROWS steps at a time
             _, cells = _function_cost(inp.function, {"t": 1, **params})

@@ -337,6 +337,7 @@ BAD_SYNTAX = (  # rejected wherever an expression stands
 NON_FINITE = (  # NaN or inf at some eval points of a radius-1 ensemble
     "sqrt(x)", "log(x - 2)", "exp(1000 * x)", "1 / (x - x)", "arcsin(2 * x)", "0 * x + 1e308 * 10",
 )
+NON_FINITE_BEYOND = {"exp(1000 * x)": 0.7098, "arcsin(2 * x)": 0.5}  # finite while |x| stays below these
 EXPRESSIONS = BAD_SYNTAX + NON_FINITE + (
     "x[" * 50 + "0" + "]" * 50, "x[0:1000000000]", "[x] * 100000", "(" * 200 + "x" + ")" * 200, "t ** t",
     "max(x) ** 1e10", "x if x else x",
@@ -471,11 +472,25 @@ def _mutate_expr(d: Draw, spec: dict) -> tuple[str, str | None]:
     _set(spec, path, new)
     if path[0] == "connections":
         must = new in BAD_SYNTAX + NON_FINITE or new == "t ** t"
+        if new in NON_FINITE_BEYOND:  # only where the ensemble's radius reaches past the bound
+            must = _radius(spec, _get(spec, path[:-1]).get("from", "")) * 0.9 > NON_FINITE_BEYOND[new]
     elif path[0] == "inputs":
         must = new != "t ** t"
     else:
         must = new in BAD_SYNTAX
     return f"{'.'.join(map(str, path))} = {new[:60]!r}", "validate" if must else None
+
+
+def _radius(spec: dict, ref) -> float:
+    """The radius of the ensemble a connection's ``from`` names (1 for anything else)."""
+    from nspec import expr
+
+    ens = spec.get("ensembles", {}).get(str(ref).split("[")[0].strip(), {})
+    r = ens.get("radius", 1.0) if isinstance(ens, dict) else 1.0
+    try:
+        return float(expr.constant(r, {})) if isinstance(r, str) else float(r)
+    except (expr.ExprError, TypeError, ValueError):
+        return 1.0
 
 
 def _mutate_path(d: Draw, spec: dict) -> tuple[str, str | None]:
@@ -600,6 +615,7 @@ def _where(exc: BaseException) -> str:
 
 
 MAX_CASE_STEPS = 200_000  # steps of a case's 50 ms run: dt >= 0.25 us
+MAX_CASE_MEMORY = "1G"  # what nspec may plan to use; a worker is killed above 2 GiB (an over-budget finding)
 
 
 class Sandbox:
@@ -617,6 +633,7 @@ class Sandbox:
         # a case has seconds, not minutes: a run longer than this is refused by nspec's own step budget
         # (NS406, a rejection), as a user's would be under --max-steps
         os.environ["NSPEC_MAX_STEPS"] = str(MAX_CASE_STEPS)
+        os.environ["NSPEC_MAX_MEMORY"] = MAX_CASE_MEMORY  # nspec's own budget, below the worker's hard cap
         self.before = self.listing()
 
     def listing(self) -> dict[str, tuple]:

@@ -41,8 +41,14 @@ def choice(n: int, options, rng: np.random.Generator) -> np.ndarray:
     return options[rng.integers(len(options), size=n)]
 
 
+SOBOL_MAX_DIMENSIONS = 21201  # scipy's direction numbers; beyond them points are uniform random
+
+
 def cube(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
-    """n scrambled-Sobol points in [0, 1)^d (a prefix of a 2^k-point sequence)."""
+    """n scrambled-Sobol points in [0, 1)^d (a prefix of a 2^k-point sequence); uniform random points in
+    more than :data:`SOBOL_MAX_DIMENSIONS` dimensions, where no Sobol sequence is defined."""
+    if d > SOBOL_MAX_DIMENSIONS:
+        return rng.random((n, d))
     seed = int(rng.integers(2**63))
     try:
         sampler = qmc.Sobol(d, scramble=True, rng=seed)
