@@ -1,5 +1,6 @@
 """Passes keep the graph valid and the cpu outputs unchanged; golden IR dumps after every pass."""
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -109,3 +110,21 @@ def test_seeds_derive_from_names():
         g = run_pipeline(lower(nspec.loads(text)), ["seed"], Context(cache=None))
         seeds.append({e.name: e.seed for e in g.of_type(ir.Ensemble)})
     assert seeds[0]["a"] == seeds[1]["a"] and seeds[1]["a"] != seeds[1]["b"]
+
+
+def test_a_probe_of_an_ensembles_input_keeps_the_ensemble_its_connections_deliver_to():
+    """prune kept the connections into an ensemble whose output nothing read, but dropped the ensemble:
+    every target then met a connection to an object not in the graph."""
+    text = """nspec: 1
+name: lv
+inputs: {u0: {value: 0.5}}
+ensembles: {e1: {n_neurons: 10, dimensions: 1}}
+nodes: {n0: {dimensions: 1}}
+connections: [{from: u0, to: e1}, {from: n0, to: e1, synapse: null}]
+probes: {p0: {of: e1, kind: input}}
+"""
+    targets = ["cpu"] + (["torch"] if importlib.util.find_spec("torch") else [])  # loihi refuses input probes
+    for target in targets:
+        data = nspec.compile(nspec.loads(text), target=target).simulator().run(0.05)
+        p0 = np.asarray(data["p0"]).reshape(-1, 1)  # torch adds a batch axis of 1
+        assert p0.shape == (50, 1) and abs(p0[-1, 0] - 0.5) < 0.05

@@ -103,6 +103,9 @@ def _check_sizes(o: Op, sizes: dict[str, int]) -> None:
 
 
 def _check_connection(c: Connection, ops: dict[str, Op]) -> None:
+    for end in (c.pre, c.post):
+        if end not in ops:
+            raise VerifyError(f"{c.name}: connects {end}, which is not in the graph")
     mid = c.mid_size
     out = _select(c.post_index, c.post_size)
     if c.function is None and c.decoders is None and mid != _select(c.pre_index, c.pre_size):
