@@ -103,9 +103,8 @@ def _check_sizes(o: Op, sizes: dict[str, int]) -> None:
 
 
 def _check_connection(c: Connection, ops: dict[str, Op]) -> None:
-    for end in (c.pre, c.post):
-        if end not in ops:
-            raise VerifyError(f"{c.name}: connects {end}, which is not in the graph")
+    if c.post not in ops:  # (its pre may be a layer stack's output signal, not an op)
+        raise VerifyError(f"{c.name}: delivers to {c.post}, which is not in the graph")
     mid = c.mid_size
     out = _select(c.post_index, c.post_size)
     if c.function is None and c.decoders is None and mid != _select(c.pre_index, c.pre_size):
