@@ -388,7 +388,10 @@ def radius(ctx: Context):
         size = _reach(ctx, e)
         if size is None or e.projection is not None:
             continue
-        if not np.isfinite(size):
+        if not np.isfinite(size) and ctx.memo["loops"].get(e.name) is None:  # upstream values overflow
+            yield _warn(e, "W106", f"inputs can reach norms beyond float64's range, past the radius {e.radius:g}",
+                        "some transform, radius or input upstream is too large: scale it down")
+        elif not np.isfinite(size):
             R, tau = ctx.memo["loops"][e.name]
             lam = np.linalg.eigvals(R - np.eye(len(R)))
             worst = lam[np.argmax(lam.real)]
