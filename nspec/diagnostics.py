@@ -118,6 +118,9 @@ CODES: dict[str, str] = {
     "NS410": "host input of the wrong shape or type",
     "NS411": "host input not finite",
     "NS420": "figure reference does not fit its probe",
+    "NS425": "probe sample_every is not a whole number of steps",
+    "NS426": "band-limited noise band or period out of range",
+    "NS427": "connection weights not readable",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",

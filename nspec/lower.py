@@ -19,7 +19,7 @@ from .schema import LoadedSpec
 from .schema import models as m
 from .ir import layers as ir_layers
 from .passes.seed import derive
-from .schema.check import index_length
+from .schema.check import index_length, sample_steps
 from .schema.errors import dotted
 from .schema.layers import has_bias, kernel_size, layer_neuron
 
@@ -79,6 +79,11 @@ class Lowering:
                 self.ops.append(ir.Source(name=name, size=size, source="constant", value=value, **kw))
             elif isinstance(inp, m.FunctionInput):
                 self.ops.append(ir.Source(name=name, size=size, source="function", function=inp.function, **kw))
+            elif isinstance(inp, (m.WhiteNoiseInput, m.BandLimitedInput)):
+                kind = "white_noise" if isinstance(inp, m.WhiteNoiseInput) else "band_limited"
+                p = getattr(inp, kind)
+                params = tuple((k, float(v)) for k, v in p.model_dump().items() if k not in ("dimensions", "seed"))
+                self.ops.append(ir.Source(name=name, size=size, source=kind, noise=params, seed=p.seed, **kw))
             else:
                 shape = self.facts.shapes.get(name, ())
                 self.ops.append(ir.Source(name=name, size=size, source="host", shape=shape, **kw))
@@ -203,6 +208,7 @@ class Lowering:
             kind = self.facts.kinds[target]
             kw = self.where(("probes", name))
             tau = self.tau(p.synapse)
+            every = sample_steps(p.sample_every, self.spec.dt) or 1
             if kind == "ensembles" and p.kind == "output":
                 d = self.spec.ensembles[target].dimensions
                 idx = self.index(p.of, d)
@@ -213,7 +219,8 @@ class Lowering:
                 self.ops.append(ir.Connection(name=f"probe:{name}:decode", pre=target, pre_size=d, post=sink,
                                               post_size=size, mid_size=size, from_ensemble=True, pre_index=idx, synapse=None,
                                               **kw))
-                self.ops.append(ir.Probe(name=f"probe:{name}", target=f"{sink}.in", size=size, synapse=tau, **kw))
+                self.ops.append(ir.Probe(name=f"probe:{name}", target=f"{sink}.in", size=size, synapse=tau,
+                                         sample_every=every, **kw))
                 continue
             if kind == "ensembles":
                 signal = {"spikes": f"{target}.act", "voltage": f"{target}.state", "input": f"{target}.in"}[p.kind]
@@ -224,7 +231,7 @@ class Lowering:
             size = self.signals[signal].size
             idx = self.index(p.of, size) if kind != "ensembles" or p.kind == "input" else None
             self.ops.append(ir.Probe(name=f"probe:{name}", target=signal, size=size, index=idx, synapse=tau, what=p.kind,
-                                     **kw))
+                                     sample_every=every, **kw))
 
     # -- layer stacks ------------------------------------------------------------
     def layers(self) -> None:

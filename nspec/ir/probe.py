@@ -1,6 +1,7 @@
 """Probes record a signal every step, through an optional lowpass synapse.
 
 y <- c.y + (1 - c).x[index]   (c = exp(-dt/tau)), or y = x[index] with no synapse.
+With ``sample_every = k`` the recorded data holds steps k, 2k, ... only.
 Decoded ensemble outputs are probed through a decoded connection into a probe sink.
 """
 
@@ -16,6 +17,7 @@ class Probe(Op):
     index: tuple[int, ...] | None = None
     synapse: float | None = None
     what: str = "output"  # output, spikes, voltage, input
+    sample_every: int = 1  # steps: the data keeps every k-th step (steps k, 2k, ...)
 
     @property
     def reads(self) -> tuple[str, ...]:

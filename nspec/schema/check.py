@@ -56,6 +56,17 @@ def index_length(index: Any, size: int) -> Sequence[int] | None:
     return [i % size for i in items]
 
 
+MAX_PERIOD_STEPS = 10_000_000  # a band-limited signal holds one period in memory
+
+
+def sample_steps(sample_every: float | None, dt: float) -> int | None:
+    """``sample_every`` in steps: a whole number >= 1 (to 1e-9 relative), else None; None for None."""
+    if sample_every is None:
+        return None
+    k = sample_every / dt
+    return int(round(k)) if round(k) >= 1 and abs(k - round(k)) <= 1e-9 * max(1.0, k) else None
+
+
 class Checker:
     def __init__(self, spec: m.Spec, loaded: Loaded):
         self.spec = spec
@@ -149,6 +160,11 @@ class Checker:
                 size = fn and self.expr_size(fn, {"t": 1}, path + ("function",))
                 if size:
                     f.sizes[name] = size
+            elif isinstance(inp, m.WhiteNoiseInput):
+                f.sizes[name] = inp.white_noise.dimensions
+            elif isinstance(inp, m.BandLimitedInput):
+                f.sizes[name] = inp.band_limited.dimensions
+                self.check_band(inp.band_limited, path + ("band_limited",))
             else:
                 shape = inp.host if isinstance(inp.host, list) else [inp.host]
                 f.sizes[name] = math.prod(shape)
@@ -512,9 +528,28 @@ class Checker:
             self.err("NS204", f"array has shape {list(arr.shape)}, expected {want}", path)
 
     # -- probes and loops ---------------------------------------------------------
+    def check_band(self, b: m.BandLimitedParams, path: tuple) -> None:
+        """NS426: a band that holds no frequency of the period, or reaches above Nyquist; a period too long."""
+        dt = self.spec.dt
+        if b.period / dt > MAX_PERIOD_STEPS:
+            self.err("NS426", f"period {b.period:g} s is {b.period / dt:.0f} steps of dt = {dt:g} s", path + ("period",),
+                     f"at most {MAX_PERIOD_STEPS} steps: a shorter period (it repeats) or a larger dt")
+        elif b.high > 0.5 / dt:
+            self.err("NS426", f"high {b.high:g} Hz is above the Nyquist frequency {0.5 / dt:g} Hz of dt = {dt:g} s",
+                     path + ("high",), f"valid: up to {0.5 / dt:g} Hz")
+        elif b.high < 1.0 / b.period:
+            self.err("NS426", f"high {b.high:g} Hz is below the lowest frequency of the period, "
+                     f"1 / {b.period:g} s = {1.0 / b.period:g} Hz", path + ("high",),
+                     f"valid: from {1.0 / b.period:g} Hz, or a longer period")
+
     def check_probes(self) -> None:
         everything = SOURCES + ("outputs", "actuators")
         for name, probe in self.spec.probes.items():
+            if probe.sample_every is not None and sample_steps(probe.sample_every, self.spec.dt) is None:
+                k = probe.sample_every / self.spec.dt
+                self.err("NS425", f"sample_every {probe.sample_every:g} s is {k:g} steps of dt = {self.spec.dt:g} s",
+                         ("probes", name, "sample_every"), "it must be a whole number of steps, at least 1 "
+                         f"(e.g. {max(1, round(k)) * self.spec.dt:g})")
             path = ("probes", name, "of")
             target, _ = m.parse_ref(probe.of)
             kind = self.facts.kinds.get(target)

@@ -338,16 +338,46 @@ class HostInput(Base):
     host: Union[PosInt, Annotated[list[PosInt], Field(min_length=1, max_length=4)]]
 
 
+class WhiteNoiseParams(Base):
+    """Gaussian white noise: a new N(0, std^2) sample every step, std in the input's units."""
+
+    dimensions: Dimensions = 1
+    std: Positive = 1.0
+    seed: Int | None = None  # absent: derived from the spec seed and the input's name
+
+
+class WhiteNoiseInput(Base):
+    white_noise: WhiteNoiseParams
+
+
+class BandLimitedParams(Base):
+    """A band-limited signal (Nengo's WhiteSignal): frequencies up to ``high`` Hz, RMS ``rms``, repeating
+    every ``period`` seconds."""
+
+    dimensions: Dimensions = 1
+    rms: Positive = 0.5
+    high: Positive
+    period: Positive = 10.0
+    seed: Int | None = None
+
+
+class BandLimitedInput(Base):
+    band_limited: BandLimitedParams
+
+
 Input = Annotated[
     Union[
         Annotated[ConstantInput, Tag("value")],
         Annotated[FunctionInput, Tag("function")],
         Annotated[HostInput, Tag("host")],
+        Annotated[WhiteNoiseInput, Tag("white_noise")],
+        Annotated[BandLimitedInput, Tag("band_limited")],
     ],
     Discriminator(
-        _single_key(("value", "function", "host")),
+        _single_key(("value", "function", "host", "white_noise", "band_limited")),
         custom_error_type="NS117",
-        custom_error_message="an input is one of {value: ...}, {function: \"expr of t\"} or {host: size}",
+        custom_error_message="an input is one of {value: ...}, {function: \"expr of t\"}, {host: size}, "
+                             "{white_noise: {dimensions, std}} or {band_limited: {dimensions, rms, high}}",
     ),
 ]
 
@@ -377,6 +407,7 @@ class Probe(Base):
     of: Ref
     kind: Literal["output", "spikes", "voltage", "input"] = "output"
     synapse: Synapse = None
+    sample_every: Positive | None = None  # seconds, a whole number of steps: record every k-th step
 
 
 class Solver(Base):

@@ -9,6 +9,8 @@ target, Nengo-like:
 - ``run(duration)`` returns this run's probes and 't' and appends them to
   ``sim.data``, a mapping probe name -> every sample since the last reset ('t'
   included), concatenated on access; ``sim.trange()`` is ``sim.data['t']``;
+- a probe with ``sample_every`` (k steps) keeps steps k, 2k, ... only, in the data and
+  in run()'s result, with its own times under ``'<probe>.t'``;
 - ``step(inputs)`` returns the outputs and records the step's probe values there too;
 - ``reset(seed=None)`` goes back to t = 0 and the built state (learned weights
   included), clears the data; with a seed, the random initial state (initial
@@ -49,16 +51,36 @@ class SimData(Mapping):
     first access, so recording costs nothing per step beyond the copy itself.
     """
 
-    def __init__(self, empty: dict[str, tuple[int, ...]], step_axis: int = 0, flush=None):
-        self._empty = {**empty, "t": (0,)}  # each array's shape with no steps recorded
-        self._axis = {name: step_axis for name in empty} | {"t": 0}
+    def __init__(self, empty: dict[str, tuple[int, ...]], step_axis: int = 0, flush=None,
+                 every: dict[str, int] | None = None, dt: float = 1.0):
+        self.every = {name: k for name, k in (every or {}).items() if k > 1 and name in empty}
+        times = {f"{name}.t": (0,) for name in self.every}
+        self._empty = {**empty, **times, "t": (0,)}  # each array's shape with no steps recorded
+        self._axis = {name: step_axis for name in empty} | {name: 0 for name in times} | {"t": 0}
         self._flush = flush  # called before reading: moves pending step() rows in
+        self._dt = dt
         self.clear()
 
     def clear(self) -> None:
         self._chunks: dict[str, list[np.ndarray]] = {name: [] for name in self._empty}
 
-    def append(self, chunk: dict[str, np.ndarray]) -> None:
+    def sample(self, chunk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """A chunk of every step ('t' absolute) -> what is kept: subsampled probes and their '<probe>.t'."""
+        if not self.every:
+            return chunk
+        t = chunk["t"]
+        steps = np.rint(t / self._dt).astype(np.int64)
+        out = dict(chunk)
+        for name, k in self.every.items():
+            keep = steps % k == 0
+            out[name] = np.compress(keep, chunk[name], axis=self._axis[name])
+            out[f"{name}.t"] = t[keep]
+        return out
+
+    def append(self, chunk: dict[str, np.ndarray], sampled: bool = False) -> None:
+        """Keep a chunk; ``sampled``: it went through :meth:`sample` already."""
+        if not sampled:
+            chunk = self.sample(chunk)
         for name, parts in self._chunks.items():
             parts.append(chunk[name])
 
@@ -173,12 +195,14 @@ class SimulatorBase:
     _closed = False
 
     def _init_api(self, dt: float, probe_shapes: dict[str, tuple[int, ...]], host_sources,
-                  batch: int | None = None) -> None:
-        """``probe_shapes``: each probe's recorded shape with no steps (steps on axis 0, or 1 with a batch)."""
+                  batch: int | None = None, probe_ops=()) -> None:
+        """``probe_shapes``: each probe's recorded shape with no steps (steps on axis 0, or 1 with a batch);
+        ``probe_ops``: the graph's Probe ops, for their ``sample_every``."""
         self.dt = dt
         self._closed = False  # an instance attribute: step() reads it every call
         self._inputs = HostInputs(host_sources, batch)
-        self._data = SimData(probe_shapes, 0 if batch is None else 1, self._flush_steps)
+        every = {p.name.removeprefix("probe:"): p.sample_every for p in probe_ops}
+        self._data = SimData(probe_shapes, 0 if batch is None else 1, self._flush_steps, every, dt)
         self._step_axis = 0 if batch is None else 1
         self._pending: list[dict] = []  # step() records not yet in the data
         self._pending_first = 0  # the step before the first pending one
@@ -191,7 +215,7 @@ class SimulatorBase:
         return self._data
 
     def trange(self) -> np.ndarray:
-        """The time of every recorded step since the last reset."""
+        """The time of every recorded step since the last reset (a probe with sample_every: '<probe>.t')."""
         return self.data["t"]
 
     def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
@@ -200,8 +224,8 @@ class SimulatorBase:
         if inputs:
             self._set_inputs(self._inputs.check(inputs))
         self._flush_steps()
-        out = self._run_steps(int(round(duration / self.dt)), progress)
-        self._data.append(out)
+        out = self._data.sample(self._run_steps(int(round(duration / self.dt)), progress))
+        self._data.append(out, sampled=True)
         return out
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:

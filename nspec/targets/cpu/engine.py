@@ -6,7 +6,7 @@ writes a step as a program of compiled kernel instructions (``Plan._assemble``,
 interrupts it:
 
 1. host values (set by step() or run(), kept until set again) are checked finite,
-   then sources write their values (a precomputed table for functions of t);
+   then sources write their values (a precomputed table for functions of t and noise);
 2. every synapse delivers last step's state into its post accumulator
    (accumulators are zeroed first): the one-step delay of a synapse;
 3. level by level through the same-step graph (``synapse: null`` links):
@@ -37,6 +37,7 @@ from ..simulator import F64, SimulatorBase, initial_voltages
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
+from ...noise import KINDS as NOISE_KINDS, Noise
 from . import kernels as K
 from . import layers as layer_kernels
 
@@ -268,13 +269,15 @@ class Plan:
     # -- sources ------------------------------------------------------------------
     def _plan_sources(self) -> None:
         self.host: dict[str, slice] = {}
-        self.timed: list[tuple[slice, expr.Expr, int]] = []
+        self.timed: list[tuple[slice, expr.Expr | Noise, int]] = []
         for o in self.graph.of_type(Source):
             s = self.layout.slice(o.name)
             if o.source == "constant":
                 self.buf[s] = np.broadcast_to(np.asarray(o.value, dtype=self.dtype), (o.size,))
             elif o.source == "function":
                 self.timed.append((s, expr.parse(o.function, {"t"} | set(self.params)), o.size))
+            elif o.source in NOISE_KINDS:
+                self.timed.append((s, Noise(o, self.dt), o.size))
             else:
                 self.host[o.name] = s
 
@@ -548,7 +551,7 @@ class Simulator(SimulatorBase):
         self.input_names = list(p.host)
         self.output_names = list(p.outputs)
         self._init_api(graph.dt, {name: (0, s.stop - s.start) for name, s in p.probe_slices.items()},
-                       [o for o in graph.of_type(Source) if o.name in p.host])
+                       [o for o in graph.of_type(Source) if o.name in p.host], probe_ops=graph.of_type(Probe))
         self._fast_inputs = {name: (s, (s.stop - s.start,)) for name, s in p.host.items()}
         self._built = (p.buf.copy(), p.F.copy(), p.I.copy())  # the t = 0 state reset() restores
         self.keep_data = True  # False: step() records only what probes() reads (the loihi emulator's host part)
@@ -618,10 +621,10 @@ class Simulator(SimulatorBase):
             return 0
         step = self.n_steps + 1
         if self._table_start is None or not 0 <= step - self._table_start < TABLE_STEPS:
-            t = (np.arange(step, step + TABLE_STEPS) * self.dt)[:, None]
-            env = {"t": t, **p.params}
-            p.table[:] = np.concatenate([np.broadcast_to(fn(env), (TABLE_STEPS, size)) for _, fn, size in p.timed],
-                                        axis=1)
+            steps = np.arange(step, step + TABLE_STEPS)
+            env = {"t": (steps * self.dt)[:, None], **p.params}
+            p.table[:] = np.concatenate([np.broadcast_to(fn(steps) if type(fn) is Noise else fn(env), (TABLE_STEPS, size))
+                                         for _, fn, size in p.timed], axis=1)
             self._table_start = step
         return step - self._table_start
 

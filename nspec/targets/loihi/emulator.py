@@ -119,7 +119,8 @@ class Emulator(SimulatorBase):
         hp = self.host.plan
         shapes = {name: (0, s.stop - s.start) for name, s in hp.probe_slices.items()}
         shapes.update({p[0]: (0, p[2].size) for p in self.chip_probes})
-        self._init_api(graph.dt, shapes, [o for o in graph.of_type(Source) if o.name in self.input_names])
+        self._init_api(graph.dt, shapes, [o for o in graph.of_type(Source) if o.name in self.input_names],
+                       probe_ops=graph.of_type(Probe))
 
     # -- planning ----------------------------------------------------------------
     def _plan_compartments(self) -> None:

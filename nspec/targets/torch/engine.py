@@ -34,6 +34,7 @@ import torch
 from ... import expr
 from .. import check_finite_run
 from ..simulator import SimulatorBase, initial_voltages
+from ...noise import KINDS as NOISE_KINDS, Noise
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir import layers as L
 from ...ir.verify import same_step_edges
@@ -83,11 +84,12 @@ class Network(torch.nn.Module):
         self.direct = {c.post for c in g.of_type(Connection) if c.weights is not None}
         self.acc = [s.name for s in g.signals if s.name.endswith(".in")] + \
                    [f"{e.name}.J" for e in g.of_type(Ensemble) if e.name in self.direct]
-        self.host = [o.name for o in g.of_type(Source) if o.source not in ("constant", "function")]
+        self.host = [o.name for o in g.of_type(Source) if o.source in ("host", "sensor")]
         self.constants = [(o.name, self.T(np.broadcast_to(o.value, (o.size,)))) for o in g.of_type(Source)
                           if o.source == "constant"]
-        self.timed = [(o.name, expr.parse(o.function, {"t"} | set(self.params)), o.size)
-                      for o in g.of_type(Source) if o.source == "function"]
+        self.timed = [(o.name, expr.parse(o.function, {"t"} | set(self.params)) if o.source == "function"
+                       else Noise(o, self.dt), o.size)
+                      for o in g.of_type(Source) if o.source == "function" or o.source in NOISE_KINDS]
         self.ens = {e.name: self._plan_ensemble(e) for e in g.of_type(Ensemble)}
         self.conns = {c.name: self._plan_connection(c) for c in g.of_type(Connection)}
         self.node_fns = {n.name: expr.parse(n.function, {"x", "t"} | set(self.params)) if n.function else None
@@ -200,8 +202,10 @@ class Network(torch.nn.Module):
         k = self.n_steps + 1 - self._table_start
         if not self._table or k >= self._table[0].shape[0] or k < 0:
             self._table_start, k = self.n_steps + 1, 0
-            t = (np.arange(self._table_start, self._table_start + TABLE_STEPS) * self.dt)[:, None]
-            self._table = [self.T(np.broadcast_to(fn({"t": t, **self.params}), (TABLE_STEPS, size)))
+            steps = np.arange(self._table_start, self._table_start + TABLE_STEPS)
+            t = (steps * self.dt)[:, None]
+            self._table = [self.T(np.broadcast_to(fn(steps) if type(fn) is Noise else fn({"t": t, **self.params}),
+                                                  (TABLE_STEPS, size)))
                            for _, fn, size in self.timed]
         for (name, _, _), col in zip(self.timed, self._table):
             self.sig[name][:] = col[k]
@@ -329,7 +333,8 @@ class Simulator(SimulatorBase):
         self.output_names = list(self.net.outputs)
         self._init_api(graph.dt, {p.name.removeprefix("probe:"): (self.batch, 0, self.net._probe_size(p))
                                   for p in self.net.probes},
-                       [o for o in graph.of_type(Source) if o.name in self.net.host], batch=self.batch)
+                       [o for o in graph.of_type(Source) if o.name in self.net.host], batch=self.batch,
+                       probe_ops=self.net.probes)
 
     @property
     def n_steps(self) -> int:
