@@ -120,7 +120,8 @@ CODES: dict[str, str] = {
     "NS420": "figure reference does not fit its probe",
     "NS425": "probe sample_every is not a whole number of steps",
     "NS426": "band-limited noise band or period out of range",
-    "NS427": "connection weights not readable",
+    "NS427": "connection weights not readable on this target",
+    "NS428": "unknown connection",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",

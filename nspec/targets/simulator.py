@@ -15,6 +15,12 @@ target, Nengo-like:
 - ``reset(seed=None)`` goes back to t = 0 and the built state (learned weights
   included), clears the data; with a seed, the random initial state (initial
   voltages) is drawn from that seed instead of the built one;
+- ``weights(connection)`` returns the matrix a connection applies now, by its name
+  (``name:`` in the spec, else ``c<i>_<pre>_<post>``) or ``"pre->post"``: decoders with
+  the transform folded in, (out, n_pre), for a connection from an ensemble (after a PES
+  run, the learned ones; reset() restores the built ones), the full weights
+  (n_post, n_pre) with ``solver.weights``, the transform (out, mid) otherwise; torch
+  leads with the batch. A target that cannot read them raises NS427;
 - ``with art.simulator() as sim:`` closes it on exit; a closed simulator raises
   :class:`SimulatorClosed`;
 - host inputs are taken in their declared shape (``host: [32, 128, 3]``) or flat
@@ -38,6 +44,13 @@ F64 = np.dtype(np.float64)
 
 class SimulatorClosed(RuntimeError):
     """A closed simulator was used."""
+
+
+class UnknownConnection(NSpecError, KeyError):
+    """sim.weights() of a name that is no connection of the built network (NS428)."""
+
+    def __str__(self) -> str:
+        return self.diagnostics[0].message
 
 
 class HostInputError(NSpecError, ValueError):
@@ -235,6 +248,43 @@ class SimulatorBase:
         if inputs:
             self._set_inputs(self._inputs.check(inputs))
         return self._step()
+
+    def weights(self, connection: str) -> np.ndarray:
+        """The matrix a connection applies now (see the module docstring), a copy."""
+        self._check_open()
+        return self._weights(self._connection(connection))
+
+    def _connection(self, name: str):
+        """The graph's Connection called ``name``, or the only one from pre to post for ``"pre->post"``."""
+        from ..ir import Connection
+
+        conns = {c.name: c for c in self._graph.of_type(Connection) if ":" not in c.name}  # not nspec's own
+        if name in conns:
+            return conns[name]
+        if isinstance(name, str) and "->" in name:
+            pre, post = (part.strip() for part in name.split("->", 1))
+            hits = [c for c in conns.values() if c.pre == pre and c.post == post]
+            if len(hits) == 1:
+                return hits[0]
+            if hits:
+                raise UnknownConnection([Diagnostic("NS428", f"{len(hits)} connections go from '{pre}' to '{post}'",
+                                                    notes=("name one: " + ", ".join(c.name for c in hits),))])
+        raise UnknownConnection([Diagnostic("NS428", f"no connection '{name}' in this network", notes=(
+            "connections: " + (", ".join(f"{c.name} ({c.pre}->{c.post})" for c in conns.values()) or "none"),
+            "a connection that no probe or output depends on is pruned when the network is built"))])
+
+    @staticmethod
+    def _built_weights(c) -> np.ndarray:
+        """What a connection applies as built: full weights, transform @ decoders, or the transform."""
+        if c.weights is not None:
+            return np.array(c.weights, dtype=float)
+        out = len(c.post_index) if c.post_index is not None else c.post_size
+        T = np.asarray(c.transform, dtype=float) if c.transform is not None else np.eye(out, c.mid_size)
+        return T @ np.asarray(c.decoders, dtype=float) if c.from_ensemble else T.copy()
+
+    def _weights(self, c) -> np.ndarray:
+        raise NSpecError([Diagnostic("NS427", f"the weights of '{c.name}' cannot be read from this simulator",
+                                     c.loc, c.path, ("read them from a cpu or torch simulator",))])
 
     def reset(self, seed: int | None = None) -> None:
         """Back to t = 0 and the built state; recorded data cleared. A seed redraws the initial voltages."""

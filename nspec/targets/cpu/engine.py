@@ -544,6 +544,7 @@ class Simulator(SimulatorBase):
 
     def __init__(self, graph: Graph, dtype=np.float64):
         self.plan = Plan(graph, dtype)
+        self._graph = graph
         p = self.plan
         self.n_steps = 0
         self._table_start = None  # step the timed-source table's first row is for
@@ -584,6 +585,12 @@ class Simulator(SimulatorBase):
         self._table_start = None
         self._block_i = 0  # the block is reused: the data that held its rows is cleared
         self._last = (self._block, -1)
+
+    def _weights(self, c: Connection) -> np.ndarray:
+        """A learned connection's decoders as PES left them (the pool the step program updates), else as built."""
+        if c.name in self.plan.learned_D:
+            return np.array(self.plan.learned_D[c.name][0], dtype=float)
+        return self._built_weights(c)
 
     def _new_block(self) -> None:
         n = len(self.plan.probe_pos)

@@ -97,7 +97,7 @@ class Emulator(SimulatorBase):
     """
 
     def __init__(self, graph: Graph, seed: int | None = None):
-        self.graph = graph
+        self.graph = self._graph = graph  # weights(): NS427, the chip's are fixed point (SimulatorBase._weights)
         self.dt = graph.dt
         self.prof = profiles.from_data(meta.get(graph, "loihi.profile"))
         self.chip = chip = meta.get(graph, "loihi.chip")

@@ -327,6 +327,7 @@ class Simulator(SimulatorBase):
     def __init__(self, graph: Graph, batch: int = 1, device="cpu", dtype="float32", layer_mode: str = "spiking"):
         dt = {"float32": torch.float32, "float64": torch.float64}[str(dtype)]
         self.net = Network(graph, batch, device, dt, layer_mode)
+        self._graph = graph
         self.batch = self.net.B
         self.probe_names = [p.name.removeprefix("probe:") for p in self.net.probes]
         self.input_names = list(self.net.host)
@@ -371,6 +372,12 @@ class Simulator(SimulatorBase):
         net()
         self._record_step({p.name.removeprefix("probe:"): net.probe_state[p.name].clone() for p in net.probes})
         return {name: net._numpy(net.sig[f"{name}.in"]) for name in net.outputs}
+
+    def _weights(self, c: Connection) -> np.ndarray:
+        """(B, ...): each copy's learned decoders as PES left them, else the built matrix for every copy."""
+        if c.name in self.net.D:
+            return self.net._numpy(self.net.D[c.name])
+        return np.repeat(self._built_weights(c)[None], self.batch, axis=0)
 
     def probes(self) -> dict[str, np.ndarray]:
         """Every probe's value after the last step(), (B, size) each."""
