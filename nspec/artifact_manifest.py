@@ -182,6 +182,25 @@ def read_graph(directory: Path, manifest: Manifest):
     return graph
 
 
+NOISE_PARAMS = {"white_noise": ("std",), "band_limited": ("rms", "high", "period")}
+
+
+def _check_noise(o, dt: float, bad) -> None:
+    """A noise source's parameters: all there, positive and finite, a period that fits in memory."""
+    from .noise import period_steps
+    from .schema.check import MAX_PERIOD_STEPS
+
+    p = dict(o.noise or ())
+    for key in NOISE_PARAMS[o.source]:
+        v = p.get(key)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not 0 < v < float("inf"):
+            raise bad(o, "noise", f"a {o.source} source needs a positive {key}")
+    if o.seed is None or not 0 <= o.seed < 2 ** 63:
+        raise bad(o, "seed", "a noise source needs a seed from 0 to 2**63 - 1")
+    if o.source == "band_limited" and period_steps(p["period"], dt) > MAX_PERIOD_STEPS + 2:
+        raise bad(o, "noise", f"a period of more than {MAX_PERIOD_STEPS} steps")
+
+
 def _check_built(directory: Path, graph) -> None:
     """A graph from an artifact is built (arrays present) and its physical constants make sense."""
     from . import ir
@@ -207,6 +226,8 @@ def _check_built(directory: Path, graph) -> None:
         needs = {"constant": "value", "function": "function"}.get(o.source) if isinstance(o, ir.Source) else None
         if needs and getattr(o, needs) is None:
             raise bad(o, needs, f"a {o.source} source without its {needs}")
+        if isinstance(o, ir.Source) and o.source in NOISE_PARAMS:
+            _check_noise(o, graph.dt, bad)
         for field in ("synapse", "pre_synapse"):
             tau = getattr(o, field, None)
             if tau is not None and not tau > 0:

@@ -208,7 +208,7 @@ class Lowering:
             kind = self.facts.kinds[target]
             kw = self.where(("probes", name))
             tau = self.tau(p.synapse)
-            every = sample_steps(p.sample_every, self.spec.dt) or 1
+            every = sample_steps(p.sample_every, self.spec.dt)
             if kind == "ensembles" and p.kind == "output":
                 d = self.spec.ensembles[target].dimensions
                 idx = self.index(p.of, d)

@@ -25,7 +25,7 @@ class Source(Op):
     function: str | None = None  # expression of t
     shape: tuple[int, ...] = ()  # image-like host values
     binding: tuple[tuple[str, Any], ...] = ()  # robot sensor: (("joint", "steer"), ("quantity", "qpos"))
-    noise: tuple[tuple[str, float], ...] = ()  # noise parameters: (("std", 0.1),) or rms, high, period
+    noise: tuple[tuple[str, float], ...] | None = None  # noise parameters: (("std", 0.1),) or rms, high, period
     seed: int | None = None  # noise sources: set by the seed pass
 
     @property

@@ -17,7 +17,7 @@ class Probe(Op):
     index: tuple[int, ...] | None = None
     synapse: float | None = None
     what: str = "output"  # output, spikes, voltage, input
-    sample_every: int = 1  # steps: the data keeps every k-th step (steps k, 2k, ...)
+    sample_every: int | None = None  # k steps: the data keeps steps k, 2k, ... (None: every step)
 
     @property
     def reads(self) -> tuple[str, ...]:

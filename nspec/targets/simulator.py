@@ -214,7 +214,7 @@ class SimulatorBase:
         self.dt = dt
         self._closed = False  # an instance attribute: step() reads it every call
         self._inputs = HostInputs(host_sources, batch)
-        every = {p.name.removeprefix("probe:"): p.sample_every for p in probe_ops}
+        every = {p.name.removeprefix("probe:"): p.sample_every for p in probe_ops if p.sample_every}
         self._data = SimData(probe_shapes, 0 if batch is None else 1, self._flush_steps, every, dt)
         self._step_axis = 0 if batch is None else 1
         self._pending: list[dict] = []  # step() records not yet in the data
