@@ -228,6 +228,8 @@ def _check_built(directory: Path, graph) -> None:
             raise bad(o, needs, f"a {o.source} source without its {needs}")
         if isinstance(o, ir.Source) and o.source in NOISE_PARAMS:
             _check_noise(o, graph.dt, bad)
+        if isinstance(o, ir.Probe) and o.sample_every is not None and not 1 <= o.sample_every < 2 ** 62:
+            raise bad(o, "sample_every", "sample_every must be a whole number of steps, at least 1")
         for field in ("synapse", "pre_synapse"):
             tau = getattr(o, field, None)
             if tau is not None and not tau > 0:

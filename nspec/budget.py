@@ -183,6 +183,13 @@ def estimate_spec(ls, target: str | None = None) -> Estimate:
             _, cells = _function_cost(inp.function, {"t": 1, **params})
             est.peak(TIMED_ROWS * cells * F8, ("inputs", name, "function"),
                      f"tabulating inputs.{name}.function for {TIMED_ROWS} steps")
+        elif isinstance(inp, m.BandLimitedInput):  # one period held, built through an FFT
+            b = inp.band_limited
+            steps = min(b.period / spec.dt, 1e12)
+            est.hold(steps * b.dimensions * F8, ("inputs", name, "band_limited", "period"),
+                     f"inputs.{name}: one period of the band-limited signal")
+            est.peak(3 * steps * b.dimensions * F8, ("inputs", name, "band_limited", "period"),
+                     f"building inputs.{name}'s band-limited signal")
     for name, node in spec.nodes.items():
         if node.function is not None:
             _, cells = _function_cost(node.function, {"x": node.dimensions, "t": 1, **params})
