@@ -282,13 +282,14 @@ def _probe_figures(art, data, kinds, overlays: dict[str, str], fmt: str, names: 
         if name not in data:
             continue
         k = kinds[name]
+        t = data.get(f"{name}.t", data["t"])  # a probe with sample_every has its own times
         if name in overlays:
             ref = overlays[name]
             other = data[ref] if ref in kinds and ref in data else ref
-            fig = overlay_figure(data["t"], data[name], other, name, k["what"], synapse=k["synapse"],
+            fig = overlay_figure(t, data[name], other, name, k["what"], synapse=k["synapse"],
                                  reference_label=ref, params=dict(art.graph.params), **common)
             written.append(out.write(file_name(name, f"_overlay.{fmt}"), lambda f: save(fig, f, fmt)))
-        fig = probe_figure(data["t"], data[name], name, k["what"], synapse=k["synapse"], **common)
+        fig = probe_figure(t, data[name], name, k["what"], synapse=k["synapse"], **common)
         written.append(out.write(rel, lambda f: save(fig, f, fmt)))
     return written
 

@@ -16,7 +16,7 @@ CAPABILITIES = Capabilities(
 
 def pipeline(options: dict) -> list[str]:
     return [
-        "seed",         # every ensemble gets its own seed, derived from its name
+        "seed",         # every ensemble and noise input gets its own seed, derived from its name
         "fold_linear",  # remove pass-through/sum nodes between linear maps
         "prune",        # drop what no probe or output depends on
         "nef_build",    # gains, biases, encoders; decoders and full weights

@@ -23,7 +23,7 @@ CAPABILITIES = Capabilities(
 
 def pipeline(options: dict) -> list[str]:
     return [
-        "seed",            # every ensemble gets its own seed, derived from its name
+        "seed",            # every ensemble and noise input gets its own seed, derived from its name
         "loihi_neurons",   # lif -> loihi_lif, spiking_relu -> loihi_spiking_relu (chip rate curves)
         "fold_linear",     # remove pass-through/sum nodes between linear maps
         "prune",           # drop what no probe or output depends on
