@@ -57,7 +57,9 @@ class Artifact:
             "outputs": {o.name: {"size": o.size, "kind": o.sink} for o in g.of_type(ir.Sink)
                         if o.sink in ("output", "actuator")},
             "probes": {o.name.removeprefix("probe:"): {"size": len(o.index) if o.index else o.size,
-                                                       "what": o.what, "synapse": o.synapse}
+                                                       "what": o.what, "synapse": o.synapse,
+                                                       **({"sample_every": o.sample_every * g.dt}
+                                                          if o.sample_every else {})}
                        for o in g.of_type(ir.Probe)},
         }
 
