@@ -66,7 +66,7 @@ class SimData(Mapping):
 
     def __init__(self, empty: dict[str, tuple[int, ...]], step_axis: int = 0, flush=None,
                  every: dict[str, int] | None = None, dt: float = 1.0):
-        self.every = {name: k for name, k in (every or {}).items() if k > 1 and name in empty}
+        self.every = {name: k for name, k in (every or {}).items() if k >= 1 and name in empty}
         times = {f"{name}.t": (0,) for name in self.every}
         self._empty = {**empty, **times, "t": (0,)}  # each array's shape with no steps recorded
         self._axis = {name: step_axis for name in empty} | {name: 0 for name in times} | {"t": 0}
