@@ -203,3 +203,43 @@ def test_weights_on_loihi_are_refused_ns427():
     with pytest.raises(NSpecError) as e:
         sim.weights("pre->post")
     assert e.value.codes == ["NS427"] and e.value.diagnostics[0].loc.line is not None
+
+
+LEARN = """\
+nspec: 1
+name: learn
+dt: 0.001
+seed: 2
+inputs:
+  stim: {function: "sin(2 * pi * t)"}
+nodes:
+  err: {dimensions: 1}
+ensembles:
+  pre: {n_neurons: 40, dimensions: 1}
+  post: {n_neurons: 40, dimensions: 1}
+connections:
+  - {from: stim, to: pre}
+  - {from: pre, to: post, function: "0", synapse: null, learning: {learning_rate: 1e-3, error: err}}
+  - {from: post, to: err}
+  - {from: stim, to: err, transform: -1}
+probes:
+  pin: {of: post, kind: input}
+  spikes: {of: pre, kind: spikes}
+"""
+
+
+@pytest.mark.parametrize("target", ["cpu", pytest.param("torch", marks=pytest.mark.torch)])
+def test_weights_are_what_the_engine_applies(target):
+    if target == "torch":
+        pytest.importorskip("torch")
+    opts = {"dtype": "float64"} if target == "torch" else None
+    sim = nspec.compile(nspec.loads(LEARN, path="spec.yaml"), target, options=opts).simulator()
+    sim.run(0.2)
+    worst, moved = 0.0, 0.0
+    for _ in range(50):  # a step decodes pre's spikes with the weights as they were before it
+        w = sim.weights("pre->post").reshape(-1, 40)[-1]
+        sim.step()
+        p = sim.probes()
+        worst = max(worst, abs(float(np.ravel(p["pin"])[0]) - float(w @ np.ravel(p["spikes"]))))
+        moved = max(moved, float(np.abs(sim.weights("pre->post").reshape(-1, 40)[-1] - w).max()))
+    assert moved > 0 and worst < 1e-9
