@@ -89,8 +89,9 @@ def test_band_limited_has_its_rms_band_and_period(noise_run):
     assert np.allclose(np.sqrt(np.mean(x ** 2, axis=0)), 0.5, rtol=0.05)
     power = np.abs(np.fft.rfft(one, axis=0)) ** 2
     freqs = np.fft.rfftfreq(2000, d=0.001)
-    assert power[freqs > 10].sum() < 0.01 * power.sum()
-    assert power[(freqs > 0) & (freqs <= 10)].sum(axis=0).min() > 0.99 * power.sum(axis=0).min()
+    total = power.sum(axis=0)
+    assert np.all(power[freqs > 10].sum(axis=0) < 0.01 * total)  # nothing above high
+    assert np.all(power[(freqs > 5) & (freqs <= 10)].sum(axis=0) > 0.2 * total)  # the whole band, not just low
     assert np.array_equal(x[2000:], one)  # it repeats every period
 
 
