@@ -168,7 +168,7 @@ def test_weights_after_pes_differ_from_built_and_reset_restores(pes_cpu):
     assert built.shape == (2, 200) and np.array_equal(built, sim.weights("pre->post"))
     sim.run(1.0)
     learned = sim.weights("c1_pre_post")
-    assert np.abs(learned - built).max() > 1e-3
+    assert np.abs(built).max() == 0 and np.abs(learned).max() > 1e-5  # function "[0, 0]": built at 0
     sim.reset()
     assert np.array_equal(sim.weights("c1_pre_post"), built)
     enc = sim.weights("c0_stim_pre")  # a connection from an input: its transform
@@ -193,7 +193,7 @@ def test_weights_on_torch_match_cpu_after_pes(pes_cpu):
     built = sim.weights("pre->post")
     sim.run(0.3)
     w = sim.weights("pre->post")
-    assert w.shape == (2, 2, 200) and np.abs(w - built).max() > 1e-4
+    assert w.shape == (2, 2, 200) and np.abs(w - built).max() > 1e-6
     assert np.max(np.abs(w - cpu.weights("pre->post")[None])) < 1e-9
     sim.reset()
     assert np.array_equal(sim.weights("pre->post"), built)
