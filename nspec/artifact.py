@@ -41,9 +41,11 @@ class Artifact:
     def simulator(self, **options):
         if self.directory is None:
             return self.target_module().simulator(self.graph, {**self.options, **options})
+        from .ir.verify import VerifyError
+
         try:  # a read-back graph passed its checks; the target's own tables (graph.meta) are checked here
             return self.target_module().simulator(self.graph, {**self.options, **options})
-        except (TypeError, ValueError, LookupError, AttributeError, ArithmeticError, StopIteration) as e:
+        except (TypeError, ValueError, LookupError, AttributeError, ArithmeticError, StopIteration, VerifyError) as e:
             from .artifact_manifest import problem
 
             raise problem(self.directory, "manifest.json", f"the {self.target} target's tables do not fit "
