@@ -244,3 +244,14 @@ def test_weights_are_what_the_engine_applies(target):
         worst = max(worst, abs(float(np.ravel(p["pin"])[0]) - float(w @ np.ravel(p["spikes"]))))
         moved = max(moved, float(np.abs(sim.weights("pre->post").reshape(-1, 40)[-1] - w).max()))
     assert moved > 0 and worst < 1e-9
+
+
+def test_nspec_run_saves_a_sampled_probe_with_its_times(tmp_path):
+    from nspec.cli import main
+
+    (tmp_path / "noise.yaml").write_text(NOISE)
+    assert main(["run", str(tmp_path / "noise.yaml"), "--duration", "0.05", "-o", str(tmp_path / "out"),
+                 "--no-plots"]) == 0
+    d = np.load(tmp_path / "out" / "probes.npz")
+    assert d["a"].shape == (50, 2) and d["a10"].shape == (5, 2) and np.allclose(d["a10.t"], d["t"][9::10])
+    assert np.array_equal(d["a10"], d["a"][9::10])
