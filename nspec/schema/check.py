@@ -532,8 +532,8 @@ class Checker:
         """NS426: a band that holds no frequency of the period, or reaches above Nyquist; a period too long."""
         dt = self.spec.dt
         if b.period / dt > MAX_PERIOD_STEPS:
-            self.err("NS426", f"period {b.period:g} s is {b.period / dt:.0f} steps of dt = {dt:g} s", path + ("period",),
-                     f"at most {MAX_PERIOD_STEPS} steps: a shorter period (it repeats) or a larger dt")
+            self.err("NS426", f"period {b.period:g} s is {b.period / dt:.0f} steps of dt = {dt:g} s",
+                     path + ("period",), f"at most {MAX_PERIOD_STEPS} steps: a shorter period (it repeats) or a larger dt")
         elif b.high > 0.5 / dt:
             self.err("NS426", f"high {b.high:g} Hz is above the Nyquist frequency {0.5 / dt:g} Hz of dt = {dt:g} s",
                      path + ("high",), f"valid: up to {0.5 / dt:g} Hz")

@@ -630,8 +630,8 @@ class Simulator(SimulatorBase):
         if self._table_start is None or not 0 <= step - self._table_start < TABLE_STEPS:
             steps = np.arange(step, step + TABLE_STEPS)
             env = {"t": (steps * self.dt)[:, None], **p.params}
-            p.table[:] = np.concatenate([np.broadcast_to(fn(steps) if type(fn) is Noise else fn(env), (TABLE_STEPS, size))
-                                         for _, fn, size in p.timed], axis=1)
+            p.table[:] = np.concatenate([np.broadcast_to(fn(steps) if type(fn) is Noise else fn(env),
+                                                         (TABLE_STEPS, size)) for _, fn, size in p.timed], axis=1)
             self._table_start = step
         return step - self._table_start
 
