@@ -103,6 +103,9 @@ def test_band_limited_high_out_of_range_is_ns426():
     with pytest.raises(NSpecError) as e:
         nspec.loads(NOISE.replace("high: 10", "high: 0.2"), path="spec.yaml")
     assert e.value.codes == ["NS426"]
+    with pytest.raises(NSpecError) as e:  # one period is held in memory
+        nspec.loads(NOISE.replace("period: 2", "period: 20000"), path="spec.yaml")
+    assert e.value.codes == ["NS426"] and e.value.diagnostics[0].path == "inputs.b.band_limited.period"
 
 
 # -- targets ------------------------------------------------------------------------------------
