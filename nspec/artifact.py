@@ -41,9 +41,11 @@ class Artifact:
     def simulator(self, **options):
         if self.directory is None:
             return self.target_module().simulator(self.graph, {**self.options, **options})
+        from .ir.verify import VerifyError
+
         try:  # a read-back graph passed its checks; the target's own tables (graph.meta) are checked here
             return self.target_module().simulator(self.graph, {**self.options, **options})
-        except (TypeError, ValueError, LookupError, AttributeError, ArithmeticError, StopIteration) as e:
+        except (TypeError, ValueError, LookupError, AttributeError, ArithmeticError, StopIteration, VerifyError) as e:
             from .artifact_manifest import problem
 
             raise problem(self.directory, "manifest.json", f"the {self.target} target's tables do not fit "
@@ -57,7 +59,9 @@ class Artifact:
             "outputs": {o.name: {"size": o.size, "kind": o.sink} for o in g.of_type(ir.Sink)
                         if o.sink in ("output", "actuator")},
             "probes": {o.name.removeprefix("probe:"): {"size": len(o.index) if o.index else o.size,
-                                                       "what": o.what, "synapse": o.synapse}
+                                                       "what": o.what, "synapse": o.synapse,
+                                                       **({"sample_every": o.sample_every * g.dt}
+                                                          if o.sample_every else {})}
                        for o in g.of_type(ir.Probe)},
         }
 

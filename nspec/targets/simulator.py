@@ -9,10 +9,18 @@ target, Nengo-like:
 - ``run(duration)`` returns this run's probes and 't' and appends them to
   ``sim.data``, a mapping probe name -> every sample since the last reset ('t'
   included), concatenated on access; ``sim.trange()`` is ``sim.data['t']``;
+- a probe with ``sample_every`` (k steps) keeps steps k, 2k, ... only, in the data and
+  in run()'s result, with its own times under ``'<probe>.t'``;
 - ``step(inputs)`` returns the outputs and records the step's probe values there too;
 - ``reset(seed=None)`` goes back to t = 0 and the built state (learned weights
   included), clears the data; with a seed, the random initial state (initial
   voltages) is drawn from that seed instead of the built one;
+- ``weights(connection)`` returns the matrix a connection applies now, by its name
+  (``name:`` in the spec, else ``c<i>_<pre>_<post>``) or ``"pre->post"``: decoders with
+  the transform folded in, (out, n_pre), for a connection from an ensemble (after a PES
+  run, the learned ones; reset() restores the built ones), the full weights
+  (n_post, n_pre) with ``solver.weights``, the transform (out, mid) otherwise; torch
+  leads with the batch. A target that cannot read them raises NS427;
 - ``with art.simulator() as sim:`` closes it on exit; a closed simulator raises
   :class:`SimulatorClosed`;
 - host inputs are taken in their declared shape (``host: [32, 128, 3]``) or flat
@@ -38,6 +46,13 @@ class SimulatorClosed(RuntimeError):
     """A closed simulator was used."""
 
 
+class UnknownConnection(NSpecError, KeyError):
+    """sim.weights() of a name that is no connection of the built network (NS428)."""
+
+    def __str__(self) -> str:
+        return self.diagnostics[0].message
+
+
 class HostInputError(NSpecError, ValueError):
     """A host input given to step() or run() that does not fit its declaration (NS410, NS411)."""
 
@@ -49,16 +64,36 @@ class SimData(Mapping):
     first access, so recording costs nothing per step beyond the copy itself.
     """
 
-    def __init__(self, empty: dict[str, tuple[int, ...]], step_axis: int = 0, flush=None):
-        self._empty = {**empty, "t": (0,)}  # each array's shape with no steps recorded
-        self._axis = {name: step_axis for name in empty} | {"t": 0}
+    def __init__(self, empty: dict[str, tuple[int, ...]], step_axis: int = 0, flush=None,
+                 every: dict[str, int] | None = None, dt: float = 1.0):
+        self.every = {name: k for name, k in (every or {}).items() if k >= 1 and name in empty}
+        times = {f"{name}.t": (0,) for name in self.every}
+        self._empty = {**empty, **times, "t": (0,)}  # each array's shape with no steps recorded
+        self._axis = {name: step_axis for name in empty} | {name: 0 for name in times} | {"t": 0}
         self._flush = flush  # called before reading: moves pending step() rows in
+        self._dt = dt
         self.clear()
 
     def clear(self) -> None:
         self._chunks: dict[str, list[np.ndarray]] = {name: [] for name in self._empty}
 
-    def append(self, chunk: dict[str, np.ndarray]) -> None:
+    def sample(self, chunk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """A chunk of every step ('t' absolute) -> what is kept: subsampled probes and their '<probe>.t'."""
+        if not self.every:
+            return chunk
+        t = chunk["t"]
+        steps = np.rint(t / self._dt).astype(np.int64)
+        out = dict(chunk)
+        for name, k in self.every.items():
+            keep = steps % k == 0
+            out[name] = np.compress(keep, chunk[name], axis=self._axis[name])
+            out[f"{name}.t"] = t[keep]
+        return out
+
+    def append(self, chunk: dict[str, np.ndarray], sampled: bool = False) -> None:
+        """Keep a chunk; ``sampled``: it went through :meth:`sample` already."""
+        if not sampled:
+            chunk = self.sample(chunk)
         for name, parts in self._chunks.items():
             parts.append(chunk[name])
 
@@ -173,12 +208,14 @@ class SimulatorBase:
     _closed = False
 
     def _init_api(self, dt: float, probe_shapes: dict[str, tuple[int, ...]], host_sources,
-                  batch: int | None = None) -> None:
-        """``probe_shapes``: each probe's recorded shape with no steps (steps on axis 0, or 1 with a batch)."""
+                  batch: int | None = None, probe_ops=()) -> None:
+        """``probe_shapes``: each probe's recorded shape with no steps (steps on axis 0, or 1 with a batch);
+        ``probe_ops``: the graph's Probe ops, for their ``sample_every``."""
         self.dt = dt
         self._closed = False  # an instance attribute: step() reads it every call
         self._inputs = HostInputs(host_sources, batch)
-        self._data = SimData(probe_shapes, 0 if batch is None else 1, self._flush_steps)
+        every = {p.name.removeprefix("probe:"): p.sample_every for p in probe_ops if p.sample_every}
+        self._data = SimData(probe_shapes, 0 if batch is None else 1, self._flush_steps, every, dt)
         self._step_axis = 0 if batch is None else 1
         self._pending: list[dict] = []  # step() records not yet in the data
         self._pending_first = 0  # the step before the first pending one
@@ -191,7 +228,7 @@ class SimulatorBase:
         return self._data
 
     def trange(self) -> np.ndarray:
-        """The time of every recorded step since the last reset."""
+        """The time of every recorded step since the last reset (a probe with sample_every: '<probe>.t')."""
         return self.data["t"]
 
     def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
@@ -200,8 +237,8 @@ class SimulatorBase:
         if inputs:
             self._set_inputs(self._inputs.check(inputs))
         self._flush_steps()
-        out = self._run_steps(int(round(duration / self.dt)), progress)
-        self._data.append(out)
+        out = self._data.sample(self._run_steps(int(round(duration / self.dt)), progress))
+        self._data.append(out, sampled=True)
         return out
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
@@ -211,6 +248,43 @@ class SimulatorBase:
         if inputs:
             self._set_inputs(self._inputs.check(inputs))
         return self._step()
+
+    def weights(self, connection: str) -> np.ndarray:
+        """The matrix a connection applies now (see the module docstring), a copy."""
+        self._check_open()
+        return self._weights(self._connection(connection))
+
+    def _connection(self, name: str):
+        """The graph's Connection called ``name``, or the only one from pre to post for ``"pre->post"``."""
+        from ..ir import Connection
+
+        conns = {c.name: c for c in self._graph.of_type(Connection) if ":" not in c.name}  # not nspec's own
+        if name in conns:
+            return conns[name]
+        if isinstance(name, str) and "->" in name:
+            pre, post = (part.strip() for part in name.split("->", 1))
+            hits = [c for c in conns.values() if c.pre == pre and c.post == post]
+            if len(hits) == 1:
+                return hits[0]
+            if hits:
+                raise UnknownConnection([Diagnostic("NS428", f"{len(hits)} connections go from '{pre}' to '{post}'",
+                                                    notes=("name one: " + ", ".join(c.name for c in hits),))])
+        raise UnknownConnection([Diagnostic("NS428", f"no connection '{name}' in this network", notes=(
+            "connections: " + (", ".join(f"{c.name} ({c.pre}->{c.post})" for c in conns.values()) or "none"),
+            "a connection that no probe or output depends on is pruned when the network is built"))])
+
+    @staticmethod
+    def _built_weights(c) -> np.ndarray:
+        """What a connection applies as built: full weights, transform @ decoders, or the transform."""
+        if c.weights is not None:
+            return np.array(c.weights, dtype=float)
+        out = len(c.post_index) if c.post_index is not None else c.post_size
+        T = np.asarray(c.transform, dtype=float) if c.transform is not None else np.eye(out, c.mid_size)
+        return T @ np.asarray(c.decoders, dtype=float) if c.from_ensemble else T.copy()
+
+    def _weights(self, c) -> np.ndarray:
+        raise NSpecError([Diagnostic("NS427", f"the weights of '{c.name}' cannot be read from this simulator",
+                                     c.loc, c.path, ("read them from a cpu or torch simulator",))])
 
     def reset(self, seed: int | None = None) -> None:
         """Back to t = 0 and the built state; recorded data cleared. A seed redraws the initial voltages."""
