@@ -312,6 +312,7 @@ def test_lint_of_all_examples_is_fast_and_clean():
     assert set(RULES) >= {"W101", "W102", "W103", "W104", "W105", "W106", "W107", "W108", "W109", "W110", "W111"}
 
 
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")  # numpy's, on the way to the inf bound
 def test_values_beyond_float_range_upstream_are_a_w106_not_a_crash():
     """A 1e300 transform overflows the reach bound to inf; lint says so instead of failing."""
     assert "W106" in findings(conn_in=", transform: 1.0e300")
