@@ -184,7 +184,6 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
     opts = {**getattr(ls.spec.targets, target).model_dump(), **(options or {})} \
         if hasattr(ls.spec.targets, target) else dict(options or {})
     graph = lower(ls)
-    _check_capabilities(graph, target, module.CAPABILITIES, sources)
     ctx = Context(target=target, capabilities=module.CAPABILITIES, options=opts,
                   cache=DecoderCache() if cache else None, source=sources, root=ls.root, locate=ls.loc)
     log = log if log is not None else PassLog()
@@ -193,19 +192,6 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
     finally:
         log.warnings.extend(ctx.cache.warnings if ctx.cache is not None else ())
     return Artifact(graph=built, target=target, options=opts, log=log, robot=_robot_section(ls))
-
-
-def _check_capabilities(graph: ir.Graph, target: str, caps, sources: dict[str, str]) -> None:
-    out = Collector()
-    for e in graph.of_type(ir.Ensemble):
-        if e.neuron.kind not in caps.neuron_types:
-            out.add("NS401", f"target '{target}' has no {e.neuron.kind} neurons", e.loc, e.path,
-                    ["valid: " + ", ".join(sorted(caps.neuron_types))])
-    if graph.of_type(ir.PES) and "pes" not in caps.learning_rules:
-        r = graph.of_type(ir.PES)[0]
-        out.add("NS401", f"target '{target}' cannot learn with PES", r.loc, r.path)
-    if out.diagnostics:
-        raise NSpecError(out.diagnostics, sources)
 
 
 # --------------------------------------------------------------------------- robot

@@ -216,9 +216,9 @@ def _check_built(directory: Path, graph) -> None:
                 raise bad(o, "gain", "the ensemble was never built")
             if not o.radius > 0:
                 raise bad(o, "radius", "radius must be > 0")
-            n = o.neuron
-            if not (0 < n.tau_rc <= 1e3 and 0 <= n.tau_ref <= 1e3 and n.tau_ref / n.tau_rc < 700):
-                raise bad(o, "neuron", f"time constants tau_rc {n.tau_rc:g}, tau_ref {n.tau_ref:g} are out of range")
+            why = neuron_problem(o.neuron)
+            if why:
+                raise bad(o, "neuron", why)
         if isinstance(o, ir.Connection) and o.from_ensemble and o.decoders is None and o.weights is None:
             raise bad(o, "decoders", "a connection from an ensemble has neither decoders nor weights")
         if isinstance(o, ir.Source) and o.value is not None and o.value.size != o.size:
@@ -273,3 +273,24 @@ def read_options(directory: Path, manifest: Manifest) -> dict[str, Any]:
         key = ".".join(["options", *(str(p) for p in e.errors()[0]["loc"])])
         raise problem(directory, "manifest.json", e.errors()[0]["msg"], key) from None
     return dict(manifest.options)
+
+
+def neuron_problem(n) -> str | None:
+    """Why an artifact's neuron cannot be run (unknown kind, a parameter out of its bounds), or None."""
+    from .kinds.neurons import NEURONS
+
+    if n.kind not in NEURONS:
+        return f"unknown neuron kind '{n.kind}'; known: {', '.join(NEURONS)}"
+    kind = NEURONS[n.kind]
+    try:
+        p = kind.params(dict(n.values))
+    except KeyError as e:
+        return str(e.args[0])
+    bad = [f"{q.name} {p[q.name]:g}" for q in kind.parameters
+           if not q.ok(p[q.name]) or (q.name.startswith("tau") and p[q.name] > 1e3)]
+    if bad:
+        return f"parameters out of range: {', '.join(bad)}"
+    if "tau_rc" in p and p["tau_ref"] / p["tau_rc"] >= 700:
+        return f"time constants tau_rc {p['tau_rc']:g}, tau_ref {p['tau_ref']:g} are out of range"
+    return None
+

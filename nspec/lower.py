@@ -109,8 +109,6 @@ class Lowering:
 
     def ensembles(self) -> None:
         for name, e in self.spec.ensembles.items():
-            neuron = e.neuron
-            kw = {"tau_rc": neuron.tau_rc, "tau_ref": neuron.tau_ref} if isinstance(neuron, m.LIFNeuron) else {}
             proj = None
             if e.input_projection is not None:
                 p = e.input_projection
@@ -118,7 +116,7 @@ class Lowering:
                                      ir.frozen_array(np.broadcast_to(p.scales, e.dimensions)))
             self.ops.append(ir.Ensemble(
                 name=name, n_neurons=e.n_neurons, dimensions=e.dimensions, radius=e.radius,
-                neuron=ir.Neuron(neuron.type, **kw), max_rates=self.dist(e.max_rates),
+                neuron=ir_neuron(e.neuron), max_rates=self.dist(e.max_rates),
                 intercepts=self.dist(e.intercepts), encoders_dist=self.dist(e.encoders),
                 eval_points_dist=self.dist(e.eval_points), n_eval_points=e.n_eval_points,
                 projection=proj, seed=e.seed, **self.where(("ensembles", name)),
@@ -310,9 +308,8 @@ class Lowering:
         size = int(np.prod(out_shape))
         self.signal(pre, size, out_shape if len(out_shape) > 1 else ())
         if neuron is not None:
-            params = {"tau_rc": neuron.tau_rc, "tau_ref": neuron.tau_ref} if isinstance(neuron, m.LIFNeuron) else {}
             self.ops.append(ir_layers.LayerNeuron(
-                name=f"{op_name}:neuron", input=pre, output=out, size=size, neuron=ir.Neuron(neuron.type, **params),
+                name=f"{op_name}:neuron", input=pre, output=out, size=size, neuron=ir_neuron(neuron),
                 scale=float(stack.scale_firing_rates), seed=derive(self.spec.seed, f"{op_name}:neuron"), **kw))
             self.signal(out, size, out_shape if len(out_shape) > 1 else ())
         return out
@@ -327,6 +324,11 @@ class Lowering:
         meta = (("spec", self.ls.source.file), ("spec_sha256", self.ls.sha256))
         return ir.Graph(name=self.spec.name, dt=self.spec.dt, seed=self.spec.seed, ops=tuple(self.ops),
                         signals=tuple(self.signals.values()), params=tuple(self.spec.params.items()), meta=meta)
+
+
+def ir_neuron(neuron) -> ir.Neuron:
+    """The IR form of a spec neuron model: its kind and every parameter's value."""
+    return ir.Neuron(neuron.type, tuple((k, float(v)) for k, v in neuron.model_dump(exclude={"type"}).items()))
 
 
 def lower(ls: LoadedSpec) -> ir.Graph:

@@ -7,13 +7,14 @@ import nspec
 from nspec import ir
 from nspec.nef import neurons
 from nspec.passes import nef_build
-from nspec.targets.cpu import kernels as K
+from nspec.targets.cpu import neurons as CN
 
 from .helpers import PES, best_lag_rmse, channel, channel_rmse, lowpass, pes_error
 
-def kernel_step(kind: int, J, out, v, ref, p, dt) -> None:
+def kernel_step(kind: str, J, out, v, ref, p, dt) -> None:
     """One kernel step of len(J) neurons (with the spike-list scratch the kernel needs)."""
-    K.step_neurons(kind, J, out, 0, v, ref, *p, dt, np.zeros(len(J) + 1, np.int64), np.zeros(1, np.int64))
+    CN.step_neurons(CN.NEURON_KERNELS[kind].id, J, out, 0, v, ref, ref[:0], np.asarray(p, float), dt,
+                    np.zeros(len(J) + 1, np.int64), np.zeros(1, np.int64))
 
 
 def run_channel(n: int, seed: int) -> float:
@@ -53,16 +54,11 @@ def test_spiking_kernels_fire_at_their_rate_curves(kind):
     J = np.linspace(1.5, 12, 8) if "lif" in kind else np.linspace(20, 400, 8)
     n = J.size
     v, ref, out = np.zeros(n), np.zeros(n), np.zeros(n)
-    if kind == "lif":
-        p = K.lif_constants(0.02, 0.002, dt)
-    elif kind == "loihi_lif":
-        p = (1 - neurons.loihi_decay(0.02, dt) / 4095, 2.0, 0.0)
-    else:
-        p = (0.0, 0.0, 0.0)
+    p = CN.constants(kind, {"tau_rc": 0.02, "tau_ref": 0.002} if "lif" in kind else {}, dt)
     total = np.zeros(n)
     steps = 20000
     for _ in range(steps):
-        kernel_step(K.KIND_IDS[kind], J, out, v, ref, p, dt)
+        kernel_step(kind, J, out, v, ref, p, dt)
         total += out
     params = {"tau_rc": 0.02, "tau_ref": 0.002} if "lif" in kind else {}
     # spike counts over 20 s are integers: the rate agrees to within one spike
@@ -81,11 +77,11 @@ def test_lif_kernel_equals_the_documented_update():
     v0 = rng.uniform(0, 1, n)
     v, ref, out = v0.copy(), np.zeros(n), np.zeros(n)
     vr, r = v0.copy(), np.zeros(n)
-    p = K.lif_constants(tau_rc, tau_ref, dt)
+    p = CN.lif_constants(tau_rc, tau_ref, dt)
     spikes = 0
     for step in range(3000):
         J = rng.uniform(0.5, 8.0, n)
-        kernel_step(0, J, out, v, ref, p, dt)
+        kernel_step("lif", J, out, v, ref, p, dt)
         r = r - dt
         d = np.clip(dt - r, 0, dt)
         vr = vr + (J - vr) * -np.expm1(-d / tau_rc)

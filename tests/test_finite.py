@@ -269,7 +269,9 @@ def test_integer_beyond_64_bits_is_ns221(value):
 
 
 def test_ns301_gains_that_underflow_at_build(monkeypatch):
-    monkeypatch.setattr(check_module.Checker, "check_lif_range", lambda *a, **k: None)  # skip the early check
+    from nspec.kinds.neurons import lif
+
+    monkeypatch.setattr(lif, "MAX_LIF_RATIO", 1e9)  # skip the early check
     ls = nspec.loads(spec(rates="[0.5]"), "f.yaml")
     with pytest.raises(NSpecError) as info:
         nspec.compile(ls, "cpu", cache=False)

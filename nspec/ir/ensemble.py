@@ -18,21 +18,37 @@ import numpy as np
 
 from .core import Op, op
 
-SPIKING = frozenset({"lif", "spiking_relu", "loihi_lif", "loihi_spiking_relu"})
-
-
 @dataclass(frozen=True, slots=True, eq=False)
 class Neuron:
-    kind: str  # lif, lif_rate, relu, spiking_relu, loihi_lif, loihi_spiking_relu
-    tau_rc: float = 0.02
-    tau_ref: float = 0.002
+    """A neuron kind (its definition: ``nspec.kinds.neurons.NEURONS[kind]``) and its parameter values.
+
+    ``values`` holds the parameters given; the rest take the kind's defaults. Read a
+    parameter as an attribute (``neuron.tau_rc``) or all of them with :meth:`params`.
+    """
+
+    kind: str  # a name in nspec.kinds.neurons.NEURONS
+    values: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def definition(self):
+        from ..kinds.neurons import NEURONS
+
+        return NEURONS[self.kind]
 
     @property
     def spiking(self) -> bool:
-        return self.kind in SPIKING
+        return self.definition.spiking
 
     def params(self) -> dict[str, float]:
-        return {"tau_rc": self.tau_rc, "tau_ref": self.tau_ref} if "lif" in self.kind else {}
+        return self.definition.params(dict(self.values))
+
+    def __getattr__(self, name: str) -> float:
+        if name.startswith("_") or name in ("kind", "values"):
+            raise AttributeError(name)
+        p = self.params()
+        if name not in p:
+            raise AttributeError(f"{self.kind} neurons have no parameter '{name}'")
+        return p[name]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -56,7 +72,7 @@ class Ensemble(Op):
     n_neurons: int
     dimensions: int  # size of the input x (the projection adds one internally)
     radius: float = 1.0
-    neuron: Neuron = Neuron("lif")
+    neuron: Neuron = Neuron("lif")  # noqa: RUF009 (frozen: one shared default is safe)
     max_rates: Dist | None = None
     intercepts: Dist | None = None
     encoders_dist: Dist | None = None

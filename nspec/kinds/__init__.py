@@ -61,15 +61,18 @@ class Table(Generic[V]):
     """What one target does with each kind (or op class) of one sort: an entry, or a declared refusal.
 
     ``entries[key]`` is whatever the target runs for that key (a kernel, a builder);
-    ``refusals[key]`` says why the target cannot (the note of the NS401 a spec gets).
-    A key with neither is a gap, which the completeness test reports.
+    ``refusals[key]`` says why the target cannot (the note of the NS401 a spec gets);
+    ``otherwise`` is the refusal of every key without an entry, where one reason covers
+    them all (a chip that runs only its own neuron models). A key with neither is a gap,
+    which the completeness test reports.
     """
 
-    def __init__(self, what: str, target: str) -> None:
+    def __init__(self, what: str, target: str, otherwise: str | None = None) -> None:
         self.what = what
         self.target = target
         self.entries: dict[str, V] = {}
         self.refusals: dict[str, str] = {}
+        self.otherwise = otherwise  # the refusal of every key without an entry, where one reason covers them
 
     def register(self, key: str, entry: V) -> V:
         if key in self.entries or key in self.refusals:
@@ -86,7 +89,7 @@ class Table(Generic[V]):
         try:
             return self.entries[key]
         except KeyError:
-            why = self.refusals.get(key, "no entry")
+            why = self.refusal(key) or "no entry"
             raise KeyError(f"target '{self.target}' has no {self.what} '{key}' ({why})") from None
 
     def __contains__(self, key: object) -> bool:
@@ -94,6 +97,12 @@ class Table(Generic[V]):
 
     def supported(self) -> frozenset[str]:
         return frozenset(self.entries)
+
+    def refusal(self, key: str) -> str | None:
+        """Why the target refuses ``key`` (None: it has an entry, or nothing was declared)."""
+        if key in self.entries:
+            return None
+        return self.refusals.get(key, self.otherwise)
 
 
 __all__ = ["Registry", "Table"]

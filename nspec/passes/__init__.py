@@ -19,6 +19,7 @@ from ..ir.verify import VerifyError, verify
 
 # name -> module (imported on first use)
 PASSES = {
+    "capabilities": "nspec.passes.capabilities",
     "seed": "nspec.passes.seed",
     "fold_linear": "nspec.passes.fold_linear",
     "prune": "nspec.passes.prune",

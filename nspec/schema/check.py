@@ -16,6 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import expr, files
+from ..kinds.neurons import NEURONS
 from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
@@ -25,7 +26,6 @@ from .loader import Loaded
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
 SINKS = ("ensembles", "nodes", "outputs", "actuators")
 MAX_SAMPLE_VALUES = 1_000_000  # values computed to check that one function is finite (8 MB)
-MAX_LIF_RATIO = 30.0  # (1/max_rate - tau_ref) / tau_rc; exp(-30) = 1e-13 keeps three digits of a gain
 
 
 @dataclass
@@ -427,23 +427,16 @@ class Checker:
         for name, ens in self.spec.ensembles.items():
             path = ("ensembles", name)
             neuron = ens.neuron
-            limit = None
-            if isinstance(neuron, m.LIFNeuron) and neuron.tau_ref > 0:
-                limit, why = 1.0 / neuron.tau_ref, f"1/tau_ref = {1.0 / neuron.tau_ref:g} Hz"
-            elif neuron.type == "loihi_spiking_relu":
-                limit, why = 1.0 / self.spec.dt, f"1/dt = {1.0 / self.spec.dt:g} Hz"
             rates = self.values(ens.max_rates, path + ("max_rates",), scalar=True)
-            rates_ok = rates is None or not rates.size or np.isfinite(rates).all()
-            if rates is not None and rates.size:
-                if rates.min() <= 0:
-                    self.err("NS207", "max_rates must be above 0 Hz", path + ("max_rates",))
-                    rates_ok = False
-                elif limit is not None and rates.max() >= limit:
-                    self.err("NS207", f"max_rates reach {rates.max():g} Hz; a {neuron.type} neuron fires below "
-                             f"{why}", path + ("max_rates",))
-                    rates_ok = False
-            if isinstance(neuron, m.LIFNeuron) and rates_ok:
-                self.check_lif_range(neuron, rates if rates is not None and rates.size else None, path)
+            if rates is not None and rates.size and rates.min() <= 0:
+                self.err("NS207", "max_rates must be above 0 Hz", path + ("max_rates",))
+            elif rates is None or not rates.size or np.isfinite(rates).all():
+                kind = NEURONS[neuron.type]
+                for code, msg, fld, note in kind.check(kind.params(neuron.model_dump(exclude={"type"})),
+                                                      rates if rates is not None and rates.size else None,
+                                                      self.spec.dt):
+                    where = path + (("max_rates",) if fld == "max_rates" else ("neuron", fld))
+                    self.err(code, msg, where, *([note] if note else []))
             icpt = self.values(ens.intercepts, path + ("intercepts",), scalar=True)
             if icpt is not None and icpt.size and (icpt.min() < -1 or icpt.max() >= 1):
                 self.err("NS208", f"intercepts span [{icpt.min():g}, {icpt.max():g}]; they must lie in [-1, 1)",
@@ -460,27 +453,6 @@ class Checker:
                 s = ens.input_projection.scales
                 if np.any(np.asarray(s, dtype=float) == 0):
                     self.err("NS215", "input_projection.scales must not be 0", path + ("input_projection", "scales"))
-
-    def check_lif_range(self, neuron: m.LIFNeuron, rates: np.ndarray | None, path: tuple) -> None:
-        """NS221 where float64 cannot compute a LIF neuron with these constants.
-
-        The refractory step uses exp(tau_ref / tau_rc), inf above e^700; reaching a
-        rate r needs a current exp(-(1/r - tau_ref) / tau_rc) above threshold, whose
-        gain underflows to 0 beyond e^-MAX_LIF_RATIO.
-        """
-        tau_rc, tau_ref = neuron.tau_rc, neuron.tau_ref
-        low = float(rates.min()) if rates is not None else (100.0 if neuron.type == "loihi_lif" else 200.0)
-        if tau_ref / tau_rc > 700:
-            self.err("NS221", f"tau_ref / tau_rc = {tau_ref / tau_rc:g}; the neuron step computes "
-                     "exp(tau_ref / tau_rc), which overflows above 700", path + ("neuron", "tau_rc"),
-                     "use a tau_rc of at least tau_ref / 700")
-        elif (1.0 / low - tau_ref) / tau_rc > MAX_LIF_RATIO:
-            where = path + (("max_rates",) if rates is not None else ("neuron", "tau_rc"))
-            self.err("NS221", f"a rate of {low:g} Hz with tau_rc = {tau_rc:g} s and tau_ref = {tau_ref:g} s "
-                     f"needs a current within e^-{(1.0 / low - tau_ref) / tau_rc:.3g} of threshold: the gain "
-                     "underflows to 0", where,
-                     f"keep (1/max_rate - tau_ref) / tau_rc below {MAX_LIF_RATIO:g}, e.g. a larger tau_rc "
-                     "or higher max_rates")
 
     def values(self, dist: Any, path: tuple, scalar: bool) -> np.ndarray | None:
         """The range of values a scalar distribution can produce (its bounds or its values)."""

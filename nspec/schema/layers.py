@@ -20,7 +20,7 @@ def has_bias(stack: m.LayerStack, layer: m.LayerBase) -> bool:
     return stack.bias if layer.bias is None else layer.bias
 
 
-def layer_neuron(stack: m.LayerStack, layer) -> m.LIFNeuron | m.ReLUNeuron | None:
+def layer_neuron(stack: m.LayerStack, layer):
     """The neuron after a layer: its own (null means linear), else the stack's; pools and flatten have none."""
     if not isinstance(layer, m.LayerBase):
         return None

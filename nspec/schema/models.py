@@ -27,11 +27,13 @@ from pydantic import (
     Tag,
     ValidationInfo,
     WithJsonSchema,
+    create_model,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
 
 from .. import expr
+from ..kinds.neurons import NEURONS
 
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # used with fullmatch ($ would allow a trailing newline)
 REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*$")
@@ -207,18 +209,16 @@ def _single_key(options: tuple[str, ...], scalar_tag: str | None = None, list_ta
 # --------------------------------------------------------------------------- neurons
 
 
-class LIFNeuron(Base):
-    """Leaky integrate-and-fire, spiking (lif), rate (lif_rate) or as on Loihi (loihi_lif)."""
+def _neuron_model(kind) -> type[Base]:
+    """The spec model of a neuron kind: ``type`` and its parameters with their defaults and bounds."""
+    bound = {"positive": Positive, "nonnegative": NonNegative}
+    fields = {q.name: (bound[q.low], Field(q.default, description=q.doc)) for q in kind.parameters}
+    name = "".join(w.capitalize() for w in kind.name.split("_")) + "Neuron"
+    return create_model(name, __base__=Base, __doc__=kind.summary, type=(Literal[kind.name], ...), **fields)
 
-    type: Literal["lif", "lif_rate", "loihi_lif"]
-    tau_rc: Positive = 0.02
-    tau_ref: NonNegative = 0.002
 
-
-class ReLUNeuron(Base):
-    """Rectified linear, rate (relu), spiking (spiking_relu) or as on Loihi (loihi_spiking_relu)."""
-
-    type: Literal["relu", "spiking_relu", "loihi_spiking_relu"]
+NEURON_MODELS: dict[str, type[Base]] = {k.name: _neuron_model(k) for k in NEURONS.values()}
+NEURON_TYPES = tuple(NEURON_MODELS)
 
 
 def _neuron_shorthand(v: Any) -> Any:
@@ -226,9 +226,8 @@ def _neuron_shorthand(v: Any) -> Any:
 
 
 Neuron = Annotated[
-    Union[LIFNeuron, ReLUNeuron], Field(discriminator="type"), BeforeValidator(_neuron_shorthand)
+    Union[tuple(NEURON_MODELS.values())], Field(discriminator="type"), BeforeValidator(_neuron_shorthand)
 ]
-NEURON_TYPES = ("lif", "lif_rate", "loihi_lif", "relu", "spiking_relu", "loihi_spiking_relu")
 
 
 # --------------------------------------------------------------------------- distributions
@@ -310,7 +309,7 @@ class Ensemble(Base):
     n_neurons: NeuronCount
     dimensions: Dimensions
     radius: Positive = 1.0
-    neuron: Neuron = LIFNeuron(type="lif")
+    neuron: Neuron = NEURON_MODELS["lif"](type="lif")
     max_rates: Distribution | None = None
     intercepts: Distribution | None = None
     encoders: Distribution | None = None
@@ -492,7 +491,7 @@ class LayerStack(Base):
     input_shape: list[PosInt] | None = None
     weights: str | None = None
     layout: Literal["channels_last", "channels_first"] = "channels_last"
-    neuron: Neuron = ReLUNeuron(type="relu")
+    neuron: Neuron = NEURON_MODELS["relu"](type="relu")
     scale_firing_rates: Positive = 1.0
     bias: bool = True
     stack: Annotated[list[Layer], Field(min_length=1)]

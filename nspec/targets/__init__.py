@@ -1,6 +1,7 @@
 """Targets: each declares its capabilities, its pass pipeline and how to simulate a built graph.
 
-A target module exposes ``CAPABILITIES`` (a :class:`Capabilities`),
+A target module exposes ``CAPABILITIES`` (a :class:`Capabilities`, read from the
+tables in which it registers what it runs per op class and kind),
 ``pipeline(options) -> list[str]`` and ``simulator(graph, options)``; optionally
 ``report(artifact) -> str`` (appended to the artifact's text report) and
 ``artifact_files(artifact) -> dict[name, str | bytes]`` (extra files written
@@ -14,18 +15,53 @@ which gives them one API: ``run``, ``step``, ``data``, ``trange``, ``reset(seed)
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import ModuleType
+from typing import Mapping
+
+from ..kinds import Table
 
 TARGETS = {"cpu": "nspec.targets.cpu", "torch": "nspec.targets.torch", "loihi": "nspec.targets.loihi"}
 
 
 @dataclass(frozen=True)
 class Capabilities:
-    neuron_types: frozenset[str]
-    learning_rules: frozenset[str]
+    """What a target runs, read from its tables (nspec.kinds.Table): a key without an entry is refused.
+
+    The capability pass (nspec/passes/capabilities.py) makes every NS401 decision from
+    these: op classes, ensemble neuron kinds, neuron kinds inside layer stacks, synapse
+    kinds, learning rules, features, dtypes and limits.
+    """
+
+    ops: Table  # IR op classes (by class name) the target plans
+    neurons: Table  # neuron kinds of ensembles
+    layer_neurons: Table  # neuron kinds after a layer of a layer stack
+    learning_rules: Table
     dtypes: tuple[str, ...]
-    features: frozenset[str]  # e.g. "host_nodes", "input_projection", "full_weights"
+    features: frozenset[str]  # "host_nodes", "input_projection", "full_weights", ...
+    synapses: Table | None = None  # synapse kinds (None: every kind)
+    limits: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def neuron_types(self) -> frozenset[str]:
+        return self.neurons.supported()
+
+
+def op_table(target: str, ops, refusals: Mapping[str, str] | None = None) -> Table:
+    """The table of op classes a target plans: ``ops`` (classes) have entries, ``refusals`` say why the rest not."""
+    t: Table = Table("op", target)
+    for cls in ops:
+        t.register(cls.__name__, cls)
+    for name, why in (refusals or {}).items():
+        t.refuse(name, why)
+    return t
+
+
+def rules_table(target: str, rules) -> Table:
+    t: Table = Table("learning rule", target)
+    for r in rules:
+        t.register(r, r)
+    return t
 
 
 def get(name: str) -> ModuleType:

@@ -2,15 +2,17 @@ import os
 import threading
 
 import numpy as np
+
 import pytest
 
+from nspec.kinds.neurons import NEURONS
 from nspec.nef import cache as C, dists, neurons as N
 
 
 def _parts(seed=0, n=40, m=200):
     rng = np.random.default_rng(seed)
     g, b = N.gain_bias("lif", rng.uniform(200, 400, n), rng.uniform(-1, 0.9, n))
-    return dict(kind="lif", params=dict(N.DEFAULTS["lif"]), dt=0.001, gain=g, bias=b,
+    return dict(kind="lif", params=NEURONS["lif"].params(), dt=0.001, gain=g, bias=b,
                 encoders=dists.sphere_surface(n, 1, rng), eval_points=dists.ball(m, 1, rng),
                 radius=1.0)
 

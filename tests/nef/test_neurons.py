@@ -3,18 +3,18 @@ import warnings
 import numpy as np
 import pytest
 
+from nspec.kinds.neurons import NEURONS
 from nspec.nef import dists, neurons as N, solvers
 
 IDEAL = ("lif", "lif_rate", "relu", "spiking_relu")
 
 
 def test_kinds_and_defaults():
-    assert N.KINDS == ("lif", "lif_rate", "relu", "spiking_relu", "loihi_lif",
-                       "loihi_spiking_relu")
+    assert N.KINDS[:6] == ("lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu")
     for k in ("lif", "lif_rate", "loihi_lif"):
-        assert N.DEFAULTS[k] == {"tau_rc": 0.02, "tau_ref": 0.002}
+        assert NEURONS[k].params() == {"tau_rc": 0.02, "tau_ref": 0.002}
     for k in ("relu", "spiking_relu", "loihi_spiking_relu"):
-        assert N.DEFAULTS[k] == {}
+        assert NEURONS[k].params() == {}
     with pytest.raises(ValueError, match="unknown neuron kind"):
         N.rates("izhikevich", 1.0)
 

@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import Capabilities
+from ... import ir
+from ...ir.layers import LAYER_OPS
+from .. import Capabilities, op_table, rules_table
+from .neurons import NEURON_KERNELS
+
+OPS = op_table("cpu", (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES, *LAYER_OPS))
 
 CAPABILITIES = Capabilities(
-    neuron_types=frozenset({"lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu"}),
-    learning_rules=frozenset({"pes"}),
+    ops=OPS,
+    neurons=NEURON_KERNELS,
+    layer_neurons=NEURON_KERNELS,
+    learning_rules=rules_table("cpu", ("pes",)),
     dtypes=("float64", "float32"),
     features=frozenset({"host_nodes", "input_projection", "full_weights"}),
 )
@@ -16,6 +23,7 @@ CAPABILITIES = Capabilities(
 
 def pipeline(options: dict) -> list[str]:
     return [
+        "capabilities",  # every NS401: what the graph uses that the target has no entry for
         "seed",         # every ensemble and noise input gets its own seed, derived from its name
         "fold_linear",  # remove pass-through/sum nodes between linear maps
         "prune",        # drop what no probe or output depends on

@@ -36,9 +36,10 @@ from .. import check_finite_run
 from ..simulator import F64, SimulatorBase, initial_voltages
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir.layers import LAYER_OPS, LayerNeuron
-from ...nef import neurons as nef_neurons
+from ...kinds.neurons import NEURONS
 from ...noise import KINDS as NOISE_KINDS, Noise
 from . import kernels as K
+from . import neurons as cpu_neurons
 from . import layers as layer_kernels
 
 INT = np.int64
@@ -115,10 +116,11 @@ class Group:
     seg_dim: np.ndarray
     seg_row: np.ndarray
     seg_direct: np.ndarray  # buffer position of an ensemble's full-weight input (.J), or -1
-    seg_p: np.ndarray  # (ensembles, 3): the kind's constants
+    seg_p: np.ndarray  # (ensembles, N_CONST): the kind's constants
     enc: np.ndarray
     bias: np.ndarray
-    ref: np.ndarray
+    state: np.ndarray  # the kind's extra state rows (refractory clocks, adaptation), n each
+    rows: int
     J: np.ndarray
 
 
@@ -310,7 +312,7 @@ class Plan:
         self.buf = np.zeros(L.size, dtype=self.dtype)
         self.spiking = np.zeros(L.size, bool)  # activities that go in the spike list
         for lvl, kind, members, act, volt in planned:
-            if K.KIND_IDS[kind] in K.SPIKING_KINDS:
+            if NEURONS[kind].spiking:
                 self.spiking[act] = True
         self.level_plans = [Level() for _ in range(self.n_levels)]
         for lvl, kind, members, act, volt in planned:
@@ -331,25 +333,19 @@ class Plan:
             seg_direct.append(L.offsets[f"{e.name}.J"][0] if e.name in self.direct else -1)
             enc.append((np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]).T.ravel())
             bias.append(e.bias)
-            tau_rc, tau_ref = e.neuron.tau_rc, e.neuron.tau_ref
-            if kind == "lif":
-                seg_p.append(K.lif_constants(tau_rc, tau_ref, dt))
-            elif kind == "lif_rate":
-                seg_p.append((tau_rc, tau_ref, 0.0))
-            elif kind == "loihi_lif":
-                seg_p.append((1.0 - nef_neurons.loihi_decay(tau_rc, dt) / 4095.0, float(round(tau_ref / dt)), 0.0))
-            else:
-                seg_p.append((0.0, 0.0, 0.0))
+            seg_p.append(cpu_neurons.constants(kind, e.neuron.params(), dt))
             if e.neuron.spiking:
                 rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
                 lo, hi = L.offsets[f"{e.name}.state"]
                 self.buf[lo:hi] = rng.uniform(0.0, 1.0, size=e.n_neurons)
         total = act.stop - act.start
         ints = lambda parts: np.asarray(parts, INT)  # noqa: E731
-        return Group(K.KIND_IDS[kind], [e.name for e in members], act.start, total, volt.start,
+        entry = cpu_neurons.NEURON_KERNELS[kind]
+        rows = max(entry.state_rows, 1)
+        return Group(entry.id, [e.name for e in members], act.start, total, volt.start,
                      ints(seg_in), ints(seg_dim), ints(seg_row), ints(seg_direct), np.asarray(seg_p, dtype),
                      np.concatenate(enc).astype(dtype), np.concatenate(bias).astype(dtype),
-                     np.zeros(total, dtype), np.zeros(total, dtype))
+                     np.zeros(rows * total, dtype), rows, np.zeros(total, dtype))
 
     # -- nodes and host functions ----------------------------------------------------
     def _plan_nodes_and_functions(self) -> None:
@@ -497,7 +493,7 @@ class Plan:
             for g in level.groups:
                 segs = P.i(np.concatenate([g.seg_in, g.seg_dim, g.seg_row, g.seg_direct]))
                 code.append(_row(K.ENSEMBLES, g.kind, len(g.seg_in), segs, P.f(g.seg_p), P.f(g.enc), len(g.enc),
-                                 P.f(g.bias), g.n, P.f(g.J), g.act_lo, g.volt_lo, keep(g, "ref")))
+                                 P.f(g.bias), g.n, P.f(g.J), g.act_lo, g.volt_lo, keep(g, "state"), g.rows))
             if level.layers or level.nodes or level.functions:
                 schedule += [(lo, len(code)), level]
                 lo = len(code)

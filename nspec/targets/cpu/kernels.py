@@ -6,21 +6,7 @@ one compiled call runs a step (:func:`run`). Sparse matrices are
 column-compressed over buffer positions; spiking sources are visited through
 the step's spike list, so they cost only their spikes.
 
-The neuron models, per step of length dt (all of them write activities in Hz):
-
-lif          refractory clock r <- r - dt; integration time d = clip(dt - r, 0, dt);
-             v <- v + (J - v)(1 - exp(-d / tau_rc)); spike if v > 1: output 1/dt,
-             spike time interpolated, r <- tau_ref + t_spike, v <- 0; v >= 0
-             (the clock is kept as exp((r - dt)/tau_rc): see :func:`step_neurons`).
-lif_rate     1 / (tau_ref + tau_rc log1p(1 / (J - 1))) for J > 1, else 0.
-relu         max(J, 0).
-spiking_relu v <- v + max(J, 0) dt; k = floor(v) spikes; v <- v - k; output k / dt.
-loihi_lif    chip-like discrete LIF: while the refractory counter c > 0: c -= 1,
-             v = 0; else v <- v keep + J (1 - keep), keep = 1 - dv/4095 (dv as on
-             Loihi); spike if v > 1: output 1/dt, v <- 0, c <- round(tau_ref/dt).
-             Its rate is exactly 1 / (dt ceil(period / dt)) (REFERENCE section 2).
-loihi_spiking_relu  v <- max(v + J dt, 0); spike if v >= 1: output 1/dt, v <- 0.
-             Its rate is exactly 1 / (dt ceil(1 / (J dt))).
+The neuron kernels (one branch per neuron kind) are in :mod:`.neurons`.
 """
 
 from __future__ import annotations
@@ -29,6 +15,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from .neurons import N_CONST, step_neurons
 
 # Reassociation lets numba vectorise the sums (no NaN/inf shortcuts are taken:
 # only the reassociation and contraction flags are on). Results stay
@@ -39,17 +27,8 @@ FAST = {"reassoc", "contract"}
 # into subnormal floats, where every operation is tens of times slower.
 TINY = 1e-30
 
-KIND_IDS = {"lif": 0, "lif_rate": 1, "relu": 2, "spiking_relu": 3, "loihi_lif": 4, "loihi_spiking_relu": 5}
-SPIKING_KINDS = frozenset({0, 3, 4, 5})
-
-
-def lif_constants(tau_rc: float, tau_ref: float, dt: float) -> tuple[float, float, float]:
-    """The lif kernel's constants: 1 - exp(-dt/tau_rc), exp(-dt/tau_rc), exp(tau_ref/tau_rc)."""
-    return -math.expm1(-dt / tau_rc), math.exp(-dt / tau_rc), math.exp(tau_ref / tau_rc)
-
-
 @njit(cache=True, nogil=True, fastmath=FAST)
-def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias, J, act_lo, v, ref, dt,
+def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias, J, act_lo, v, state, dt,
               spikes, n_spikes):
     """Encode and step a group's ensembles (one neuron kind), one ensemble at a time.
 
@@ -57,12 +36,13 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
     J = bias + enc . buf[seg_in[s] : seg_in[s] + seg_dim[s]] (+ buf[seg_direct[s] + row]
     where seg_direct[s] >= 0: full-weight input). ``enc`` holds each ensemble's encoders
     (gain/radius folded in) transposed, (d, rows) row-major, one ensemble after another,
-    so the inner loops run along neurons. seg_p[s] holds the kind's constants (see
-    :func:`step_neurons`). Activities go to buf[act_lo + row]; a spiking neuron's buffer
+    so the inner loops run along neurons. seg_p[s] holds the kind's constants and
+    ``state`` its extra state rows, each as long as J (see :mod:`.neurons`). Activities go to buf[act_lo + row]; a spiking neuron's buffer
     position is appended to ``spikes`` (count in n_spikes[0]) for event-driven decoding.
     (Inner loops index zero-based slices: that is what lets them vectorise.)
     """
     e = 0
+    tot = J.shape[0]
     for s in range(seg_in.shape[0]):
         r0 = seg_row[s]
         r1 = seg_row[s + 1]
@@ -89,89 +69,8 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
         d0 = seg_direct[s]
         if d0 >= 0:
             Js += buf[d0:d0 + n]
-        step_neurons(kind, Js, buf[act_lo + r0:act_lo + r1], act_lo + r0, v[r0:r1], ref[r0:r1],
-                     seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], dt, spikes, n_spikes)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def step_neurons(kind, J, out, pos, v, ref, p1, p2, p3, dt, spikes, n_spikes):
-    """One step of len(J) neurons of one kind; activities go to ``out``.
-
-    Constants: lif (1 - exp(-dt/tau_rc), exp(-dt/tau_rc), exp(tau_ref/tau_rc)), lif_rate
-    (tau_rc, tau_ref, -), loihi_lif (keep, refractory steps, -). A spiking neuron i that
-    fires appends pos + i (its buffer position) to ``spikes`` (count in n_spikes[0]), which
-    needs a slot for every spiking neuron of the step and one spare.
-    """
-    inv = 1.0 / dt
-    n = J.shape[0]
-    ns = n_spikes[0]
-    if kind == 0:
-        # ref holds c = exp((r - dt) / tau_rc) for the refractory clock r (0 once r <= 0 is
-        # reached), so that the clock's step r <- r - dt is c <- c k (k = exp(-dt/tau_rc)),
-        # the partial integration 1 - exp(-(dt - r)/tau_rc) is 1 - c, and the clock set at a
-        # spike, r = tau_ref + dt + tau_rc log1p(-(x - 1)/(J - 1)), is
-        # c = exp(tau_ref/tau_rc) (J - x)/(J - 1): the same arithmetic as the clock in seconds
-        # without a logarithm or exponential a spike. The pass over the neurons is then
-        # branch-free and vectorises (branches on who spikes are unpredictable: a branchy
-        # loop is 10x slower); a second, branch-free pass lists the spikes.
-        for i in range(n):
-            c = ref[i] * p2
-            g = p1 if c <= p2 else (1.0 - c if c < 1.0 else 0.0)  # full, part of the step, none
-            Ji = J[i]
-            x = v[i] + (Ji - v[i]) * g
-            fire = x > 1.0
-            out[i] = inv if fire else 0.0
-            ref[i] = p3 * (Ji - x) / (Ji - 1.0) if fire else (c if c >= 1.0 else 0.0)
-            v[i] = 0.0 if fire | (x < 0.0) else x
-        for i in range(n):
-            spikes[ns] = pos + i  # the list keeps a spare last slot
-            ns += out[i] != 0.0
-    elif kind == 1:
-        for i in range(n):
-            out[i] = 1.0 / (p2 + p1 * math.log1p(1.0 / (J[i] - 1.0))) if J[i] > 1.0 else 0.0
-    elif kind == 2:
-        for i in range(n):
-            out[i] = J[i] if J[i] > 0.0 else 0.0
-    elif kind == 3:
-        for i in range(n):
-            x = v[i] + (J[i] if J[i] > 0.0 else 0.0) * dt
-            k = math.floor(x)
-            v[i] = x - k
-            out[i] = k * inv
-            if k > 0.0:
-                spikes[ns] = pos + i
-                ns += 1
-    elif kind == 4:
-        for i in range(n):
-            if ref[i] > 0.0:
-                ref[i] -= 1.0
-                v[i] = 0.0
-                out[i] = 0.0
-                continue
-            x = v[i] * p1 + J[i] * (1.0 - p1)
-            if x > 1.0:
-                out[i] = inv
-                spikes[ns] = pos + i
-                ns += 1
-                x = 0.0
-                ref[i] = p2
-            else:
-                out[i] = 0.0
-            v[i] = x
-    else:
-        for i in range(n):
-            x = v[i] + J[i] * dt
-            if x < 0.0:
-                x = 0.0
-            if x >= 1.0:
-                out[i] = inv
-                spikes[ns] = pos + i
-                ns += 1
-                x = 0.0
-            else:
-                out[i] = 0.0
-            v[i] = x
-    n_spikes[0] = ns
+        step_neurons(kind, Js, buf[act_lo + r0:act_lo + r1], act_lo + r0, v[r0:r1], state[r0:r1],
+                     state[tot + r0:tot + r1], seg_p[s], dt, spikes, n_spikes)
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
@@ -316,12 +215,13 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
             deliver(buf, c[1], c[2], F[c[3]:c[3] + c[4]], I[c[5]:c[5] + c[4]], n_spikes)
         elif op == PROJECT:  # src, dst, d, means, scales
             project(buf, c[1], c[2], c[3], F[c[4]:c[4] + c[3]], F[c[5]:c[5] + c[3]])
-        elif op == ENSEMBLES:  # kind, n_seg, segs, p, enc, n_enc, bias, n, J, act_lo, v_lo, ref
+        elif op == ENSEMBLES:  # kind, n_seg, segs, p, enc, n_enc, bias, n, J, act_lo, v_lo, state, state rows
             n_seg, s0, n = c[2], c[3], c[8]
             ensembles(c[1], buf, I[s0:s0 + n_seg], I[s0 + n_seg:s0 + 2 * n_seg], I[s0 + 2 * n_seg:s0 + 3 * n_seg + 1],
-                      I[s0 + 3 * n_seg + 1:s0 + 4 * n_seg + 1], F[c[4]:c[4] + 3 * n_seg].reshape((n_seg, 3)),
+                      I[s0 + 3 * n_seg + 1:s0 + 4 * n_seg + 1],
+                      F[c[4]:c[4] + N_CONST * n_seg].reshape((n_seg, N_CONST)),
                       F[c[5]:c[5] + c[6]], F[c[7]:c[7] + n], F[c[9]:c[9] + n], c[10], buf[c[11]:c[11] + n],
-                      F[c[12]:c[12] + n], dt, spikes, n_spikes)
+                      F[c[12]:c[12] + max(c[13], 1) * n], dt, spikes, n_spikes)
         elif op == ACCUMULATE:  # into F?, cols, n_cols, colptr, rows, data, nnz,
             #                     ev_lo, ev_col, n_ev_col, ev_ptr, ev_rows, ev_data, ev_nnz, ev_span
             target = F if c[1] else buf

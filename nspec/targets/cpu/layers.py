@@ -21,8 +21,7 @@ import numpy as np
 from numba import njit
 
 from ...ir import layers as L
-from ...nef import neurons as nef_neurons
-from . import kernels as K
+from .neurons import NEURON_KERNELS, constants, step_neurons
 
 
 def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np.ndarray:
@@ -104,7 +103,7 @@ class Copy:
 
 
 @njit(cache=True, nogil=True)
-def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, ref, p1, p2, p3, dt, spikes, n_spikes):
+def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, state, p, dt, spikes, n_spikes):
     """out = G(scale * in) / scale on buf[lo_out:], G one step of the neuron kind; returns sum of G (Hz).
 
     spikes, n_spikes: the kernel's spike-list scratch (a layer's spikes are not listed)."""
@@ -113,7 +112,7 @@ def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, ref, p1, p2, p3, dt, spi
         J[i] = scale * buf[lo_in + i]
     out = buf[lo_out:lo_out + n]
     n_spikes[0] = 0
-    K.step_neurons(kind, J, out, 0, v, ref, p1, p2, p3, dt, spikes, n_spikes)
+    step_neurons(kind, J, out, 0, v, state[:n], state[n:], p, dt, spikes, n_spikes)
     total = 0.0
     inv = 1.0 / scale
     for i in range(n):
@@ -126,27 +125,21 @@ class NeuronStep:
     def __init__(self, o: L.LayerNeuron, layout, dtype, dt):
         n, kind, nrn = o.size, o.neuron.kind, o.neuron
         self.op = o
-        self.kind = K.KIND_IDS[kind]
+        entry = NEURON_KERNELS[kind]
+        self.kind = entry.id
         self.lo_in, self.lo_out = layout.offsets[o.input][0], layout.offsets[o.output][0]
         self.scale, self.dt = float(o.scale), dt
         self.J = np.zeros(n, dtype)
         self.v0 = L.initial_voltage(o).astype(dtype)
         self.v = self.v0.copy()
-        self.ref = np.zeros(n, dtype)
-        if kind == "lif":
-            self.p = K.lif_constants(nrn.tau_rc, nrn.tau_ref, dt)
-        elif kind == "lif_rate":
-            self.p = (nrn.tau_rc, nrn.tau_ref, 0.0)
-        elif kind == "loihi_lif":
-            self.p = (1.0 - nef_neurons.loihi_decay(nrn.tau_rc, dt) / 4095.0, float(round(nrn.tau_ref / dt)), 0.0)
-        else:
-            self.p = (0.0, 0.0, 0.0)
+        self.ref = np.zeros(max(entry.state_rows, 1) * n, dtype)  # the kind's extra state rows
+        self.p = np.asarray(constants(kind, nrn.params(), dt), np.float64)
         self.spikes, self.n_spikes = np.zeros(n + 1, np.int64), np.zeros(1, np.int64)  # kernel scratch
         self.total = 0.0  # sum over steps and neurons of G (Hz)
 
     def __call__(self, buf):
         self.total += neuron_layer(self.kind, buf, self.lo_in, self.lo_out, self.scale, self.J, self.v, self.ref,
-                                   *self.p, self.dt, self.spikes, self.n_spikes)
+                                   self.p, self.dt, self.spikes, self.n_spikes)
 
 
 def plan(o, layout, dtype, dt):

@@ -10,12 +10,17 @@ loaded onto the board: ``board.json``, ``report.html`` and ``resources.json``.
 
 from __future__ import annotations
 
-from .. import Capabilities
+from ... import ir
+from ...ir.layers import LAYER_OPS
+from .. import Capabilities, op_table, rules_table
+from ..cpu import CAPABILITIES as HOST  # the host side runs on the cpu engine
+from .passes.loihi_neurons import NEURON_KERNELS
 
 CAPABILITIES = Capabilities(
-    # lif and spiking_relu run as their chip versions (pass loihi_neurons)
-    neuron_types=frozenset({"lif", "loihi_lif", "spiking_relu", "loihi_spiking_relu"}),
-    learning_rules=frozenset({"pes"}),
+    ops=op_table("loihi", (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES, *LAYER_OPS)),
+    neurons=NEURON_KERNELS,  # on the chip; lif and spiking_relu run as their chip versions (pass loihi_neurons)
+    layer_neurons=HOST.neurons,  # layer stacks run on the host
+    learning_rules=rules_table("loihi", ("pes",)),
     dtypes=("int",),
     features=frozenset({"host_nodes", "full_weights"}),
 )
@@ -23,6 +28,7 @@ CAPABILITIES = Capabilities(
 
 def pipeline(options: dict) -> list[str]:
     return [
+        "capabilities",    # every NS401: what the graph uses that the target has no entry for
         "seed",            # every ensemble and noise input gets its own seed, derived from its name
         "loihi_neurons",   # lif -> loihi_lif, spiking_relu -> loihi_spiking_relu (chip rate curves)
         "fold_linear",     # remove pass-through/sum nodes between linear maps

@@ -13,12 +13,17 @@ device round trip per step.
 
 from __future__ import annotations
 
-from .. import Capabilities
+from ... import ir
+from ...ir.layers import LAYER_OPS
+from .. import Capabilities, op_table, rules_table
 from ..cpu import pipeline  # noqa: F401 - the same built graph as cpu
+from .neurons import NEURON_KERNELS
 
 CAPABILITIES = Capabilities(
-    neuron_types=frozenset({"lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu"}),
-    learning_rules=frozenset({"pes"}),
+    ops=op_table("torch", (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES, *LAYER_OPS)),
+    neurons=NEURON_KERNELS,
+    layer_neurons=NEURON_KERNELS,
+    learning_rules=rules_table("torch", ("pes",)),
     dtypes=("float32", "float64"),
     features=frozenset({"host_nodes", "input_projection", "full_weights", "layers", "batch", "cuda"}),
 )

@@ -117,7 +117,7 @@ class Network(torch.nn.Module):
     def _plan_ensemble(self, e: Ensemble) -> dict:
         enc = np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]
         plan = {"enc": self.T(enc.T.copy()), "bias": self.T(e.bias),
-                "p": N.params(e.neuron.kind, e.neuron.tau_rc, e.neuron.tau_ref, self.dt), "v0": np.zeros(e.n_neurons)}
+                "p": N.params(e.neuron.kind, e.neuron.params(), self.dt), "v0": np.zeros(e.n_neurons)}
         if e.projection is not None:
             plan["proj"] = (self.T(e.projection.means), self.T(e.projection.scales))
         if e.neuron.spiking:  # the cpu engine's initial voltages: stream 4 of the ensemble's seed
@@ -155,18 +155,18 @@ class Network(torch.nn.Module):
         self.sig = {name: z(size) for name, size in self.sizes.items()}
         for name, value in self.constants:
             self.sig[name][:] = value
-        self.v, self.ref = {}, {}
+        self.v, self.ref, self.aux = {}, {}, {}  # voltages and the kinds' extra states
         spiking = [e.name for e in self.graph.of_type(Ensemble) if e.neuron.spiking]
         for name, p in self.ens.items():
             v0 = p["v0"] if seed is None or name not in spiking else \
                 initial_voltages(len(p["v0"]), seed, 0, spiking.index(name))
             self.v[name] = self.T(v0).expand(B, -1).clone()
-            self.ref[name] = torch.zeros_like(self.v[name])
+            self.ref[name], self.aux[name] = torch.zeros_like(self.v[name]), torch.zeros_like(self.v[name])
         self.layer_rate_sum: dict[str, float] = {}
         for k, o in enumerate(o for o in self.graph.ops if isinstance(o, L.LayerNeuron)):
             v0 = L.initial_voltage(o) if seed is None or not o.neuron.spiking else initial_voltages(o.size, seed, 1, k)
             self.v[o.name] = self.T(v0).expand(B, -1).clone()
-            self.ref[o.name] = torch.zeros_like(self.v[o.name])
+            self.ref[o.name], self.aux[o.name] = torch.zeros_like(self.v[o.name]), torch.zeros_like(self.v[o.name])
             self.layer_rate_sum[o.name] = 0.0
         self.y = {c.name: z(self._out_size(c)) for c in self.synaptic}
         self.D = {name: self.T(p["D0"]).expand(B, -1, -1).clone() for name, p in self.conns.items() if "D0" in p}
@@ -236,8 +236,9 @@ class Network(torch.nn.Module):
         J = x @ p["enc"] + p["bias"]
         if e.name in self.direct:
             J = J + self.sig[f"{e.name}.J"]
-        out, self.v[e.name], self.ref[e.name] = N.step(e.neuron.kind, J, self.v[e.name], self.ref[e.name], p["p"],
-                                                       self.dt)
+        n = e.name
+        out, self.v[n], self.ref[n], self.aux[n] = N.step(e.neuron.kind, J, self.v[n], self.ref[n], self.aux[n],
+                                                          p["p"], self.dt)
         self.sig[f"{e.name}.act"] = out
         if f"{e.name}.state" in self.sig:
             self.sig[f"{e.name}.state"] = self.v[e.name]
@@ -268,9 +269,9 @@ class Network(torch.nn.Module):
             self.layer_rate_sum[o.name] += float(r.sum())
         else:
             kind = o.neuron.kind
-            p = N.params(kind, o.neuron.tau_rc, o.neuron.tau_ref, self.dt)
-            r, self.v[o.name], self.ref[o.name] = N.step(kind, o.scale * x, self.v[o.name], self.ref[o.name], p,
-                                                         self.dt)
+            p, n = N.params(kind, o.neuron.params(), self.dt), o.name
+            r, self.v[n], self.ref[n], self.aux[n] = N.step(kind, o.scale * x, self.v[n], self.ref[n], self.aux[n],
+                                                            p, self.dt)
             self.layer_rate_sum[o.name] += float(r.sum())
             y = r / o.scale
         self.sig[o.output] = y

@@ -45,7 +45,7 @@ def reshape(x: torch.Tensor, o: L.Reshape) -> torch.Tensor:
 
 def neuron_rate(x: torch.Tensor, o: L.LayerNeuron, dt: float, surrogate: bool = False) -> tuple:
     """(y = G(s x) / s, G(s x) in Hz) with G the rate curve of the layer's neuron kind."""
-    r = N.rate(o.neuron.kind, o.scale * x, o.neuron.tau_rc, o.neuron.tau_ref, dt, surrogate=surrogate)
+    r = N.rate(o.neuron.kind, o.scale * x, o.neuron.params(), dt, surrogate=surrogate)
     return r / o.scale, r
 
 

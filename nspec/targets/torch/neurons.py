@@ -16,13 +16,15 @@ loihi_spiking_relu  exact 1 / (dt ceil(1 / (J dt))); gradient of J / (1 + J dt /
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Callable
 
 import torch
 
+from ...kinds import Table
 from ...nef import neurons as nef_neurons
 
 SOFT_SIGMA = 0.02
-RATE_OF = {"lif": "lif_rate", "spiking_relu": "relu"}  # spiking kind -> the rate kind with its curve
 
 
 def _lif_rate(J, tau_rc, tau_ref):
@@ -47,76 +49,105 @@ def _straight_through(exact, smooth):
     return smooth + (exact - smooth).detach()
 
 
-def rate(kind: str, J: torch.Tensor, tau_rc: float = 0.02, tau_ref: float = 0.002, dt: float = 0.001,
-         surrogate: bool = False) -> torch.Tensor:
-    """Steady-state rate (Hz) of ``kind`` at current J; see the module doc for the surrogate gradients."""
-    if kind in ("relu", "spiking_relu"):
-        return torch.relu(J)
-    if kind in ("lif", "lif_rate", "loihi_lif"):
-        if kind == "loihi_lif":
-            tau_rc, tau_ref = nef_neurons.loihi_lif_constants(tau_rc, tau_ref, dt)
-        if kind == "loihi_lif":
-            on = J > 1
-            safe = torch.where(on, J - 1, torch.ones_like(J))
-            period = tau_ref + tau_rc * torch.log1p(1.0 / safe)
-            exact = torch.where(on, 1.0 / (dt * torch.ceil(period / dt)), torch.zeros_like(J))
-        else:
-            exact = _lif_rate(J, tau_rc, tau_ref)
-        return _straight_through(exact, _soft_lif(J, tau_rc, tau_ref)) if surrogate else exact
-    if kind == "loihi_spiking_relu":
-        exact = _loihi_relu_rate(J, dt)
-        if not surrogate:
-            return exact
-        Jp = torch.relu(J)
-        return _straight_through(exact, Jp / (1.0 + 0.5 * dt * Jp))
-    raise ValueError(f"unknown neuron kind {kind!r}")
+def rate(kind: str, J: torch.Tensor, p: dict, dt: float = 0.001, surrogate: bool = False) -> torch.Tensor:
+    """Steady-state rate (Hz) of ``kind`` at current J (``p``: every parameter); see the module doc for the
+    surrogate gradients."""
+    return NEURON_KERNELS[kind].rate(J, p, dt, surrogate)
 
 
-def params(kind: str, tau_rc: float, tau_ref: float, dt: float) -> tuple[float, float, float]:
-    """(p1, p2, p3) as the cpu engine plans them (see nspec/targets/cpu/kernels.py)."""
-    if kind == "lif":
-        return -math.expm1(-dt / tau_rc), tau_rc, tau_ref
-    if kind == "lif_rate":
-        return tau_rc, tau_ref, 0.0
-    if kind == "loihi_lif":
-        return 1.0 - nef_neurons.loihi_decay(tau_rc, dt) / 4095.0, float(round(tau_ref / dt)), 0.0
-    return 0.0, 0.0, 0.0
+def params(kind: str, p: dict, dt: float) -> tuple[float, ...]:
+    """The kind's step constants, as the cpu engine plans them (see nspec/targets/cpu/neurons.py)."""
+    return NEURON_KERNELS[kind].constants(p, dt)
 
 
-def step(kind: str, J, v, ref, p: tuple[float, float, float], dt: float):
-    """One step of the neuron model: returns (activity in Hz, new v, new ref); v, ref may be None for rates."""
-    p1, p2, p3 = p
+def step(kind: str, J, v, s1, s2, c: tuple, dt: float):
+    """One step of the neuron model: returns (activity in Hz, v, s1, s2); states a kind does not use pass through."""
+    return NEURON_KERNELS[kind].step(J, v, s1, s2, c, dt)
+
+
+@dataclass(frozen=True)
+class TorchNeuron:
+    constants: Callable[[dict, float], tuple]  # (params, dt) -> the step's constants, planned once
+    step: Callable  # (J, v, s1, s2, constants, dt) -> (activity, v, s1, s2)
+    rate: Callable  # (J, params, dt, surrogate) -> Hz
+
+
+def _lif_rate_curve(J, p, dt, surrogate):
+    exact = _lif_rate(J, p["tau_rc"], p["tau_ref"])
+    return _straight_through(exact, _soft_lif(J, p["tau_rc"], p["tau_ref"])) if surrogate else exact
+
+
+def _loihi_lif_rate_curve(J, p, dt, surrogate):
+    tau_rc, tau_ref = nef_neurons.loihi_lif_constants(p["tau_rc"], p["tau_ref"], dt)
+    on = J > 1
+    safe = torch.where(on, J - 1, torch.ones_like(J))
+    period = tau_ref + tau_rc * torch.log1p(1.0 / safe)
+    exact = torch.where(on, 1.0 / (dt * torch.ceil(period / dt)), torch.zeros_like(J))
+    return _straight_through(exact, _soft_lif(J, tau_rc, tau_ref)) if surrogate else exact
+
+
+def _loihi_relu_rate_curve(J, p, dt, surrogate):
+    exact = _loihi_relu_rate(J, dt)
+    if not surrogate:
+        return exact
+    Jp = torch.relu(J)
+    return _straight_through(exact, Jp / (1.0 + 0.5 * dt * Jp))
+
+
+def _relu_rate_curve(J, p, dt, surrogate):
+    return torch.relu(J)
+
+
+def _lif_step(J, v, ref, s2, c, dt):
+    p1, p2, p3 = c
     inv = 1.0 / dt
     zero = torch.zeros_like(J)
-    if kind == "lif":
-        r = ref - dt
-        g = torch.where(r <= 0.0, torch.full_like(J, p1),
-                        torch.where(r >= dt, zero, -torch.expm1(-(dt - r) / p2)))
-        x = v + (J - v) * g
-        spk = x > 1.0
-        safe = torch.where(spk, J - 1.0, torch.ones_like(J))
-        r = torch.where(spk, p3 + dt + p2 * torch.log1p(-(x - 1.0) / safe), r)
-        out = torch.where(spk, torch.full_like(J, inv), zero)
-        x = torch.where(spk, zero, torch.clamp(x, min=0.0))
-        return out, x, r
-    if kind == "lif_rate":
-        return _lif_rate(J, p1, p2), v, ref
-    if kind == "relu":
-        return torch.relu(J), v, ref
-    if kind == "spiking_relu":
-        x = v + torch.relu(J) * dt
-        k = torch.floor(x)
-        return k * inv, x - k, ref
-    if kind == "loihi_lif":
-        hold = ref > 0.0
-        x = v * p1 + J * (1.0 - p1)
-        spk = (x > 1.0) & ~hold
-        out = torch.where(spk, torch.full_like(J, inv), zero)
-        new_v = torch.where(hold | spk, zero, x)
-        new_ref = torch.where(hold, ref - 1.0, torch.where(spk, torch.full_like(J, p2), ref))
-        return out, new_v, new_ref
-    if kind == "loihi_spiking_relu":
-        x = torch.clamp(v + J * dt, min=0.0)
-        spk = x >= 1.0
-        return torch.where(spk, torch.full_like(J, inv), zero), torch.where(spk, zero, x), ref
-    raise ValueError(f"unknown neuron kind {kind!r}")
+    r = ref - dt
+    g = torch.where(r <= 0.0, torch.full_like(J, p1), torch.where(r >= dt, zero, -torch.expm1(-(dt - r) / p2)))
+    x = v + (J - v) * g
+    spk = x > 1.0
+    safe = torch.where(spk, J - 1.0, torch.ones_like(J))
+    r = torch.where(spk, p3 + dt + p2 * torch.log1p(-(x - 1.0) / safe), r)
+    out = torch.where(spk, torch.full_like(J, inv), zero)
+    x = torch.where(spk, zero, torch.clamp(x, min=0.0))
+    return out, x, r, s2
+
+
+def _spiking_relu_step(J, v, s1, s2, c, dt):
+    x = v + torch.relu(J) * dt
+    k = torch.floor(x)
+    return k * (1.0 / dt), x - k, s1, s2
+
+
+def _loihi_lif_step(J, v, ref, s2, c, dt):
+    keep, steps = c
+    zero = torch.zeros_like(J)
+    hold = ref > 0.0
+    x = v * keep + J * (1.0 - keep)
+    spk = (x > 1.0) & ~hold
+    out = torch.where(spk, torch.full_like(J, 1.0 / dt), zero)
+    new_v = torch.where(hold | spk, zero, x)
+    new_ref = torch.where(hold, ref - 1.0, torch.where(spk, torch.full_like(J, steps), ref))
+    return out, new_v, new_ref, s2
+
+
+def _loihi_relu_step(J, v, s1, s2, c, dt):
+    x = torch.clamp(v + J * dt, min=0.0)
+    spk = x >= 1.0
+    zero = torch.zeros_like(J)
+    return torch.where(spk, torch.full_like(J, 1.0 / dt), zero), torch.where(spk, zero, x), s1, s2
+
+
+NEURON_KERNELS: Table[TorchNeuron] = Table("neuron kind", "torch")
+NEURON_KERNELS.register("lif", TorchNeuron(
+    lambda p, dt: (-math.expm1(-dt / p["tau_rc"]), p["tau_rc"], p["tau_ref"]), _lif_step, _lif_rate_curve))
+NEURON_KERNELS.register("lif_rate", TorchNeuron(
+    lambda p, dt: (p["tau_rc"], p["tau_ref"]),
+    lambda J, v, s1, s2, c, dt: (_lif_rate(J, *c), v, s1, s2), _lif_rate_curve))
+NEURON_KERNELS.register("relu", TorchNeuron(
+    lambda p, dt: (), lambda J, v, s1, s2, c, dt: (torch.relu(J), v, s1, s2), _relu_rate_curve))
+NEURON_KERNELS.register("spiking_relu", TorchNeuron(lambda p, dt: (), _spiking_relu_step, _relu_rate_curve))
+NEURON_KERNELS.register("loihi_lif", TorchNeuron(
+    lambda p, dt: (1.0 - nef_neurons.loihi_decay(p["tau_rc"], dt) / 4095.0, float(round(p["tau_ref"] / dt))),
+    _loihi_lif_step, _loihi_lif_rate_curve))
+NEURON_KERNELS.register("loihi_spiking_relu", TorchNeuron(lambda p, dt: (), _loihi_relu_step, _loihi_relu_rate_curve))
