@@ -7,7 +7,7 @@ import nspec
 from nspec import ir
 from nspec.nef import neurons
 from nspec.passes import nef_build
-from nspec.targets.cpu import neurons as CN
+from nspec.targets.cpu import kernels as CN
 
 from .helpers import PES, best_lag_rmse, channel, channel_rmse, lowpass, pes_error
 

@@ -70,7 +70,7 @@ def reference_run(kind, J, steps, v0):
 
 
 def cpu_run(kind, J, steps, v0):
-    from nspec.targets.cpu import neurons as CN
+    from nspec.targets.cpu import kernels as CN
 
     entry = CN.NEURON_KERNELS[kind]
     v, s = v0.copy(), np.zeros(max(entry.state_rows, 1) * len(J))

@@ -7,7 +7,7 @@ import numpy as np
 from ... import ir
 from ...ir.layers import LAYER_OPS
 from .. import Capabilities, op_table, rules_table
-from .neurons import NEURON_KERNELS
+from .kernels import NEURON_KERNELS
 
 OPS = op_table("cpu", (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES, *LAYER_OPS))
 

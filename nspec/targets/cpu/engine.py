@@ -39,7 +39,6 @@ from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...kinds.neurons import NEURONS
 from ...noise import KINDS as NOISE_KINDS, Noise
 from . import kernels as K
-from . import neurons as cpu_neurons
 from . import layers as layer_kernels
 
 INT = np.int64
@@ -333,14 +332,14 @@ class Plan:
             seg_direct.append(L.offsets[f"{e.name}.J"][0] if e.name in self.direct else -1)
             enc.append((np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]).T.ravel())
             bias.append(e.bias)
-            seg_p.append(cpu_neurons.constants(kind, e.neuron.params(), dt))
+            seg_p.append(K.constants(kind, e.neuron.params(), dt))
             if e.neuron.spiking:
                 rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
                 lo, hi = L.offsets[f"{e.name}.state"]
                 self.buf[lo:hi] = rng.uniform(0.0, 1.0, size=e.n_neurons)
         total = act.stop - act.start
         ints = lambda parts: np.asarray(parts, INT)  # noqa: E731
-        entry = cpu_neurons.NEURON_KERNELS[kind]
+        entry = K.NEURON_KERNELS[kind]
         rows = max(entry.state_rows, 1)
         return Group(entry.id, [e.name for e in members], act.start, total, volt.start,
                      ints(seg_in), ints(seg_dim), ints(seg_row), ints(seg_direct), np.asarray(seg_p, dtype),

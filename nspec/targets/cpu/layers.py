@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from ...ir import layers as L
-from .neurons import NEURON_KERNELS, constants, step_neurons
+from .kernels import NEURON_KERNELS, constants, neuron_layer
 
 
 def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np.ndarray:
@@ -100,25 +100,6 @@ class Copy:
 
     def __call__(self, buf):
         buf[self.out] = buf[self.src]
-
-
-@njit(cache=True, nogil=True)
-def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, state, p, dt, spikes, n_spikes):
-    """out = G(scale * in) / scale on buf[lo_out:], G one step of the neuron kind; returns sum of G (Hz).
-
-    spikes, n_spikes: the kernel's spike-list scratch (a layer's spikes are not listed)."""
-    n = J.shape[0]
-    for i in range(n):
-        J[i] = scale * buf[lo_in + i]
-    out = buf[lo_out:lo_out + n]
-    n_spikes[0] = 0
-    step_neurons(kind, J, out, 0, v, state[:n], state[n:], p, dt, spikes, n_spikes)
-    total = 0.0
-    inv = 1.0 / scale
-    for i in range(n):
-        total += out[i]
-        out[i] *= inv
-    return total
 
 
 class NeuronStep:

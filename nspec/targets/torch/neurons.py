@@ -56,7 +56,7 @@ def rate(kind: str, J: torch.Tensor, p: dict, dt: float = 0.001, surrogate: bool
 
 
 def params(kind: str, p: dict, dt: float) -> tuple[float, ...]:
-    """The kind's step constants, as the cpu engine plans them (see nspec/targets/cpu/neurons.py)."""
+    """The kind's step constants, as the cpu engine plans them (see nspec/targets/cpu/kernels.py)."""
     return NEURON_KERNELS[kind].constants(p, dt)
 
 
