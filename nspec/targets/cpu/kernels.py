@@ -80,6 +80,10 @@ NEURON_KERNELS.register("relu", CpuNeuron(RELU, _none))
 NEURON_KERNELS.register("spiking_relu", CpuNeuron(SPIKING_RELU, _none))
 NEURON_KERNELS.register("loihi_lif", CpuNeuron(LOIHI_LIF, _loihi_lif, 1))
 NEURON_KERNELS.register("loihi_spiking_relu", CpuNeuron(LOIHI_SPIKING_RELU, _none))
+NEURON_KERNELS.register("adaptive_lif", CpuNeuron(
+    ADAPTIVE_LIF, lambda p, dt: (*_lif(p, dt), dt / p["tau_n"], p["inc_n"]), 2))
+NEURON_KERNELS.register("adaptive_lif_rate", CpuNeuron(
+    ADAPTIVE_LIF_RATE, lambda p, dt: (p["tau_rc"], p["tau_ref"], dt / p["tau_n"], p["inc_n"]), 1))
 
 
 def constants(kind: str, params: dict, dt: float) -> tuple[float, ...]:
@@ -185,6 +189,16 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p, dt, spikes, n_spikes):
             else:
                 out[i] = 0.0
             v[i] = x
+    elif kind == ADAPTIVE_LIF:  # s1: the lif clock, s2: the adaptation n
+        for i in range(n):
+            J[i] -= s2[i]
+        ns = _lif_step(J, out, pos, v, s1, p[0], p[1], p[2], inv, spikes, ns)
+        _adapt(out, p[3], p[4], s2)
+    elif kind == ADAPTIVE_LIF_RATE:  # s1: the adaptation n
+        for i in range(n):
+            J[i] -= s1[i]
+        _lif_rate(J, out, p[0], p[1])
+        _adapt(out, p[2], p[3], s1)
     n_spikes[0] = ns
 
 

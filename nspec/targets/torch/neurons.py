@@ -151,3 +151,21 @@ NEURON_KERNELS.register("loihi_lif", TorchNeuron(
     lambda p, dt: (1.0 - nef_neurons.loihi_decay(p["tau_rc"], dt) / 4095.0, float(round(p["tau_ref"] / dt))),
     _loihi_lif_step, _loihi_lif_rate_curve))
 NEURON_KERNELS.register("loihi_spiking_relu", TorchNeuron(lambda p, dt: (), _loihi_relu_step, _loihi_relu_rate_curve))
+
+
+def _adaptive_lif_step(J, v, ref, n, c, dt):
+    out, v, ref, _ = _lif_step(J - n, v, ref, None, c[:3], dt)
+    return out, v, ref, n + c[3] * (c[4] * out - n)
+
+
+def _adaptive_lif_rate_step(J, v, n, s2, c, dt):
+    out = _lif_rate(J - n, c[0], c[1])
+    return out, v, n + c[2] * (c[3] * out - n), s2
+
+
+NEURON_KERNELS.register("adaptive_lif", TorchNeuron(
+    lambda p, dt: (-math.expm1(-dt / p["tau_rc"]), p["tau_rc"], p["tau_ref"], dt / p["tau_n"], p["inc_n"]),
+    _adaptive_lif_step, _lif_rate_curve))
+NEURON_KERNELS.register("adaptive_lif_rate", TorchNeuron(
+    lambda p, dt: (p["tau_rc"], p["tau_ref"], dt / p["tau_n"], p["inc_n"]), _adaptive_lif_rate_step, _lif_rate_curve))
+
