@@ -7,7 +7,7 @@ a reset, or another target gives the same numbers. Engines ask for a block of st
 a time, never one step from Python.
 
 - ``white_noise`` (Nengo's WhiteNoise): x[s] ~ N(0, std^2), independent per step and
-  dimension; drawn CHUNK steps at a time, chunk c from SeedSequence(seed, spawn_key=(c,)).
+  dimension; drawn CHUNK steps at a time, chunk c from stream (c,) of the seed (nspec.seeds).
 - ``band_limited`` (Nengo's WhiteSignal): a signal of L = 2 ceil(period / (2 dt)) steps
   built in the frequency domain: Gaussian complex coefficients at the frequencies
   k / (L dt) for k = 1 .. L/2, those above ``high`` set to 0, the DC term 0, then the
@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from . import seeds
 
 CHUNK = 1024  # white-noise steps drawn from one seed
 KINDS = ("white_noise", "band_limited")
@@ -34,7 +36,7 @@ def band_limited_signal(seed: int, dt: float, size: int, rms: float, high: float
     """One period, (L, size); see the module docstring."""
     L = period_steps(period, dt)
     n = L // 2
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    rng = seeds.rng(seed)
     coef = rng.normal(0.0, 1.0, size=(n + 1, size)) + 1j * rng.normal(0.0, 1.0, size=(n + 1, size))
     coef[0] = 0.0
     coef[-1] = coef[-1].real
@@ -61,7 +63,7 @@ class Noise:
 
     def _white(self, c: int) -> np.ndarray:
         if self._chunk[0] != c:
-            rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(c,)))
+            rng = seeds.rng(self.seed, c)
             self._chunk = (c, rng.standard_normal((CHUNK, self.size)) * self.std)
         return self._chunk[1]
 

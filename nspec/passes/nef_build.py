@@ -21,7 +21,7 @@ import dataclasses
 
 import numpy as np
 
-from .. import expr
+from .. import expr, seeds
 from ..diagnostics import Diagnostic, NSpecError
 from ..ir import Connection, Dist, Ensemble, Graph, frozen_array
 from ..nef import dists, neurons, projection, solvers
@@ -71,8 +71,8 @@ class Built:
 
 
 def build_ensemble(e: Ensemble, dt: float) -> tuple[Ensemble, Built]:
-    rates_rng, icpt_rng, enc_rng, eval_rng = (np.random.default_rng(s)
-                                              for s in np.random.SeedSequence(e.seed).spawn(4))
+    rates_rng, icpt_rng, enc_rng, eval_rng = (seeds.rng(e.seed, k) for k in (
+        seeds.MAX_RATES, seeds.INTERCEPTS, seeds.ENCODERS, seeds.EVAL_POINTS))
     fam = _family(e)
     n, dim = e.n_neurons, e.represented
     max_rates = draw_scalars(e.max_rates or DEFAULT_RATES[fam], n, rates_rng)

@@ -36,6 +36,7 @@ from collections.abc import Iterator, Mapping
 
 import numpy as np
 
+from .. import seeds
 from ..diagnostics import Diagnostic, NSpecError
 
 STEP_ROWS = 1024  # step() records are stacked this many steps at a time
@@ -189,8 +190,9 @@ def _shape(shape: tuple[int, ...]) -> str:
 
 
 def initial_voltages(n: int, seed: int, stream: int, k: int) -> np.ndarray:
-    """U(0, 1) initial voltages of the k-th ensemble (stream 0) or layer (stream 1) after reset(seed)."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream, k)))
+    """U(0, 1) initial voltages of the k-th ensemble (seeds.RESET_ENSEMBLES) or layer (seeds.RESET_LAYERS)
+    after reset(seed)."""
+    rng = seeds.rng(seed, stream, k)
     return rng.uniform(0.0, 1.0, size=n)
 
 

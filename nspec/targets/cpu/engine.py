@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ... import expr
+from ... import expr, seeds
 from .. import check_finite_run
 from ..simulator import F64, SimulatorBase, initial_voltages
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
@@ -341,7 +341,7 @@ class Plan:
             else:
                 seg_p.append((0.0, 0.0, 0.0))
             if e.neuron.spiking:
-                rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
+                rng = seeds.rng(e.seed, seeds.INITIAL_VOLTAGES)
                 lo, hi = L.offsets[f"{e.name}.state"]
                 self.buf[lo:hi] = rng.uniform(0.0, 1.0, size=e.n_neurons)
         total = act.stop - act.start
@@ -575,12 +575,12 @@ class Simulator(SimulatorBase):
         p.buf[:], p.F[:], p.I[:] = buf, F, I  # in place: the step program holds views of the pools
         spiking = [e for e in p.graph.of_type(Ensemble) if e.neuron.spiking]
         for k, s in enumerate(p.neuron_layers):
-            s.v[:] = s.v0 if seed is None or not s.op.neuron.spiking else initial_voltages(s.v.size, seed, 1, k)
+            s.v[:] = s.v0 if seed is None or not s.op.neuron.spiking else initial_voltages(s.v.size, seed, seeds.RESET_LAYERS, k)
             s.ref[:] = 0.0
             s.total = 0.0
         if seed is not None:
             for k, e in enumerate(spiking):
-                p.buf[p.layout.slice(f"{e.name}.state")] = initial_voltages(e.n_neurons, seed, 0, k)
+                p.buf[p.layout.slice(f"{e.name}.state")] = initial_voltages(e.n_neurons, seed, seeds.RESET_ENSEMBLES, k)
         self.n_steps = 0
         self._table_start = None
         self._block_i = 0  # the block is reused: the data that held its rows is cleared

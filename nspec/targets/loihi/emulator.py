@@ -27,6 +27,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
+from ... import seeds
 from ...ir import Connection, Graph, Probe, Sink, Source
 from ...ir.verify import verify
 from .. import check_finite_run
@@ -234,8 +235,7 @@ class Emulator(SimulatorBase):
             t = self.learned_tables[rule["table"]]
             n_pre = t["w"].shape[1]
             sink, idx = self.io["errors"][rule["pes"]]
-            ss = np.random.SeedSequence([int(seed) & 0xFFFFFFFF, i, 0x10141])
-            rng = np.array([ss.generate_state(1, np.uint64)[0]], dtype=np.uint64)
+            rng = seeds.rounding_state(seed, i)
             self.learners.append(dict(
                 t=t, sink=sink, idx=np.asarray(idx, INT) if idx else None, err=np.zeros(0),
                 err_row=np.asarray(rule["err_row"], INT), F=np.asarray(rule["F"], float),

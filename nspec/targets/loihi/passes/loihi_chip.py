@@ -43,6 +43,7 @@ import math
 
 import numpy as np
 
+from .... import seeds
 from ....diagnostics import Diagnostic, NSpecError
 from ....ir import PES, Connection, Ensemble, Graph
 from ....nef import neurons
@@ -226,7 +227,7 @@ class Builder:
             m = EVAL_POINTS if e.projection is not None else EVAL_POINTS // 2
             pts = built.eval_points[:: max(1, len(built.eval_points) // m)][:m]
             if e.projection is None:
-                rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(6)[5])
+                rng = seeds.rng(e.seed, seeds.CHIP_SAMPLE_POINTS)
                 pts = np.concatenate([pts, rng.uniform(-1, 1, size=(EVAL_POINTS - len(pts), e.represented))])
             self._pts[name] = pts
         return self._pts[name]
