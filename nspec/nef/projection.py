@@ -11,24 +11,30 @@ so |y| = 1 and y_D >= 0.  Inverse (exact on the open domain |z| < 1):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+
+def project(x, means, scales, xp=np):
+    """The forward map on the last axis, (..., D) -> (..., D+1), over the array module ``xp``.
+
+    The one definition: numpy (:func:`to_sphere`) and the torch engine (``xp=torch``)
+    call it; the cpu engine's numba kernel (``nspec.targets.cpu.kernels.project``) is
+    tested against it."""
+    z = xp.clip((x - means) / scales, -1.0, 1.0)
+    theta = 0.5 * math.pi * (z + 1.0)
+    cols, prod = [], xp.ones_like(theta[..., 0])
+    for k in range(theta.shape[-1]):
+        cols.append(prod * xp.cos(theta[..., k]))
+        prod = prod * xp.sin(theta[..., k])
+    cols.append(prod)
+    return xp.stack(cols, -1)
 
 
 def to_sphere(x, means, scales) -> np.ndarray:
     """Map x (B, D) [or (D,)] to unit vectors y (B, D+1) [or (D+1,)]; see module doc."""
-    x = np.asarray(x, float)
-    single = x.ndim == 1
-    x = np.atleast_2d(x)
-    z = np.clip((x - np.asarray(means, float)) / np.asarray(scales, float), -1.0, 1.0)
-    theta = 0.5 * np.pi * (z + 1.0)
-    B, D = x.shape
-    y = np.empty((B, D + 1))
-    prod = np.ones(B)
-    for k in range(D):
-        y[:, k] = prod * np.cos(theta[:, k])
-        prod = prod * np.sin(theta[:, k])
-    y[:, D] = prod
-    return y[0] if single else y
+    return project(np.asarray(x, float), np.asarray(means, float), np.asarray(scales, float))
 
 
 def from_sphere(y, means, scales) -> np.ndarray:

@@ -31,29 +31,18 @@ from graphlib import TopologicalSorter
 import numpy as np
 import torch
 
-from ... import expr
+from ... import expr, seeds
 from .. import check_finite_run
 from ..simulator import SimulatorBase, initial_voltages
 from ...noise import KINDS as NOISE_KINDS, Noise
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir import layers as L
 from ...ir.verify import same_step_edges
+from ...nef.projection import project
 from . import layers as TL
 from . import neurons as N
 
 TABLE_STEPS = 1024
-
-
-def to_sphere(x: torch.Tensor, means: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
-    """Hypersphere projection D -> D+1 (nspec/nef/projection.py), batched over rows."""
-    z = torch.clamp((x - means) / scales, -1.0, 1.0)
-    theta = 0.5 * math.pi * (z + 1.0)
-    cols, prod = [], torch.ones_like(x[:, 0])
-    for k in range(x.shape[1]):
-        cols.append(prod * torch.cos(theta[:, k]))
-        prod = prod * torch.sin(theta[:, k])
-    cols.append(prod)
-    return torch.stack(cols, dim=1)
 
 
 class Network(torch.nn.Module):
@@ -120,8 +109,8 @@ class Network(torch.nn.Module):
                 "p": N.params(e.neuron.kind, e.neuron.tau_rc, e.neuron.tau_ref, self.dt), "v0": np.zeros(e.n_neurons)}
         if e.projection is not None:
             plan["proj"] = (self.T(e.projection.means), self.T(e.projection.scales))
-        if e.neuron.spiking:  # the cpu engine's initial voltages: stream 4 of the ensemble's seed
-            rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
+        if e.neuron.spiking:  # the cpu engine's initial voltages (nspec.seeds)
+            rng = seeds.rng(e.seed, seeds.INITIAL_VOLTAGES)
             plan["v0"] = rng.uniform(0.0, 1.0, size=e.n_neurons)
         return plan
 
@@ -159,12 +148,12 @@ class Network(torch.nn.Module):
         spiking = [e.name for e in self.graph.of_type(Ensemble) if e.neuron.spiking]
         for name, p in self.ens.items():
             v0 = p["v0"] if seed is None or name not in spiking else \
-                initial_voltages(len(p["v0"]), seed, 0, spiking.index(name))
+                initial_voltages(len(p["v0"]), seed, seeds.RESET_ENSEMBLES, spiking.index(name))
             self.v[name] = self.T(v0).expand(B, -1).clone()
             self.ref[name] = torch.zeros_like(self.v[name])
         self.layer_rate_sum: dict[str, float] = {}
         for k, o in enumerate(o for o in self.graph.ops if isinstance(o, L.LayerNeuron)):
-            v0 = L.initial_voltage(o) if seed is None or not o.neuron.spiking else initial_voltages(o.size, seed, 1, k)
+            v0 = L.initial_voltage(o) if seed is None or not o.neuron.spiking else initial_voltages(o.size, seed, seeds.RESET_LAYERS, k)
             self.v[o.name] = self.T(v0).expand(B, -1).clone()
             self.ref[o.name] = torch.zeros_like(self.v[o.name])
             self.layer_rate_sum[o.name] = 0.0
@@ -232,7 +221,7 @@ class Network(torch.nn.Module):
         p = self.ens[e.name]
         x = self.sig[f"{e.name}.in"]
         if "proj" in p:
-            x = to_sphere(x, *p["proj"])
+            x = project(x, *p["proj"], xp=torch)
         J = x @ p["enc"] + p["bias"]
         if e.name in self.direct:
             J = J + self.sig[f"{e.name}.J"]
