@@ -23,7 +23,7 @@ import numpy as np
 from . import __version__, ir, outputs
 from .diagnostics import Collector, NSpecError
 from .ir.serialize import graph_to_data
-from .passes import Context, PassLog, run_pipeline
+from .passes import Context, PassLog, check_pipeline, run_pipeline
 
 FORMAT_VERSION = 1
 
@@ -39,6 +39,12 @@ class Artifact:
 
     # -- what the artifact offers --------------------------------------------------
     def simulator(self, **options):
+        """The target's simulator; ``options`` override the artifact's (an unknown one is NS430)."""
+        if options:
+            from .schema.options import as_dict, resolve
+
+            checked = as_dict(resolve(self.target, None, options))
+            options = {k: checked[k] for k in options}
         if self.directory is None:
             return self.target_module().simulator(self.graph, {**self.options, **options})
         from .ir.verify import VerifyError
@@ -159,9 +165,12 @@ def open_artifact(directory: str | os.PathLike) -> Artifact:
 
 def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cache: bool = True,
                  print_after_each: bool = False, log: PassLog | None = None, root=None,
-                 max_memory: int | str | None = None, budget=None) -> Artifact:
+                 max_memory: int | str | None = None, budget=None, pipeline: list[str] | None = None) -> Artifact:
     """Check (if given a path), lower and run the target's pipeline; returns the artifact.
 
+    ``options`` override the spec's ``targets: <target>:`` block (an unknown one is NS430,
+    a bad value NS431). ``pipeline``: a list of pass names run instead of the target's own,
+    checked by :func:`nspec.passes.check_pipeline` (NS432-NS434) before anything runs.
     ``root``: the project root the spec's files must lie in (see :func:`nspec.load`).
     Nothing is built when the spec's memory estimate is over the budget (NS405): ``budget`` (an
     nspec.budget.Budget) or ``max_memory`` (bytes, or a size like "8G"), else the default."""
@@ -170,6 +179,8 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
     from .lower import lower
     from .nef.cache import DecoderCache
     from .schema import LoadedSpec, load
+    from .schema.options import as_dict as options_dict
+    from .schema.options import resolve as resolve_options
 
     plan = budgets.resolve(budget, max_memory)
     ls: LoadedSpec = spec if isinstance(spec, LoadedSpec) else load(spec, root=root, budget=plan)
@@ -181,18 +192,20 @@ def compile_spec(spec, target: str = "cpu", *, options: dict | None = None, cach
         out = Collector()
         out.add("NS400", f"unknown target '{target}'", notes=["valid: " + ", ".join(targets.TARGETS)])
         raise NSpecError(out.diagnostics) from None
-    opts = {**getattr(ls.spec.targets, target).model_dump(), **(options or {})} \
-        if hasattr(ls.spec.targets, target) else dict(options or {})
+    opts = resolve_options(target, getattr(ls.spec.targets, target, None), options)
+    passes = module.pipeline(opts)
+    if pipeline is not None:
+        passes = check_pipeline(list(pipeline), target, passes)
     graph = lower(ls)
     _check_capabilities(graph, target, module.CAPABILITIES, sources)
     ctx = Context(target=target, capabilities=module.CAPABILITIES, options=opts,
                   cache=DecoderCache() if cache else None, source=sources, root=ls.root, locate=ls.loc)
     log = log if log is not None else PassLog()
     try:
-        built = run_pipeline(graph, module.pipeline(opts), ctx, print_after_each=print_after_each, log=log)
+        built = run_pipeline(graph, passes, ctx, print_after_each=print_after_each, log=log)
     finally:
         log.warnings.extend(ctx.cache.warnings if ctx.cache is not None else ())
-    return Artifact(graph=built, target=target, options=opts, log=log, robot=_robot_section(ls))
+    return Artifact(graph=built, target=target, options=options_dict(opts), log=log, robot=_robot_section(ls))
 
 
 def _check_capabilities(graph: ir.Graph, target: str, caps, sources: dict[str, str]) -> None:

@@ -16,12 +16,12 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .diagnostics import Diagnostic, NSpecError, render_github, render_json, render_sarif, render_text
+from .diagnostics import EXIT_FINDINGS, EXIT_INTERNAL, EXIT_OK, EXIT_USAGE  # noqa: F401
+from .diagnostics import Diagnostic, NSpecError, UsageError, render_github, render_json, render_sarif, render_text
 
-EXIT_OK, EXIT_FINDINGS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
-
-# Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...).
-COMMAND_MODULES: list[str] = ["nspec.experiments.cli", "nspec.targets.torch.train", "nspec.robots.cli"]
+# Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...): the CLI of
+# nspec.experiments, nspec.targets.torch.train and nspec.robots.
+COMMAND_MODULES: list[str] = ["nspec.commands.experiments", "nspec.commands.train", "nspec.commands.robot"]
 
 
 def _expand(patterns: list[str]) -> list[str]:
@@ -33,10 +33,6 @@ def _expand(patterns: list[str]) -> list[str]:
             raise UsageError(f"no files match '{pat}'")
         files.extend(hits)
     return files
-
-
-class UsageError(Exception):
-    pass
 
 
 def _root_dir(text: str) -> Path:
@@ -176,6 +172,27 @@ def _codes(text: str) -> list[str]:
     return [c.strip() for c in text.split(",") if c.strip()]
 
 
+def _pass_list(text: str) -> list[str]:
+    names = _codes(text)
+    if not names:
+        raise argparse.ArgumentTypeError("give pass names separated by commas, e.g. seed,fold_linear,nef_build")
+    return names
+
+
+def _option(text: str) -> tuple[str, object]:
+    """``KEY=VALUE``, the value read as a YAML scalar (``batch=4`` is the integer 4)."""
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else value
+    except yaml.YAMLError:
+        parsed = value
+    return key.strip(), parsed if isinstance(parsed, (str, int, float, bool)) or parsed is None else value
+
+
 def cmd_schema(args: argparse.Namespace) -> int:
     from .schema.models import json_schema
 
@@ -206,7 +223,8 @@ def _compile(spec_path: str, target: str, args: argparse.Namespace, duration: fl
         if too_many:
             raise NSpecError(too_many, {ls.source.file: ls.source.text})
     art = compile_spec(ls, target, cache=not getattr(args, "no_cache", False),
-                       print_after_each=getattr(args, "print_after_each", False), log=log, budget=budget)
+                       print_after_each=getattr(args, "print_after_each", False), log=log, budget=budget,
+                       options=dict(getattr(args, "option", None) or ()), pipeline=getattr(args, "pipeline", None))
     if log.warnings:
         print(render_text(log.warnings, color=sys.stderr.isatty()), file=sys.stderr)
     for name, dump in log.dumps:
@@ -313,7 +331,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     figures = {} if args.no_plots else {name: file_name(name, f".{fmt}") for name in kinds}  # checked before running
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
-        from .robots.cli import run_robot
+        from .commands.robot import run_robot
 
         return run_robot(art, args, out)
     from .ir import Source
@@ -431,6 +449,11 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--no-cache", action="store_true", help="solve decoders again instead of using the cache")
         c.add_argument("--print-after-each", action="store_true", help="print the IR after every pass")
         c.add_argument("--time-passes", action="store_true", help="print how long each pass took")
+        c.add_argument("--pipeline", type=_pass_list, metavar="PASSES",
+                       help="run these passes (comma-separated, e.g. seed,fold_linear,nef_build) instead of the "
+                            "target's pipeline: its passes in its order; only fold_linear and prune may be left out")
+        c.add_argument("--option", action="append", type=_option, metavar="KEY=VALUE",
+                       help="set a target option over the spec's targets: block, e.g. dtype=float32 (repeatable)")
         add_root(c)
         budget_flags(c, steps=c.prog.endswith(" run"))
 

@@ -122,12 +122,25 @@ CODES: dict[str, str] = {
     "NS426": "band-limited noise band or period out of range",
     "NS427": "connection weights not readable on this target",
     "NS428": "unknown connection",
+    "NS430": "unknown target option",
+    "NS431": "invalid target option value",
+    "NS432": "unknown pass",
+    "NS433": "pass not in the target's pipeline, or out of its order",
+    "NS434": "pipeline leaves out a pass the target needs",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",
     "NS502": "unknown task or controller",
     "NS503": "simulation unstable",
 }
+
+
+# The CLI's exit codes: ok, findings (errors in a spec, a failed run), usage error, a bug in nspec.
+EXIT_OK, EXIT_FINDINGS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+
+
+class UsageError(Exception):
+    """A command used wrongly (a bad flag, a missing file argument): exit code 2, the message and the usage."""
 
 
 class Severity(StrEnum):

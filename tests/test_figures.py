@@ -319,7 +319,7 @@ def test_loss_and_learning_curves_are_figures(tmp_path):
     ax = loss_figure(r).axes[0]
     assert [line.get_label() for line in ax.lines] == ["training MSE", "held-out MSE"]
     np.testing.assert_allclose(ax.lines[1].get_ydata(), [1.0, 0.64, 0.36])
-    from nspec.robots.arm import CURVE, learning_curve_figure, plot_learning_curve
+    from nspec.experiments.arm_curve import CURVE, learning_curve_figure, plot_learning_curve
 
     d = tmp_path / "res"
     d.mkdir()

@@ -3,7 +3,11 @@
 A pass is a module with ``run(graph, ctx) -> graph``; it is pure, states what
 it Requires and Ensures in its docstring, and takes its options from ``ctx``.
 The driver verifies the graph after every pass and names the pass that broke
-it. Pipelines are plain lists in each target's ``pipeline()``.
+it. Pipelines are plain lists in each target's ``pipeline()``; a custom list
+(``--pipeline``) is checked against it by :func:`check_pipeline` before any pass runs.
+
+``ctx.options`` is the target's typed options (nspec.schema.options): a frozen
+dataclass whose fields are the target's options in the schema, nothing else.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from ..diagnostics import Diagnostic, NSpecError
+from ..diagnostics import Diagnostic, NSpecError, did_you_mean, one_of
 from ..ir import Graph
 from ..ir.verify import VerifyError, verify
 
@@ -36,11 +40,17 @@ class Context:
 
     target: str = "cpu"
     capabilities: Any = None
-    options: dict[str, Any] = field(default_factory=dict)
+    options: Any = None  # the target's typed options; None or a dict is resolved against the schema
     cache: Any = None  # nspec.nef.cache.DecoderCache or None
     source: dict[str, str] = field(default_factory=dict)  # file -> text, for diagnostics
     root: Any = None  # the spec's project root (a Path): files it names must lie inside
     locate: Any = None  # spec path tuple -> SourceLoc, for diagnostics about spec fields
+
+    def __post_init__(self):
+        if self.options is None or isinstance(self.options, dict):
+            from ..schema.options import resolve
+
+            object.__setattr__(self, "options", resolve(self.target, None, self.options))
 
 
 @dataclass
@@ -50,6 +60,39 @@ class PassLog:
     timings: list[tuple[str, float]] = field(default_factory=list)
     dumps: list[tuple[str, str]] = field(default_factory=list)
     warnings: list[Diagnostic] = field(default_factory=list)
+
+
+# Optimisations: a target's graph runs without them, so a custom pipeline may leave them out.
+OPTIONAL = frozenset({"fold_linear", "prune"})
+
+
+def check_pipeline(names: list[str], target: str, default: list[str]) -> list[str]:
+    """``names`` if it is a runnable pipeline for ``target`` whose own pipeline is ``default``.
+
+    Runnable: every name is a known pass (else NS432), one of the target's passes, each
+    at most once and in the target's order (else NS433), and every pass of ``default``
+    that is not in OPTIONAL is there (else NS434): the graph it leaves is what the
+    target's simulator and emit expect."""
+    def fail(code: str, msg: str, note: str):
+        raise NSpecError([Diagnostic(code, msg, notes=(note,))])
+
+    order = f"{target}'s passes, in order: {', '.join(default)}"
+    for name in names:
+        if name not in PASSES:
+            hint = did_you_mean(name, PASSES)
+            fail("NS432", f"--pipeline: unknown pass '{name}'" + (f"; {hint}" if hint else ""), one_of(PASSES))
+        if name not in default:
+            fail("NS433", f"--pipeline: '{name}' is not a pass of target '{target}'", order)
+    for a, b in zip(names, names[1:]):
+        if a == b:
+            fail("NS433", f"--pipeline: pass '{a}' is given twice; target '{target}' runs it once", order)
+        if default.index(b) < default.index(a):
+            fail("NS433", f"--pipeline: pass '{b}' is given after '{a}'; target '{target}' runs it before", order)
+    missing = [n for n in default if n not in OPTIONAL and n not in names]
+    if missing:
+        fail("NS434", f"--pipeline: target '{target}' needs pass '{missing[0]}' (only "
+                      f"{', '.join(sorted(OPTIONAL & set(default)))} may be left out)", order)
+    return list(names)
 
 
 def get(name: str) -> Callable[[Graph, Context], Graph]:

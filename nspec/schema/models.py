@@ -568,12 +568,15 @@ class TorchOptions(Base):
     dtype: Literal["float32", "float64"] = "float32"
     device: str = "cpu"
     batch: PosInt = 1
+    layer_mode: Literal["spiking", "rate"] = "spiking"  # layers as spiking neurons or as their rate curves
 
 
 class LoihiOptions(Base):
     profile: str = "loihi1"  # a shipped profile name or a path relative to the spec
     allocator: Literal["first_fit", "optimal"] = "first_fit"
+    allocator_time_limit: Positive = 10.0  # seconds the optimal allocator may search
     chip_connections: Literal["decode_neurons", "weights"] = "decode_neurons"
+    emulator_seed: Int | None = None  # the emulator's rounding streams (default: the spec's seed)
 
 
 class Targets(Base):

@@ -19,10 +19,6 @@ PNG beside them, and prints the held-out RMSE and mean rates per layer.
 
 from __future__ import annotations
 
-import argparse
-import copy
-import dataclasses
-import os
 import sys
 from dataclasses import dataclass, field  # noqa: F401
 from pathlib import Path
@@ -40,38 +36,6 @@ class TrainResult:
     train_loss: list[float] = field(default_factory=list)  # per epoch, MSE on the training data
     val_rmse: list[float] = field(default_factory=list)  # per epoch, RMSE on the held-out data
     rates: dict[str, float] = field(default_factory=dict)  # mean rate (Hz) per neuron layer, held-out data
-
-
-def _get(data: dict, dotted: str):
-    """The value at a dotted path such as ``layers.vision.weights``, or None."""
-    for part in dotted.split("."):
-        data = data.get(part) if isinstance(data, dict) else None
-    return data
-
-
-def _load_for_training(spec, fresh: bool, root=None):
-    """The checked spec; a weights file that does not exist yet (or ``fresh``) means Glorot init."""
-    from ...schema import LoadedSpec, check
-    from ...schema.loader import load_file
-
-    if isinstance(spec, LoadedSpec) and not fresh:
-        return spec, {}
-    loaded = spec.source if isinstance(spec, LoadedSpec) else load_file(spec, root=root)
-    loaded = dataclasses.replace(loaded, data=copy.deepcopy(loaded.data))
-    result, diags = check(loaded)
-    dropped: dict[str, str] = {}
-    base = Path(loaded.file).parent
-    missing = [d for d in diags if d.is_error and d.code == "NS210" and (d.path or "").endswith(".weights")
-               and not os.path.lexists(base / str(_get(loaded.data, d.path)))]
-    if result is None and len(missing) == len([d for d in diags if d.is_error]) or fresh:
-        for name, stack in (loaded.data.get("layers") or {}).items():
-            if isinstance(stack, dict) and "weights" in stack:
-                if fresh or any(d.path == f"layers.{name}.weights" for d in missing):
-                    dropped[name] = stack.pop("weights")
-        result, diags = check(loaded)
-    if result is None:
-        raise NSpecError(diags, {loaded.file: loaded.text})
-    return result, dropped
 
 
 def _data(path: str, in_size: int, out_size: int, val_split: float, seed: int):
@@ -111,15 +75,24 @@ def stack_ops(graph, name: str) -> list:
     return [o for o in graph.ops if isinstance(o, L.LAYER_OPS) and o.stack == name and o.layer >= 0]
 
 
-def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "rmsprop",
-          rate_reg: float | None = None, rate_reg_weight: float = 1e-2, batch_size: int = 64,
-          val_split: float = 0.2, stack: str | None = None, output: str | None = None, plot: str | None = "",
-          figure_format: str | None = None,
-          fresh: bool = False, seed: int = 0, device: str = "cpu", dtype: str = "float32",
-          progress: bool = True, threads: int | None = None, root=None) -> TrainResult:
-    """Train one layer stack of ``spec`` on ``data``; returns where the weights went and the curves.
+def train(spec, data: str, epochs: int, *, fresh: bool = False, root=None, **options) -> TrainResult:
+    """:func:`fit` of ``spec`` (a path or a LoadedSpec) as nspec.schema.training.load_for_training loads it:
+    a weights file that does not exist yet, or ``fresh``, means seeded Glorot weights. ``root``: the
+    project root the spec's files must lie in (see :func:`nspec.load`)."""
+    from ...schema.training import load_for_training
 
-    ``root``: the project root the spec's files must lie in (see :func:`nspec.load`)."""
+    ls, dropped = load_for_training(spec, fresh, root)
+    return fit(ls, dropped, data, epochs, **options)
+
+
+def fit(ls, dropped: dict[str, str], data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "rmsprop",
+        rate_reg: float | None = None, rate_reg_weight: float = 1e-2, batch_size: int = 64,
+        val_split: float = 0.2, stack: str | None = None, output: str | None = None, plot: str | None = "",
+        figure_format: str | None = None, seed: int = 0, device: str = "cpu", dtype: str = "float32",
+        progress: bool = True, threads: int | None = None) -> TrainResult:
+    """Train one layer stack of the checked spec ``ls`` on ``data``; returns where the weights went and the curves.
+
+    ``dropped``: {stack: weights file} of the stacks that start from Glorot (their file is written)."""
     import torch
 
     from ...lower import kernels_to_file, lower
@@ -128,7 +101,6 @@ def train(spec, data: str, epochs: int, *, lr: float = 1e-3, optimizer: str = "r
         torch.set_num_threads(threads)
     from .layers import LayerStack
 
-    ls, dropped = _load_for_training(spec, fresh, root)
     out = Collector()
     stacks = list(ls.spec.layers)
     if not stacks:
@@ -251,51 +223,3 @@ def _plot(r: TrainResult, f, fmt: str) -> None:
     from ...plots import save
 
     save(loss_figure(r), f, fmt, dpi=100)
-
-
-def cmd_train(args: argparse.Namespace) -> int:
-    from .. import torch as torch_target
-
-    torch_target.require_torch()
-    r = train(args.spec, args.data, args.epochs, lr=args.lr, optimizer=args.optimizer, rate_reg=args.rate_reg,
-              rate_reg_weight=args.rate_reg_weight, batch_size=args.batch_size, val_split=args.val_split,
-              stack=args.stack, output=args.output, plot=args.plot or "", figure_format=args.figure_format,
-              fresh=args.fresh, seed=args.seed,
-              device=args.device, progress=not args.quiet, threads=args.threads, root=args.root)
-    if r.train_loss:
-        print(f"trained {args.epochs} epochs: training MSE {r.train_loss[-1]:.5g}, "
-              f"held-out RMSE {r.val_rmse[-1]:.5g} (rate mode)")
-    for layer, hz in r.rates.items():
-        print(f"  mean rate {layer}: {hz:.1f} Hz")
-    print(f"wrote {r.weights}" + (f" and {r.plot}" if r.plot else ""))
-    return 0
-
-
-def register(subparsers) -> None:
-    from ...cli import number
-
-    t = subparsers.add_parser("train", help="train a spec's layer stack in rate mode and write its weights file",
-                              description="Train a layer stack (rate mode, MSE) and write the weights file the "
-                                          "spec names, in its declared layout.")
-    t.add_argument("spec", metavar="SPEC")
-    t.add_argument("--data", required=True, metavar="DATA.npz", help="arrays x (N, *input) and y (N, outputs)")
-    t.add_argument("--epochs", type=number(int), required=True)
-    t.add_argument("--lr", type=number(), default=1e-3, help="learning rate (default 1e-3)")
-    t.add_argument("--optimizer", choices=("rmsprop", "adam"), default="rmsprop")
-    t.add_argument("--rate-reg", type=number(), metavar="TARGET_HZ", help="regularise mean firing rates toward this")
-    t.add_argument("--rate-reg-weight", type=number(float, 0, strict=False), default=1e-2, help="weight of the rate penalty (default 0.01)")
-    t.add_argument("--batch-size", type=number(int), default=64)
-    t.add_argument("--val-split", type=number(float, 0, strict=False, maximum=0.9), default=0.2, help="held-out fraction without x_val/y_val (0.2)")
-    t.add_argument("--stack", help="which layer stack (needed when the spec has several)")
-    t.add_argument("-o", "--output", metavar="FILE.npz", help="write here instead of the spec's weights file")
-    t.add_argument("--plot", metavar="FILE", help="loss-curve figure (default: beside the weights, _loss.png)")
-    t.add_argument("--fresh", action="store_true", help="start from Glorot init, not the existing weights")
-    t.add_argument("--seed", type=number(int, 0, strict=False), default=0)
-    t.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
-    t.add_argument("--threads", type=number(int), help="torch CPU threads (default: torch's choice)")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
-    from ...cli import add_root, figure_flags
-
-    figure_flags(t, default=None)
-    add_root(t)
-    t.set_defaults(func=cmd_train)

@@ -3,7 +3,7 @@
 Requires: ``meta["loihi.chip"]`` (pass ``loihi_chip``). Ensures:
 ``meta["loihi.placement"]``: the allocator used and its status, per-block
 resource use, cores (chip, core index, blocks, use) and the lower bound on
-cores. The allocator is ``ctx.options["allocator"]`` (first_fit by default, or
+cores. The allocator is ``ctx.options.allocator`` (first_fit by default, or
 optimal with ``allocator_time_limit`` seconds, default 10). Cores fill chips in
 order (``chip.cores`` a chip). Raises NS402 when a block alone exceeds a core
 or the model needs more chips than the board has, naming the spec line and
@@ -41,9 +41,9 @@ def run(graph: Graph, ctx) -> Graph:
                     "NS402", f"{path or b['group']}: block {b['name']} needs {v:,} {r.replace('_', ' ')}; the profile "
                     f"'{prof.name}' allows {cap[r]:,} a core", loc, path,
                     ("split the ensemble, use fewer connections into it, or a larger profile",))], ctx.source)
-    name = ctx.options.get("allocator", "first_fit")
+    name = ctx.options.allocator
     try:
-        cores, info = alloc.allocate(name, use, cap, time_limit=float(ctx.options.get("allocator_time_limit", 10.0)))
+        cores, info = alloc.allocate(name, use, cap, time_limit=ctx.options.allocator_time_limit)
     except Exception as e:  # a solver failure is a diagnostic, never a traceback
         raise NSpecError([Diagnostic("NS404", f"allocator '{name}' failed: {e}")], ctx.source) from e
     bad = alloc.violations(cores, use, cap)

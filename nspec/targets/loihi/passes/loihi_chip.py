@@ -162,7 +162,7 @@ class Builder:
         for name in self.split["chip_to_chip"]:
             c: Connection = self.ops[name]
             post: Ensemble = self.ops[c.post]
-            full = c.weights is not None or (self.opts.get("chip_connections") == "weights" and not c.learned)
+            full = c.weights is not None or (self.opts.chip_connections == "weights" and not c.learned)
             if full:
                 if c.weights is not None:
                     W = np.asarray(c.weights)
@@ -402,7 +402,7 @@ class Builder:
         groups = [{k: v for k, v in g.items() if k != "bias"} for g in self.groups.values()]
         return dict(dt=self.dt, n_compartments=offset, n_sources=src, groups=groups, inputs=self.inputs,
                     blocks=blocks, tables=tables, readouts=self.readouts, learning=learning,
-                    options={k: self.opts.get(k) for k in ("chip_connections",)})
+                    options={"chip_connections": self.opts.chip_connections})
 
 
 def run(graph: Graph, ctx) -> Graph:

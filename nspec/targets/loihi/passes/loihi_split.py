@@ -2,7 +2,7 @@
 
 Requires: a pruned graph with Loihi neuron kinds (pass ``loihi_neurons``).
 Ensures: ``meta["loihi.profile"]`` holds the checked hardware profile (read
-once, here, from ``ctx.options["profile"]``, relative to the spec's folder) and
+once, here, from ``ctx.options.profile``, relative to the spec's folder) and
 ``meta["loihi.split"]`` the partition of :mod:`..split`. Raises NS401 for what
 the chip cannot do: input projections (a nonlinear map of filtered input),
 probes of an ensemble's summed input, and two different synapses into one
@@ -24,7 +24,7 @@ def _ms(tau: float | None) -> str:
 
 def run(graph: Graph, ctx) -> Graph:
     loc = ctx.locate(("targets", "loihi", "profile")) if ctx.locate else None
-    prof = profiles.load(ctx.options.get("profile", "loihi1"), graph.meta_dict().get("spec"), ctx.root, loc)
+    prof = profiles.load(ctx.options.profile, graph.meta_dict().get("spec"), ctx.root, loc)
     split = partition(graph)
     ops = graph.by_name()
     out = Collector()

@@ -1,4 +1,4 @@
-"""``nspec run`` for specs with a robot block (closed loop), and ``nspec dataset``."""
+"""``nspec run`` for specs with a robot block (closed loop), and ``nspec dataset``: the CLI of nspec.robots."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-EXIT_OK = 0
-from .plots import VISION_SCALE  # vision nets predict the target's rover-frame (x, y) / pi
+from ..diagnostics import EXIT_OK
+from ..robots.plots import VISION_SCALE  # vision nets predict the target's rover-frame (x, y) / pi
 
 
 def run_robot(art, args: argparse.Namespace, out) -> int:
@@ -18,7 +18,7 @@ def run_robot(art, args: argparse.Namespace, out) -> int:
 
     ``out`` is the run's :class:`nspec.outputs.RunDir`, already claimed.
     """
-    from . import loop, plots
+    from ..robots import loop, plots
 
     section = art.robot
     s = loop.setup(section.robot, section.mjcf_path, art.graph.dt,
@@ -52,7 +52,7 @@ def run_robot(art, args: argparse.Namespace, out) -> int:
     if video and res.frames:
         import tempfile
 
-        from .video import write
+        from ..robots.video import write
 
         with tempfile.TemporaryDirectory() as scratch:  # the encoder writes a path; the result moves in whole
             made = write(res.frames, Path(scratch) / "tracking.mp4", 30.0)
@@ -68,10 +68,9 @@ def run_robot(art, args: argparse.Namespace, out) -> int:
 def _record(robot, mjcf_path, dt: float, name: str, seed: int, frames: int, every: int, steer_noise: float,
             quiet: bool) -> tuple[dict, int]:
     """Drive one trial with the host controller (or the ideal law); (arrays, targets reached while recording)."""
-    from ..cli import UsageError
-    from ..diagnostics import NSpecError
-    from . import loop, plugins
-    from .binding import CameraReader
+    from ..diagnostics import NSpecError, UsageError
+    from ..robots import loop, plugins
+    from ..robots.binding import CameraReader
 
     s = loop.setup(robot, mjcf_path, dt, seed=seed)
     if s.task is None or not hasattr(s.task, "truth"):
@@ -120,9 +119,9 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     uses instead of splitting the training frames.
     """
     from .. import load
-    from ..cli import UsageError
+    from ..diagnostics import UsageError
     from ..schema import models as m
-    from .artifact import from_spec
+    from ..robots.artifact import from_spec
 
     from ..outputs import NPZ, refuse_inputs, write_file
 
@@ -162,7 +161,8 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 def _dataset_budget(args: argparse.Namespace, robot, sensor) -> None:
     """Refuse --frames / --every that would step or store more than the budget, before recording."""
     from ..budget import human
-    from ..cli import UsageError, budget_of
+    from ..cli import budget_of
+    from ..diagnostics import UsageError
 
     budget = budget_of(args)
     frames = args.frames + args.val_frames

@@ -7,12 +7,10 @@ import json
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_FINDINGS = 0, 1
+from ..diagnostics import EXIT_FINDINGS, EXIT_OK, UsageError
 
 
 def _usage(message: str):
-    from ..cli import UsageError
-
     return UsageError(message)
 
 
@@ -27,8 +25,8 @@ def _fmt(v) -> str:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from ..cli import budget_of
     from ..diagnostics import render_text
-    from . import experiment, sweep
-    from .results import Store, StoreBusy
+    from ..experiments import experiment, sweep
+    from ..experiments.results import Store, StoreBusy
 
     if args.workers is not None and args.scheduler:
         raise _usage("--workers sizes the local cluster; it cannot be used with --scheduler")
@@ -76,7 +74,7 @@ DRY_RUN_ROWS = 50  # trials listed by --dry-run; the rest are counted
 def _dry_run(exp, store, retry_failed: bool, out: Path) -> int:
     """The first DRY_RUN_ROWS trials and the counts. With nothing recorded yet only those trials are built
     (a large grid is listed at once); otherwise every trial is planned to know what it would rerun."""
-    from . import sweep
+    from ..experiments import sweep
 
     total = exp.n_trials
     if not store.rows():
@@ -108,7 +106,7 @@ def _dry_run(exp, store, retry_failed: bool, out: Path) -> int:
 
 
 def cmd_summarize(args: argparse.Namespace) -> int:
-    from .summary import render, summarize, to_json
+    from ..experiments.summary import render, summarize, to_json
 
     path = Path(args.results)
     if not (path / "results.csv").is_file() and not path.is_file():
