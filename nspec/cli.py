@@ -253,6 +253,8 @@ def _artifact_or_spec(path: str, target: str, args: argparse.Namespace, duration
     from .artifact import is_artifact, open_artifact
 
     if is_artifact(path):
+        if getattr(args, "pipeline", None) or getattr(args, "option", None):
+            raise UsageError(f"{path} is a compiled artifact: --pipeline and --option apply when compiling a spec")
         return open_artifact(path), None
     if Path(path).is_dir():
         raise UsageError(f"{path} is a directory without manifest.json: not an nspec artifact")
