@@ -150,6 +150,12 @@ def test_bad_pipelines(names, code):
     assert codes(e) == [code]
 
 
+def test_unknown_pass_from_python():
+    with pytest.raises(NSpecError) as e:
+        nspec.passes.get("fold_lienar")
+    assert codes(e) == ["NS432"]
+
+
 def test_optional_passes_may_be_left_out():
     assert check_pipeline(["seed", "nef_build"], "cpu", CPU) == ["seed", "nef_build"]
     assert set(PASSES) >= set(CPU)
@@ -215,6 +221,11 @@ CLI = ("nspec.cli", "nspec.commands")
 ])
 def test_layering(folder, forbidden):
     assert not _hits(_modules(folder), forbidden)
+
+
+def test_nothing_below_the_cli_imports_it():
+    below = [p for p in NSPEC.rglob("*.py") if p.name != "cli.py" and "commands" not in p.parts]
+    assert not _hits(below, CLI)
 
 
 def test_only_the_cli_layer_parses_arguments():

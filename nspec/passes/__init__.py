@@ -79,8 +79,7 @@ def check_pipeline(names: list[str], target: str, default: list[str]) -> list[st
     order = f"{target}'s passes, in order: {', '.join(default)}"
     for name in names:
         if name not in PASSES:
-            hint = did_you_mean(name, PASSES)
-            fail("NS432", f"--pipeline: unknown pass '{name}'" + (f"; {hint}" if hint else ""), one_of(PASSES))
+            raise _unknown(name, "--pipeline: ")
         if name not in default:
             fail("NS433", f"--pipeline: '{name}' is not a pass of target '{target}'", order)
     for a, b in zip(names, names[1:]):
@@ -95,9 +94,16 @@ def check_pipeline(names: list[str], target: str, default: list[str]) -> list[st
     return list(names)
 
 
+def _unknown(name: str, where: str) -> NSpecError:
+    hint = did_you_mean(name, PASSES)
+    return NSpecError([Diagnostic("NS432", f"{where}unknown pass '{name}'" + (f"; {hint}" if hint else ""),
+                                  notes=(one_of(PASSES),))])
+
+
 def get(name: str) -> Callable[[Graph, Context], Graph]:
+    """The ``run`` of pass ``name``; an unknown name is NS432 listing the known ones."""
     if name not in PASSES:
-        raise KeyError(f"unknown pass '{name}'; known: {', '.join(PASSES)}")
+        raise _unknown(name, "")
     return importlib.import_module(PASSES[name]).run
 
 
