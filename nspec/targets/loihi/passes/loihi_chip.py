@@ -43,6 +43,7 @@ import math
 
 import numpy as np
 
+from .... import seeds
 from ....diagnostics import Diagnostic, NSpecError
 from ....ir import PES, Connection, Ensemble, Graph
 from ....nef import neurons
@@ -161,7 +162,7 @@ class Builder:
         for name in self.split["chip_to_chip"]:
             c: Connection = self.ops[name]
             post: Ensemble = self.ops[c.post]
-            full = c.weights is not None or (self.opts.get("chip_connections") == "weights" and not c.learned)
+            full = c.weights is not None or (self.opts.chip_connections == "weights" and not c.learned)
             if full:
                 if c.weights is not None:
                     W = np.asarray(c.weights)
@@ -226,7 +227,7 @@ class Builder:
             m = EVAL_POINTS if e.projection is not None else EVAL_POINTS // 2
             pts = built.eval_points[:: max(1, len(built.eval_points) // m)][:m]
             if e.projection is None:
-                rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(6)[5])
+                rng = seeds.rng(e.seed, seeds.CHIP_SAMPLE_POINTS)
                 pts = np.concatenate([pts, rng.uniform(-1, 1, size=(EVAL_POINTS - len(pts), e.represented))])
             self._pts[name] = pts
         return self._pts[name]
@@ -401,7 +402,7 @@ class Builder:
         groups = [{k: v for k, v in g.items() if k != "bias"} for g in self.groups.values()]
         return dict(dt=self.dt, n_compartments=offset, n_sources=src, groups=groups, inputs=self.inputs,
                     blocks=blocks, tables=tables, readouts=self.readouts, learning=learning,
-                    options={k: self.opts.get(k) for k in ("chip_connections",)})
+                    options={"chip_connections": self.opts.chip_connections})
 
 
 def run(graph: Graph, ctx) -> Graph:
