@@ -12,12 +12,15 @@ import hashlib
 import numpy as np
 
 from .core import Graph, Op, op_fields
+from .ensemble import Neuron
 
 
 def _value(v) -> str:
     if isinstance(v, np.ndarray):
         digest = hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()[:10]
         return f"{v.dtype}{list(v.shape)}#{digest}"
+    if isinstance(v, Neuron):  # its kind and parameters, as a spec writes them
+        return f"Neuron(kind={v.kind!r}" + "".join(f", {k}={_value(x)}" for k, x in v.values) + ")"
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
         inner = ", ".join(f"{f.name}={_value(getattr(v, f.name))}" for f in dataclasses.fields(v))
         return f"{type(v).__name__}({inner})"

@@ -49,7 +49,7 @@ def run(graph: Graph, ctx) -> Graph:
         for what, feature, needs in FEATURES:
             if feature not in caps.features and needs(o):
                 out.add("NS401", f"target '{target}' cannot run {what}", o.loc, o.path)
-    dtype = ctx.options.get("dtype") if hasattr(ctx.options, "get") else getattr(ctx.options, "dtype", None)
+    dtype = getattr(ctx.options, "dtype", None)  # the typed options of the target (loihi has none)
     if dtype is not None and str(dtype) not in caps.dtypes:
         out.add("NS401", f"target '{target}' does not compute in {dtype}", None, "",
                 ["supported: " + ", ".join(caps.dtypes)])
