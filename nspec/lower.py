@@ -11,6 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import math
+
 import numpy as np
 
 from . import expr, files, ir
@@ -21,7 +23,9 @@ from .ir import layers as ir_layers
 from .passes.seed import derive
 from .schema.check import index_length, sample_steps
 from .schema.errors import dotted
-from .schema.layers import has_bias, kernel_size, layer_neuron
+from .schema.layers import has_bias, layer_neuron
+from .kinds.layers import LAYERS
+from .kinds.layers.flatten import file_order
 
 
 class Lowering:
@@ -288,25 +292,8 @@ class Lowering:
         op_name = f"{name}:layer{i}"
         bias = kernels.get(f"layer{i}.bias")
         bias = ir.frozen_array(bias) if bias is not None else None
-        if isinstance(layer, m.Conv2D):
-            kh, kw_ = _pair(layer.kernel)
-            sh, sw = _pair(layer.strides)
-            _, top, bottom = ir_layers.conv_pads(in_shape[0], kh, sh, layer.padding)
-            _, left, right = ir_layers.conv_pads(in_shape[1], kw_, sw, layer.padding)
-            self.ops.append(ir_layers.Conv2D(name=op_name, input=x, output=pre, in_shape=in_shape, out_shape=out_shape,
-                                             kernel=ir.frozen_array(kernels[f"layer{i}.kernel"]), strides=(sh, sw),
-                                             pads=(top, bottom, left, right), bias=bias, **kw))
-        elif isinstance(layer, m.Dense):
-            self.ops.append(ir_layers.Dense(name=op_name, input=x, output=pre,
-                                            kernel=ir.frozen_array(kernels[f"layer{i}.kernel"]), bias=bias, **kw))
-        elif isinstance(layer, m.AvgPool2D):
-            pool = _pair(layer.pool)
-            strides = _pair(layer.strides) if layer.strides is not None else pool
-            self.ops.append(ir_layers.AvgPool2D(name=op_name, input=x, output=pre, in_shape=in_shape,
-                                                out_shape=out_shape, pool=pool, strides=strides, **kw))
-        else:
-            self.ops.append(ir_layers.Reshape(name=op_name, input=x, output=pre, in_size=int(np.prod(in_shape)),
-                                              out_shape=out_shape, **kw))
+        self.ops.append(LAYERS[layer.type].lower(layer, in_shape, out_shape, kernels.get(f"layer{i}.kernel"), bias,
+                                                 name=op_name, input=x, output=pre, **kw))
         size = int(np.prod(out_shape))
         self.signal(pre, size, out_shape if len(out_shape) > 1 else ())
         if neuron is not None:
@@ -335,45 +322,41 @@ def lower(ls: LoadedSpec) -> ir.Graph:
 
 # --------------------------------------------------------------------------- layer weights
 #
-# Internally conv kernels are (kh, kw, in, out) and dense kernels (in, out), and every
-# image signal is channels-last (H, W, C), whatever the stack's ``layout``. The layout
-# names the weights file's convention: channels_first files hold OIHW / (out, in)
-# kernels as PyTorch does, and a dense layer right after a flatten of an image reads the
-# image flattened channel-major (C, H, W), as PyTorch's flatten gives; its rows are
+# Each layer kind declares its kernel's internal shape and how a channels_first file
+# holds it (nspec/kinds/layers/); every signal is channels-last whatever the stack's
+# ``layout``. The layout names the weights file's convention: channels_first files hold
+# OIHW / (out, in) kernels as PyTorch does, and a layer right after a flatten reads the
+# input flattened channel-major (C, H, W), as PyTorch's flatten gives; its rows are
 # permuted into the (H, W, C) order of the internal flatten. Without a weights file
 # every kernel is Glorot-uniform, U(-l, l) with l = sqrt(6 / (fan_in + fan_out)) (conv:
 # fan = kh kw in, kh kw out), drawn from a seed derived from the spec seed and
 # "<stack>/layer<i>" (so each layer's draw is independent of the others); biases are 0.
 
 
-def _pair(v: Any) -> tuple[int, int]:
-    return (v, v) if isinstance(v, int) else (int(v[0]), int(v[1]))
-
-
 def _flatten_perm(stack: m.LayerStack, shapes: list, i: int) -> np.ndarray | None:
-    """For dense layer i of a channels_first stack fed by a flatten of an image: internal row -> file row."""
-    if stack.layout != "channels_first" or i == 0 or not isinstance(stack.stack[i - 1], m.Flatten):
+    """For layer i of a stack, right after a flatten: internal row -> weights-file row (see flatten.file_order)."""
+    if i == 0 or stack.stack[i - 1].type != "flatten":
         return None
-    image = shapes[i - 1]
-    if len(image) != 3:
-        return None
-    h, w, c = image
-    return np.arange(h * w * c).reshape(c, h, w).transpose(1, 2, 0).ravel()
+    return file_order(shapes[i - 1], stack.layout)
+
+
+def _weighted(stack: m.LayerStack, shapes: list):
+    """(i, layer, its kind, its internal kernel shape) for every layer of the stack that has weights."""
+    for i, layer in enumerate(stack.stack):
+        kind = LAYERS[layer.type]
+        shape = kind.kernel_shape(layer, shapes[i])
+        if shape is not None:
+            yield i, layer, kind, shape
 
 
 def glorot_kernels(stack: m.LayerStack, shapes: list, seed: int, name: str) -> dict[str, np.ndarray]:
-    """Seeded Glorot-uniform kernels (internal layout) and zero biases for every layer that has weights."""
+    """Seeded Glorot-uniform kernels (internal layout) and zero biases for every layer that has weights.
+
+    A kernel (*window, in, out) has fan_in = prod(window) in and fan_out = prod(window) out."""
     out: dict[str, np.ndarray] = {}
-    for i, layer in enumerate(stack.stack):
-        if isinstance(layer, m.Conv2D):
-            kh, kw = kernel_size(layer)
-            shape = (kh, kw, shapes[i][2], layer.filters)
-            fan_in, fan_out = kh * kw * shapes[i][2], kh * kw * layer.filters
-        elif isinstance(layer, m.Dense):
-            shape = (shapes[i][0], layer.units)
-            fan_in, fan_out = shape
-        else:
-            continue
+    for i, layer, _, shape in _weighted(stack, shapes):
+        window = math.prod(shape[:-2])
+        fan_in, fan_out = window * shape[-2], window * shape[-1]
         rng = np.random.default_rng(derive(seed, f"{name}/layer{i}"))
         limit = np.sqrt(6.0 / (fan_in + fan_out))
         out[f"layer{i}.kernel"] = rng.uniform(-limit, limit, size=shape)
@@ -385,14 +368,9 @@ def glorot_kernels(stack: m.LayerStack, shapes: list, seed: int, name: str) -> d
 def kernels_from_file(stack: m.LayerStack, shapes: list, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Weights-file arrays (in the stack's layout) -> internal layout."""
     out: dict[str, np.ndarray] = {}
-    first = stack.layout == "channels_first"
-    for i, layer in enumerate(stack.stack):
-        if not isinstance(layer, (m.Conv2D, m.Dense)):
-            continue
-        k = np.asarray(arrays[f"layer{i}.kernel"], dtype=float)
-        if first:
-            k = k.transpose(2, 3, 1, 0) if isinstance(layer, m.Conv2D) else k.T
-        perm = _flatten_perm(stack, shapes, i) if isinstance(layer, m.Dense) else None
+    for i, layer, kind, _ in _weighted(stack, shapes):
+        k = kind.to_internal(np.asarray(arrays[f"layer{i}.kernel"], dtype=float), stack.layout)
+        perm = _flatten_perm(stack, shapes, i)
         out[f"layer{i}.kernel"] = k[perm] if perm is not None else k
         if has_bias(stack, layer):
             out[f"layer{i}.bias"] = np.asarray(arrays[f"layer{i}.bias"], dtype=float)
@@ -402,17 +380,12 @@ def kernels_from_file(stack: m.LayerStack, shapes: list, arrays: dict[str, np.nd
 def kernels_to_file(stack: m.LayerStack, shapes: list, kernels: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Internal layout -> the arrays of the stack's weights file (inverse of kernels_from_file)."""
     out: dict[str, np.ndarray] = {}
-    first = stack.layout == "channels_first"
-    for i, layer in enumerate(stack.stack):
-        if not isinstance(layer, (m.Conv2D, m.Dense)):
-            continue
+    for i, _, kind, _ in _weighted(stack, shapes):
         k = np.asarray(kernels[f"layer{i}.kernel"], dtype=float)
-        perm = _flatten_perm(stack, shapes, i) if isinstance(layer, m.Dense) else None
+        perm = _flatten_perm(stack, shapes, i)
         if perm is not None:
             k = k[np.argsort(perm)]
-        if first:
-            k = k.transpose(3, 2, 0, 1) if isinstance(layer, m.Conv2D) else k.T
-        out[f"layer{i}.kernel"] = k
+        out[f"layer{i}.kernel"] = kind.to_file(k, stack.layout)
         if f"layer{i}.bias" in kernels:
             out[f"layer{i}.bias"] = np.asarray(kernels[f"layer{i}.bias"], dtype=float)
     return out

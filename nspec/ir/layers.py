@@ -3,15 +3,14 @@
 Layer signals are flat, row-major, channels-last: an image signal of shape
 (H, W, C) stores x[h, w, c] at position (h W + w) C + c. Kernels are held in
 one internal layout whatever the weights file's layout (lowering converts):
-conv kernels (kh, kw, in, out) (HWIO), dense kernels (in, out). Layers have
-no synapse: a stack computes, within the step, from its input's current value.
+conv kernels (*kernel, in, out), dense kernels (in, out). Layers have no
+synapse: a stack computes, within the step, from its input's current value.
 
-Conv2D          y[i, j, o] = b[o] + sum_{p, q, c} xp[i sh + p, j sw + q, c] K[p, q, c, o]
-                xp = x zero-padded by pads = (top, bottom, left, right)
-                (valid: no padding; same: TensorFlow's rule, total
-                max((out - 1) s + k - in, 0), the smaller half on top/left)
-Dense           y[o] = b[o] + sum_i x[i] W[i, o]
-AvgPool2D       y[i, j, c] = mean_{p < ph, q < pw} x[i sh + p, j sw + q, c]   (valid)
+The op of each layer kind is defined with its kind (nspec/kinds/layers/, each
+op's equation in its docstring); this module holds what they share:
+
+LayerOp         a layer of a stack: reads ``input``, writes ``output``
+WeightedLayerOp a LayerOp with a kernel (internal layout) and an optional bias
 Reshape         y = x[index] with a new shape (flatten; selecting a stack's input)
 LayerNeuron     y = G(s u) / s, G the neuron model stepped with dt (rate curve or
                 spikes of height 1/dt), s = scale_firing_rates; a linear layer
@@ -46,28 +45,12 @@ class LayerOp(Op):
         return (self.output,)
 
 
-@op
-class Conv2D(LayerOp):
-    in_shape: tuple[int, int, int]
-    out_shape: tuple[int, int, int]
-    kernel: np.ndarray  # (kh, kw, in, out)
-    strides: tuple[int, int] = (1, 1)
-    pads: tuple[int, int, int, int] = (0, 0, 0, 0)  # top, bottom, left, right
-    bias: np.ndarray | None = None  # (out,)
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class WeightedLayerOp(LayerOp):
+    """A layer with weights: ``kernel`` in the internal layout (last axis: outputs), ``bias`` (out,) or None."""
 
-
-@op
-class Dense(LayerOp):
-    kernel: np.ndarray  # (in, out)
-    bias: np.ndarray | None = None  # (out,)
-
-
-@op
-class AvgPool2D(LayerOp):
-    in_shape: tuple[int, int, int]
-    out_shape: tuple[int, int, int]
-    pool: tuple[int, int]
-    strides: tuple[int, int]
+    kernel: np.ndarray
+    bias: np.ndarray | None = None
 
 
 @op
@@ -89,7 +72,7 @@ class LayerNeuron(LayerOp):
         return (f"{self.output}.state",) if self.neuron.spiking else ()
 
 
-LAYER_OPS = (Conv2D, Dense, AvgPool2D, Reshape, LayerNeuron)
+LAYER_OPS = (LayerOp,)  # every layer op, the kinds' included (isinstance(o, LAYER_OPS))
 
 
 def conv_pads(size: int, kernel: int, stride: int, padding: str) -> tuple[int, int, int]:
@@ -108,4 +91,4 @@ def initial_voltage(o: LayerNeuron) -> np.ndarray:
     return np.random.default_rng(o.seed).uniform(0.0, 1.0, size=o.size)
 
 
-__all__ = ["AvgPool2D", "Conv2D", "Dense", "LAYER_OPS", "LayerNeuron", "Reshape", "conv_pads", "initial_voltage"]
+__all__ = ["LAYER_OPS", "LayerNeuron", "LayerOp", "Reshape", "WeightedLayerOp", "conv_pads", "initial_voltage"]

@@ -19,6 +19,7 @@ from .. import expr, files
 from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
+from ..kinds.layers import LAYERS, ShapeError
 from .layers import expected_weights
 from .loader import Loaded
 
@@ -314,35 +315,14 @@ class Checker:
                 self.check_weights(stack, shape, shapes, path)
 
     def layer_shapes(self, stack: m.LayerStack, shape: tuple, path: tuple) -> list[tuple] | None:
+        """The input shape of every layer and the stack's output shape, inferred by each layer's kind."""
         shapes = [shape]
         for i, layer in enumerate(stack.stack):
-            lpath = path + ("stack", i)
-            if isinstance(layer, m.Flatten):
-                shape = (math.prod(shape),)
-            elif isinstance(layer, m.Dense):
-                if len(shape) != 1:
-                    self.err("NS212", f"dense needs a flat input, got shape {list(shape)}", lpath,
-                             "add {type: flatten} before it")
-                    return None
-                shape = (layer.units,)
-            else:
-                if len(shape) != 3:
-                    self.err("NS212", f"{layer.type} needs an image (height, width, channels), got shape "
-                             f"{list(shape)}", lpath, "set input_shape on the stack")
-                    return None
-                k = layer.kernel if isinstance(layer, m.Conv2D) else layer.pool
-                s = layer.strides if layer.strides is not None else k
-                kh, kw = (k, k) if isinstance(k, int) else k
-                sh, sw = (s, s) if isinstance(s, int) else s
-                h, w, c = shape
-                if getattr(layer, "padding", "valid") == "same":
-                    oh, ow = -(-h // sh), -(-w // sw)
-                else:
-                    oh, ow = (h - kh) // sh + 1, (w - kw) // sw + 1
-                if oh < 1 or ow < 1:
-                    self.err("NS212", f"kernel {kh}x{kw} does not fit the input of {h}x{w}", lpath)
-                    return None
-                shape = (oh, ow, layer.filters if isinstance(layer, m.Conv2D) else c)
+            try:
+                shape = tuple(LAYERS[layer.type].infer(layer, shape))
+            except ShapeError as e:
+                self.err("NS212", str(e), path + ("stack", i), e.note)
+                return None
             shapes.append(shape)
         return shapes
 

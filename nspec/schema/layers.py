@@ -1,18 +1,21 @@
 """The weights-file layout of a layer stack: which arrays it holds and their shapes.
 
 Layer ``i`` of a stack stores ``layer{i}.kernel`` and, when it has a bias,
-``layer{i}.bias``. Kernels follow the stack's ``layout``:
+``layer{i}.bias`` (one value per output channel or unit). Each layer kind
+declares its kernel's shape and its channels_first axes (nspec/kinds/layers/):
 
 ============  =======================  ======================
 layer         channels_last            channels_first
 ============  =======================  ======================
 conv2d        (kh, kw, in, filters)    (filters, in, kh, kw)
+conv1d        (k, in, filters)         (filters, in, k)
 dense         (in, units)              (units, in)
 ============  =======================  ======================
 """
 
 from __future__ import annotations
 
+from ..kinds.layers import LAYERS
 from . import models as m
 
 
@@ -27,27 +30,15 @@ def layer_neuron(stack: m.LayerStack, layer) -> m.LIFNeuron | m.ReLUNeuron | Non
     return layer.neuron if "neuron" in layer.model_fields_set else stack.neuron
 
 
-def kernel_size(layer: m.Conv2D) -> tuple[int, int]:
-    k = layer.kernel
-    return (k, k) if isinstance(k, int) else tuple(k)
-
-
 def expected_weights(stack: m.LayerStack, shapes: list[tuple[int, ...]]) -> dict[str, tuple[int, ...]]:
     """Array name -> shape for every weight the stack needs; shapes[i] is layer i's input shape."""
     out: dict[str, tuple[int, ...]] = {}
-    last = stack.layout == "channels_last"
     for i, layer in enumerate(stack.stack):
-        if isinstance(layer, m.Conv2D):
-            kh, kw = kernel_size(layer)
-            cin = shapes[i][2]
-            out[f"layer{i}.kernel"] = (kh, kw, cin, layer.filters) if last else (layer.filters, cin, kh, kw)
-            units = layer.filters
-        elif isinstance(layer, m.Dense):
-            fan_in = shapes[i][0]
-            out[f"layer{i}.kernel"] = (fan_in, layer.units) if last else (layer.units, fan_in)
-            units = layer.units
-        else:
+        kind = LAYERS[layer.type]
+        kernel = kind.file_kernel_shape(layer, shapes[i], stack.layout)
+        if kernel is None:
             continue
+        out[f"layer{i}.kernel"] = kernel
         if has_bias(stack, layer):
-            out[f"layer{i}.bias"] = (units,)
+            out[f"layer{i}.bias"] = (kind.kernel_shape(layer, shapes[i])[-1],)
     return out

@@ -459,30 +459,11 @@ class LayerBase(Base):
     bias: bool | None = None  # absent: the stack's setting
 
 
-class Conv2D(LayerBase):
-    type: Literal["conv2d"]
-    filters: PosInt
-    kernel: Pair
-    strides: Pair = 1
-    padding: Literal["valid", "same"] = "valid"
+# Each layer kind's model is defined with its kind (nspec/kinds/layers/), extending
+# LayerBase when the layer has weights and a neuron; the union is built from them.
+from ..kinds.layers.base import load_kinds  # noqa: E402  (after LayerBase, which the kinds extend)
 
-
-class Dense(LayerBase):
-    type: Literal["dense"]
-    units: PosInt
-
-
-class AvgPool2D(Base):
-    type: Literal["avg_pool2d"]
-    pool: Pair
-    strides: Pair | None = None
-
-
-class Flatten(Base):
-    type: Literal["flatten"]
-
-
-Layer = Annotated[Union[Conv2D, Dense, AvgPool2D, Flatten], Field(discriminator="type")]
+Layer = Annotated[Union[tuple(k.model for k in load_kinds().values())], Field(discriminator="type")]
 
 
 class LayerStack(Base):

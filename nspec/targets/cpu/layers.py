@@ -1,7 +1,10 @@
 """Layer kernels of the ``cpu`` target: one call per layer op on the engine's flat buffer.
 
-Each layer op (nspec/ir/layers.py) is planned once into a small callable that
-reads its input from ``buf`` and writes its output into ``buf``:
+Each layer op (nspec/ir/layers.py, nspec/kinds/layers/) is planned once into a
+small callable that reads its input from ``buf`` and writes its output into
+``buf``. ``LAYER_KERNELS`` maps each IR op class name to its planner
+``(op, layout, dtype, dt) -> callable``; an op with no entry is a KeyError at
+plan time, never run as something else:
 
 - conv2d: im2col through a planned gather of buffer positions (padding reads
   position 0, which always holds 0.0), then one BLAS matmul with the
@@ -21,8 +24,11 @@ import numpy as np
 from numba import njit
 
 from ...ir import layers as L
+from ...kinds import Table
 from ...nef import neurons as nef_neurons
 from . import kernels as K
+
+LAYER_KERNELS: Table = Table("layer op", "cpu")
 
 
 def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np.ndarray:
@@ -40,7 +46,7 @@ def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np
 
 
 class Conv:
-    def __init__(self, o: L.Conv2D, layout, dtype):
+    def __init__(self, o, layout, dtype, dt=None):
         kh, kw, cin, f = o.kernel.shape
         lo = layout.offsets[o.input][0]
         self.out = layout.slice(o.output)
@@ -63,7 +69,7 @@ class Conv:
 
 
 class DenseStep:
-    def __init__(self, o: L.Dense, layout, dtype):
+    def __init__(self, o, layout, dtype, dt=None):
         self.src, self.out = layout.slice(o.input), layout.slice(o.output)
         self.W = np.ascontiguousarray(o.kernel, dtype=dtype)
         self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
@@ -77,7 +83,7 @@ class DenseStep:
 
 
 class Pool:
-    def __init__(self, o: L.AvgPool2D, layout, dtype):
+    def __init__(self, o, layout, dtype, dt=None):
         lo = layout.offsets[o.input][0]
         C = o.in_shape[2]
         idx = _gather_positions(lo, o.in_shape, o.out_shape, o.pool, o.strides, (0, 0, 0, 0))
@@ -95,7 +101,7 @@ class Pool:
 
 
 class Copy:
-    def __init__(self, o: L.Reshape, layout, dtype):
+    def __init__(self, o: L.Reshape, layout, dtype, dt=None):
         self.out = layout.slice(o.output)
         self.src = layout.pos(o.input, o.index) if o.index is not None else layout.slice(o.input)
 
@@ -149,14 +155,13 @@ class NeuronStep:
                                    *self.p, self.dt, self.spikes, self.n_spikes)
 
 
+LAYER_KERNELS.register("Conv2D", Conv)
+LAYER_KERNELS.register("Dense", DenseStep)
+LAYER_KERNELS.register("AvgPool2D", Pool)
+LAYER_KERNELS.register("Reshape", Copy)
+LAYER_KERNELS.register("LayerNeuron", NeuronStep)
+
+
 def plan(o, layout, dtype, dt):
-    """The callable that runs layer op ``o`` on the buffer."""
-    if isinstance(o, L.Conv2D):
-        return Conv(o, layout, dtype)
-    if isinstance(o, L.Dense):
-        return DenseStep(o, layout, dtype)
-    if isinstance(o, L.AvgPool2D):
-        return Pool(o, layout, dtype)
-    if isinstance(o, L.Reshape):
-        return Copy(o, layout, dtype)
-    return NeuronStep(o, layout, dtype, dt)
+    """The callable that runs layer op ``o`` on the buffer (KeyError for an op the table lacks)."""
+    return LAYER_KERNELS[type(o).__name__](o, layout, dtype, dt)

@@ -94,10 +94,10 @@ class Network(torch.nn.Module):
         self.conns = {c.name: self._plan_connection(c) for c in g.of_type(Connection)}
         self.node_fns = {n.name: expr.parse(n.function, {"x", "t"} | set(self.params)) if n.function else None
                          for n in g.of_type(Node)}
-        self.layer_w = {}
-        for o in g.ops:
-            if isinstance(o, (L.Conv2D, L.Dense)):
-                self.layer_w[o.name] = (self.T(o.kernel), None if o.bias is None else self.T(o.bias))
+        layer_ops = [o for o in g.ops if isinstance(o, L.LayerOp)]
+        self.layer_fn = {o.name: TL.LAYER_KERNELS[type(o).__name__] for o in layer_ops}  # KeyError: unknown op
+        self.layer_w = {o.name: (self.T(o.kernel), None if o.bias is None else self.T(o.bias))
+                        if isinstance(o, L.WeightedLayerOp) else (None, None) for o in layer_ops}
         self.pes = g.of_type(PES)
         self.probes = g.of_type(Probe)
         self.probe_idx = {p.name: self._idx(p.index) for p in self.probes}
@@ -113,6 +113,9 @@ class Network(torch.nn.Module):
                       if not isinstance(ops[n], (Source, Sink, Probe, PES))
                       and not (isinstance(ops[n], Connection) and ops[n].synapse is not None)]
         self.synaptic = [c for c in g.of_type(Connection) if c.synapse is not None]
+        unknown = [o.name for o in self.order if not isinstance(o, (Ensemble, Connection, Node, L.LayerOp))]
+        if unknown:
+            raise TypeError(f"the torch engine has no same-step rule for {', '.join(unknown)}")
 
     def _plan_ensemble(self, e: Ensemble) -> dict:
         enc = np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]
@@ -255,16 +258,11 @@ class Network(torch.nn.Module):
 
     def _layer(self, o) -> None:
         x = self.sig[o.input]
-        if isinstance(o, L.Conv2D):
-            y = TL.conv2d(x, o, *self.layer_w[o.name])
-        elif isinstance(o, L.Dense):
-            y = TL.dense(x, *self.layer_w[o.name])
-        elif isinstance(o, L.AvgPool2D):
-            y = TL.avg_pool2d(x, o)
-        elif isinstance(o, L.Reshape):
-            y = TL.reshape(x, o).clone()
+        if not isinstance(o, L.LayerNeuron):
+            y = self.layer_fn[o.name](x, o, *self.layer_w[o.name])
+            y = y.clone() if y is x else y
         elif self.layer_mode == "rate":
-            y, r = TL.neuron_rate(x, o, self.dt)
+            y, r = self.layer_fn[o.name](x, o, self.dt)
             self.layer_rate_sum[o.name] += float(r.sum())
         else:
             kind = o.neuron.kind
@@ -289,7 +287,7 @@ class Network(torch.nn.Module):
                 self._deliver(self.conns[o.name], self._provide(o, self.conns[o.name]))
             elif isinstance(o, Node):
                 self._node(o)
-            else:
+            elif isinstance(o, L.LayerOp):
                 self._layer(o)
         for c in self.synaptic:
             p = self.conns[c.name]

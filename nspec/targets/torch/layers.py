@@ -1,10 +1,14 @@
 """Layer ops on torch tensors of shape (B, size), flat channels-last as in the IR (nspec/ir/layers.py).
 
-Kernels stay in the IR's internal layout (HWIO, (in, out)) and are permuted
-for torch's NCHW convolution inside the call, so a trained kernel is saved
-back without conversion. ``LayerStack`` is one stack's ops as an
-``nn.Module`` in rate mode (differentiable rate curves, see neurons.py), used
-for training and for rate-mode inference.
+``LAYER_KERNELS`` maps each IR op class name to ``f(x, o, kernel, bias) -> y``
+(kernel and bias None for an op without weights); an op with no entry is a
+KeyError when a stack or an engine is planned, never run as something else.
+LayerNeuron's entry is its rate curve (rate mode); the engine steps spiking
+neurons itself (they have state). Kernels stay in the IR's internal layout
+(HWIO, (in, out)) and are permuted for torch's NCHW convolution inside the
+call, so a trained kernel is saved back without conversion. ``LayerStack``
+is one stack's ops as an ``nn.Module`` in rate mode (differentiable rate
+curves, see neurons.py), used for training and for rate-mode inference.
 """
 
 from __future__ import annotations
@@ -14,10 +18,13 @@ import torch
 import torch.nn.functional as F
 
 from ...ir import layers as L
+from ...kinds import Table
 from . import neurons as N
 
+LAYER_KERNELS: Table = Table("layer op", "torch")
 
-def conv2d(x: torch.Tensor, o: L.Conv2D, kernel: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
+
+def conv2d(x: torch.Tensor, o, kernel: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
     H, W, C = o.in_shape
     img = x.reshape(-1, H, W, C).permute(0, 3, 1, 2)
     top, bottom, left, right = o.pads
@@ -27,19 +34,19 @@ def conv2d(x: torch.Tensor, o: L.Conv2D, kernel: torch.Tensor, bias: torch.Tenso
     return y.permute(0, 2, 3, 1).reshape(x.shape[0], -1)
 
 
-def dense(x: torch.Tensor, kernel: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
+def dense(x: torch.Tensor, o, kernel: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
     y = x @ kernel
     return y + bias if bias is not None else y
 
 
-def avg_pool2d(x: torch.Tensor, o: L.AvgPool2D) -> torch.Tensor:
+def avg_pool2d(x: torch.Tensor, o, kernel=None, bias=None) -> torch.Tensor:
     H, W, C = o.in_shape
     img = x.reshape(-1, H, W, C).permute(0, 3, 1, 2)
     y = F.avg_pool2d(img, o.pool, o.strides)
     return y.permute(0, 2, 3, 1).reshape(x.shape[0], -1)
 
 
-def reshape(x: torch.Tensor, o: L.Reshape) -> torch.Tensor:
+def reshape(x: torch.Tensor, o: L.Reshape, kernel=None, bias=None) -> torch.Tensor:
     return x[:, list(o.index)] if o.index is not None else x
 
 
@@ -47,6 +54,13 @@ def neuron_rate(x: torch.Tensor, o: L.LayerNeuron, dt: float, surrogate: bool = 
     """(y = G(s x) / s, G(s x) in Hz) with G the rate curve of the layer's neuron kind."""
     r = N.rate(o.neuron.kind, o.scale * x, o.neuron.tau_rc, o.neuron.tau_ref, dt, surrogate=surrogate)
     return r / o.scale, r
+
+
+LAYER_KERNELS.register("Conv2D", conv2d)
+LAYER_KERNELS.register("Dense", dense)
+LAYER_KERNELS.register("AvgPool2D", avg_pool2d)
+LAYER_KERNELS.register("Reshape", reshape)
+LAYER_KERNELS.register("LayerNeuron", neuron_rate)  # (x, o, dt, surrogate) -> (y, rate)
 
 
 class LayerStack(torch.nn.Module):
@@ -59,11 +73,12 @@ class LayerStack(torch.nn.Module):
     def __init__(self, ops: list, dt: float, dtype=torch.float32, device="cpu", surrogate: bool = True):
         super().__init__()
         self.layer_ops = list(ops)
+        self.fns = [LAYER_KERNELS[type(o).__name__] for o in self.layer_ops]  # planned: KeyError for an unknown op
         self.dt = dt
         self.surrogate = surrogate
         self.weights = torch.nn.ParameterDict()
         for o in self.layer_ops:
-            if isinstance(o, (L.Conv2D, L.Dense)):
+            if isinstance(o, L.WeightedLayerOp):
                 self.weights[f"layer{o.layer}_kernel"] = torch.nn.Parameter(
                     torch.as_tensor(np.array(o.kernel), dtype=dtype, device=device))
                 if o.bias is not None:
@@ -72,23 +87,19 @@ class LayerStack(torch.nn.Module):
         self.rates: list[torch.Tensor] = []
 
     def _wb(self, o):
+        if not isinstance(o, L.WeightedLayerOp):
+            return None, None
         return self.weights[f"layer{o.layer}_kernel"], self.weights[f"layer{o.layer}_bias"] \
             if f"layer{o.layer}_bias" in self.weights else None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         self.rates = []
-        for o in self.layer_ops:
-            if isinstance(o, L.Conv2D):
-                x = conv2d(x, o, *self._wb(o))
-            elif isinstance(o, L.Dense):
-                x = dense(x, *self._wb(o))
-            elif isinstance(o, L.AvgPool2D):
-                x = avg_pool2d(x, o)
-            elif isinstance(o, L.Reshape):
-                x = reshape(x, o)
-            else:
-                x, r = neuron_rate(x, o, self.dt, self.surrogate)
+        for o, fn in zip(self.layer_ops, self.fns):
+            if isinstance(o, L.LayerNeuron):
+                x, r = fn(x, o, self.dt, self.surrogate)
                 self.rates.append(r)
+            else:
+                x = fn(x, o, *self._wb(o))
         return x
 
     def kernels(self) -> dict[str, "object"]:
