@@ -27,3 +27,12 @@ def simulator(graph, options: dict):
     from .engine import Simulator
 
     return Simulator(graph, dtype=np.dtype(options.get("dtype", "float64")))
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: the layer-op table (nspec/targets/cpu/layers.py), imported on first use (numba)."""
+    if name == "LAYER_KERNELS":
+        from .layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -50,3 +50,12 @@ def artifact_files(artifact) -> dict:
     from .board import artifact_files as files
 
     return files(artifact.graph)
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: layer stacks run on the host, on the cpu engine, so this is cpu's layer-op table."""
+    if name == "LAYER_KERNELS":
+        from ..cpu.layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

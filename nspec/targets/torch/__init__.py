@@ -44,3 +44,12 @@ def simulator(graph, options: dict):
 
     return Simulator(graph, batch=options.get("batch", 1), device=options.get("device", "cpu"),
                      dtype=options.get("dtype", "float32"), layer_mode=options.get("layer_mode", "spiking"))
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: the layer-op table (nspec/targets/torch/layers.py), imported on first use (torch)."""
+    if name == "LAYER_KERNELS":
+        from .layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
