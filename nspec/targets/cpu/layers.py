@@ -6,7 +6,7 @@ small callable that reads its input from ``buf`` and writes its output into
 ``(op, layout, dtype, dt) -> callable``; an op with no entry is a KeyError at
 plan time, never run as something else:
 
-- conv2d: im2col through a planned gather of buffer positions (padding reads
+- conv2d (and conv1d, as a conv2d of height 1): im2col through a planned gather of buffer positions (padding reads
   position 0, which always holds 0.0), then one BLAS matmul with the
   (kh kw in, out) kernel; a 1x1 stride-1 conv is a plain (H W, C) matmul;
 - dense: one matmul; avg_pool2d: a planned gather and one sum;
@@ -46,19 +46,22 @@ def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np
 
 
 class Conv:
-    def __init__(self, o, layout, dtype, dt=None):
-        kh, kw, cin, f = o.kernel.shape
+    """A conv op as im2col and one matmul; ``geometry`` is its (H, W, C) view (see conv1d_geometry)."""
+
+    def __init__(self, o, layout, dtype, dt=None, geometry=None):
+        in_shape, out_shape, kernel, strides, pads = geometry or (o.in_shape, o.out_shape, o.kernel, o.strides,
+                                                                  o.pads)
+        kh, kw, cin, f = kernel.shape
         lo = layout.offsets[o.input][0]
         self.out = layout.slice(o.output)
-        n_out = o.out_shape[0] * o.out_shape[1]
-        self.K = np.ascontiguousarray(np.asarray(o.kernel).reshape(kh * kw * cin, f), dtype=dtype)
+        n_out = out_shape[0] * out_shape[1]
+        self.K = np.ascontiguousarray(np.asarray(kernel).reshape(kh * kw * cin, f), dtype=dtype)
         self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
         self.tmp = np.empty((n_out, f), dtype)
-        self.pointwise = (kh, kw) == (1, 1) and o.strides == (1, 1) and o.pads == (0, 0, 0, 0)
-        self.src = slice(lo, lo + o.in_shape[0] * o.in_shape[1] * cin)
+        self.pointwise = (kh, kw) == (1, 1) and strides == (1, 1) and pads == (0, 0, 0, 0)
+        self.src = slice(lo, lo + in_shape[0] * in_shape[1] * cin)
         self.shape = (n_out, cin)
-        self.idx = None if self.pointwise else _gather_positions(lo, o.in_shape, o.out_shape, (kh, kw),
-                                                                 o.strides, o.pads)
+        self.idx = None if self.pointwise else _gather_positions(lo, in_shape, out_shape, (kh, kw), strides, pads)
 
     def __call__(self, buf):
         x = buf[self.src].reshape(self.shape) if self.pointwise else buf[self.idx]
@@ -66,6 +69,16 @@ class Conv:
         if self.bias is not None:
             self.tmp += self.bias
         buf[self.out] = self.tmp.reshape(-1)
+
+
+def conv1d_geometry(o) -> tuple:
+    """A Conv1D as a conv2d of height 1: (L, C) -> (1, L, C), kernel (k, in, out) -> (1, k, in, out)."""
+    (L, C), (OL, F) = o.in_shape, o.out_shape
+    return (1, L, C), (1, OL, F), np.asarray(o.kernel)[None], (1, o.stride), (0, 0, *o.pads)
+
+
+def conv1d(o, layout, dtype, dt=None) -> Conv:
+    return Conv(o, layout, dtype, dt, conv1d_geometry(o))
 
 
 class DenseStep:
@@ -156,6 +169,7 @@ class NeuronStep:
 
 
 LAYER_KERNELS.register("Conv2D", Conv)
+LAYER_KERNELS.register("Conv1D", conv1d)
 LAYER_KERNELS.register("Dense", DenseStep)
 LAYER_KERNELS.register("AvgPool2D", Pool)
 LAYER_KERNELS.register("Reshape", Copy)

@@ -34,6 +34,15 @@ def conv2d(x: torch.Tensor, o, kernel: torch.Tensor, bias: torch.Tensor | None) 
     return y.permute(0, 2, 3, 1).reshape(x.shape[0], -1)
 
 
+def conv1d(x: torch.Tensor, o, kernel: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
+    L, C = o.in_shape
+    seq = x.reshape(-1, L, C).permute(0, 2, 1)
+    if any(o.pads):
+        seq = F.pad(seq, o.pads)
+    y = F.conv1d(seq, kernel.permute(2, 1, 0), bias, stride=o.stride)
+    return y.permute(0, 2, 1).reshape(x.shape[0], -1)
+
+
 def dense(x: torch.Tensor, o, kernel: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
     y = x @ kernel
     return y + bias if bias is not None else y
@@ -57,6 +66,7 @@ def neuron_rate(x: torch.Tensor, o: L.LayerNeuron, dt: float, surrogate: bool = 
 
 
 LAYER_KERNELS.register("Conv2D", conv2d)
+LAYER_KERNELS.register("Conv1D", conv1d)
 LAYER_KERNELS.register("Dense", dense)
 LAYER_KERNELS.register("AvgPool2D", avg_pool2d)
 LAYER_KERNELS.register("Reshape", reshape)
