@@ -256,23 +256,25 @@ def _solve(est: Estimate, ens, name: str, i: int, width: int, cells: int, post) 
 
 
 def _layers(est: Estimate, name: str, stack, shapes: list[tuple[int, ...]] | None) -> None:
-    """Weights (read, in the graph, in the engine) and per-layer state of a stack; conv2d also keeps
-    its im2col gather table (out positions x kernel size, int64)."""
+    """Weights (read, in the graph, in the engine) and per-layer state of a stack; a layer with a
+    windowed kernel (*window, in, out) also keeps its im2col gather table (out positions x window in)."""
+    from .kinds.layers import LAYERS
+
     if not shapes:
         return
     for i, layer in enumerate(stack.stack):
         before, after = shapes[i], shapes[i + 1]
         path = ("layers", name, "stack", i)
         n_out = math.prod(after)
+        kind = LAYERS[layer.type]
+        kernel = kind.kernel_shape(layer, before)
         weights = 0
-        if layer.type == "dense":
-            weights = math.prod(before) * layer.units + layer.units
-            path += ("units",)
-        elif layer.type == "conv2d":
-            kh, kw = (layer.kernel, layer.kernel) if isinstance(layer.kernel, int) else layer.kernel
-            weights = kh * kw * before[-1] * layer.filters + layer.filters
-            est.hold(after[0] * after[1] * kh * kw * before[-1] * F8, path, f"layers.{name}[{i}] im2col table")
-            path += ("filters",)
+        if kernel is not None:
+            weights = math.prod(kernel) + kernel[-1]
+            if len(kernel) > 2:
+                est.hold(math.prod(after[:-1]) * math.prod(kernel[:-1]) * F8, path,
+                         f"layers.{name}[{i}] im2col table")
+            path += (kind.outputs,)
         est.hold(3 * weights * F8 + 6 * n_out * F8, path, f"layers.{name}[{i}]: {weights} weights, {n_out} units")
 
 

@@ -268,3 +268,14 @@ def test_conv2d_pool_dense_references_match_torch():
     W = rng.normal(size=(x.size, 3))
     o = dense.lower(layer, (x.size,), (3,), W, None, name="d", input="a", output="b")
     np.testing.assert_allclose(forward(o, x.ravel()), x.ravel() @ W, rtol=0, atol=1e-12)
+
+
+def test_the_memory_estimate_reads_the_kinds(tmp_path):
+    from nspec.budget import estimate_spec
+
+    est = estimate_spec(nspec.load(seq_spec(tmp_path)))
+    held = {what: (nbytes, path) for nbytes, path, what in est.kept}
+    # conv1d layer 0: kernel (3, 2, 4) + 4 biases; im2col table 6 outputs x 3 x 2 int64
+    assert held["layers.net[0]: 28 weights, 24 units"][1] == ("layers", "net", "stack", 0, "filters")
+    assert held["layers.net[0] im2col table"][0] == 6 * 3 * 2 * 8
+    assert held["layers.net[3]: 32 weights, 2 units"][1][-1] == "units"

@@ -13,8 +13,9 @@ declares:
   as NS212 at the layer's spec line);
 - ``kernel_shape(layer, shape)``: for a layer with weights, the kernel in the
   internal layout (the last axis is the layer's output channels or units,
-  and the bias has that length); ``channels_first``: the axes that take the
-  internal kernel to a channels_first file's kernel (``kernel.transpose``);
+  and the bias has that length, set by the spec field ``outputs``);
+  ``channels_first``: the axes that take the internal kernel to a
+  channels_first file's kernel (``kernel.transpose``);
 - ``lower(layer, shape, out_shape, kernel, bias, /, **fields)``: the IR op;
 - ``forward(op, x)``: the plain numpy statement of what the op computes
   (``x`` and the result flat, row-major, channels-last).
@@ -49,6 +50,7 @@ class LayerKind:
     model: ClassVar[type]
     op: ClassVar[type]
     channels_first: ClassVar[tuple[int, ...] | None] = None  # internal -> channels_first file kernel axes
+    outputs: ClassVar[str | None] = None  # the spec field that sets a weighted layer's outputs (units, filters)
 
     def infer(self, layer: Any, shape: tuple[int, ...]) -> tuple[int, ...]:
         raise NotImplementedError

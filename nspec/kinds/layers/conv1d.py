@@ -43,6 +43,7 @@ class Conv1DKind(LayerKind):
     model = Conv1DLayer
     op = Conv1D
     channels_first = (2, 1, 0)
+    outputs = "filters"
 
     def infer(self, layer: Conv1DLayer, shape: tuple) -> tuple:
         if len(shape) != 2:

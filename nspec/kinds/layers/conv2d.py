@@ -60,6 +60,7 @@ class Conv2DKind(LayerKind):
     model = Conv2DLayer
     op = Conv2D
     channels_first = (3, 2, 0, 1)
+    outputs = "filters"
 
     def infer(self, layer: Conv2DLayer, shape: tuple) -> tuple:
         return (*window_out(image(self.name, shape), pair(layer.kernel), pair(layer.strides), layer.padding),

@@ -36,6 +36,7 @@ class DenseKind(LayerKind):
     model = DenseLayer
     op = Dense
     channels_first = (1, 0)
+    outputs = "units"
 
     def infer(self, layer: DenseLayer, shape: tuple) -> tuple:
         if len(shape) != 1:
