@@ -47,6 +47,17 @@ class Capabilities:
         return self.neurons.supported()
 
 
+def all_ops() -> tuple[type, ...]:
+    """Every op class a graph can hold: the core ops and each layer kind's (and the stacks' Reshape, LayerNeuron)."""
+    from .. import ir
+    from ..ir.layers import LayerNeuron, Reshape
+    from ..kinds.layers import op_kinds
+
+    layer_ops = {k.op for k in op_kinds().values()} | {Reshape, LayerNeuron}
+    return (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES,
+            *sorted(layer_ops, key=lambda c: c.__name__))
+
+
 def op_table(target: str, ops, refusals: Mapping[str, str] | None = None) -> Table:
     """The table of op classes a target plans: ``ops`` (classes) have entries, ``refusals`` say why the rest not."""
     t: Table = Table("op", target)

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ... import ir
-from ...ir.layers import LAYER_OPS
-from .. import Capabilities, op_table, rules_table
+from .. import Capabilities, all_ops, op_table, rules_table
 from .kernels import NEURON_KERNELS
 
-OPS = op_table("cpu", (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES, *LAYER_OPS))
+OPS = op_table("cpu", all_ops())
 
 CAPABILITIES = Capabilities(
     ops=OPS,
@@ -35,3 +33,12 @@ def simulator(graph, options: dict):
     from .engine import Simulator
 
     return Simulator(graph, dtype=np.dtype(options.get("dtype", "float64")))
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: the layer-op table (nspec/targets/cpu/layers.py), imported on first use (numba)."""
+    if name == "LAYER_KERNELS":
+        from .layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,9 +1,12 @@
 """Layer kernels of the ``cpu`` target: one call per layer op on the engine's flat buffer.
 
-Each layer op (nspec/ir/layers.py) is planned once into a small callable that
-reads its input from ``buf`` and writes its output into ``buf``:
+Each layer op (nspec/ir/layers.py, nspec/kinds/layers/) is planned once into a
+small callable that reads its input from ``buf`` and writes its output into
+``buf``. ``LAYER_KERNELS`` maps each IR op class name to its planner
+``(op, layout, dtype, dt) -> callable``; an op with no entry is a KeyError at
+plan time, never run as something else:
 
-- conv2d: im2col through a planned gather of buffer positions (padding reads
+- conv2d (and conv1d, as a conv2d of height 1): im2col through a planned gather of buffer positions (padding reads
   position 0, which always holds 0.0), then one BLAS matmul with the
   (kh kw in, out) kernel; a 1x1 stride-1 conv is a plain (H W, C) matmul;
 - dense: one matmul; avg_pool2d: a planned gather and one sum;
@@ -18,10 +21,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ...ir import layers as L
+from ...kinds import Table
 from .kernels import NEURON_KERNELS, constants, neuron_layer
+
+LAYER_KERNELS: Table = Table("layer op", "cpu")
 
 
 def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np.ndarray:
@@ -39,19 +44,22 @@ def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np
 
 
 class Conv:
-    def __init__(self, o: L.Conv2D, layout, dtype):
-        kh, kw, cin, f = o.kernel.shape
+    """A conv op as im2col and one matmul; ``geometry`` is its (H, W, C) view (see conv1d_geometry)."""
+
+    def __init__(self, o, layout, dtype, dt=None, geometry=None):
+        in_shape, out_shape, kernel, strides, pads = geometry or (o.in_shape, o.out_shape, o.kernel, o.strides,
+                                                                  o.pads)
+        kh, kw, cin, f = kernel.shape
         lo = layout.offsets[o.input][0]
         self.out = layout.slice(o.output)
-        n_out = o.out_shape[0] * o.out_shape[1]
-        self.K = np.ascontiguousarray(np.asarray(o.kernel).reshape(kh * kw * cin, f), dtype=dtype)
+        n_out = out_shape[0] * out_shape[1]
+        self.K = np.ascontiguousarray(np.asarray(kernel).reshape(kh * kw * cin, f), dtype=dtype)
         self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
         self.tmp = np.empty((n_out, f), dtype)
-        self.pointwise = (kh, kw) == (1, 1) and o.strides == (1, 1) and o.pads == (0, 0, 0, 0)
-        self.src = slice(lo, lo + o.in_shape[0] * o.in_shape[1] * cin)
+        self.pointwise = (kh, kw) == (1, 1) and strides == (1, 1) and pads == (0, 0, 0, 0)
+        self.src = slice(lo, lo + in_shape[0] * in_shape[1] * cin)
         self.shape = (n_out, cin)
-        self.idx = None if self.pointwise else _gather_positions(lo, o.in_shape, o.out_shape, (kh, kw),
-                                                                 o.strides, o.pads)
+        self.idx = None if self.pointwise else _gather_positions(lo, in_shape, out_shape, (kh, kw), strides, pads)
 
     def __call__(self, buf):
         x = buf[self.src].reshape(self.shape) if self.pointwise else buf[self.idx]
@@ -61,8 +69,18 @@ class Conv:
         buf[self.out] = self.tmp.reshape(-1)
 
 
+def conv1d_geometry(o) -> tuple:
+    """A Conv1D as a conv2d of height 1: (L, C) -> (1, L, C), kernel (k, in, out) -> (1, k, in, out)."""
+    (L, C), (OL, F) = o.in_shape, o.out_shape
+    return (1, L, C), (1, OL, F), np.asarray(o.kernel)[None], (1, o.stride), (0, 0, *o.pads)
+
+
+def conv1d(o, layout, dtype, dt=None) -> Conv:
+    return Conv(o, layout, dtype, dt, conv1d_geometry(o))
+
+
 class DenseStep:
-    def __init__(self, o: L.Dense, layout, dtype):
+    def __init__(self, o, layout, dtype, dt=None):
         self.src, self.out = layout.slice(o.input), layout.slice(o.output)
         self.W = np.ascontiguousarray(o.kernel, dtype=dtype)
         self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
@@ -76,7 +94,7 @@ class DenseStep:
 
 
 class Pool:
-    def __init__(self, o: L.AvgPool2D, layout, dtype):
+    def __init__(self, o, layout, dtype, dt=None):
         lo = layout.offsets[o.input][0]
         C = o.in_shape[2]
         idx = _gather_positions(lo, o.in_shape, o.out_shape, o.pool, o.strides, (0, 0, 0, 0))
@@ -94,7 +112,7 @@ class Pool:
 
 
 class Copy:
-    def __init__(self, o: L.Reshape, layout, dtype):
+    def __init__(self, o: L.Reshape, layout, dtype, dt=None):
         self.out = layout.slice(o.output)
         self.src = layout.pos(o.input, o.index) if o.index is not None else layout.slice(o.input)
 
@@ -123,14 +141,14 @@ class NeuronStep:
                                    self.p, self.dt, self.spikes, self.n_spikes)
 
 
+LAYER_KERNELS.register("Conv2D", Conv)
+LAYER_KERNELS.register("Conv1D", conv1d)
+LAYER_KERNELS.register("Dense", DenseStep)
+LAYER_KERNELS.register("AvgPool2D", Pool)
+LAYER_KERNELS.register("Reshape", Copy)
+LAYER_KERNELS.register("LayerNeuron", NeuronStep)
+
+
 def plan(o, layout, dtype, dt):
-    """The callable that runs layer op ``o`` on the buffer."""
-    if isinstance(o, L.Conv2D):
-        return Conv(o, layout, dtype)
-    if isinstance(o, L.Dense):
-        return DenseStep(o, layout, dtype)
-    if isinstance(o, L.AvgPool2D):
-        return Pool(o, layout, dtype)
-    if isinstance(o, L.Reshape):
-        return Copy(o, layout, dtype)
-    return NeuronStep(o, layout, dtype, dt)
+    """The callable that runs layer op ``o`` on the buffer (KeyError for an op the table lacks)."""
+    return LAYER_KERNELS[type(o).__name__](o, layout, dtype, dt)

@@ -10,14 +10,12 @@ loaded onto the board: ``board.json``, ``report.html`` and ``resources.json``.
 
 from __future__ import annotations
 
-from ... import ir
-from ...ir.layers import LAYER_OPS
-from .. import Capabilities, op_table, rules_table
+from .. import Capabilities, all_ops, op_table, rules_table
 from ..cpu import CAPABILITIES as HOST  # the host side runs on the cpu engine
 from .passes.loihi_neurons import NEURON_KERNELS
 
 CAPABILITIES = Capabilities(
-    ops=op_table("loihi", (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES, *LAYER_OPS)),
+    ops=op_table("loihi", all_ops()),
     neurons=NEURON_KERNELS,  # on the chip; lif and spiking_relu run as their chip versions (pass loihi_neurons)
     layer_neurons=HOST.neurons,  # layer stacks run on the host
     learning_rules=rules_table("loihi", ("pes",)),
@@ -56,3 +54,12 @@ def artifact_files(artifact) -> dict:
     from .board import artifact_files as files
 
     return files(artifact.graph)
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: layer stacks run on the host, on the cpu engine, so this is cpu's layer-op table."""
+    if name == "LAYER_KERNELS":
+        from ..cpu.layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

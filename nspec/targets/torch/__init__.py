@@ -13,14 +13,12 @@ device round trip per step.
 
 from __future__ import annotations
 
-from ... import ir
-from ...ir.layers import LAYER_OPS
-from .. import Capabilities, op_table, rules_table
+from .. import Capabilities, all_ops, op_table, rules_table
 from ..cpu import pipeline  # noqa: F401 - the same built graph as cpu
 from .neurons import NEURON_KERNELS
 
 CAPABILITIES = Capabilities(
-    ops=op_table("torch", (ir.Source, ir.Sink, ir.Node, ir.Ensemble, ir.Connection, ir.Probe, ir.PES, *LAYER_OPS)),
+    ops=op_table("torch", all_ops()),
     neurons=NEURON_KERNELS,
     layer_neurons=NEURON_KERNELS,
     learning_rules=rules_table("torch", ("pes",)),
@@ -49,3 +47,12 @@ def simulator(graph, options: dict):
 
     return Simulator(graph, batch=options.get("batch", 1), device=options.get("device", "cpu"),
                      dtype=options.get("dtype", "float32"), layer_mode=options.get("layer_mode", "spiking"))
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: the layer-op table (nspec/targets/torch/layers.py), imported on first use (torch)."""
+    if name == "LAYER_KERNELS":
+        from .layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -19,11 +19,22 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-import torch
-
 from ...kinds import Table
 from ...nef import neurons as nef_neurons
 
+
+
+class _Torch:
+    """torch, imported on first use: the table is read when a spec is compiled, where torch may be absent."""
+
+    def __getattr__(self, name: str):
+        import torch as real
+
+        globals()["torch"] = real
+        return getattr(real, name)
+
+
+torch = _Torch()
 SOFT_SIGMA = 0.02
 
 
