@@ -97,6 +97,12 @@ CODES: dict[str, str] = {
     "NS242": "unknown metric",
     "NS243": "confidence interval from fewer than 5 seeds (warning)",
     "NS244": "no confidence interval: a single seed (warning)",
+    # NS245-NS249: neuron-level connections and probes, learned weights
+    "NS245": "'.neurons' where it cannot be used",
+    "NS246": "function on a connection from neurons",
+    "NS247": "learning on a neuron-level connection not supported",
+    "NS248": "initial learned weights do not fit the connection",
+    "NS249": "probe kind not available for neurons",
     # NS3xx: lowering and passes
     "NS300": "internal IR verification failure",
     "NS301": "decoder solve failed",
@@ -122,6 +128,7 @@ CODES: dict[str, str] = {
     "NS426": "band-limited noise band or period out of range",
     "NS427": "connection weights not readable on this target",
     "NS428": "unknown connection",
+    "NS429": "no learned weights to save",
     # NS5xx: robots
     "NS500": "MJCF problem",
     "NS501": "unknown robot name",

@@ -8,6 +8,7 @@ connection into a probe sink plus a probe of that sink.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -154,9 +155,10 @@ class Lowering:
             path = ("connections", i)
             pre, _ = m.parse_ref(c.from_)
             post, _ = m.parse_ref(c.to)
+            pre_neurons, post_neurons = m.is_neurons(c.from_), m.is_neurons(c.to)
             pre_kind = self.facts.kinds[pre]
-            pre_size = self.facts.sizes[pre]
-            post_size = self.facts.in_sizes[post]
+            pre_size = self.spec.ensembles[pre].n_neurons if pre_neurons else self.facts.sizes[pre]
+            post_size = self.spec.ensembles[post].n_neurons if post_neurons else self.facts.in_sizes[post]
             pre_index = self.index(c.from_, pre_size)
             post_index = self.index(c.to, post_size)
             mid = len(pre_index) if pre_index is not None else pre_size
@@ -166,13 +168,14 @@ class Lowering:
             out = len(post_index) if post_index is not None else post_size
             name = c.name or f"c{i}_{pre}_{post}"
             solver = ir.Solver(reg=c.solver.reg, weights=c.solver.weights, method=c.solver.method)
-            self.ops.append(ir.Connection(
+            conn = ir.Connection(
                 name=name, pre=pre, pre_size=pre_size, post=post, post_size=post_size, mid_size=mid,
                 from_ensemble=pre_kind == "ensembles", pre_index=pre_index, post_index=post_index,
                 function=c.function, transform=self.transform(c.transform, mid, out),
                 synapse=self.tau(c.synapse), solver=solver, learned=c.learning is not None,
-                **self.where(path),
-            ))
+                post_neurons=post_neurons, **self.where(path),
+            )
+            self.ops.append(from_neurons(conn) if pre_neurons else conn)
             if c.learning is not None:
                 self.pes(name, pre, c.learning, path + ("learning",))
 
@@ -209,6 +212,13 @@ class Lowering:
             kw = self.where(("probes", name))
             tau = self.tau(p.synapse)
             every = sample_steps(p.sample_every, self.spec.dt)
+            if m.is_neurons(p.of):  # Nengo's Probe(ens.neurons[...]): activities (output, spikes) or voltages
+                signal = f"{target}.state" if p.kind == "voltage" else f"{target}.act"
+                size = self.signals[signal].size
+                self.ops.append(ir.Probe(name=f"probe:{name}", target=signal, size=size, index=self.index(p.of, size),
+                                         synapse=tau, what="voltage" if p.kind == "voltage" else "spikes",
+                                         sample_every=every, **kw))
+                continue
             if kind == "ensembles" and p.kind == "output":
                 d = self.spec.ensembles[target].dimensions
                 idx = self.index(p.of, d)
@@ -327,6 +337,27 @@ class Lowering:
         meta = (("spec", self.ls.source.file), ("spec_sha256", self.ls.sha256))
         return ir.Graph(name=self.spec.name, dt=self.spec.dt, seed=self.spec.seed, ops=tuple(self.ops),
                         signals=tuple(self.signals.values()), params=tuple(self.spec.params.items()), meta=meta)
+
+
+def from_neurons(c: ir.Connection) -> ir.Connection:
+    """A connection from neurons, u = T . a[pre_index], with its map given instead of solved.
+
+    M = T . S (S selecting pre_index among the n_pre activities) becomes the connection's
+    decoders, (out, n_pre). Into neurons as well, the full weights W = P . M (n_post, n_pre),
+    P placing the rows at post_index, sit beside the transform they come from. Either way no
+    solve is left for the NEF build."""
+    out = len(c.post_index) if c.post_index is not None else c.post_size
+    T = np.asarray(c.transform) if c.transform is not None else np.eye(out, c.mid_size)
+    cols = list(c.pre_index) if c.pre_index is not None else list(range(c.pre_size))
+    M = np.zeros((c.pre_size, out))
+    np.add.at(M, cols, T.T)  # a repeated index adds, as a selection followed by the transform does
+    if not c.post_neurons:
+        return replace(c, pre_neurons=True, decoders=ir.frozen_array(M.T), pre_index=None, transform=None,
+                       mid_size=out)
+    rows = list(c.post_index) if c.post_index is not None else list(range(c.post_size))
+    W = np.zeros((c.post_size, c.pre_size))
+    np.add.at(W, rows, M.T)
+    return replace(c, pre_neurons=True, transform=ir.frozen_array(T), weights=ir.frozen_array(W))
 
 
 def lower(ls: LoadedSpec) -> ir.Graph:

@@ -4,6 +4,10 @@ From a signal:    u = T . f(x[pre_index])                     (f the identity wh
 From an ensemble: u = T . D . a        D solved so that D.a(x) ~ f(x[pre_index])
 Full weights:     u = W . a  into the post ensemble's neuron currents,
                   W = diag(gain_post / radius_post) . E_post[post_index] . T . D
+From neurons:     u = T . a[pre_index]   (pre_neurons: D is that given map, placed among the
+                  n_pre columns, so no solve; with post_neurons too it is W, (n_post, n_pre))
+Into neurons:     J_post[post_index] += u   (post_neurons: the post's neuron currents, no
+                  encoders; from an ensemble's decoded value W = P . T . D, P placing rows)
 Delivery:         post[post_index] += u                      (synapse: null, same step)
                   y <- c.y + (1 - c).u, post[post_index] += y (lowpass tau, c = exp(-dt/tau);
                   the synapse delays by one step)
@@ -40,6 +44,8 @@ class Connection(Op):
     synapse: float | None = 0.005
     solver: Solver = Solver()
     learned: bool = False  # a PES op updates this connection's decoders
+    pre_neurons: bool = False  # from the pre ensemble's neuron activities (its .neurons), not a decoded value
+    post_neurons: bool = False  # into the post ensemble's neuron currents (its .neurons)
     decoders: np.ndarray | None = None  # (mid, n_pre) after the NEF build
     weights: np.ndarray | None = None  # (n_post, n_pre) for solver.weights after the NEF build
 
@@ -49,7 +55,7 @@ class Connection(Op):
 
     @property
     def writes(self) -> tuple[str, ...]:
-        return (f"{self.post}.J",) if self.weights is not None else (f"{self.post}.in",)
+        return (f"{self.post}.J",) if self.weights is not None or self.post_neurons else (f"{self.post}.in",)
 
     @property
     def updates(self) -> tuple[str, ...]:

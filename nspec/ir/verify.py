@@ -78,7 +78,7 @@ def _declared(o: Op) -> tuple[tuple[str, int], ...]:
     if isinstance(o, Ensemble):
         return ((f"{o.name}.in", o.dimensions), (f"{o.name}.act", o.n_neurons))
     if isinstance(o, Connection) and o.weights is None:
-        return ((f"{o.post}.in", o.post_size),)
+        return ((f"{o.post}.J" if o.post_neurons else f"{o.post}.in", o.post_size),)
     if isinstance(o, PES):
         return ((f"{o.pre}.act", o.n_pre),)
     return ()

@@ -4,7 +4,8 @@ Requires: a verified graph before the NEF build (connections carry functions
 and transforms, not decoders). Ensures: no passthrough or sum node remains
 whose inputs and outputs can be composed. A node N with linear map L
 (identity, or a row of ones for sum) is removed when nothing but connections
-reads it and no connection out of it has a function or learns; each pair
+reads it and no connection out of it has a function, learns or goes into
+neuron currents (``to: b.neurons``); each pair
 (c_in into N, c_out out of N) becomes one connection
 
     pre --f_in--> T = T_out . S_out . L . P_in . T_in --> post
@@ -51,7 +52,7 @@ def _node_map(n: Node) -> np.ndarray:
 def _foldable(n: Node, ins: list[Connection], outs: list[Connection], other_readers: bool) -> bool:
     if n.node not in ("passthrough", "sum") or other_readers or not ins or not outs:
         return False
-    if any(c.learned or c.function is not None or c.solver.weights for c in outs):
+    if any(c.learned or c.function is not None or c.solver.weights or c.post_neurons for c in outs):
         return False
     if any(c.learned for c in ins):
         return False

@@ -3,8 +3,10 @@
 Requires: seeded graph (every Ensemble has a seed). Ensures: every Ensemble
 has gain, bias and unit-norm encoders; every connection from an ensemble has
 decoders (mid, n_pre), or full weights (n_post, n_pre) when its solver asks
-for them; a learned connection's transform is folded into its decoders (PES
-errors live in the post space).
+for them or it goes into neuron currents (``b.neurons``: W = P T D, P placing
+rows at post_index); a learned connection's transform is folded into its
+decoders (PES errors live in the post space). A connection from neurons
+(``a.neurons``) came from lowering with its map and needs no solve.
 
 Draws come from four independent streams of each ensemble's seed (max_rates,
 intercepts, encoders, eval points), so changing one distribution never moves
@@ -145,6 +147,12 @@ def run(graph: Graph, ctx) -> Graph:
             if o.learned:
                 ops.append(dataclasses.replace(o, decoders=frozen_array(D), transform=None,
                                                mid_size=D.shape[0]))
+            elif o.post_neurons:  # into neuron currents: W = P . T . D, P placing rows at post_index
+                out = len(o.post_index) if o.post_index is not None else o.post_size
+                T = np.asarray(o.transform) if o.transform is not None else np.eye(out, D.shape[0])
+                W = np.zeros((o.post_size, D.shape[1]))
+                np.add.at(W, list(o.post_index) if o.post_index is not None else slice(None), T @ D)
+                ops.append(dataclasses.replace(o, weights=frozen_array(W)))
             elif o.solver.weights:
                 post = ens[o.post]
                 E = np.asarray(post.encoders)

@@ -265,19 +265,32 @@ class Checker:
                 self.check_finite_at(fn, "t", t, self.facts.sizes[path[1]], path + ("function",))
 
     # -- references ----------------------------------------------------------
-    def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str):
-        """(name, selected positions) of a reference, or None after reporting why."""
+    def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str, neurons_ok: bool = False):
+        """(name, selected positions) of a reference, or None after reporting why.
+
+        ``name.neurons[index]`` selects neurons of an ensemble (where ``neurons_ok``): positions
+        among its n_neurons, not its dimensions."""
         name, index = m.parse_ref(text)
         kind = self.facts.kinds.get(name)
         if kind is None:
             valid = [n for n, k in self.facts.kinds.items() if k in allowed]
             self.err("NS201", f"'{name}' is not defined", path, did_you_mean(name, valid), one_of(valid))
             return None
+        neurons = m.is_neurons(text)
+        if neurons and (kind != "ensembles" or not neurons_ok):
+            self.err("NS245", f"'{name}.neurons' cannot be {role} here" if kind == "ensembles" else
+                     f"'{name}' ({kind}) has no neurons", path,
+                     "'.neurons' names an ensemble's neurons on either end of a connection or in a probe's "
+                     f"'of'; here use '{name}' or '{name}[index]'")
+            return None
         if kind not in allowed:
             self.err("NS209", f"'{name}' ({kind}) cannot be {role}", path,
                      f"{role} must be one of: {', '.join(allowed)}")
             return None
-        size = (self.facts.sizes if role == "a source" else self.facts.in_sizes).get(name)
+        if neurons:
+            size = self.spec.ensembles[name].n_neurons
+        else:
+            size = (self.facts.sizes if role == "a source" else self.facts.in_sizes).get(name)
         if size is None:
             return None  # its own definition already failed
         picked = index_length(index, size)
@@ -363,13 +376,15 @@ class Checker:
     def check_connections(self) -> None:
         for i, conn in enumerate(self.spec.connections):
             path = ("connections", i)
-            pre = self.resolve(conn.from_, path + ("from",), SOURCES, "a source")
-            post = self.resolve(conn.to, path + ("to",), SINKS, "a destination")
+            pre = self.resolve(conn.from_, path + ("from",), SOURCES, "a source", neurons_ok=True)
+            post = self.resolve(conn.to, path + ("to",), SINKS, "a destination", neurons_ok=True)
             if pre is None or post is None:
                 continue
             (pre_name, pre_idx), (post_name, post_idx) = pre, post
             pre_kind, post_kind = self.facts.kinds[pre_name], self.facts.kinds[post_name]
             mid = len(pre_idx)
+            if not self.check_neuron_ends(conn, len(pre_idx), path):
+                continue
             if conn.function is not None:
                 fn = self.parse_expr(conn.function, {"x"}, path + ("function",))
                 mid = fn and self.expr_size(fn, {"x": len(pre_idx)}, path + ("function",))
@@ -384,6 +399,32 @@ class Checker:
                 self.err("NS214", "solver.weights needs an ensemble on both ends", path + ("solver", "weights"))
             if conn.learning is not None:
                 self.check_learning(conn, pre_kind, len(post_idx), path)
+
+    def check_neuron_ends(self, conn: m.Connection, n_pre: int, path: tuple) -> bool:
+        """A '.neurons' end has no decoders: no function from it, no solver.weights, PES only from a whole
+        population into a decoded value (Nengo's rules for ``ens.neurons``)."""
+        pre_n, post_n = m.is_neurons(conn.from_), m.is_neurons(conn.to)
+        ok = True
+        if pre_n and conn.function is not None:
+            self.err("NS246", f"a function needs decoders, and '{conn.from_}' gives neuron activities",
+                     path + ("function",), f"connect from '{m.parse_ref(conn.from_)[0]}' to decode a function, "
+                     "or give a transform on the activities")
+            ok = False
+        if (pre_n or post_n) and conn.solver.weights:
+            self.err("NS245", "solver.weights solves decoders, a '.neurons' end has none",
+                     path + ("solver", "weights"), "a '.neurons' connection applies its transform as weights")
+            ok = False
+        if conn.learning is not None and post_n:
+            self.err("NS247", "PES into neuron currents ('to: ....neurons') is not supported", path + ("to",),
+                     "learn into a decoded value ('to: name' or 'to: name[index]')")
+            ok = False
+        elif conn.learning is not None and pre_n:
+            name = m.parse_ref(conn.from_)[0]
+            if n_pre != self.spec.ensembles[name].n_neurons:
+                self.err("NS247", "PES from a subset of neurons is not supported", path + ("from",),
+                         f"learn from '{name}.neurons' (all of them) or from '{name}'")
+                ok = False
+        return ok
 
     def check_transform(self, tr: Any, mid: int, out: int, path: tuple) -> bool:
         tpath = path + ("transform",)
@@ -554,8 +595,12 @@ class Checker:
             target, _ = m.parse_ref(probe.of)
             kind = self.facts.kinds.get(target)
             role = "a source" if kind in SOURCES else "a destination"
-            hit = self.resolve(probe.of, path, everything, role)
-            if hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
+            hit = self.resolve(probe.of, path, everything, role, neurons_ok=True)
+            if hit and m.is_neurons(probe.of) and probe.kind == "input":
+                self.err("NS249", f"'input' probes read an ensemble's decoded input, not its neurons",
+                         ("probes", name, "kind"), "valid for '.neurons': output (the activities), spikes, "
+                         f"voltage; or probe 'of: {target}' with kind input")
+            elif hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
                 self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
                          ("probes", name, "kind"))
 

@@ -34,7 +34,7 @@ from pydantic_core import PydanticCustomError
 from .. import expr
 
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # used with fullmatch ($ would allow a trailing newline)
-REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*$")
+REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)(\.neurons)?\s*(?:\[(.*)\])?\s*$")
 
 # Bounds that stop absurd sizes before anything is allocated.
 MAX_NEURONS = 10_000_000
@@ -134,11 +134,12 @@ ParamName = Annotated[str, AfterValidator(_param_name)]
 
 
 def parse_ref(text: str) -> tuple[str, Any]:
-    """Split ``name[index]`` into (name, index); index is None, an int, a slice or a list of ints."""
+    """Split ``name[index]`` (or ``name.neurons[index]``) into (name, index); index is None, an int, a
+    slice or a list of ints. :func:`is_neurons` tells the two forms apart."""
     m = REF_RE.match(text)
     if not m:
-        raise ValueError(f"'{text}' is not a name or name[index]")
-    name, inner = m.group(1), m.group(2)
+        raise ValueError(f"'{text}' is not a name, name[index], name.neurons or name.neurons[index]")
+    name, inner = m.group(1), m.group(3)
     if inner is None:
         return name, None
     inner = inner.strip()
@@ -154,6 +155,13 @@ def parse_ref(text: str) -> tuple[str, Any]:
         return name, int(inner)
     except ValueError:
         raise ValueError(f"'[{inner}]' is not an index, a slice like [1:3] or a list like [0, 2]") from None
+
+
+def is_neurons(text: str) -> bool:
+    """Whether a reference names an ensemble's neurons (``a.neurons``, ``a.neurons[0:10]``), as Nengo's
+    ``ens.neurons``: its activities as a source, its neurons' input currents as a destination."""
+    m = REF_RE.match(text)
+    return bool(m and m.group(2))
 
 
 def _check_ref(value: Any) -> Any:

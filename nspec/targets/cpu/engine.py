@@ -302,7 +302,7 @@ class Plan:
         for sig in self.graph.signals:  # every summed input, also of a pruned object that is probed
             if sig.name.endswith(".in"):
                 L.add(sig.name, sig.size)
-        self.direct = {c.post for c in self.graph.of_type(Connection) if c.weights is not None}
+        self.direct = {c.post for c in self.graph.of_type(Connection) if c.weights is not None or c.post_neurons}
         for e in ens:
             if e.name in self.direct:
                 L.add(f"{e.name}.J", e.n_neurons)
@@ -372,7 +372,7 @@ class Plan:
             return np.asarray(c.weights), L.pos(f"{c.pre}.act"), L.pos(f"{c.post}.J")
         out = len(c.post_index) if c.post_index is not None else c.post_size
         T = np.asarray(c.transform) if c.transform is not None else np.eye(out, c.mid_size)
-        target = L.pos(f"{c.post}.in", c.post_index)
+        target = L.pos(f"{c.post}.J" if c.post_neurons else f"{c.post}.in", c.post_index)
         if c.from_ensemble:
             return T @ np.asarray(c.decoders), L.pos(f"{c.pre}.act"), target
         if c.function is not None:

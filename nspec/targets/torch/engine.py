@@ -81,7 +81,7 @@ class Network(torch.nn.Module):
 
     def _plan(self) -> None:
         g = self.graph
-        self.direct = {c.post for c in g.of_type(Connection) if c.weights is not None}
+        self.direct = {c.post for c in g.of_type(Connection) if c.weights is not None or c.post_neurons}
         self.acc = [s.name for s in g.signals if s.name.endswith(".in")] + \
                    [f"{e.name}.J" for e in g.of_type(Ensemble) if e.name in self.direct]
         self.host = [o.name for o in g.of_type(Source) if o.source in ("host", "sensor")]
@@ -127,7 +127,7 @@ class Network(torch.nn.Module):
 
     def _plan_connection(self, c: Connection) -> dict:
         out = len(c.post_index) if c.post_index is not None else c.post_size
-        plan = {"target": f"{c.post}.J" if c.weights is not None else f"{c.post}.in",
+        plan = {"target": f"{c.post}.J" if c.weights is not None or c.post_neurons else f"{c.post}.in",
                 "tidx": None if c.weights is not None else self._idx(c.post_index), "pidx": None, "fx": None}
         if c.weights is not None:
             plan.update(provider=f"{c.pre}.act", M=self.T(np.asarray(c.weights).T.copy()))

@@ -5,7 +5,8 @@ Ensures: ``meta["loihi.profile"]`` holds the checked hardware profile (read
 once, here, from ``ctx.options["profile"]``, relative to the spec's folder) and
 ``meta["loihi.split"]`` the partition of :mod:`..split`. Raises NS401 for what
 the chip cannot do: input projections (a nonlinear map of filtered input),
-probes of an ensemble's summed input, and two different synapses into one
+probes of an ensemble's summed input, host values into neuron currents
+(``to: b.neurons`` from the host), and two different synapses into one
 ensemble (a block has one input filter).
 """
 
@@ -38,6 +39,12 @@ def run(graph: Graph, ctx) -> Graph:
         if p.target.endswith(".in"):
             out.add("NS401", "target 'loihi' cannot probe an ensemble's summed input", p.loc, p.path,
                     ["probe its decoded output, spikes or voltage"])
+    for name in split.host_to_chip:
+        c = ops[name]
+        if c.post_neurons:
+            out.add("NS401", f"target 'loihi' cannot drive the neuron currents of '{c.post}' from the host", c.loc,
+                    c.path, ["on chip, 'to: <ensemble>.neurons' takes a connection from an ensemble; "
+                             f"from the host connect to '{c.post}' (its decoded input)"])
     first: dict[str, Connection] = {}
     for name in split.host_to_chip + split.chip_to_chip:
         c = ops[name]
