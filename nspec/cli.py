@@ -294,6 +294,21 @@ def _probe_figures(art, data, kinds, overlays: dict[str, str], fmt: str, names: 
     return written
 
 
+def _learned_file(name: str | None, sim) -> str | None:
+    """The checked --save-learned file name (inside the run folder), or None; NS429 when nothing learns,
+    NS427 when the target cannot read its learned weights."""
+    if name is None:
+        return None
+    from .outputs import file_name
+
+    stem = name.removesuffix(".npz")
+    rel = file_name(stem, ".npz")
+    if not sim.learned():
+        raise NSpecError([Diagnostic("NS429", "--save-learned: no connection of this network learns", notes=(
+            "it saves the decoders of connections with 'learning: {rule: pes, ...}'",))])
+    return rel
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -310,6 +325,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if overlays and art.robot is not None:
         raise UsageError("--overlay draws probes of a network run; a robot run draws its own figures "
                          "(trajectory, controls, vision, rover_figure)")
+    if args.save_learned and art.robot is not None:
+        raise UsageError("--save-learned saves a network run's learned decoders; a robot run does not save them")
     figures = {} if args.no_plots else {name: file_name(name, f".{fmt}") for name in kinds}  # checked before running
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
@@ -324,8 +341,12 @@ def cmd_run(args: argparse.Namespace) -> int:
               "(give them from Python with sim.step({name: value}) or sim.run(duration, inputs={...}))",
               file=sys.stderr)
     sim = art.simulator()
+    learned = _learned_file(args.save_learned, sim)  # refused before running when there is nothing to save
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))
+    if learned:
+        arrays = sim.learned()
+        print(f"wrote {out.write(learned, lambda f: np.savez(f, **arrays))} ({len(arrays)} learned connection(s))")
     written = _probe_figures(art, data, kinds, overlays, fmt, figures, out)
     print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
     rates = sim.layer_rates() if hasattr(sim, "layer_rates") else {}
@@ -451,6 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also draw PROBE against REF, an expression of t (e.g. 'sin(2*pi*t)') or another probe; "
                         "repeatable")
     figure_flags(r)
+    r.add_argument("--save-learned", metavar="NAME.npz",
+                   help="also write every PES-learned connection's final decoders into the output folder, by "
+                        "connection name (a connection's 'decoders: {file, key}' starts from them)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--video", action="store_true", help="robot specs: an mp4 of the tracking camera")
     r.add_argument("--video-camera", metavar="CAMERA", help="robot specs: the camera to film (default: track)")

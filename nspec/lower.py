@@ -175,6 +175,9 @@ class Lowering:
                 synapse=self.tau(c.synapse), solver=solver, learned=c.learning is not None,
                 post_neurons=post_neurons, **self.where(path),
             )
+            if c.decoders is not None:  # the solve replaced: (out, n_pre), the transform folded in
+                conn = replace(conn, decoders=ir.frozen_array(np.asarray(self.array(c.decoders), dtype=float)),
+                               function=None, transform=None, mid_size=out)
             self.ops.append(from_neurons(conn) if pre_neurons else conn)
             if c.learning is not None:
                 self.pes(name, pre, c.learning, path + ("learning",))

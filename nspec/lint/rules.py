@@ -56,7 +56,7 @@ def decoding_error(ctx: Context):
     ens = {e.name: e for e in ctx.graph.of_type(ir.Ensemble)}
     params = dict(ctx.graph.params)
     for c, spec_conn in _spec_connections(ctx):
-        if not c.from_ensemble or c.learned:
+        if not c.from_ensemble or c.learned or c.pre_neurons:
             continue
         e = ens[c.pre]
         D = nef_build.solve(c, e, ctx.points[e.name], ctx.graph.dt, params, ctx.cache)
@@ -82,10 +82,10 @@ def silent_neurons(ctx: Context):
 
 def _affine_fit(ctx: Context, c: ir.Connection) -> tuple[np.ndarray, np.ndarray] | None:
     """(L (mid, d), b (mid,)) with f(x[pre_index]) = L x + b over the pre ensemble's eval points, if the
-    decoded function is affine there (to 1e-9 of its scale); None if it is not, or is learned."""
+    decoded function is affine there (to 1e-9 of its scale); None if it is not, is learned or reads neurons."""
     e = ctx.graph.by_name()[c.pre]
-    if c.learned:
-        return None  # what PES will learn is not known
+    if c.learned or c.pre_neurons:
+        return None  # what PES will learn is not known; activities are no function of x alone
     X = ctx.points[e.name].inputs
     if c.function is None:
         L = np.eye(e.dimensions)
@@ -307,7 +307,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
     params = dict(ctx.graph.params)
     incoming: dict[str, list] = {}
     for c, _ in _spec_connections(ctx):
-        if c.post in ens and c.weights is None:
+        if c.post in ens and c.weights is None and not c.post_neurons:
             incoming.setdefault(c.post, []).append(c)
     loops = {name: _self_loop(ctx, ens[name], incoming.get(name, [])) for name in ens}
     bounds: dict[str, np.ndarray | None] = {}
@@ -343,7 +343,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
             for c in incoming.get(name, []):
                 if loops[name] is not None and c.pre == name:
                     continue  # bounded below, as a loop
-                if c.learned:  # what PES will learn is not derivable
+                if c.learned or c.pre_neurons:  # what PES will learn, or activities times a map: not derived
                     total = None
                     break
                 if c.from_ensemble:

@@ -395,6 +395,8 @@ class Checker:
                     self.check_finite_at(fn, "x", points[:, pre_idx], mid, path + ("function",))
             if not self.check_transform(conn.transform, mid, len(post_idx), path):
                 continue
+            if conn.decoders is not None:
+                self.check_decoders(conn, pre_kind, len(post_idx), path)
             if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
                 self.err("NS214", "solver.weights needs an ensemble on both ends", path + ("solver", "weights"))
             if conn.learning is not None:
@@ -425,6 +427,24 @@ class Checker:
                          f"learn from '{name}.neurons' (all of them) or from '{name}'")
                 ok = False
         return ok
+
+    def check_decoders(self, conn: m.Connection, pre_kind: str, out: int, path: tuple) -> None:
+        """Given decoders replace the solve of a decoded connection: (out, n_pre), the transform in them."""
+        dpath = path + ("decoders",)
+        pre = m.parse_ref(conn.from_)[0]
+        if pre_kind != "ensembles" or m.is_neurons(conn.from_) or m.is_neurons(conn.to) or conn.solver.weights:
+            self.err("NS248", "decoders are given only to a decoded connection from an ensemble", dpath,
+                     "from 'ensemble' or 'ensemble[index]' into a value (not '.neurons', not solver.weights)")
+            return
+        if conn.transform is not None:
+            self.err("NS248", "given decoders hold the transform already (as --save-learned saves them)",
+                     path + ("transform",), "remove the transform, or fold it into the decoders")
+            return
+        arr = self.load_array(conn.decoders, dpath)
+        want = (out, self.spec.ensembles[pre].n_neurons)
+        if arr is not None and arr.shape != want:
+            self.err("NS248", f"decoders of shape {list(arr.shape)}, the connection needs {list(want)} "
+                     f"({out} values out of {want[1]} neurons of '{pre}')", dpath + ("file",))
 
     def check_transform(self, tr: Any, mid: int, out: int, path: tuple) -> bool:
         tpath = path + ("transform",)

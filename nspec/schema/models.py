@@ -454,6 +454,9 @@ class Connection(Base):
     synapse: Synapse = 0.005
     solver: Solver = Solver()
     learning: PES | None = None
+    # Start from these decoders (out, n_pre) instead of solving: an array saved by
+    # `nspec run --save-learned` or sim.learned(), the transform folded in.
+    decoders: FileArray | None = None
     lint: ConnectionLint | None = None
 
 

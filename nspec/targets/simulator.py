@@ -20,7 +20,10 @@ target, Nengo-like:
   the transform folded in, (out, n_pre), for a connection from an ensemble (after a PES
   run, the learned ones; reset() restores the built ones), the full weights
   (n_post, n_pre) with ``solver.weights``, the transform (out, mid) otherwise; torch
-  leads with the batch. A target that cannot read them raises NS427;
+  leads with the batch; a connection from or into ``.neurons`` gives its map on the
+  activities, (out, n_pre) or (n_post, n_pre). A target that cannot read them raises NS427;
+- ``learned()`` gives every PES-learned connection's decoders by name (what
+  ``nspec run --save-learned`` writes);
 - ``with art.simulator() as sim:`` closes it on exit; a closed simulator raises
   :class:`SimulatorClosed`;
 - host inputs are taken in their declared shape (``host: [32, 128, 3]``) or flat
@@ -253,6 +256,20 @@ class SimulatorBase:
         """The matrix a connection applies now (see the module docstring), a copy."""
         self._check_open()
         return self._weights(self._connection(connection))
+
+    def learned(self) -> dict[str, np.ndarray]:
+        """Every PES-learned connection's decoders now (out, n_pre), by connection name: what
+        ``nspec run --save-learned`` writes, and what a connection's ``decoders: {file, key}`` starts
+        from. A batch of one copy gives that copy's; a larger batch keeps its leading copy axis."""
+        from ..ir import Connection
+
+        self._check_open()
+        out = {}
+        for c in self._graph.of_type(Connection):
+            if c.learned and ":" not in c.name:
+                w = self._weights(c)
+                out[c.name] = w[0] if w.ndim == 3 and w.shape[0] == 1 else w
+        return out
 
     def _connection(self, name: str):
         """The graph's Connection called ``name``, or the only one from pre to post for ``"pre->post"``."""
