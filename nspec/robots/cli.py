@@ -45,7 +45,7 @@ def run_robot(art, args: argparse.Namespace, out) -> int:
             figures["controls"] = lambda: plots.controls(res.data, title=name)
         traces = plots.vision_traces(res.data, vis)
         if traces is not None:
-            figures["vision"] = lambda: plots.vision(res.data["t"], *traces, f"probe {vis}", name)
+            figures["vision"] = lambda: plots.vision(*traces, f"probe {vis}", name)
         for stem, draw in figures.items():
             fig = draw()
             written.append(out.write(f"{stem}.{fmt}", lambda f: save(fig, f, fmt)))

@@ -12,7 +12,10 @@ Each network step of length dt, in order:
 5. the task updates (moves targets, counts) and may end the trial.
 
 What is recorded every step: time, every MuJoCo ctrl, the network's outputs,
-the task's per-step record and reference command, and (cpu target) probes.
+the task's per-step record and reference command, and (cpu target) probes. A
+probe with ``sample_every`` (k steps) is recorded at network steps k, 2k, ...
+only, as in a plain run, with the loop times of its rows under
+``probe:<name>.t``.
 """
 
 from __future__ import annotations
@@ -105,6 +108,7 @@ def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera:
     inputs = [n for n in (sim.input_names if sim is not None else []) if n in s.bindings.sensors]
     outputs = [n for n in (sim.output_names if sim is not None else []) if n in s.bindings.actuators]
     probes = _probe_reader(sim) if sim is not None else None
+    every = getattr(sim, "sample_every", {}) if probes is not None else {}  # probe name -> k steps
     batch = getattr(sim, "batch", None)  # a batched target (torch) leads its arrays with the copies
     if batch not in (None, 1):
         raise ValueError(f"a closed loop drives one robot: the simulator runs {batch} copies (targets: torch: batch: 1)")
@@ -114,6 +118,8 @@ def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera:
     cam = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, video_camera) if video_camera else -1
     frame_every = max(1, int(round(1.0 / (video_fps * dt))))
     rec: dict[str, list] = {}
+    for key in every:  # recorded even when the run ends before their first sample
+        rec[f"probe:{key}"], rec[f"probe:{key}.t"] = [], []
 
     def put(key: str, value) -> None:
         rec.setdefault(key, []).append(np.asarray(value, dtype=float).copy())
@@ -143,7 +149,10 @@ def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera:
                 put(key, value)
         if probes is not None:
             for key, value in probes().items():
-                put(f"probe:{key}", one(value))
+                if n % every.get(key, 1) == 0:
+                    put(f"probe:{key}", one(value))
+                    if key in every:
+                        put(f"probe:{key}.t", t)
         put("t", t)
         if cam >= 0 and (n - 1) % frame_every == 0:
             frames.append(world.render((cam,), video_size))
@@ -157,7 +166,7 @@ def run(s: Setup, sim, duration: float, *, progress: bool = False, video_camera:
     wall = time.perf_counter() - start
     if bar is not None:
         bar.close()
-    data = {k: np.stack(v) for k, v in rec.items()}
+    data = {k: np.stack(v) if v else np.zeros((0,)) for k, v in rec.items()}
     data["actuators"] = np.array(act_names)
     metrics = task.metrics(world) if task is not None else {}
     metrics.update(simulated_s=round(n * dt, 6), steps=n, wall_s=round(wall, 3),

@@ -87,11 +87,16 @@ def vision(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, label: str, t
     return fig
 
 
-def vision_traces(data: dict, probe: str = "vision") -> tuple[np.ndarray, np.ndarray] | None:
-    """(estimate, truth) of a run that recorded the vision probe and the target's rover-frame position."""
+def vision_traces(data: dict, probe: str = "vision") -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(t, estimate, truth) of a run that recorded the vision probe and the target's rover-frame position;
+    a probe with sample_every gives its own times and the truth at them."""
     if f"probe:{probe}" not in data or "target_rel" not in data:
         return None
-    return np.asarray(data[f"probe:{probe}"]), np.asarray(data["target_rel"]) * VISION_SCALE
+    t, truth = np.asarray(data["t"]), np.asarray(data["target_rel"]) * VISION_SCALE
+    if f"probe:{probe}.t" in data:
+        t = np.asarray(data[f"probe:{probe}.t"])
+        truth = truth[np.searchsorted(np.asarray(data["t"]), t)]
+    return t, np.asarray(data[f"probe:{probe}"]), truth
 
 
 def rover_figure(data: dict, metrics: dict, probe: str = "vision", title: str = ""):
@@ -118,7 +123,7 @@ def rover_figure(data: dict, metrics: dict, probe: str = "vision", title: str = 
         ax.set_title(f"(a) {summary}", fontsize=9)
         vx = fig.add_subplot(grid[0, 1])
         vy = fig.add_subplot(grid[1, 1], sharex=vx)
-        rmse = _vision_axes([vx, vy], np.asarray(data["t"]), *traces, f"network ({probe})")
+        rmse = _vision_axes([vx, vy], *traces, f"network ({probe})")
         vx.set_title(f"(b) vision estimate vs ground truth, target in the rover frame (RMSE {rmse:.3f})",
                      fontsize=9)
         fig.rmse = rmse

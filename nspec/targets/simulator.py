@@ -225,6 +225,11 @@ class SimulatorBase:
 
     # -- the API -------------------------------------------------------------------
     @property
+    def sample_every(self) -> dict[str, int]:
+        """Probe name -> its sample_every in steps, for the probes that have one."""
+        return dict(self._data.every)
+
+    @property
     def data(self) -> SimData:
         """Probe name -> every sample since the last reset ('t' included)."""
         self._check_open()
