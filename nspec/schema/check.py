@@ -393,10 +393,11 @@ class Checker:
                 if pre_kind == "ensembles":
                     points = self.represented_points(self.spec.ensembles[pre_name])
                     self.check_finite_at(fn, "x", points[:, pre_idx], mid, path + ("function",))
-            if not self.check_transform(conn.transform, mid, len(post_idx), path):
+            if conn.decoders is not None:  # they replace the solve and hold the transform
+                if not self.check_decoders(conn, pre_kind, len(post_idx), path):
+                    continue
+            elif not self.check_transform(conn.transform, mid, len(post_idx), path):
                 continue
-            if conn.decoders is not None:
-                self.check_decoders(conn, pre_kind, len(post_idx), path)
             if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
                 self.err("NS214", "solver.weights needs an ensemble on both ends", path + ("solver", "weights"))
             if conn.learning is not None:
@@ -428,23 +429,24 @@ class Checker:
                 ok = False
         return ok
 
-    def check_decoders(self, conn: m.Connection, pre_kind: str, out: int, path: tuple) -> None:
+    def check_decoders(self, conn: m.Connection, pre_kind: str, out: int, path: tuple) -> bool:
         """Given decoders replace the solve of a decoded connection: (out, n_pre), the transform in them."""
         dpath = path + ("decoders",)
         pre = m.parse_ref(conn.from_)[0]
         if pre_kind != "ensembles" or m.is_neurons(conn.from_) or m.is_neurons(conn.to) or conn.solver.weights:
             self.err("NS248", "decoders are given only to a decoded connection from an ensemble", dpath,
                      "from 'ensemble' or 'ensemble[index]' into a value (not '.neurons', not solver.weights)")
-            return
+            return False
         if conn.transform is not None:
             self.err("NS248", "given decoders hold the transform already (as --save-learned saves them)",
                      path + ("transform",), "remove the transform, or fold it into the decoders")
-            return
+            return False
         arr = self.load_array(conn.decoders, dpath)
         want = (out, self.spec.ensembles[pre].n_neurons)
         if arr is not None and arr.shape != want:
             self.err("NS248", f"decoders of shape {list(arr.shape)}, the connection needs {list(want)} "
                      f"({out} values out of {want[1]} neurons of '{pre}')", dpath + ("file",))
+        return arr is not None and arr.shape == want
 
     def check_transform(self, tr: Any, mid: int, out: int, path: tuple) -> bool:
         tpath = path + ("transform",)
