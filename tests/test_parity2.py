@@ -100,6 +100,13 @@ def test_neuron_subset_probe_is_the_filtered_columns(neurons_cpu):
     assert np.allclose(d["an3"], want, atol=1e-9)
 
 
+def test_neuron_connections_survive_an_artifact_round_trip(neurons_cpu, tmp_path):
+    art, d, _, _ = neurons_cpu
+    art.save(tmp_path / "a")
+    again = nspec.open(tmp_path / "a").simulator().run(0.2)
+    assert all(np.array_equal(again[k], d[k]) for k in d)
+
+
 def test_torch_matches_cpu_on_neuron_connections(neurons_cpu):
     pytest.importorskip("torch")
     _, d, _, _ = neurons_cpu
