@@ -336,3 +336,13 @@ def test_robot_loop_records_sample_every_at_its_period(tmp_path):
     assert a.shape == (55, 1) and slow.shape == (5, 1)
     assert np.array_equal(slow, a[9::10])  # network steps 10, 20, ...
     assert np.allclose(res.data["probe:slow.t"], res.data["t"][9::10])
+
+
+# -- lint on neuron-level connections ------------------------------------------------------------
+def test_lint_does_not_guess_what_neuron_connections_deliver():
+    """No W101 solve for a map on activities, no W102 for neurons driven through their currents."""
+    from nspec.lint import Settings, lint_spec
+
+    spec = NEURONS.replace("neuron: relu, intercepts: {uniform: [-1, -0.5]}", "intercepts: {uniform: [0.9, 0.95]}")
+    codes = [(d.code, d.path) for d in lint_spec(nspec.loads(spec, path="spec.yaml"), Settings())]
+    assert not [c for c in codes if c[0] in ("W101", "W106") or c == ("W102", "ensembles.b")], codes

@@ -307,7 +307,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
     params = dict(ctx.graph.params)
     incoming: dict[str, list] = {}
     for c, _ in _spec_connections(ctx):
-        if c.post in ens and c.weights is None and not c.post_neurons:
+        if c.post in ens and (c.weights is None or c.post_neurons):
             incoming.setdefault(c.post, []).append(c)
     loops = {name: _self_loop(ctx, ens[name], incoming.get(name, [])) for name in ens}
     bounds: dict[str, np.ndarray | None] = {}
@@ -330,7 +330,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
         for c in incoming.get(name, []):
             if c.pre == name:
                 continue
-            vals = None if c.from_ensemble or c.function is not None else _source_series(ctx, c.pre)
+            vals = None if c.from_ensemble or c.function is not None or c.post_neurons else _source_series(ctx, c.pre)
             if vals is None:
                 return None
             vals = vals if c.pre_index is None else vals[:, list(c.pre_index)]
@@ -343,7 +343,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
             for c in incoming.get(name, []):
                 if loops[name] is not None and c.pre == name:
                     continue  # bounded below, as a loop
-                if c.learned or c.pre_neurons:  # what PES will learn, or activities times a map: not derived
+                if c.learned or c.pre_neurons or c.post_neurons:  # PES, activities, currents: not derived
                     total = None
                     break
                 if c.from_ensemble:
