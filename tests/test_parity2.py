@@ -130,14 +130,18 @@ def test_decoded_value_into_neurons_is_placed_transform_times_decoders():
 def test_loihi_runs_neuron_connections_between_chip_ensembles():
     spec = NEURONS.replace('  - {from: u, to: "b.neurons[1:3]", name: ub, transform: [[0.2], [0.3]], synapse: null}\n',
                            "").replace("neuron: relu", "neuron: lif")
-    d = compiled(spec, "loihi").simulator().run(0.1)
-    assert d["an"].shape == (100, 6) and d["an3"].shape == (100, 3) and d["bn"].shape == (100, 4)
-    assert d["an"].sum() > 0 and np.all(np.isfinite(d["out"]))
+    d = compiled(spec, "loihi").simulator().run(0.3)
+    assert d["an"].shape == (300, 6) and d["an3"].shape == (300, 3) and d["bn"].shape == (300, 4)
+    assert d["an"].sum() > 0
+    # the chip's readout of T . a, in fixed point, reaches the host one step later than on cpu
+    want = lowpass(d["an"] @ T_OUT.T, 0.01)
+    assert np.allclose(d["out"][1:], want[:-1], atol=2e-3 * np.abs(want).max())
 
 
 def test_loihi_refuses_host_values_into_neuron_currents():
     with pytest.raises(NSpecError) as e:
-        compiled(NEURONS.replace("neuron: relu", "neuron: lif").replace("synapse: 0.01}\n  - {from: u", "synapse: null}\n  - {from: u"), "loihi")
+        spec = NEURONS.replace("neuron: relu", "neuron: lif")  # one synapse into b (a block has one filter)
+        compiled(spec.replace("synapse: 0.01}\n  - {from: u", "synapse: null}\n  - {from: u"), "loihi")
     assert [(d.code, d.loc.line) for d in e.value.diagnostics] == [("NS401", 16)]
 
 

@@ -418,7 +418,7 @@ class Checker:
                      path + ("solver", "weights"), "a '.neurons' connection applies its transform as weights")
             ok = False
         if conn.learning is not None and post_n:
-            self.err("NS247", "PES into neuron currents ('to: ....neurons') is not supported", path + ("to",),
+            self.err("NS247", f"PES into neuron currents ('{conn.to}') is not supported", path + ("to",),
                      "learn into a decoded value ('to: name' or 'to: name[index]')")
             ok = False
         elif conn.learning is not None and pre_n:
@@ -619,7 +619,7 @@ class Checker:
             role = "a source" if kind in SOURCES else "a destination"
             hit = self.resolve(probe.of, path, everything, role, neurons_ok=True)
             if hit and m.is_neurons(probe.of) and probe.kind == "input":
-                self.err("NS249", f"'input' probes read an ensemble's decoded input, not its neurons",
+                self.err("NS249", "'input' probes read an ensemble's decoded input, not its neurons",
                          ("probes", name, "kind"), "valid for '.neurons': output (the activities), spikes, "
                          f"voltage; or probe 'of: {target}' with kind input")
             elif hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
