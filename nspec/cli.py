@@ -344,15 +344,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     learned = _learned_file(args.save_learned, sim)  # refused before running when there is nothing to save
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))
-    if learned:
-        arrays = sim.learned()
-        print(f"wrote {out.write(learned, lambda f: np.savez(f, **arrays))} ({len(arrays)} learned connection(s))")
+    arrays = sim.learned() if learned else {}
+    saved = out.write(learned, lambda f: np.savez(f, **arrays)) if learned else None
     written = _probe_figures(art, data, kinds, overlays, fmt, figures, out)
     print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
     rates = sim.layer_rates() if hasattr(sim, "layer_rates") else {}
     if rates:
         print("mean firing rate per layer: " + ", ".join(f"{k} {v:.1f} Hz" for k, v in rates.items()))
     print(f"wrote {out.root / 'probes.npz'}" + (f" and {len(written)} figure(s) ({fmt})" if written else ""))
+    if saved is not None:
+        print(f"wrote {saved}: the learned decoders of {', '.join(arrays)}")
     if len(data) == 1:
         print("note: the spec has no probes, so nothing was recorded", file=sys.stderr)
     return EXIT_OK
