@@ -164,3 +164,14 @@ def test_the_ns401_note_gives_the_tables_reason():
         nspec.compile(nspec.loads(SPEC.replace("NEURON", "lif_rate"), path="k.yaml"), "loihi", cache=False)
     notes = " ".join(e.value.diagnostics[0].notes)
     assert "no rate neurons" in notes and "loihi_lif" in notes
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_op_table_and_layer_kernels_agree(target):
+    """A layer op the op table accepts is one the target's LAYER_KERNELS can plan (or declares it refuses)."""
+    from nspec.ir.layers import LayerOp
+
+    ops, kernels = caps(target).ops, targets.get(target).LAYER_KERNELS
+    layer_ops = {n for n in ops.supported() if issubclass(OP_TYPES[n], LayerOp)}
+    assert layer_ops <= kernels.supported()
+    assert all(kernels.refusal(n) for n in layer_ops - kernels.supported())
