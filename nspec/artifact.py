@@ -23,6 +23,7 @@ import numpy as np
 from . import __version__, ir, outputs
 from .diagnostics import Collector, NSpecError
 from .ir.serialize import graph_to_data
+from .kinds.synapses import kind_of
 from .passes import Context, PassLog, run_pipeline
 
 FORMAT_VERSION = 1
@@ -201,6 +202,15 @@ def _check_capabilities(graph: ir.Graph, target: str, caps, sources: dict[str, s
         if e.neuron.kind not in caps.neuron_types:
             out.add("NS401", f"target '{target}' has no {e.neuron.kind} neurons", e.loc, e.path,
                     ["valid: " + ", ".join(sorted(caps.neuron_types))])
+    from . import targets
+
+    synapses = getattr(targets.get(target), "SYNAPSE_KERNELS", None)  # the capability pass will own this
+    for c in graph.of_type(ir.Connection):
+        kind = kind_of(c.synapse)
+        if synapses is not None and kind is not None and kind[0] not in synapses:
+            why = synapses.refusals.get(kind[0], "no kernel for it")
+            out.add("NS401", f"target '{target}' has no {kind[0]} synapses: {why}", c.loc, c.path,
+                    ["valid: " + ", ".join(sorted(synapses.supported()))])
     if graph.of_type(ir.PES) and "pes" not in caps.learning_rules:
         r = graph.of_type(ir.PES)[0]
         out.add("NS401", f"target '{target}' cannot learn with PES", r.loc, r.path)

@@ -97,6 +97,9 @@ CODES: dict[str, str] = {
     "NS242": "unknown metric",
     "NS243": "confidence interval from fewer than 5 seeds (warning)",
     "NS244": "no confidence interval: a single seed (warning)",
+    "NS255": "unknown synapse kind",
+    "NS256": "invalid synapse parameters",
+    "NS257": "synapse kind not allowed here",
     # NS3xx: lowering and passes
     "NS300": "internal IR verification failure",
     "NS301": "decoder solve failed",

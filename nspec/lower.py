@@ -170,7 +170,7 @@ class Lowering:
                 name=name, pre=pre, pre_size=pre_size, post=post, post_size=post_size, mid_size=mid,
                 from_ensemble=pre_kind == "ensembles", pre_index=pre_index, post_index=post_index,
                 function=c.function, transform=self.transform(c.transform, mid, out),
-                synapse=self.tau(c.synapse), solver=solver, learned=c.learning is not None,
+                synapse=self.synapse(c.synapse), solver=solver, learned=c.learning is not None,
                 **self.where(path),
             ))
             if c.learning is not None:
@@ -198,9 +198,20 @@ class Lowering:
 
     @staticmethod
     def tau(s: Any) -> float | None:
+        """A lowpass's tau (probes and PES pre-synapses are lowpass only, see check.py)."""
         if s is None:
             return None
         return float(s.lowpass) if isinstance(s, m.Lowpass) else float(s)
+
+    @staticmethod
+    def synapse(s: Any) -> float | ir.Synapse | None:
+        """A connection's synapse: a lowpass stays its tau (a float), any other kind is (kind, params)."""
+        kind = m.synapse_kind(s)
+        if kind is None or kind[0] == "lowpass":
+            return Lowering.tau(s)
+        name, params = kind
+        return ir.Synapse(kind=name, params=tuple(
+            (p, tuple(map(float, v)) if isinstance(v, list) else float(v)) for p, v in params.items()))
 
     def probes(self) -> None:
         for name, p in self.spec.probes.items():

@@ -1,6 +1,6 @@
 """nspec's intermediate representation: frozen ops over named signals."""
 
-from .connection import Connection, Solver
+from .connection import Connection, Solver, Synapse
 from .core import OP_TYPES, Graph, Op, Signal, frozen_array, op_fields
 from .ensemble import Dist, Ensemble, Neuron, Projection
 from .io import Sink, Source
@@ -11,5 +11,5 @@ from .probe import Probe
 
 __all__ = [
     "OP_TYPES", "Connection", "Dist", "Ensemble", "Graph", "Neuron", "Node", "Op", "PES", "Probe",
-    "Projection", "Signal", "Sink", "Solver", "Source", "frozen_array", "op_fields",
+    "Projection", "Signal", "Sink", "Solver", "Source", "Synapse", "frozen_array", "op_fields",
 ]

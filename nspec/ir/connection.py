@@ -7,6 +7,12 @@ Full weights:     u = W . a  into the post ensemble's neuron currents,
 Delivery:         post[post_index] += u                      (synapse: null, same step)
                   y <- c.y + (1 - c).u, post[post_index] += y (lowpass tau, c = exp(-dt/tau);
                   the synapse delays by one step)
+                  y = Cs.x + Ds.u, x <- A.x + B.u, post[post_index] += y
+                                                              (any other synapse kind: its
+                  discrete state space, see nspec.kinds.synapses; also one step late)
+
+``synapse`` is None (same step), a float (a lowpass's tau: the spec's own
+shorthand, read as such by every target) or a :class:`Synapse` (kind, params).
 """
 
 from __future__ import annotations
@@ -25,6 +31,15 @@ class Solver:
     method: str = "cholesky"
 
 
+@dataclass(frozen=True, slots=True)
+class Synapse:
+    """A synapse of a registered kind other than lowpass: ``params`` as (name, value) pairs,
+    a value a float or a tuple of floats (an lti's num and den)."""
+
+    kind: str
+    params: tuple[tuple[str, float | tuple[float, ...]], ...]
+
+
 @op
 class Connection(Op):
     pre: str  # object name
@@ -37,7 +52,7 @@ class Connection(Op):
     post_index: tuple[int, ...] | None = None
     function: str | None = None
     transform: np.ndarray | None = None  # (len(post_index), mid); None: identity
-    synapse: float | None = 0.005
+    synapse: float | Synapse | None = 0.005  # see the module docstring
     solver: Solver = Solver()
     learned: bool = False  # a PES op updates this connection's decoders
     decoders: np.ndarray | None = None  # (mid, n_pre) after the NEF build

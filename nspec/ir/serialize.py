@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 
 from ..diagnostics import SourceLoc
-from .connection import Solver
+from .connection import Solver, Synapse
 from .core import OP_TYPES, Graph, Signal
 from .ensemble import Dist, Neuron, Projection
 
-VALUE_TYPES: dict[str, type] = {c.__name__: c for c in (Graph, Signal, Neuron, Dist, Projection, Solver, SourceLoc)}
+VALUE_TYPES: dict[str, type] = {c.__name__: c for c in (Graph, Signal, Neuron, Dist, Projection, Solver, Synapse, SourceLoc)}
 MAX_DEPTH = 64  # deeper than any graph nspec writes
 
 

@@ -13,7 +13,7 @@ from collections import Counter
 
 import numpy as np
 
-from .connection import Connection
+from .connection import Connection, Synapse
 from .core import Graph, Op
 from .ensemble import Ensemble
 from .io import Sink, Source
@@ -125,6 +125,26 @@ def _check_connection(c: Connection, ops: dict[str, Op]) -> None:
         raise VerifyError(f"{c.name}: weights {c.weights.shape} do not map {n_pre} neurons to {post.n_neurons}")
     if c.weights is not None and not np.all(np.isfinite(c.weights)):
         raise VerifyError(f"{c.name}: weights are not finite")
+    _check_synapse(c)
+
+
+def _check_synapse(c: Connection) -> None:
+    """A lowpass's tau is positive; any other synapse is a registered kind with its own params, all finite."""
+    from ..kinds.synapses import SYNAPSES
+
+    s = c.synapse
+    if isinstance(s, Synapse):
+        names = tuple(p for p, _ in s.params)
+        if s.kind not in SYNAPSES or names != tuple(p.name for p in SYNAPSES[s.kind].params):
+            raise VerifyError(f"{c.name}: synapse {s.kind!r} with params {names} is not a registered kind")
+        values = [v for _, v in s.params]
+        flat = [x for v in values for x in (v if isinstance(v, tuple) else (v,))]
+        if not all(isinstance(x, float) and np.isfinite(x) for x in flat):
+            raise VerifyError(f"{c.name}: synapse params are not finite")
+        if SYNAPSES[s.kind].check(dict(s.params)):
+            raise VerifyError(f"{c.name}: synapse params are not valid for {s.kind}")
+    elif s is not None and not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0 < s < np.inf):
+        raise VerifyError(f"{c.name}: lowpass tau {s!r} is not a positive number")
 
 
 def same_step_edges(g: Graph) -> dict[str, set[str]]:

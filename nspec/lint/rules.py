@@ -56,7 +56,7 @@ def decoding_error(ctx: Context):
     ens = {e.name: e for e in ctx.graph.of_type(ir.Ensemble)}
     params = dict(ctx.graph.params)
     for c, spec_conn in _spec_connections(ctx):
-        if not c.from_ensemble or c.learned:
+        if not c.from_ensemble or c.learned or isinstance(c.synapse, ir.Synapse):  # noise: lowpass only
             continue
         e = ens[c.pre]
         D = nef_build.solve(c, e, ctx.points[e.name], ctx.graph.dt, params, ctx.cache)
@@ -217,7 +217,8 @@ def _self_loop(ctx: Context, e: ir.Ensemble, conns: list[ir.Connection]) -> tupl
     """(R, tau) when the connections from ``e`` back into itself together decode R x (linear, no offset)
     through one lowpass tau; None when there are none, or they are not of that form."""
     loop = [c for c in conns if c.pre == e.name]
-    if not loop or len({c.synapse for c in loop}) != 1 or loop[0].synapse is None or loop[0].synapse <= 0:
+    if (not loop or len({c.synapse for c in loop}) != 1 or loop[0].synapse is None
+            or isinstance(loop[0].synapse, ir.Synapse) or loop[0].synapse <= 0):
         return None
     R = np.zeros((e.dimensions, e.dimensions))
     for c in loop:
@@ -331,7 +332,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
             if c.pre == name:
                 continue
             vals = None if c.from_ensemble or c.function is not None else _source_series(ctx, c.pre)
-            if vals is None:
+            if vals is None or isinstance(c.synapse, ir.Synapse):  # series through a lowpass only
                 return None
             vals = vals if c.pre_index is None else vals[:, list(c.pre_index)]
             total += _lowpass(_placed(c, vals, ens[name].dimensions), c.synapse, HORIZON[1] - HORIZON[0])
@@ -438,7 +439,8 @@ def short_synapse(ctx: Context):
     dt = ctx.ls.spec.dt
 
     def tau(s):
-        return s.lowpass if isinstance(s, m.Lowpass) else s
+        kind = m.synapse_kind(s)
+        return None if kind is None else kind[1].get("tau")  # lowpass and alpha have a tau
 
     found = [(("connections", i, "synapse"), tau(c.synapse)) for i, c in enumerate(ctx.ls.spec.connections)]
     found += [(("probes", n, "synapse"), tau(p.synapse)) for n, p in ctx.ls.spec.probes.items()]

@@ -559,6 +559,17 @@ class Checker:
                 self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
                          ("probes", name, "kind"))
 
+    def check_lowpass_filters(self) -> None:
+        """Probes and PES pre-synapses filter with a lowpass; the other synapse kinds are for connections."""
+        found = [(("probes", n, "synapse"), p.synapse) for n, p in self.spec.probes.items()]
+        found += [(("connections", i, "learning", "pre_synapse"), c.learning.pre_synapse)
+                  for i, c in enumerate(self.spec.connections) if c.learning is not None]
+        for path, s in found:
+            kind = m.synapse_kind(s)
+            if kind is not None and kind[0] != "lowpass":
+                self.err("NS257", f"a {path[-1]} filters with a lowpass, not {kind[0]}", path,
+                         "valid: a number (the lowpass's tau), {lowpass: tau} or null")
+
     def check_loops(self) -> None:
         """Every cycle of same-step (synapse: null) edges is an algebraic loop."""
         edges: dict[str, list[tuple[str, tuple]]] = {}
@@ -601,5 +612,6 @@ class Checker:
         self.check_connections()
         self.check_time_functions()
         self.check_probes()
+        self.check_lowpass_filters()
         self.check_loops()
         return self.facts, self.out

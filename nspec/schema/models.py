@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Optional, Union
 
 from pydantic import (
     AfterValidator,
@@ -27,11 +27,13 @@ from pydantic import (
     Tag,
     ValidationInfo,
     WithJsonSchema,
+    create_model,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
 
 from .. import expr
+from ..kinds.synapses import SYNAPSES
 
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # used with fullmatch ($ would allow a trailing newline)
 REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*$")
@@ -396,11 +398,55 @@ class Output(Base):
     dimensions: Dimensions
 
 
-class Lowpass(Base):
-    lowpass: Positive
+# --------------------------------------------------------------------------- synapses
+# One model per registered synapse kind (nspec.kinds.synapses), made from its params:
+# {kind: value} for a kind of one parameter, {kind: {param: value, ...}} otherwise.
+# A number is a lowpass's tau; null is no synapse (same step).
+
+SYNAPSE_PARAM_TYPES = {"positive": Positive, "coefficients": Annotated[list[Number], Field(min_length=1)]}
 
 
-Synapse = Union[Positive, Lowpass, None]
+def synapse_kind(s: Any) -> tuple[str, dict] | None:
+    """(kind, params) of a spec synapse value; None for null."""
+    if s is None:
+        return None
+    if not isinstance(s, BaseModel):
+        return "lowpass", {"tau": float(s)}
+    (name,) = type(s).model_fields
+    value = getattr(s, name)
+    params = SYNAPSES[name].params
+    return name, value.model_dump() if isinstance(value, BaseModel) else {params[0].name: value}
+
+
+def _synapse_model(kind) -> type[Base]:
+    title = kind.name.title().replace("_", "")
+    if len(kind.params) == 1:
+        value = SYNAPSE_PARAM_TYPES[kind.params[0].type]
+    else:
+        value = create_model(f"{title}Params", __base__=Base,
+                             **{p.name: (SYNAPSE_PARAM_TYPES[p.type], ...) for p in kind.params})
+
+    def check(self):
+        for param, message, note in kind.check(synapse_kind(self)[1]):
+            raise PydanticCustomError("NS256", f"{kind.name} synapse: {param}: {message}", {"notes": [note]})
+        return self
+
+    return create_model(title, __base__=Base, __validators__={"check": model_validator(mode="after")(check)},
+                        **{kind.name: (value, ...)})
+
+
+SYNAPSE_MODELS = {k.name: _synapse_model(k) for k in SYNAPSES.values()}
+Lowpass = SYNAPSE_MODELS["lowpass"]
+Synapse = Optional[Annotated[
+    Union[tuple([Annotated[Positive, Tag("number")]]
+                + [Annotated[M, Tag(name)] for name, M in SYNAPSE_MODELS.items()])],
+    Discriminator(
+        _single_key(tuple(SYNAPSE_MODELS), "number"),
+        custom_error_type="NS255",
+        custom_error_message="a synapse is a number (a lowpass's tau, seconds), null (same step) or one of "
+        + ", ".join(f"{{{name}: ...}}" for name in SYNAPSE_MODELS),
+    ),
+]]
 
 
 class Probe(Base):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import Capabilities
+from .synapses import SYNAPSE_KERNELS  # noqa: F401  (read by the capability check)
 
 CAPABILITIES = Capabilities(
     neuron_types=frozenset({"lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu"}),

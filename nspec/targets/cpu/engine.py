@@ -15,7 +15,10 @@ interrupts it:
    nodes and functions, then the level's same-step connections
    as one column-compressed matrix over the buffer (spiking columns visited
    through the spike list);
-4. synapse states take this step's inputs: y <- c y + (1 - c) u;
+4. synapse states take this step's inputs: y <- c y + (1 - c) u for every lowpass
+   (one LOWPASS instruction), y = Cs x + Ds u, x <- A x + B u for each group of
+   synapses of another kind and the same parameters (nspec.kinds.synapses; see
+   synapses.SYNAPSE_KERNELS);
 5. PES moves learned decoders (after this step read them);
 6. probes filter and record.
 
@@ -34,7 +37,8 @@ import scipy.sparse as sp
 from ... import expr
 from .. import check_finite_run
 from ..simulator import F64, SimulatorBase, initial_voltages
-from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
+from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source, Synapse
+from ...kinds.synapses import discretise, kind_of, step_form
 from ...ir.layers import LAYER_OPS, LayerNeuron
 from ...nef import neurons as nef_neurons
 from ...noise import KINDS as NOISE_KINDS, Noise
@@ -100,6 +104,29 @@ class Pools:
 
 def _row(op: int, *args: int) -> list[int]:
     return [op, *map(int, args)] + [0] * (K.WIDTH - 1 - len(args))
+
+
+def _by_synapse_group(conns: list[Connection]) -> list[Connection]:
+    """Connections in graph order, except that those of a synapse kind other than lowpass
+    move to the end, gathered by (kind, params): each group's states are contiguous."""
+    groups: dict[Synapse, list[Connection]] = {}
+    for c in conns:
+        if isinstance(c.synapse, Synapse):
+            groups.setdefault(c.synapse, []).append(c)
+    return [c for c in conns if not isinstance(c.synapse, Synapse)] + [c for cs in groups.values() for c in cs]
+
+
+@dataclass
+class StateSpaceGroup:
+    """Synapses of one (kind, params) other than lowpass: y slots lo .. lo + m, state x (m, n) flat."""
+
+    lo: int
+    m: int
+    x: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    Cs: np.ndarray
+    Ds: float
 
 
 @dataclass
@@ -388,7 +415,8 @@ class Plan:
         syn_entries, y_pos, decay = [], [], []
         self.syn_learned: list[tuple] = []
         self.learned_D: dict[str, tuple[np.ndarray, int]] = {}
-        for c in self.graph.of_type(Connection):
+        groups: dict[Synapse, int] = {}  # synapse -> its number of filtered components
+        for c in _by_synapse_group(self.graph.of_type(Connection)):
             if c.learned:  # the NEF build folded any transform into these decoders
                 D = np.array(c.decoders, dtype=self.dtype)  # the one writable copy PES updates
                 pre_lo = self.layout.offsets[f"{c.pre}.act"][0]
@@ -406,7 +434,10 @@ class Plan:
                 continue
             base = len(y_pos)
             y_pos.extend(target)
-            decay.extend([math.exp(-self.dt / c.synapse)] * len(target))
+            if isinstance(c.synapse, Synapse):
+                groups[c.synapse] = groups.get(c.synapse, 0) + len(target)
+            else:  # a lowpass: the LOWPASS instruction's states, all before the other kinds'
+                decay.extend([math.exp(-self.dt / c.synapse)] * len(target))
             if c.learned:
                 self.syn_learned.append((D, pre_lo, np.arange(base, base + len(target), dtype=INT),
                                          bool(self.spiking[pre_lo])))
@@ -420,6 +451,17 @@ class Plan:
         self.y_pos = np.asarray(y_pos, INT)
         self.y_decay = np.asarray(decay, self.dtype)
         self.syn = Sparse.build(syn_entries, len(y_pos), n_buf, self.dtype, self.spiking)
+        self.state_space = self._plan_state_space(groups, len(decay))
+
+    def _plan_state_space(self, groups: dict[Synapse, int], lo: int) -> list[StateSpaceGroup]:
+        """Synapses of a kind other than lowpass: one group per (kind, params), y slots from ``lo`` on."""
+        out = []
+        for syn, m in groups.items():
+            kind, params = kind_of(syn)
+            A, B, Cs, Ds = step_form(discretise(kind, params, self.dt))
+            out.append(StateSpaceGroup(lo, m, np.zeros(A.shape[0] * m, self.dtype), A, B, Cs, Ds))
+            lo += m
+        return out
 
     def _plan_learning(self) -> None:
         self.learners: list[Learner] = []
@@ -509,8 +551,12 @@ class Plan:
             code.append(accumulate(self.syn, True, u))
         for D, pre_lo, upos, events in self.syn_learned:
             code.append(_row(K.DENSE_OUT, 1, D_off[id(D)], *D.shape, pre_lo, P.i(upos + u), events))
-        if self.y.size:
-            code.append(_row(K.LOWPASS, y, u, P.f(self.y_decay), len(self.y)))
+        if self.y_decay.size:
+            code.append(_row(K.LOWPASS, y, u, P.f(self.y_decay), len(self.y_decay)))
+        for grp in self.state_space:
+            n = len(grp.B)
+            code.append(_row(K.STATE_SPACE, y + grp.lo, u + grp.lo, keep(grp, "x"), grp.m, n, P.f(grp.A),
+                             P.f(grp.B), P.f(grp.Cs), P.f([grp.Ds]), P.f(np.zeros(n))))
         for r in self.learners:
             code.append(_row(K.PES, D_off[id(r.D)], *r.D.shape, keep(r, "trace"), r.pre_lo, P.i(r.err),
                              P.f([r.decay, r.scale])))

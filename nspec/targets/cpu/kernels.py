@@ -221,6 +221,28 @@ def lowpass(y, u, decay):
         u[k] = 0.0
 
 
+@njit(cache=True, nogil=True)
+def state_space(y, u, x, A, B, Cs, Ds, w):
+    """Per synapse k (state x[k n:(k + 1) n]): y[k] = Cs.x + Ds u[k], then x <- A x + B u[k], u[k] <- 0.
+
+    w (n) is scratch for the new state. Flushes as lowpass does (|value| <= TINY -> 0)."""
+    n = B.shape[0]
+    for k in range(y.shape[0]):
+        s = x[k * n:(k + 1) * n]
+        out = Ds * u[k]
+        for i in range(n):
+            out += Cs[i] * s[i]
+        y[k] = out if abs(out) > TINY else 0.0
+        for i in range(n):
+            acc = B[i] * u[k]
+            for j in range(n):
+                acc += A[i, j] * s[j]
+            w[i] = acc
+        for i in range(n):
+            s[i] = w[i] if abs(w[i]) > TINY else 0.0
+        u[k] = 0.0
+
+
 @njit(cache=True, nogil=True, fastmath=FAST)
 def dense_out(buf, D, pre_lo, target, tpos, spikes, n_spikes, events):
     """target[tpos[k]] += sum_j D[k, j] buf[pre_lo + j] (a learned connection's decoders).
@@ -288,7 +310,7 @@ def project(buf, src, dst, d, means, scales):
 # between the pieces of host Python (nodes, layers) a network may have.
 
 WIDTH = 16
-SOURCES, DELIVER, PROJECT, ENSEMBLES, ACCUMULATE, DENSE_OUT, LOWPASS, PES, PROBE, CHECK = range(1, 11)
+SOURCES, DELIVER, PROJECT, ENSEMBLES, ACCUMULATE, DENSE_OUT, LOWPASS, PES, PROBE, CHECK, STATE_SPACE = range(1, 12)
 
 
 @njit(cache=True, nogil=True)
@@ -336,6 +358,10 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
                       c[7] != 0)
         elif op == LOWPASS:  # y, u, decay, n
             lowpass(F[c[1]:c[1] + c[4]], F[c[2]:c[2] + c[4]], F[c[3]:c[3] + c[4]])
+        elif op == STATE_SPACE:  # y, u, x, m, n, A, B, Cs, Ds, scratch
+            m, n = c[4], c[5]
+            state_space(F[c[1]:c[1] + m], F[c[2]:c[2] + m], F[c[3]:c[3] + m * n], F[c[6]:c[6] + n * n].reshape((n, n)),
+                        F[c[7]:c[7] + n], F[c[8]:c[8] + n], F[c[9]], F[c[10]:c[10] + n])
         elif op == PES:  # D, k, n, trace, pre_lo, err, consts (decay, scale)
             k, n = c[2], c[3]
             pes(buf, F[c[1]:c[1] + k * n].reshape((k, n)), F[c[4]:c[4] + n], c[5], I[c[6]:c[6] + k], F[c[7]],

@@ -11,6 +11,7 @@ loaded onto the board: ``board.json``, ``report.html`` and ``resources.json``.
 from __future__ import annotations
 
 from .. import Capabilities
+from .synapses import SYNAPSE_KERNELS  # noqa: F401  (read by the capability check)
 
 CAPABILITIES = Capabilities(
     # lif and spiking_relu run as their chip versions (pass loihi_neurons)

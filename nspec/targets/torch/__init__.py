@@ -14,6 +14,7 @@ device round trip per step.
 from __future__ import annotations
 
 from .. import Capabilities
+from .synapses import SYNAPSE_KERNELS  # noqa: F401  (read by the capability check)
 from ..cpu import pipeline  # noqa: F401 - the same built graph as cpu
 
 CAPABILITIES = Capabilities(

@@ -11,7 +11,8 @@ cpu engine's semantics (nspec/targets/cpu/engine.py) op by op:
 3. the same-step ops run in a topological order of the same-step graph
    (nspec.ir.verify.same_step_edges): input projections, encoding and neuron
    steps, layer ops, host nodes and functions, ``synapse: null`` connections;
-4. synapse states take this step's inputs: y <- c y + (1 - c) u;
+4. synapse states take this step's inputs: y <- c y + (1 - c) u for a lowpass,
+   y = Cs x + Ds u, x <- A x + B u for any other kind (nspec.kinds.synapses);
 5. PES moves learned decoders (after this step read them);
 6. probes filter and record.
 
@@ -35,7 +36,8 @@ from ... import expr
 from .. import check_finite_run
 from ..simulator import SimulatorBase, initial_voltages
 from ...noise import KINDS as NOISE_KINDS, Noise
-from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
+from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source, Synapse
+from ...kinds.synapses import discretise, kind_of, step_form
 from ...ir import layers as L
 from ...ir.verify import same_step_edges
 from . import layers as TL
@@ -141,7 +143,9 @@ class Network(torch.nn.Module):
                 plan.update(provider=c.pre, M=self.T(T.T.copy()), pidx=self._idx(c.pre_index))
                 if c.function is not None:
                     plan["fx"] = expr.parse(c.function, {"x"} | set(self.params))
-        if c.synapse is not None:
+        if isinstance(c.synapse, Synapse):
+            plan["ss"] = tuple(self.T(np.asarray(a, float)) for a in step_form(discretise(*kind_of(c.synapse), self.dt)))
+        elif c.synapse is not None:
             plan["decay"] = math.exp(-self.dt / c.synapse)
         return plan
 
@@ -169,6 +173,8 @@ class Network(torch.nn.Module):
             self.ref[o.name] = torch.zeros_like(self.v[o.name])
             self.layer_rate_sum[o.name] = 0.0
         self.y = {c.name: z(self._out_size(c)) for c in self.synaptic}
+        self.x = {c.name: torch.zeros((B, len(self.conns[c.name]["ss"][1]), self._out_size(c)), dtype=self.dtype,
+                                      device=self.device) for c in self.synaptic if "ss" in self.conns[c.name]}
         self.D = {name: self.T(p["D0"]).expand(B, -1, -1).clone() for name, p in self.conns.items() if "D0" in p}
         self.trace = {r.name: z(r.n_pre) for r in self.pes}
         self.probe_state = {p.name: z(self._probe_size(p)) for p in self.probes}
@@ -275,6 +281,13 @@ class Network(torch.nn.Module):
             y = r / o.scale
         self.sig[o.output] = y
 
+    def _state_space(self, name: str, ss: tuple, u: torch.Tensor) -> None:
+        """y = Cs x + Ds u, then x <- A x + B u; x (batch, n_states, components)."""
+        A, B, Cs, Ds = ss
+        x = self.x[name]
+        self.y[name].copy_(torch.einsum("i,bik->bk", Cs, x) + Ds * u)
+        x.copy_(torch.einsum("ij,bjk->bik", A, x) + B[None, :, None] * u[:, None, :])
+
     @torch.no_grad()
     def forward(self) -> None:
         self._timed()
@@ -294,7 +307,10 @@ class Network(torch.nn.Module):
         for c in self.synaptic:
             p = self.conns[c.name]
             y = self.y[c.name]
-            y.mul_(p["decay"]).add_(self._provide(c, p), alpha=1.0 - p["decay"])
+            if "ss" in p:
+                self._state_space(c.name, p["ss"], self._provide(c, p))
+            else:
+                y.mul_(p["decay"]).add_(self._provide(c, p), alpha=1.0 - p["decay"])
         for r in self.pes:
             decay = math.exp(-self.dt / r.pre_synapse) if r.pre_synapse else 0.0
             tr = self.trace[r.name]
