@@ -159,5 +159,6 @@ def from_validation_error(exc: ValidationError, loaded: Loaded) -> list[Diagnost
             notes.extend(ctx.get("notes", [FINITE_NOTE]))
         else:
             msg = err["msg"]
+            notes.extend(ctx.get("notes", ()))
         out.append(Diagnostic(code, msg, loc, dotted(path) or None, tuple(n for n in notes if n)))
     return out

@@ -86,10 +86,10 @@ def zoh(num, den, dt: float) -> StateSpace:
     from scipy.linalg import expm
     from scipy.signal import tf2ss
 
+    if len(den) == 1:  # a pure gain: no state (scipy's tf2ss would give one dead state)
+        return StateSpace(np.zeros((0, 0)), np.zeros(0), np.zeros(0), float(num[-1] / den[0]))
     A, B, C, D = tf2ss(np.asarray(num, float), np.asarray(den, float))
     n = A.shape[0]
-    if n == 0:
-        return StateSpace(np.zeros((0, 0)), np.zeros(0), np.zeros(0), float(D.item()))
     M = np.zeros((n + 1, n + 1))
     M[:n, :n], M[:n, n:] = A, B
     E = expm(M * dt)
