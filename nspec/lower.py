@@ -18,6 +18,7 @@ from .diagnostics import Collector, Diagnostic, NSpecError
 from .schema import LoadedSpec
 from .schema import models as m
 from .ir import layers as ir_layers
+from .kinds.synapses import SYNAPSES
 from .passes.seed import derive
 from .schema.check import index_length, sample_steps
 from .schema.errors import dotted
@@ -210,6 +211,9 @@ class Lowering:
         if kind is None or kind[0] == "lowpass":
             return Lowering.tau(s)
         name, params = kind
+        tau = SYNAPSES[name].as_lowpass(params)
+        if tau is not None:
+            return float(tau)
         return ir.Synapse(kind=name, params=tuple(
             (p, tuple(map(float, v)) if isinstance(v, list) else float(v)) for p, v in params.items()))
 

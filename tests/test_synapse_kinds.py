@@ -199,3 +199,83 @@ def test_alpha_matches_nengo_filt_one_step_late():
     v, u = run(spec("{alpha: 0.007}"), "cpu")
     y = nengo.synapses.Alpha(0.007).filt(u, dt=DT, y0=0)
     np.testing.assert_allclose(v[1:], y[:-1], rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- lti
+
+LTI_SYSTEMS = [  # (num, den): third order, biproper (a passthrough D), a resonance, a pure gain
+    ([1.0], [1e-6, 3e-4, 0.03, 1.0]),
+    ([0.5, 3.0], [0.01, 1.0]),
+    ([2.0, 0.0, 1e4], [1.0, 40.0, 1e4]),
+    ([2.0], [1.0]),
+]
+
+
+def lti(num, den) -> str:
+    return "{lti: {num: %s, den: %s}}" % (list(num), list(den))
+
+
+@pytest.mark.parametrize("num, den", LTI_SYSTEMS)
+def test_lti_discretisation_matches_scipy_zoh(num, den):
+    ss = discretise("lti", {"num": tuple(num), "den": tuple(den)}, DT)
+    assert ss.n_states == len(den) - 1
+    if ss.n_states == 0:
+        assert ss.D == num[0] / den[0]
+        return
+    Ad, Bd, Cd, Dd, _ = cont2discrete(tf2ss(num, den), DT, method="zoh")
+    for got, want in ((ss.A, Ad), (ss.B, Bd.ravel()), (ss.C, Cd.ravel()), (ss.D, Dd.item())):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+def delivered(num, den, u) -> np.ndarray:
+    """What a connection delivers: the discrete filter of u, one step after Nengo's step gives it
+    (a strictly proper filter's step advances its input one step, which the delay takes back)."""
+    b, a = scipy_zoh(num, den)
+    y = lfilter(b, a, u, axis=0)
+    if len(num) < len(den):
+        return y
+    return np.concatenate([np.zeros((1,) + u.shape[1:]), y[:-1]])
+
+
+@pytest.mark.parametrize("target", ["cpu", pytest.param("torch", marks=pytest.mark.skipif(
+    not HAS_TORCH, reason="torch not installed"))])
+@pytest.mark.parametrize("num, den", LTI_SYSTEMS)
+def test_lti_connection_delivers_the_scipy_filter_of_its_input(target, num, den):
+    v, u = run(spec(lti(num, den)), target)
+    np.testing.assert_allclose(v, delivered(num, den, u), rtol=0, atol=1e-12)
+
+
+def test_lti_equal_to_a_lowpass_is_lowered_as_one_and_runs_on_loihi():
+    from nspec.lower import lower
+
+    text = spec(lti([1.0], [0.02, 1.0]))
+    conn = next(c for c in lower(nspec.loads(text, path="syn.yaml")).ops if c.name.startswith("c0_"))
+    assert conn.synapse == 0.02
+    nspec.compile(nspec.loads(text, path="syn.yaml"), target="loihi")  # no NS401
+
+
+def test_loihi_refuses_a_general_lti_at_the_connection_line():
+    with pytest.raises(NSpecError) as info:
+        nspec.compile(nspec.loads(spec(lti([1.0], [1e-4, 0.02, 1.0])), path="syn.yaml"), target="loihi")
+    assert codes(info.value) == [("NS401", 9)]
+
+
+@pytest.mark.parametrize("num, den, code", [
+    ([1.0], [0.0, 1.0], "NS256"),          # leading den coefficient 0
+    ([1.0, 2.0, 3.0], [1.0, 2.0], "NS256"),  # improper
+    ([], [1.0], "NS114"),                  # no coefficients
+    ([1.0], [1.0, ".inf"], "NS218"),       # not finite
+])
+def test_lti_validation_at_the_line(num, den, code):
+    assert load_error(spec(lti(num, den).replace("'", ""))) == [(code, 9)]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("nengo") is None, reason="nengo not installed")
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # nengo's own use of numpy.core
+@pytest.mark.parametrize("num, den", LTI_SYSTEMS[:3])
+def test_lti_matches_nengo_linear_filter_one_step_late(num, den):
+    import nengo
+
+    v, u = run(spec(lti(num, den)), "cpu")
+    y = nengo.synapses.LinearFilter(num, den).filt(u, dt=DT, y0=0)
+    np.testing.assert_allclose(v[1:], y[:-1], rtol=0, atol=1e-12)

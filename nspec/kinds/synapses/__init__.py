@@ -9,7 +9,9 @@ component of a connection's output u. A kind declares
 - optionally a closed-form discretisation (``discrete``), which must equal the
   zero-order hold of H(s) (lowpass's reproduces c = exp(-dt/tau) to the bit);
 - optionally ``check``: what the spec value must satisfy beyond its types,
-  as (param, message, note) problems, reported at the spec line.
+  as (param, message, note) problems, reported at the spec line;
+- optionally ``as_lowpass``: the tau of the lowpass that its params make it,
+  if any (lowering then gives the lowpass, which every target runs).
 
 Discrete time (zero-order hold, as Nengo's LinearFilter with analog=True):
 
@@ -69,6 +71,7 @@ class SynapseKind:
     transfer: Callable[[Params], tuple[tuple[float, ...], tuple[float, ...]]]  # (num, den) of H(s)
     discrete: Callable[[Params, float], StateSpace] | None = None  # closed form of zoh(transfer, dt)
     check: Callable[[Params], list[tuple[str, str, str]]] = field(default=lambda p: [])
+    as_lowpass: Callable[[Params], float | None] = field(default=lambda p: None)  # tau of an equal lowpass
     doc: str = ""
 
 
