@@ -231,8 +231,8 @@ def _check_built(directory: Path, graph) -> None:
         if isinstance(o, ir.Probe) and o.sample_every is not None and not 1 <= o.sample_every < 2 ** 62:
             raise bad(o, "sample_every", "sample_every must be a whole number of steps, at least 1")
         for field in ("synapse", "pre_synapse"):
-            tau = getattr(o, field, None)
-            if tau is not None and not tau > 0:
+            tau = getattr(o, field, None)  # an ir.Synapse (another kind) is checked by the verifier
+            if tau is not None and not isinstance(tau, ir.Synapse) and not tau > 0:
                 raise bad(o, field, "a synapse time constant must be > 0 (or null)")
 
 

@@ -279,3 +279,43 @@ def test_lti_matches_nengo_linear_filter_one_step_late(num, den):
     v, u = run(spec(lti(num, den)), "cpu")
     y = nengo.synapses.LinearFilter(num, den).filt(u, dt=DT, y0=0)
     np.testing.assert_allclose(v[1:], y[:-1], rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- artifacts
+
+
+def _saved(tmp_path):
+    art = nspec.compile(nspec.loads(spec("{alpha: 0.01}"), path="syn.yaml"))
+    return art, art.save(tmp_path / "art")
+
+
+def test_an_artifact_keeps_its_synapse_kind(tmp_path):
+    art, d = _saved(tmp_path)
+    np.testing.assert_array_equal(nspec.open(d).simulator().run(0.1)["v"], art.simulator().run(0.1)["v"])
+
+
+@pytest.mark.parametrize("change", [("kind", "bandpass"), ("tau", -0.01), ("tau", 0.0), ("tau", "x")])
+def test_a_tampered_synapse_in_an_artifact_is_ns302(tmp_path, change):
+    import json
+
+    _, d = _saved(tmp_path)
+    manifest = json.loads((d / "manifest.json").read_text())
+
+    def edit(o):
+        if isinstance(o, dict):
+            if o.get("$type") == "Synapse":
+                if change[0] == "kind":
+                    o["kind"] = change[1]
+                else:
+                    o["params"]["$tuple"][0]["$tuple"][1] = change[1]
+            for v in o.values():
+                edit(v)
+        elif isinstance(o, list):
+            for v in o:
+                edit(v)
+
+    edit(manifest)
+    (d / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(NSpecError) as info:
+        nspec.open(d)
+    assert [c for c, _ in codes(info.value)] == ["NS302"]

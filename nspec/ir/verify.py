@@ -129,22 +129,22 @@ def _check_connection(c: Connection, ops: dict[str, Op]) -> None:
 
 
 def _check_synapse(c: Connection) -> None:
-    """A lowpass's tau is positive; any other synapse is a registered kind with its own params, all finite."""
+    """A synapse of a kind other than lowpass: a registered kind with its params, each of its type, valid."""
     from ..kinds.synapses import SYNAPSES
 
     s = c.synapse
-    if isinstance(s, Synapse):
-        names = tuple(p for p, _ in s.params)
-        if s.kind not in SYNAPSES or names != tuple(p.name for p in SYNAPSES[s.kind].params):
-            raise VerifyError(f"{c.name}: synapse {s.kind!r} with params {names} is not a registered kind")
-        values = [v for _, v in s.params]
-        flat = [x for v in values for x in (v if isinstance(v, tuple) else (v,))]
-        if not all(isinstance(x, float) and np.isfinite(x) for x in flat):
-            raise VerifyError(f"{c.name}: synapse params are not finite")
-        if SYNAPSES[s.kind].check(dict(s.params)):
-            raise VerifyError(f"{c.name}: synapse params are not valid for {s.kind}")
-    elif s is not None and not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0 < s < np.inf):
-        raise VerifyError(f"{c.name}: lowpass tau {s!r} is not a positive number")
+    if not isinstance(s, Synapse):
+        return  # None, or a lowpass's tau (checked where artifacts are read)
+    kind = SYNAPSES[s.kind] if s.kind in SYNAPSES else None
+    if kind is None or tuple(p for p, _ in s.params) != tuple(p.name for p in kind.params):
+        raise VerifyError(f"{c.name}: synapse {s.kind!r} is not a registered kind with these params")
+    for p, (_, v) in zip(kind.params, s.params):
+        values = v if isinstance(v, tuple) else (v,)
+        if not values or not all(isinstance(x, float) and np.isfinite(x) for x in values) \
+                or p.type == "positive" and not (len(values) == 1 and values[0] > 0):
+            raise VerifyError(f"{c.name}: synapse param {p.name} is not a {p.type} value")
+    if kind.check(dict(s.params)):
+        raise VerifyError(f"{c.name}: synapse params are not valid for {s.kind}")
 
 
 def same_step_edges(g: Graph) -> dict[str, set[str]]:
