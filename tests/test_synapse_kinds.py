@@ -265,6 +265,8 @@ def test_loihi_refuses_a_general_lti_at_the_connection_line():
     ([1.0, 2.0, 3.0], [1.0, 2.0], "NS256"),  # improper
     ([], [1.0], "NS114"),                  # no coefficients
     ([1.0], [1.0, ".inf"], "NS218"),       # not finite
+    ([1.0], [1.0] * 34, "NS256"),          # more than 32 states
+    ([1.0], [1e-300, 1.0, 1.0], "NS256"),  # no finite discretisation at dt
 ])
 def test_lti_validation_at_the_line(num, den, code):
     assert load_error(spec(lti(num, den).replace("'", ""))) == [(code, 9)]

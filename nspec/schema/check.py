@@ -16,6 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import expr, files
+from ..kinds.synapses import discretise
 from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
@@ -65,6 +66,12 @@ def sample_steps(sample_every: float | None, dt: float) -> int | None:
         return None
     k = sample_every / dt
     return int(round(k)) if round(k) >= 1 and abs(k - round(k)) <= 1e-9 * max(1.0, k) else None
+
+
+def _finite_discretisation(kind: str, params: dict, dt: float) -> bool:
+    with np.errstate(all="ignore"):
+        ss = discretise(kind, params, dt)
+    return all(np.all(np.isfinite(a)) for a in (ss.A, ss.B, ss.C, ss.D))
 
 
 class Checker:
@@ -559,8 +566,14 @@ class Checker:
                 self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
                          ("probes", name, "kind"))
 
-    def check_lowpass_filters(self) -> None:
-        """Probes and PES pre-synapses filter with a lowpass; the other synapse kinds are for connections."""
+    def check_synapses(self) -> None:
+        """A connection's synapse has a finite discretisation at dt; probes and PES pre-synapses
+        filter with a lowpass (the other synapse kinds are for connections)."""
+        for i, c in enumerate(self.spec.connections):
+            kind = m.synapse_kind(c.synapse)
+            if kind is not None and not _finite_discretisation(*kind, self.spec.dt):
+                self.err("NS256", f"the {kind[0]} synapse has no finite zero-order hold at dt = {self.spec.dt:g}",
+                         ("connections", i, "synapse"), "its coefficients are too far apart in scale")
         found = [(("probes", n, "synapse"), p.synapse) for n, p in self.spec.probes.items()]
         found += [(("connections", i, "learning", "pre_synapse"), c.learning.pre_synapse)
                   for i, c in enumerate(self.spec.connections) if c.learning is not None]
@@ -612,6 +625,6 @@ class Checker:
         self.check_connections()
         self.check_time_functions()
         self.check_probes()
-        self.check_lowpass_filters()
+        self.check_synapses()
         self.check_loops()
         return self.facts, self.out
