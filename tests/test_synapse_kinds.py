@@ -321,3 +321,32 @@ def test_a_tampered_synapse_in_an_artifact_is_ns302(tmp_path, change):
     with pytest.raises(NSpecError) as info:
         nspec.open(d)
     assert [c for c, _ in codes(info.value)] == ["NS302"]
+
+
+NETWORK = """nspec: 1
+name: net
+dt: 0.001
+inputs:
+  u: {function: "sin(2 * pi * t)"}
+ensembles:
+  a: {n_neurons: 50, dimensions: 1}
+  b: {n_neurons: 50, dimensions: 1}
+connections:
+  - {from: u, to: a, synapse: {alpha: 0.004}}
+  - {from: a, to: b, synapse: {lti: {num: [1], den: [1e-5, 0.006, 1]}}}
+  - {from: b, to: b, synapse: {alpha: 0.05}, transform: 0.5}
+  - {from: a, to: b, synapse: 0.01, transform: 0.2}
+probes:
+  b: {of: b, synapse: 0.01}
+  bs: {of: b, kind: spikes}
+"""
+
+
+@pytest.mark.skipif(not HAS_TORCH, reason="torch not installed")
+def test_torch_matches_cpu_on_spiking_ensembles_with_mixed_kinds():
+    """The spiking parity of the torch target (1e-6, float64) holds with alpha, lti and lowpass mixed."""
+    a = nspec.compile(nspec.loads(NETWORK, path="net.yaml")).simulator().run(0.3)
+    b = nspec.compile(nspec.loads(NETWORK, path="net.yaml"), "torch", options={"dtype": "float64"}).simulator().run(0.3)
+    for key in ("b", "bs"):
+        np.testing.assert_allclose(np.asarray(b[key])[0], a[key], rtol=0, atol=1e-6)
+    assert np.asarray(a["bs"]).sum() > 0
