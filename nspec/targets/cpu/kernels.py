@@ -358,10 +358,6 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
                       c[7] != 0)
         elif op == LOWPASS:  # y, u, decay, n
             lowpass(F[c[1]:c[1] + c[4]], F[c[2]:c[2] + c[4]], F[c[3]:c[3] + c[4]])
-        elif op == STATE_SPACE:  # y, u, x, m, n, A, B, Cs, Ds, scratch
-            m, n = c[4], c[5]
-            state_space(F[c[1]:c[1] + m], F[c[2]:c[2] + m], F[c[3]:c[3] + m * n], F[c[6]:c[6] + n * n].reshape((n, n)),
-                        F[c[7]:c[7] + n], F[c[8]:c[8] + n], F[c[9]], F[c[10]:c[10] + n])
         elif op == PES:  # D, k, n, trace, pre_lo, err, consts (decay, scale)
             k, n = c[2], c[3]
             pes(buf, F[c[1]:c[1] + k * n].reshape((k, n)), F[c[4]:c[4] + n], c[5], I[c[6]:c[6] + k], F[c[7]],
@@ -370,5 +366,9 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
             for j in range(c[2], c[2] + c[1]):
                 if not math.isfinite(buf[I[j]]):
                     return False
+        elif op == STATE_SPACE:  # y, u, x, m, n, A, B, Cs, Ds, scratch
+            m, n = c[4], c[5]
+            state_space(F[c[1]:c[1] + m], F[c[2]:c[2] + m], F[c[3]:c[3] + m * n], F[c[6]:c[6] + n * n].reshape((n, n)),
+                        F[c[7]:c[7] + n], F[c[8]:c[8] + n], F[c[9]], F[c[10]:c[10] + n])
     return True
 
