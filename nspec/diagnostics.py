@@ -103,6 +103,9 @@ CODES: dict[str, str] = {
     "NS247": "learning on a neuron-level connection not supported",
     "NS248": "initial learned weights do not fit the connection",
     "NS249": "probe kind not available for neurons",
+    "NS255": "unknown synapse kind",
+    "NS256": "invalid synapse parameters",
+    "NS257": "synapse kind not allowed here",
     # NS3xx: lowering and passes
     "NS300": "internal IR verification failure",
     "NS301": "decoder solve failed",

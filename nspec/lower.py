@@ -21,6 +21,7 @@ from .diagnostics import Collector, Diagnostic, NSpecError
 from .schema import LoadedSpec
 from .schema import models as m
 from .ir import layers as ir_layers
+from .kinds.synapses import SYNAPSES
 from .passes.seed import derive
 from .schema.check import index_length, sample_steps
 from .schema.errors import dotted
@@ -174,7 +175,7 @@ class Lowering:
                 name=name, pre=pre, pre_size=pre_size, post=post, post_size=post_size, mid_size=mid,
                 from_ensemble=pre_kind == "ensembles", pre_index=pre_index, post_index=post_index,
                 function=c.function, transform=self.transform(c.transform, mid, out),
-                synapse=self.tau(c.synapse), solver=solver, learned=c.learning is not None,
+                synapse=self.synapse(c.synapse), solver=solver, learned=c.learning is not None,
                 post_neurons=post_neurons, **self.where(path),
             )
             if c.decoders is not None:  # the solve replaced: (out, n_pre), the transform folded in
@@ -206,9 +207,23 @@ class Lowering:
 
     @staticmethod
     def tau(s: Any) -> float | None:
+        """A lowpass's tau (probes and PES pre-synapses are lowpass only, see check.py)."""
         if s is None:
             return None
         return float(s.lowpass) if isinstance(s, m.Lowpass) else float(s)
+
+    @staticmethod
+    def synapse(s: Any) -> float | ir.Synapse | None:
+        """A connection's synapse: a lowpass stays its tau (a float), any other kind is (kind, params)."""
+        kind = m.synapse_kind(s)
+        if kind is None or kind[0] == "lowpass":
+            return Lowering.tau(s)
+        name, params = kind
+        tau = SYNAPSES[name].as_lowpass(params)
+        if tau is not None:
+            return float(tau)
+        return ir.Synapse(kind=name, params=tuple(
+            (p, tuple(map(float, v)) if isinstance(v, list) else float(v)) for p, v in params.items()))
 
     def probes(self) -> None:
         for name, p in self.spec.probes.items():

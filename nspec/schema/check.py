@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import expr, files
 from ..kinds.neurons import NEURONS
+from ..kinds.synapses import discretise
 from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
@@ -66,6 +67,12 @@ def sample_steps(sample_every: float | None, dt: float) -> int | None:
         return None
     k = sample_every / dt
     return int(round(k)) if round(k) >= 1 and abs(k - round(k)) <= 1e-9 * max(1.0, k) else None
+
+
+def _finite_discretisation(kind: str, params: dict, dt: float) -> bool:
+    with np.errstate(all="ignore"):
+        ss = discretise(kind, params, dt)
+    return all(np.all(np.isfinite(a)) for a in (ss.A, ss.B, ss.C, ss.D))
 
 
 class Checker:
@@ -578,6 +585,23 @@ class Checker:
                 self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
                          ("probes", name, "kind"))
 
+    def check_synapses(self) -> None:
+        """A connection's synapse has a finite discretisation at dt; probes and PES pre-synapses
+        filter with a lowpass (the other synapse kinds are for connections)."""
+        for i, c in enumerate(self.spec.connections):
+            kind = m.synapse_kind(c.synapse)
+            if kind is not None and not _finite_discretisation(*kind, self.spec.dt):
+                self.err("NS256", f"the {kind[0]} synapse has no finite zero-order hold at dt = {self.spec.dt:g}",
+                         ("connections", i, "synapse"), "its coefficients are too far apart in scale")
+        found = [(("probes", n, "synapse"), p.synapse) for n, p in self.spec.probes.items()]
+        found += [(("connections", i, "learning", "pre_synapse"), c.learning.pre_synapse)
+                  for i, c in enumerate(self.spec.connections) if c.learning is not None]
+        for path, s in found:
+            kind = m.synapse_kind(s)
+            if kind is not None and kind[0] != "lowpass":
+                self.err("NS257", f"a {path[-1]} filters with a lowpass, not {kind[0]}", path,
+                         "valid: a number (the lowpass's tau), {lowpass: tau} or null")
+
     def check_loops(self) -> None:
         """Every cycle of same-step (synapse: null) edges is an algebraic loop."""
         edges: dict[str, list[tuple[str, tuple]]] = {}
@@ -620,5 +644,6 @@ class Checker:
         self.check_connections()
         self.check_time_functions()
         self.check_probes()
+        self.check_synapses()
         self.check_loops()
         return self.facts, self.out

@@ -8,11 +8,13 @@ from .. import Capabilities, all_ops, op_table, rules_table
 from .kernels import NEURON_KERNELS
 
 OPS = op_table("cpu", all_ops())
+from .synapses import SYNAPSE_KERNELS
 
 CAPABILITIES = Capabilities(
     ops=OPS,
     neurons=NEURON_KERNELS,
     layer_neurons=NEURON_KERNELS,
+    synapses=SYNAPSE_KERNELS,
     learning_rules=rules_table("cpu", ("pes",)),
     dtypes=("float64", "float32"),
     features=frozenset({"host_nodes", "input_projection", "full_weights"}),

@@ -13,11 +13,13 @@ from __future__ import annotations
 from .. import Capabilities, all_ops, op_table, rules_table
 from ..cpu import CAPABILITIES as HOST  # the host side runs on the cpu engine
 from .passes.loihi_neurons import NEURON_KERNELS
+from .synapses import SYNAPSE_KERNELS
 
 CAPABILITIES = Capabilities(
     ops=op_table("loihi", all_ops()),
     neurons=NEURON_KERNELS,  # on the chip; lif and spiking_relu run as their chip versions (pass loihi_neurons)
     layer_neurons=HOST.neurons,  # layer stacks run on the host
+    synapses=SYNAPSE_KERNELS,
     learning_rules=rules_table("loihi", ("pes",)),
     dtypes=("int",),
     features=frozenset({"host_nodes", "full_weights"}),
