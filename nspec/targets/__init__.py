@@ -21,7 +21,8 @@ from typing import Mapping
 
 from ..kinds import Table
 
-TARGETS = {"cpu": "nspec.targets.cpu", "torch": "nspec.targets.torch", "loihi": "nspec.targets.loihi"}
+TARGETS = {"cpu": "nspec.targets.cpu", "torch": "nspec.targets.torch", "loihi": "nspec.targets.loihi",
+           "ref": "nspec.targets.ref"}
 
 
 @dataclass(frozen=True)
