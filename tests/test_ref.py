@@ -3,10 +3,10 @@
 Tolerances (float64, 300 steps, each probe relative to max(1, its largest |value|)):
 - cpu vs ref, rate mode (every spiking kind swapped for its rate kind): 1e-9;
   spiking (the specs as written): the same spikes (spike probes equal exactly)
-  and 1e-9 on every probe. Both measured <= 3e-13: the engines differ only in the
-  order of float operations (cpu's fastmath sums, its lif clock kept as an
-  exponential), never by a spike in these runs.
-- torch (float64, batch 1) vs ref: the same tolerances, over 100 steps.
+  and 1e-9 on every probe. Measured: 3e-15 (rate), 3e-13 (spiking, lif voltages):
+  the engines differ only in the order of float operations (cpu's fastmath sums,
+  its lif clock kept as an exponential), never by a spike in these runs.
+- torch (float64, batch 1) vs ref: the same tolerances (measured 5e-15, 2e-14).
 - the loihi host side (the cpu engine on the host graph) vs ref on the same feed
   of chip readouts, step by step: 1e-9 on every host output and probe.
 cpu's declared deviations (nspec/targets/cpu/__init__.py) are tested at the end.
@@ -32,7 +32,6 @@ from nspec.targets.ref.engine import Simulator as RefSimulator
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "specs" / "examples"
 STEPS = 300
-TORCH_STEPS = 100  # torch's per-op overhead makes a step slow on the CPU
 TOL = 1e-9
 RATE = {"lif": "lif_rate", "spiking_relu": "relu", "loihi_lif": "lif_rate", "loihi_spiking_relu": "relu"}
 
@@ -178,8 +177,8 @@ def test_torch_matches_ref(graphs, name, mode):
     torch.set_num_threads(1)
 
     g = rate_graph(graphs[name]) if mode == "rate" else graphs[name]
-    got = {k: v[0] if k != "t" else v for k, v in run(TorchSimulator(g, dtype="float64"), g, TORCH_STEPS).items()}
-    assert_close(got, run(RefSimulator(g), g, TORCH_STEPS), g)
+    got = {k: v[0] if k != "t" else v for k, v in run(TorchSimulator(g, dtype="float64"), g).items()}
+    assert_close(got, run(RefSimulator(g), g), g)
 
 
 def test_step_with_changing_host_inputs_matches_cpu(graphs):

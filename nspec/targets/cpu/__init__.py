@@ -1,4 +1,18 @@
-"""The ``cpu`` target: numpy/numba, float64 by default; the reference semantics for every other target."""
+"""The ``cpu`` target: numpy/numba, float64 by default; the fast engine of the semantics ``ref`` states.
+
+Tested against ``ref`` (tests/test_ref.py): in float64, every probe within 1e-9 of
+its scale and the same spikes. It deviates from ``ref`` only as declared here:
+
+- fastmath: the compiled sums (connection matrices, decoders, PES, encoding) run
+  with reassociation and contraction (``kernels.FAST``) so that numba vectorises
+  them; a sum may differ from ``ref``'s by a few ulp of the sum of its |terms|;
+- flush to zero: a lowpass state (synapses, PES traces, probe filters) whose
+  magnitude falls to ``kernels.TINY`` = 1e-30 or below is set to 0, so decaying
+  states never sink into subnormal floats (tens of times slower); each such state
+  differs from ``ref``'s by at most 1e-30;
+- the lif refractory clock is kept as an exponential (``neurons.py``), the same
+  arithmetic rearranged: voltages agree to about 1e-12.
+"""
 
 from __future__ import annotations
 
