@@ -184,11 +184,9 @@ def order(g: Graph) -> list:
     for a, bs in same_step_edges(g).items():
         for b in bs:
             preds[b].add(a)
-    ops = g.by_name()
-    late = (Source, Sink, Probe, PES)
-    same_step = [ops[n] for n in TopologicalSorter(preds).static_order()
-                 if not isinstance(ops[n], late) and not (isinstance(ops[n], Connection) and ops[n].synapse is not None)]
+    ops = [g.by_name()[n] for n in TopologicalSorter(preds).static_order()]
     synaptic = [c for c in g.of_type(Connection) if c.synapse is not None]
+    same_step = [o for o in ops if not isinstance(o, (Source, Sink, Probe, PES)) and o not in synaptic]
     return [*g.of_type(Source), *same_step, *synaptic, *g.of_type(PES), *g.of_type(Probe)]
 
 
@@ -237,18 +235,28 @@ class Simulator(SimulatorBase):
         for o in g.of_type(Source):
             if o.source == "constant":
                 self.sig[o.name] = np.broadcast_to(np.asarray(o.value, float), (o.size,)).copy()
-        spiking = [e.name for e in g.of_type(Ensemble) if e.neuron.spiking]
-        self.state = {e.name: _initial_state(e, e.n_neurons, np.random.SeedSequence(e.seed).spawn(5)[4],
-                                             seed, 0, spiking.index(e.name) if e.name in spiking else 0)
-                      for e in g.of_type(Ensemble)}  # (stream 4 of the ensemble's seed: the cpu engine's)
-        for k, o in enumerate(g.of_type(L.LayerNeuron)):
-            self.state[o.name] = _initial_state(o, o.size, o.seed, seed, 1, k)
+        self.state = self._neuron_states(seed)
         self.rate_sum = {o.name: 0.0 for o in g.of_type(L.LayerNeuron)}
         self.M = {c.name: np.array(c.decoders, float) if c.learned else self._built_weights(c)
                   for c in g.of_type(Connection)}
         self.y = {c.name: np.zeros(_out_size(c)) for c in self.synaptic}
         self.trace = {r.name: np.zeros(r.n_pre) for r in g.of_type(PES)}
         self.probed = {p.name: np.zeros(_size(p)) for p in self.probe_ops}
+
+    def _neuron_states(self, seed: int | None) -> dict[str, dict]:
+        """Each ensemble's and neuron layer's state (its kind's initial_state): voltages U(0, 1) drawn as the
+        cpu engine draws them, from the op's seed; after reset(seed), from that seed (initial_voltages)."""
+        ens, layers = self._graph.of_type(Ensemble), self._graph.of_type(L.LayerNeuron)
+        built = {e.name: np.random.SeedSequence(e.seed).spawn(5)[4] for e in ens} | {o.name: o.seed for o in layers}
+        redraw = {e.name: (0, k) for k, e in enumerate(e for e in ens if e.neuron.spiking)}
+        redraw |= {o.name: (1, k) for k, o in enumerate(layers)}
+        states = {}
+        for o in (*ens, *layers):
+            n = o.n_neurons if isinstance(o, Ensemble) else o.size
+            state = states[o.name] = NEURONS[o.neuron.kind].initial_state(n, np.random.default_rng(built[o.name]))
+            if seed is not None and o.neuron.spiking and "voltage" in state:
+                state["voltage"] = initial_voltages(n, seed, *redraw[o.name])
+        return states
 
     def _set_inputs(self, inputs: dict) -> None:
         for name, value in inputs.items():
@@ -294,15 +302,6 @@ class Simulator(SimulatorBase):
         check_finite_run(self._graph, out, first)
         out["t"] = np.arange(first + 1, first + steps + 1) * self.dt
         return out
-
-
-def _initial_state(o, n: int, built_seed, seed: int | None, stream: int, k: int) -> dict:
-    """The state of o's neurons before the first step: voltages U(0, 1) from ``built_seed``
-    (spiking kinds), or after reset(seed) from that seed (the k-th ensemble, stream 0, or layer, stream 1)."""
-    state = NEURONS[o.neuron.kind].initial_state(n, np.random.default_rng(built_seed))
-    if seed is not None and "voltage" in state and o.neuron.spiking:
-        state["voltage"] = initial_voltages(n, seed, stream, k)
-    return state
 
 
 def _size(p: Probe) -> int:
