@@ -236,11 +236,12 @@ def test_float32_is_refused_ns401():
     assert [d.code for d in e.value.diagnostics] == ["NS401"]
 
 
-def test_a_bad_host_input_is_ns410(graphs):
+@pytest.mark.parametrize("value,code", [(np.zeros(5), "NS410"), (np.full(126, np.nan), "NS411")])
+def test_a_bad_host_input_is_a_diagnostic(graphs, value, code):
     sim = RefSimulator(graphs["stack"])
     with pytest.raises(NSpecError) as e:
-        sim.step({"img": np.zeros(5)})
-    assert e.value.diagnostics[0].code == "NS410"
+        sim.step({"img": value})
+    assert e.value.diagnostics[0].code == code
 
 
 # -- the loihi host side -------------------------------------------------------------------
