@@ -65,9 +65,7 @@ def ensemble(s: "Simulator", e: Ensemble) -> None:
     x = s.sig[f"{e.name}.in"]
     if e.projection is not None:
         x = to_sphere(x, e.projection.means, e.projection.scales)
-    J = np.asarray(e.gain) * (np.asarray(e.encoders) @ x) / e.radius + np.asarray(e.bias)
-    if f"{e.name}.J" in s.accumulators:
-        J = J + s.sig[f"{e.name}.J"]
+    J = np.asarray(e.gain) * (np.asarray(e.encoders) @ x) / e.radius + np.asarray(e.bias) + s.sig.get(f"{e.name}.J", 0)
     state = s.state[e.name]
     s.sig[f"{e.name}.act"] = NEURON_STEPS[e.neuron.kind](J, state, e.neuron.params(), s.dt)
     if "voltage" in state:
