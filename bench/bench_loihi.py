@@ -69,16 +69,15 @@ print(json.dumps(out))
 
 def nspec_numbers(model: str) -> dict:
     import nspec
-    from nspec.targets.loihi import meta
+    from nspec.targets.loihi import chip as chips
 
     spec = nspec.loads(models.spec_text(model), path=f"bench_{model}.yaml")
     t0 = time.perf_counter()
     art = nspec.compile(spec, "loihi", cache=False)
     build = time.perf_counter() - t0
     sim = art.simulator()
-    place = meta.get(art.graph, "loihi.placement")
-    r = {"build_s": build, "cores": place["n_cores"], "lower_bound": place["lower_bound"],
-         "blocks": len(place["block_use"])}
+    place = chips.get(art.graph).placement
+    r = {"build_s": build, "cores": place.n_cores, "lower_bound": place.lower_bound, "blocks": len(place.block_use)}
     sim.run(0.1)
     steps, t0 = 0, time.perf_counter()
     data = {}

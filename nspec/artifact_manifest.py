@@ -169,6 +169,9 @@ def read_graph(directory: Path, manifest: Manifest):
     from .ir.serialize import DecodeError, graph_from_data
     from .ir.verify import VerifyError, verify
 
+    from .targets import get as target
+
+    target(manifest.target)  # registers the target's own IR types (its tables in graph.meta) with the decoder
     arrays = read_params(directory)
     try:
         graph = graph_from_data(manifest.graph, arrays)

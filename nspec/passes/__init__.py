@@ -25,8 +25,15 @@ PASSES = {
     "nef_build": "nspec.passes.nef_build",
     "loihi_neurons": "nspec.targets.loihi.passes.loihi_neurons",
     "loihi_split": "nspec.targets.loihi.passes.loihi_split",
-    "loihi_chip": "nspec.targets.loihi.passes.loihi_chip",
+    "loihi_groups": "nspec.targets.loihi.passes.loihi_groups",
+    "loihi_blocks": "nspec.targets.loihi.passes.loihi_blocks",
+    "loihi_quantise": "nspec.targets.loihi.passes.loihi_quantise",
     "loihi_allocate": "nspec.targets.loihi.passes.loihi_allocate",
+}
+
+# graph.meta key -> "module:function" verifying a target's typed tables there (run when the key is present)
+META_VERIFIERS = {
+    "loihi.chip": "nspec.targets.loihi.verify:verify_chip",
 }
 
 
@@ -79,3 +86,11 @@ def _verify(graph: Graph, after: str, ctx: Context) -> None:
         verify(graph)
     except VerifyError as e:
         raise NSpecError([Diagnostic("NS300", f"the IR is invalid after pass '{after}': {e}")], ctx.source) from e
+    for key, where in META_VERIFIERS.items():
+        if key in graph.meta_dict():
+            module, _, fn = where.partition(":")
+            try:
+                getattr(importlib.import_module(module), fn)(graph)
+            except ValueError as e:
+                raise NSpecError([Diagnostic("NS300", f"the {key} tables are invalid after pass '{after}': {e}")],
+                                 ctx.source) from e

@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import nspec
-from nspec.targets.loihi import alloc, meta
+from nspec.targets.loihi import alloc, chip as chips
 from nspec.targets.loihi.cost import block_resources
 from nspec.targets.loihi.profile import load
 
@@ -111,12 +111,12 @@ def test_compiled_random_models_fit_every_limit(sizes, d, mode, seed):
     conns = "\n".join(["  - {from: u, to: e0}"] + [f"  - {{from: e{i}, to: e{i + 1}}}" for i in range(len(sizes) - 1)])
     text = MODEL.format(seed=seed, u=", ".join(["sin(2 * pi * t)"] * d), ens=ens, conns=conns, last=len(sizes) - 1, mode=mode)
     art = nspec.compile(nspec.loads(text, path="r.yaml"), "loihi")
-    chip = meta.get(art.graph, "loihi.chip")
-    place = meta.get(art.graph, "loihi.placement")
+    chip = chips.get(art.graph)
+    place = chip.placement
     prof = load("loihi1")
     use = block_resources(chip, prof)
-    index = {b["name"]: i for i, b in enumerate(chip["blocks"])}
-    cores = [[index[b] for b in c["blocks"]] for c in place["cores"]]
+    index = {b.name: i for i, b in enumerate(chip.blocks)}
+    cores = [[index[b] for b in c.blocks] for c in place.cores]
     assert alloc.violations(cores, use, prof.capacity) == []
-    assert place["n_cores"] <= 1.05 * place["lower_bound"] + 1
-    assert all(abs(np.asarray(t["w"])).max(initial=0) <= 127 for t in chip["tables"])
+    assert place.n_cores <= 1.05 * place.lower_bound + 1
+    assert all(abs(t.w).max(initial=0) <= 127 for t in chip.synapses)

@@ -13,7 +13,8 @@ import pytest
 import nspec
 from nspec.diagnostics import NSpecError
 from nspec.nef import neurons
-from nspec.targets.loihi import fixed, meta
+from nspec.targets.loihi import chip as chips
+from nspec.targets.loihi import fixed
 from nspec.targets.loihi import kernels as K
 
 HERE = Path(__file__).resolve().parent
@@ -34,9 +35,9 @@ def test_discretisation_matches_the_reference():
     assert fixed.loihi_synapse_decay(0.005, DT) == 741
     assert fixed.loihi_decay(0.02, DT) == 200
     assert fixed.loihi_refractory_steps(0.002, DT) == 3
-    chip = meta.get(compile_text(channel(0)).graph, "loihi.chip")
-    a = next(g for g in chip["groups"] if g["name"] == "a")
-    assert (a["du"], a["dv"], a["ref"]) == (741, 200, 3)
+    chip = chips.get(compile_text(channel(0)).graph)
+    a = next(g for g in chip.groups if g.name == "a")
+    assert (a.du, a.dv, a.ref) == (741, 200, 3)
 
 
 def test_rate_curves_equal_the_closed_forms():
@@ -114,7 +115,7 @@ def test_rover_steering_decodes_near_cpu_accuracy():
     pytest.importorskip("mujoco")
     ls = nspec.load(ROVER_NEF)
     sim = nspec.compile(ls, "loihi").simulator()
-    w = np.asarray(next(t for t in sim.chip["tables"] if t["name"].startswith("c4_steer") and "readout" in t["name"])["w"])
+    w = np.asarray(next(t for t in sim.chip.synapses if t.name.startswith("c4_steer") and "readout" in t.name).w)
     assert np.median(np.abs(w[w != 0])) >= 32
     pts = [(b, d, q) for b in (-0.3, -0.1, 0.0, 0.1, 0.3) for d in (0.5, 1.5) for q in (-0.1, 0.0, 0.1)]
     chip = np.sqrt(np.mean(held_steering_errors(sim, pts) ** 2))
@@ -176,9 +177,9 @@ def test_a_user_profile_relative_to_the_spec_splits_blocks_over_chips(tmp_path):
     spec.write_text(channel(0).replace("n_neurons: 100", "n_neurons: 300") +
                     "targets:\n  loihi: {profile: small.yaml}\n")
     art = nspec.compile(str(spec), "loihi")
-    place = meta.get(art.graph, "loihi.placement")
-    assert place["n_chips"] >= 3 and all(c["use"]["compartments"] <= 64 for c in place["cores"])
-    assert max(c["chip"] for c in place["cores"]) == place["n_chips"] - 1
+    place = chips.get(art.graph).placement
+    assert place.n_chips >= 3 and all(c.use.compartments <= 64 for c in place.cores)
+    assert max(c.chip for c in place.cores) == place.n_chips - 1
     data = art.simulator().run(0.3)
     assert np.abs(data["b"][-50:, 0] - np.sin(2 * np.pi * data["t"][-50:])).mean() < 0.3
 
@@ -239,5 +240,5 @@ def test_rate_neurons_are_ns401():
 
 def test_optimal_allocator_through_the_spec_option():
     art = compile_text(channel(0), allocator="optimal")
-    place = meta.get(art.graph, "loihi.placement")
-    assert place["allocator"] == "optimal" and place["n_cores"] == 1
+    place = chips.get(art.graph).placement
+    assert place.allocator == "optimal" and place.n_cores == 1

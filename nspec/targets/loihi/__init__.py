@@ -6,11 +6,14 @@ on the ``cpu`` engine in the same step loop. Hardware limits and number
 formats come from a profile file (:mod:`.profile`), selected under
 ``targets: loihi: profile:``. The compile output describes what would be
 loaded onto the board: ``board.json``, ``report.html`` and ``resources.json``.
+The chip's objects are a typed IR (:mod:`.chip`), verified (:mod:`.verify`)
+and printed after every pass.
 """
 
 from __future__ import annotations
 
 from .. import Capabilities
+from . import chip  # noqa: F401  (registers the chip IR's types with the artifact decoder)
 
 CAPABILITIES = Capabilities(
     # lif and spiking_relu run as their chip versions (pass loihi_neurons)
@@ -29,7 +32,9 @@ def pipeline(options: dict) -> list[str]:
         "prune",           # drop what no probe or output depends on
         "loihi_split",     # host/chip partition; read the hardware profile; chip feature checks
         "nef_build",       # gains, biases, encoders; decoders solved with the Loihi rate curves
-        "loihi_chip",      # on/off inputs, decode neurons, readouts; blocks; fixed-point tables
+        "loihi_groups",    # compartment groups: ensembles, on/off inputs, decode neurons, readouts; float tables
+        "loihi_blocks",    # split each group into blocks that fit one core
+        "loihi_quantise",  # fixed point: block thresholds and biases, integer synapse tables, on-chip PES
         "loihi_allocate",  # pack blocks into cores and chips (first_fit or optimal)
     ]
 

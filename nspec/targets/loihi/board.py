@@ -11,41 +11,44 @@ report give per-core use against the profile; ``report.html`` draws it.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 
 import numpy as np
 
-from . import meta
+from . import chip as chips
 from .profile import RESOURCES
 
 INLINE_WEIGHTS = 65536
 
 
-def _tables(graph):
-    return meta.get(graph, "loihi.chip"), meta.get(graph, "loihi.placement"), meta.get(graph, "loihi.split")
+def _chip(graph) -> chips.Chip:
+    return chips.get(graph)
 
 
 def resources(graph) -> dict:
-    chip, place, split = _tables(graph)
-    total = {r: sum(c["use"][r] for c in place["cores"]) for r in RESOURCES}
+    chip = _chip(graph)
+    place, split = chip.placement, chip.partition
+    per_core = [{"chip": c.chip, "core": c.core, "blocks": list(c.blocks), "use": dataclasses.asdict(c.use)}
+                for c in place.cores]
+    total = {r: sum(c["use"][r] for c in per_core) for r in RESOURCES}
     return {
-        "profile": meta.get(graph, "loihi.profile")["name"],
-        "allocator": place["allocator"], "status": place["status"],
-        "cores": place["n_cores"], "chips": place["n_chips"], "lower_bound_cores": place["lower_bound"],
-        "blocks": len(chip["blocks"]), "compartments": chip["n_compartments"], "total": total,
-        "capacity_per_core": place["capacity"],
-        "per_core": [{"chip": c["chip"], "core": c["core"], "blocks": c["blocks"], "use": c["use"]}
-                     for c in place["cores"]],
-        "host": split["host"], "chip": split["chip"],
-        "host_to_chip": split["host_to_chip"], "chip_to_host": split["chip_to_host"],
-        "chip_to_chip": split["chip_to_chip"],
+        "profile": chip.profile,
+        "allocator": place.allocator, "status": place.status,
+        "cores": place.n_cores, "chips": place.n_chips, "lower_bound_cores": place.lower_bound,
+        "blocks": len(chip.blocks), "compartments": chip.n_compartments, "total": total,
+        "capacity_per_core": dataclasses.asdict(place.capacity),
+        "per_core": per_core,
+        "host": list(split.host), "chip": list(split.chip),
+        "host_to_chip": list(split.host_to_chip), "chip_to_host": list(split.chip_to_host),
+        "chip_to_chip": list(split.chip_to_chip),
     }
 
 
 def text_report(graph) -> str:
     r = resources(graph)
-    chip = meta.get(graph, "loihi.chip")
+    chip = _chip(graph)
     cap = r["capacity_per_core"]
     lines = [f"loihi: profile {r['profile']}, {r['cores']} core(s) on {r['chips']} chip(s) "
              f"(lower bound {r['lower_bound_cores']}), {r['blocks']} block(s), {r['compartments']} compartments; "
@@ -53,10 +56,10 @@ def text_report(graph) -> str:
     lines.append("  on chip: " + (", ".join(r["chip"]) or "nothing"))
     lines.append("  on host: " + (", ".join(r["host"]) or "nothing"))
     kinds = {}
-    for g in chip["groups"]:
-        kinds.setdefault(g["kind"], []).append(g["n"])
+    for g in chip.groups:
+        kinds.setdefault(g.kind, []).append(g.n)
     lines.append("  interface: " + f"{len(r['host_to_chip'])} host->chip (on/off spike inputs, "
-                 f"{sum(i['n'] for i in chip['inputs'])} generators), {len(r['chip_to_host'])} chip->host "
+                 f"{sum(i.n for i in chip.inputs)} generators), {len(r['chip_to_host'])} chip->host "
                  f"({sum(kinds.get('readout', []))} readout compartments), {len(r['chip_to_chip'])} chip->chip "
                  f"({sum(kinds.get('decode', []))} decode neurons)")
     short = {"compartments": "cx", "input_axons": "in-ax", "output_axons": "out-ax", "synapse_words": "syn-w"}
@@ -69,52 +72,61 @@ def text_report(graph) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _plain(v):
+    """A JSON value: arrays as lists, tuples as lists."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return list(v) if isinstance(v, tuple) else v
+
+
+def _record(obj) -> dict:
+    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+
+
+def _block(b: chips.Block, g: chips.Group, where: tuple[int, int], vth_exp: int) -> dict:
+    cfg = {"du": g.du, "dv": g.dv, "refractory_delay": g.ref, "vmin": g.vmin, "spiking": g.spiking}
+    if b.vth is not None:
+        cfg["vth"] = {"mantissa": int(b.vth_mant), "exp": vth_exp}
+    entry = {"name": b.name, "group": b.group, "kind": g.kind, "chip": where[0], "core": where[1],
+             "compartments": [g.offset + b.lo, g.offset + b.hi], "compartment_config": cfg}
+    if b.vth is not None:
+        entry["bias"] = {"mantissas": b.bias_mant.tolist(), "exp": int(b.bias_exp)}
+    else:
+        entry["readout_scale"] = b.scale
+    return entry
+
+
 def board(graph) -> tuple[dict, dict[str, np.ndarray]]:
-    chip, place, _ = _tables(graph)
-    prof = meta.get(graph, "loihi.profile")
-    groups = {g["name"]: g for g in chip["groups"]}
-    where = {b: (c["chip"], c["core"]) for c in place["cores"] for b in c["blocks"]}
+    chip = _chip(graph)
+    fmt = chips.profile_of(chip)["formats"]
+    groups = {g.name: g for g in chip.groups}
+    where = {b: (c.chip, c.core) for c in chip.placement.cores for b in c.blocks}
     arrays: dict[str, np.ndarray] = {}
-    blocks = []
-    for b in chip["blocks"]:
-        g = groups[b["group"]]
-        cfg = {"du": g["du"], "dv": g["dv"], "refractory_delay": g["ref"], "vmin": g["vmin"], "spiking": g["spiking"]}
-        if b.get("vth") is not None:
-            cfg["vth"] = {"mantissa": int(b["vth_mant"]), "exp": prof["formats"]["vth_exp"]}
-        entry = {"name": b["name"], "group": b["group"], "kind": g["kind"], "chip": where[b["name"]][0],
-                 "core": where[b["name"]][1], "compartments": [g["offset"] + b["lo"], g["offset"] + b["hi"]],
-                 "compartment_config": cfg}
-        if b.get("vth") is not None:
-            entry["bias"] = {"mantissas": np.asarray(b["bias_mant"]).tolist(), "exp": int(b["bias_exp"])}
-        else:
-            entry["readout_scale"] = b["scale"]
-        blocks.append(entry)
+    blocks = [_block(b, groups[b.group], where[b.name], fmt["vth_exp"]) for b in chip.blocks]
     tables, axons = [], {}
-    for t in chip["tables"]:
-        w = np.asarray(t["w"])
-        e = {"name": t["name"], "connection": t["conn"], "pre": t["pre"], "post_block": t["block"],
-             "learned": t["learned"], "format": {"mantissa_limit": prof["formats"]["weight_mantissa"],
-                                                 "exp": np.asarray(t["exp"]).tolist(),  # one, or one per pre column
-                                                 "acc_weight": "m * 2^(7 + exp)"},
-             "shape": list(w.shape)}
-        if w.size <= INLINE_WEIGHTS:
-            e["mantissas"] = w.tolist()
+    for t in chip.synapses:
+        e = {"name": t.name, "connection": t.conn, "pre": t.pre, "post_block": t.block,
+             "learned": t.learned, "format": {"mantissa_limit": fmt["weight_mantissa"],
+                                              "exp": t.exp.tolist(),  # one, or one per pre column
+                                              "acc_weight": "m * 2^(7 + exp)"},
+             "shape": list(t.w.shape)}
+        if t.w.size <= INLINE_WEIGHTS:
+            e["mantissas"] = t.w.tolist()
         else:
-            arrays[t["name"]] = w
-            e["mantissas"] = {"npz": "board.npz", "key": t["name"]}
+            arrays[t.name] = t.w
+            e["mantissas"] = {"npz": "board.npz", "key": t.name}
         tables.append(e)
-        ax = axons.setdefault(t["pre"], {"source": t["pre"], "kind": t["pre_kind"], "targets": []})
-        ax["targets"].append({"table": t["name"], "block": t["block"], "chip": where[t["block"]][0],
-                              "core": where[t["block"]][1]})
-    chips = {}
-    for c in place["cores"]:
-        chips.setdefault(c["chip"], []).append({"core": c["core"], "blocks": c["blocks"], "use": c["use"]})
-    doc = {"format": "nspec-loihi-board/1", "profile": prof["name"], "dt": chip["dt"],
-           "chips": [{"chip": k, "cores": v} for k, v in sorted(chips.items())], "blocks": blocks,
-           "synapse_tables": tables, "axon_maps": list(axons.values()), "host_inputs": chip["inputs"],
-           "readouts": chip["readouts"],
-           "learning": [{k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in L.items()}
-                        for L in chip["learning"]]}
+        ax = axons.setdefault(t.pre, {"source": t.pre, "kind": t.pre_kind, "targets": []})
+        ax["targets"].append({"table": t.name, "block": t.block, "chip": where[t.block][0],
+                              "core": where[t.block][1]})
+    cores = {}
+    for c in chip.placement.cores:
+        cores.setdefault(c.chip, []).append({"core": c.core, "blocks": list(c.blocks), "use": dataclasses.asdict(c.use)})
+    doc = {"format": "nspec-loihi-board/1", "profile": chip.profile, "dt": chip.dt,
+           "chips": [{"chip": k, "cores": v} for k, v in sorted(cores.items())], "blocks": blocks,
+           "synapse_tables": tables, "axon_maps": list(axons.values()),
+           "host_inputs": [_record(i) for i in chip.inputs], "readouts": [_record(r) for r in chip.readouts],
+           "learning": [_record(L) for L in chip.learning]}
     return doc, arrays
 
 

@@ -46,28 +46,27 @@ def table_words(w: np.ndarray, learned: bool, cost: dict, word: int) -> tuple[in
     return int(np.sum(np.minimum(dense, sparse)[wired])), int(np.count_nonzero(wired))
 
 
-def block_resources(chip: dict, profile) -> list[dict[str, int]]:
-    """Resource use of every block of a chip table (in block order)."""
+def block_resources(chip, profile) -> list[dict[str, int]]:
+    """Resource use of every block of a quantised chip (:class:`.chip.Chip`), in block order."""
     cost, word = profile["synapse_cost"], profile["core"]["word_bits"]
-    blocks = chip["blocks"]
-    use = [dict.fromkeys(RESOURCES, 0) for _ in blocks]
+    index = {b.name: i for i, b in enumerate(chip.blocks)}
+    use = [dict.fromkeys(RESOURCES, 0) for _ in chip.blocks]
     out_tables: dict[str, int] = {}
-    exps: list[set] = [set() for _ in blocks]
-    for t in chip["tables"]:
-        w = np.asarray(t["w"])
-        words, axons = table_words(w, t["learned"], cost, word)
-        u = use[t["block_index"]]
+    exps: list[set] = [set() for _ in chip.blocks]
+    for t in chip.synapses:
+        words, axons = table_words(t.w, t.learned, cost, word)
+        u = use[index[t.block]]
         u["synapse_words"] += words
         u["input_axons"] += axons
-        u["trace_configs"] += int(t["learned"])
-        exps[t["block_index"]].update(np.atleast_1d(t["exp"]).tolist())  # a synapse format per exponent
-        if t["pre_kind"] == "group" and (axons or t["learned"]):
-            out_tables[t["pre"]] = out_tables.get(t["pre"], 0) + 1
-    for b, u in zip(blocks, use):
-        n = b["hi"] - b["lo"]
+        u["trace_configs"] += int(t.learned)
+        exps[index[t.block]].update(np.atleast_1d(t.exp).tolist())  # a synapse format per exponent
+        if t.pre_kind == "group" and (axons or t.learned):
+            out_tables[t.pre] = out_tables.get(t.pre, 0) + 1
+    for i, (b, u) in enumerate(zip(chip.blocks, use)):
+        n = b.hi - b.lo
         u["compartments"] = n
-        u["output_axons"] = n * out_tables.get(b["group"], 0)
+        u["output_axons"] = n * out_tables.get(b.group, 0)
         u["compartment_configs"] = 1
         u["threshold_configs"] = 1
-        u["synapse_configs"] = len(exps[b["index_global"]])
+        u["synapse_configs"] = len(exps[i])
     return use

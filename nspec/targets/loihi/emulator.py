@@ -32,21 +32,21 @@ from ...ir.verify import verify
 from .. import check_finite_run
 from ..cpu.engine import Simulator as CpuSimulator
 from ..simulator import SimulatorBase
+from . import chip as chips
 from . import kernels as K
-from . import meta
-from . import profile as profiles
+from .verify import verify_chip
 
 INT = np.int64
 
 
-def host_graph(graph: Graph, split: dict, chip: dict) -> tuple[Graph, dict]:
+def host_graph(graph: Graph, chip: chips.Chip) -> tuple[Graph, dict]:
     """The host part as a cpu graph, plus how its I/O meets the chip."""
     ops = graph.by_name()
     sizes = graph.signal_sizes()
-    new = [ops[n] for n in split["host"]]
+    new = [ops[n] for n in chip.partition.host]
     signals = {}
     io = {"tochip": [], "fromchip": [], "errors": {}}
-    for name in split["host_to_chip"]:
+    for name in chip.partition.host_to_chip:
         c: Connection = ops[name]
         out = len(c.post_index) if c.post_index is not None else c.post_size
         sink = f"{name}:tochip"
@@ -54,31 +54,31 @@ def host_graph(graph: Graph, split: dict, chip: dict) -> tuple[Graph, dict]:
         new.append(dataclasses.replace(c, post=sink, post_size=out, post_index=None, synapse=None))
         signals[f"{sink}.in"] = out
         io["tochip"].append((sink, out))
-    for r in chip["readouts"]:
-        c: Connection = ops[r["conn"]]
-        d = r["size"]
-        new.append(Source(name=r["source"], size=d, source="host", loc=c.loc, path=c.path))
-        new.append(Connection(name=c.name, pre=r["source"], pre_size=d, post=c.post, post_size=c.post_size,
+    for r in chip.readouts:
+        c: Connection = ops[r.conn]
+        d = r.size
+        new.append(Source(name=r.source, size=d, source="host", loc=c.loc, path=c.path))
+        new.append(Connection(name=c.name, pre=r.source, pre_size=d, post=c.post, post_size=c.post_size,
                               post_index=c.post_index, mid_size=d, synapse=None, loc=c.loc, path=c.path))
-        signals[r["source"]] = d
-        io["fromchip"].append((r["source"], d))
-    for rule in chip["learning"]:
-        err = rule["error"]
+        signals[r.source] = d
+        io["fromchip"].append((r.source, d))
+    for rule in chip.learning:
+        err = rule.error
         owner = ops.get(err.removesuffix(".in"))
         if err.endswith(".in") and isinstance(owner, Sink):
             if owner.sink not in ("output", "actuator"):
                 new = [dataclasses.replace(o, sink="output") if o.name == owner.name else o for o in new]
-            io["errors"][rule["pes"]] = (owner.name, rule["error_index"])
+            io["errors"][rule.pes] = (owner.name, rule.error_index)
         else:
             size = sizes[err]
-            idx = rule["error_index"]
+            idx = rule.error_index
             n = len(idx) if idx else size
-            sink = f"{rule['pes']}:error"
+            sink = f"{rule.pes}:error"
             new.append(Sink(name=sink, size=n, sink="output"))
             new.append(Connection(name=f"{sink}:from", pre=err, pre_size=size, post=sink, post_size=n, mid_size=n,
                                   pre_index=tuple(idx) if idx else None, synapse=None))
             signals[f"{sink}.in"] = n
-            io["errors"][rule["pes"]] = (sink, None)
+            io["errors"][rule.pes] = (sink, None)
     used = {s for o in new for s in o.reads + o.writes + o.updates}
     sigs = [s for s in graph.signals if s.name in used and s.name not in signals]
     sigs += [dataclasses.replace(graph.signals[0], name=k, size=v, shape=()) if graph.signals else None
@@ -99,11 +99,11 @@ class Emulator(SimulatorBase):
     def __init__(self, graph: Graph, seed: int | None = None):
         self.graph = self._graph = graph  # weights(): NS427, the chip's are fixed point (SimulatorBase._weights)
         self.dt = graph.dt
-        self.prof = profiles.from_data(meta.get(graph, "loihi.profile"))
-        self.chip = chip = meta.get(graph, "loihi.chip")
-        split = meta.get(graph, "loihi.split")
+        verify_chip(graph)  # a read-back artifact's chip is untrusted
+        self.chip = chip = chips.get(graph)
+        self.prof = chips.profile_of(chip)
         self.n_steps = 0
-        hg, self.io = host_graph(graph, split, chip)
+        hg, self.io = host_graph(graph, chip)
         self.host = CpuSimulator(hg)
         self.host.keep_data = False  # the emulator's own data holds the host probes too
         self.user_outputs = [o.name for o in graph.of_type(Sink) if o.sink in ("output", "actuator")]
@@ -115,7 +115,7 @@ class Emulator(SimulatorBase):
         self._feed = None  # run()'s checked host values
         self._seed = graph.seed if seed is None else seed
         self._plan_learning(self._seed)
-        self._plan_probes(split)
+        self._plan_probes(chip.partition)
         hp = self.host.plan
         shapes = {name: (0, s.stop - s.start) for name, s in hp.probe_slices.items()}
         shapes.update({p[0]: (0, p[2].size) for p in self.chip_probes})
@@ -125,57 +125,57 @@ class Emulator(SimulatorBase):
     # -- planning ----------------------------------------------------------------
     def _plan_compartments(self) -> None:
         c, fmt = self.chip, self.prof["formats"]
-        N = c["n_compartments"]
+        N = c.n_compartments
         self.N = N
         self.ukeep, self.vkeep = np.zeros(N, INT), np.full(N, 4096, INT)
         self.bias, self.vth = np.zeros(N, INT), np.full(N, 2 ** 62, INT)
         self.ref, self.vmin = np.ones(N, INT), np.zeros(N, INT)
         self.spiking = np.zeros(N, np.uint8)
         self.vth_of = np.ones(N)  # float threshold, for voltage probes
-        groups = {g["name"]: g for g in c["groups"]}
+        groups = {g.name: g for g in c.groups}
         self.groups = groups
-        for g in c["groups"]:
-            s = slice(g["offset"], g["offset"] + g["n"])
-            self.ukeep[s] = 4095 - g["du"]
-            self.vkeep[s] = 4096 - g["dv"]
-            self.ref[s] = g["ref"]
-            self.vmin[s] = g["vmin"]
-            self.spiking[s] = g["spiking"]
-        for b in c["blocks"]:
-            off = groups[b["group"]]["offset"]
-            s = slice(off + b["lo"], off + b["hi"])
-            if b.get("vth") is not None:
-                self.vth[s] = b["vth"]
-                self.vth_of[s] = b["vth"]
-                self.bias[s] = np.asarray(b["bias_mant"], INT) << b["bias_exp"]
+        for g in c.groups:
+            s = slice(g.offset, g.offset + g.n)
+            self.ukeep[s] = 4095 - g.du
+            self.vkeep[s] = 4096 - g.dv
+            self.ref[s] = g.ref
+            self.vmin[s] = g.vmin
+            self.spiking[s] = g.spiking
+        for b in c.blocks:
+            off = groups[b.group].offset
+            s = slice(off + b.lo, off + b.hi)
+            if b.vth is not None:
+                self.vth[s] = b.vth
+                self.vth_of[s] = b.vth
+                self.bias[s] = np.asarray(b.bias_mant, INT) << b.bias_exp
         self.u, self.v, self.cnt = np.zeros(N, INT), np.zeros(N, INT), np.zeros(N, INT)
         self.acc = np.zeros(N, INT)
-        self.sv = np.zeros(c["n_sources"], INT)
+        self.sv = np.zeros(c.n_sources, INT)
         self.acc_bits, self.state_bits = int(fmt["accumulator_bits"]), int(fmt["state_bits"])
 
-    def _pre_offset(self, t: dict) -> int:
-        if t["pre_kind"] == "group":
-            return self.groups[t["pre"]]["offset"]
-        return next(i["offset"] for i in self.chip["inputs"] if i["name"] == t["pre"])
+    def _pre_offset(self, t: chips.SynapseTable) -> int:
+        if t.pre_kind == "group":
+            return self.groups[t.pre].offset
+        return next(i.offset for i in self.chip.inputs if i.name == t.pre)
 
     def _plan_synapses(self) -> None:
         rows, cols, vals = [], [], []
         self.learned_tables: dict[str, dict] = {}
-        for t in self.chip["tables"]:
-            w = np.asarray(t["w"], INT)
-            post = self.groups[t["post"]]["offset"] + t["lo"]
+        for t in self.chip.synapses:
+            w = np.asarray(t.w, INT)
+            post = self.groups[t.post].offset + t.lo
             pre = self._pre_offset(t)
-            if t["learned"]:
-                self.learned_tables[t["name"]] = dict(
+            if t.learned:
+                self.learned_tables[t.name] = dict(
                     w=w.copy(), w0=w.copy(), pre_off=pre, rows=np.arange(post, post + w.shape[0], dtype=INT),
-                    shift=np.full(w.shape[0], 7 + t["exp"], INT))
+                    shift=np.full(w.shape[0], 7 + int(t.exp), INT))
                 continue
             r, k = np.nonzero(w)
             rows.append(post + r)
             cols.append(pre + k)
-            shift = 7 + np.broadcast_to(np.asarray(t["exp"], INT), (w.shape[1],))  # one exponent, or one a column
+            shift = 7 + np.broadcast_to(np.asarray(t.exp, INT), (w.shape[1],))  # one exponent, or one a column
             vals.append(w[r, k] << shift[k])
-        S = self.chip["n_sources"]
+        S = self.chip.n_sources
         if rows:
             m = sp.csc_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                              shape=(self.N, S), dtype=np.float64)
@@ -205,51 +205,51 @@ class Emulator(SimulatorBase):
         self.y = np.zeros(sum(d for _, d in self.io["tochip"]))
         self.y_slices = []
         lo = 0
-        by_conn = {i["conn"]: i for i in self.chip["inputs"]}
+        by_conn = {i.conn: i for i in self.chip.inputs}
         for sink, d in self.io["tochip"]:
             inp = by_conn[sink.removesuffix(":tochip")]
             self.y_slices.append((sink, slice(lo, lo + d)))
             for k in range(d):
                 dim += [lo + k, lo + k]
                 sign += [1.0, -1.0]
-                inv_r += [inp["inv_radius"]] * 2
-                inc += [inp["rate"] * self.dt] * 2
+                inv_r += [inp.inv_radius] * 2
+                inc += [inp.rate * self.dt] * 2
             lo += d
         self.gen_dim, self.gen_sign = np.asarray(dim, INT), np.asarray(sign, float)
         self.gen_inv_r, self.gen_inc = np.asarray(inv_r, float), np.asarray(inc, float)
         self.gen_v = np.zeros(len(dim))
         self.gen_offset = self.N
         self.readouts = []
-        for r in self.chip["readouts"]:
-            g = self.groups[r["group"]]
-            b = next(b for b in self.chip["blocks"] if b["group"] == r["group"])
-            self.readouts.append((r["source"], slice(g["offset"], g["offset"] + g["n"]), 1.0 / b["scale"]))
+        for r in self.chip.readouts:
+            g = self.groups[r.group]
+            b = next(b for b in self.chip.blocks if b.group == r.group)
+            self.readouts.append((r.source, slice(g.offset, g.offset + g.n), 1.0 / b.scale))
         self.fromchip = {name: np.zeros(d) for name, d in self.io["fromchip"]}
 
     def _plan_learning(self, seed: int) -> None:
         lf = self.prof["learning"]
         self.lf = lf
         self.learners = []
-        for i, rule in enumerate(self.chip["learning"]):
-            t = self.learned_tables[rule["table"]]
+        for i, rule in enumerate(self.chip.learning):
+            t = self.learned_tables[rule.table]
             n_pre = t["w"].shape[1]
-            sink, idx = self.io["errors"][rule["pes"]]
+            sink, idx = self.io["errors"][rule.pes]
             ss = np.random.SeedSequence([int(seed) & 0xFFFFFFFF, i, 0x10141])
             rng = np.array([ss.generate_state(1, np.uint64)[0]], dtype=np.uint64)
             self.learners.append(dict(
                 t=t, sink=sink, idx=np.asarray(idx, INT) if idx else None, err=np.zeros(0),
-                err_row=np.asarray(rule["err_row"], INT), F=np.asarray(rule["F"], float),
-                error_scale=float(rule["error_scale"]),
-                trace=np.zeros(n_pre), count=np.zeros(n_pre), a2=float(rule["a2"]), imp=float(rule["imp"]), rng=rng))
+                err_row=np.asarray(rule.err_row, INT), F=np.asarray(rule.F, float),
+                error_scale=float(rule.error_scale),
+                trace=np.zeros(n_pre), count=np.zeros(n_pre), a2=float(rule.a2), imp=float(rule.imp), rng=rng))
 
-    def _plan_probes(self, split: dict) -> None:
+    def _plan_probes(self, split: chips.Partition) -> None:
         ops = self.graph.by_name()
         self.chip_probes = []
-        for name in split["chip_probes"]:
+        for name in split.chip_probes:
             p: Probe = ops[name]
             ens, what = p.target.split(".")[0], p.what
             g = self.groups[ens]
-            idx = np.arange(g["offset"], g["offset"] + g["n"], dtype=INT)
+            idx = np.arange(g.offset, g.offset + g.n, dtype=INT)
             if p.index is not None:
                 idx = idx[list(p.index)]
             decay = math.exp(-self.dt / p.synapse) if p.synapse else 0.0

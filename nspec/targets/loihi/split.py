@@ -9,45 +9,31 @@ non-spiking compartments) and chip -> chip (decode neurons or full weights).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-
 from ...ir import PES, Connection, Ensemble, Graph, Probe
+from .chip import Partition
 
 
-@dataclass
-class Split:
-    chip: list[str] = field(default_factory=list)  # ensembles
-    host: list[str] = field(default_factory=list)  # ops run by the cpu engine
-    host_to_chip: list[str] = field(default_factory=list)
-    chip_to_host: list[str] = field(default_factory=list)
-    chip_to_chip: list[str] = field(default_factory=list)
-    chip_probes: list[str] = field(default_factory=list)  # spikes / voltage of chip ensembles
-    learning: list[str] = field(default_factory=list)  # PES ops run on chip
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
-def partition(graph: Graph) -> Split:
+def partition(graph: Graph) -> Partition:
     ens = {e.name for e in graph.of_type(Ensemble)}
-    s = Split(chip=sorted(ens, key=[o.name for o in graph.ops].index))
+    s = {k: [] for k in ("host", "host_to_chip", "chip_to_host", "chip_to_chip", "chip_probes", "learning")}
     for o in graph.ops:
         if isinstance(o, Ensemble):
             continue
         if isinstance(o, Connection):
             pre_chip, post_chip = o.from_ensemble, o.post in ens
             if pre_chip and post_chip:
-                s.chip_to_chip.append(o.name)
+                s["chip_to_chip"].append(o.name)
             elif pre_chip:
-                s.chip_to_host.append(o.name)
+                s["chip_to_host"].append(o.name)
             elif post_chip:
-                s.host_to_chip.append(o.name)
+                s["host_to_chip"].append(o.name)
             else:
-                s.host.append(o.name)
+                s["host"].append(o.name)
         elif isinstance(o, Probe) and o.target.split(".")[0] in ens and o.target.endswith((".act", ".state", ".in")):
-            s.chip_probes.append(o.name)
+            s["chip_probes"].append(o.name)
         elif isinstance(o, PES):
-            s.learning.append(o.name)
+            s["learning"].append(o.name)
         else:
-            s.host.append(o.name)
-    return s
+            s["host"].append(o.name)
+    chip = tuple(o.name for o in graph.ops if o.name in ens)
+    return Partition(chip=chip, **{k: tuple(v) for k, v in s.items()})

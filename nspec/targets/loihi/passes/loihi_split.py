@@ -1,9 +1,9 @@
 """Host/chip split: decide what runs where, and check that the chip can run its part.
 
 Requires: a pruned graph with Loihi neuron kinds (pass ``loihi_neurons``).
-Ensures: ``meta["loihi.profile"]`` holds the checked hardware profile (read
-once, here, from ``ctx.options["profile"]``, relative to the spec's folder) and
-``meta["loihi.split"]`` the partition of :mod:`..split`. Raises NS401 for what
+Ensures: ``meta["loihi.chip"]`` is a new :class:`..chip.Chip` holding the
+checked hardware profile (read once, here, from ``ctx.options["profile"]``,
+relative to the spec's folder) and the partition of :mod:`..split`. Raises NS401 for what
 the chip cannot do: input projections (a nonlinear map of filtered input),
 probes of an ensemble's summed input, and two different synapses into one
 ensemble (a block has one input filter).
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from ....diagnostics import Collector, NSpecError
 from ....ir import Connection, Ensemble, Graph, Probe
-from .. import meta
+from .. import chip as chips
 from .. import profile as profiles
 from ..split import partition
 
@@ -48,5 +48,5 @@ def run(graph: Graph, ctx) -> Graph:
                     [f"give every connection into '{c.post}' the same synapse"])
     if out.diagnostics:
         raise NSpecError(out.diagnostics, ctx.source)
-    graph = meta.put(graph, "loihi.profile", prof.data)
-    return meta.put(graph, "loihi.split", split.to_dict())
+    return chips.put(graph, chips.Chip(dt=graph.dt, profile=prof.name, profile_data=chips.profile_json(prof),
+                                       partition=split))

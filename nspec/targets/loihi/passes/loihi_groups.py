@@ -1,0 +1,217 @@
+"""Compartment groups and float synapse tables: the chip's part as the chip computes it, before fixed point.
+
+Requires: a built graph (``nef_build``) and ``meta["loihi.chip"]`` with the
+profile and partition (pass ``loihi_split``). Ensures: the chip's ``groups``
+(numbered in order), ``inputs``, ``tables`` and ``readouts``:
+
+- one group per chip ensemble (its chip neuron constants, input synapse tau);
+- one group of 2 K d decode neurons (K on/off pairs a dimension, spiking ReLU)
+  per chip -> chip decoded connection unless it goes as full weights
+  (``chip_connections: weights``, or the connection's solver asks for weights;
+  learned connections always use decode neurons);
+- one group of d non-spiking readout compartments per chip -> host connection;
+- one input of 2 d on/off host spike generators per host -> chip connection
+  (rate rho (1 +- y/radius) Hz, rho = io.input_rate, at most 1/(2 dt));
+- for each PES op, what its learned table needs (on-chip PES: pre-trace
+  constants, the error's scale and rows): the rule's ``range`` sizes the learned
+  weights (decoders that reach twice the range where the pre ensemble is least
+  active) and the error format (error_scale over the range, so errors up to
+  1.27 range fit the chip's +-127).
+
+Float model of each table (W in current per Hz of pre activity):
+  host input  W[n, (i, on/off)] = +-gain_n E[n, i] / (2 rho)
+  weights     W = diag(gain/radius) E[:, post_index] T D   (or the solver's weights)
+  decode in   W[(i, k, on/off), j] = +-g_k (R/2) / radius_post (T D)[i, j],  bias g_k R / 2, R = 0.75/dt
+  decode out  W[n, (i, k, on/off)] = +-gain_n E[n, i] / s,  s = decode_slope (about R sum_k g_k)
+  readout     W = T D (value per Hz); the host reads u / S with the block scale S.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ....ir import PES, Connection, Ensemble, Graph
+from ....nef import neurons
+from .. import chip as chips
+from .. import fixed
+from ..sampling import Activity
+
+DECODE_RATE = 0.75  # decode neurons fire at most DECODE_RATE / dt (0.75: measured best of 0.3-1.0 on the channel)
+
+
+def decode_gains(k: int) -> np.ndarray:
+    """Gains of the K on/off decode-neuron pairs of one dimension (different gains, different phases)."""
+    return np.linspace(0.5, 1.0, k) if k > 1 else np.array([1.0])
+
+
+def decode_slope(gk: np.ndarray, R: float, dt: float) -> float:
+    """d/dz of sum_k (r_on,k - r_off,k), least squares over z in [-1, 1].
+
+    A decode neuron resets to 0 and loses the overshoot above threshold: under
+    spiking input its rate is about f(J) = J / (1 + J dt / 2), not J. The
+    on - off difference cancels the even part of f; this slope corrects the gain.
+    """
+    z = np.linspace(-1, 1, 201)
+    f = lambda J: J / (1 + J * dt / 2)  # noqa: E731
+    H = sum(f(g * R * (1 + z) / 2) - f(g * R * (1 - z) / 2) for g in gk)
+    return float(z @ H / (z @ z))
+
+
+def _TD(c: Connection) -> np.ndarray:
+    D = np.asarray(c.decoders)
+    return np.asarray(c.transform) @ D if c.transform is not None else D
+
+
+def _encoders(post: Ensemble, c: Connection) -> np.ndarray:
+    E = np.asarray(post.encoders)
+    return E if c.post_index is None else E[:, list(c.post_index)]
+
+
+class Builder:
+    """Collects groups, inputs, float tables and readouts in chip order."""
+
+    def __init__(self, graph: Graph, chip: chips.Chip, options: dict):
+        self.dt = graph.dt
+        self.prof = chips.profile_of(chip)
+        self.fmt = self.prof["formats"]
+        self.opts = options
+        self.ops = graph.by_name()
+        self.split = chip.partition
+        self.groups: list[chips.Group] = []
+        self.inputs: list[chips.SpikeInput] = []
+        self.tables: list[chips.FloatTable] = []
+        self.readouts: list[chips.Readout] = []
+        self.max_rate: dict[str, np.ndarray] = {}
+        self.activity = Activity(self.ops, self.dt)
+        self.pes = {o.connection: o for o in graph.of_type(PES)}
+
+    def _group(self, name: str, kind: str, source: str, n: int, *, du: int, dv: int, ref: int, vmin: int,
+               spiking: bool, cs: float, bias: np.ndarray, tau: float | None = None) -> None:
+        offset = sum(g.n for g in self.groups)
+        self.groups.append(chips.Group(
+            name=name, kind=kind, source=source, n=int(n), offset=offset, du=int(du), dv=int(dv), ref=int(ref),
+            vmin=int(vmin), spiking=bool(spiking), cs=float(cs), tau=tau, bias=chips.frozen(bias, float),
+            max_rate=chips.frozen(self.max_rate[name], float) if name in self.max_rate else None))
+
+    def _table(self, name: str, conn: Connection, pre: str, pre_kind: str, post: str, W: np.ndarray,
+               learned: chips.FloatLearning | None = None) -> None:
+        self.tables.append(chips.FloatTable(name=name, conn=conn.name, pre=pre, pre_kind=pre_kind, post=post,
+                                            W=chips.frozen(W, float), learned=learned))
+
+    def ensembles(self) -> None:
+        taus: dict[str, float | None] = {}
+        for name in self.split.host_to_chip + self.split.chip_to_chip:
+            c = self.ops[name]
+            taus.setdefault(c.post, c.synapse)
+        for name in self.split.chip:
+            e: Ensemble = self.ops[name]
+            tau = taus.get(name)
+            du = fixed.synapse_du(tau, self.dt)
+            if e.neuron.kind == "loihi_lif":
+                dv = fixed.loihi_decay(e.neuron.tau_rc, self.dt)
+                ref = min(fixed.loihi_refractory_steps(e.neuron.tau_ref, self.dt), self.fmt["refractory_max"])
+                cs, vmin = dv / 4096.0, 0  # v >= 0 (as Nengo's LIF); also keeps v from wrapping
+            else:  # loihi_spiking_relu: no leak, no hold, v >= 0 as on the cpu target
+                dv, ref, cs, vmin = 0, 1, self.dt, 0
+            J = np.asarray(e.gain) + np.asarray(e.bias)
+            self.max_rate[name] = neurons.rates(e.neuron.kind, J, e.neuron.params(), self.dt)
+            self._group(name, "ensemble", name, e.n_neurons, du=du, dv=dv, ref=ref, vmin=vmin, spiking=True,
+                        cs=cs, bias=e.bias, tau=tau)
+
+    def host_inputs(self) -> None:
+        rho = min(float(self.prof["io"]["input_rate"]), 0.5 / self.dt)
+        for name in self.split.host_to_chip:
+            c: Connection = self.ops[name]
+            post: Ensemble = self.ops[c.post]
+            E = _encoders(post, c)
+            d = E.shape[1]
+            W = np.zeros((post.n_neurons, 2 * d))
+            W[:, 0::2] = np.asarray(post.gain)[:, None] * E / (2 * rho)
+            W[:, 1::2] = -W[:, 0::2]
+            inp = f"in:{name}"
+            self.inputs.append(chips.SpikeInput(name=inp, conn=name, dims=d, n=2 * d, rate=rho,
+                                                inv_radius=1.0 / post.radius, offset=-1))  # numbered in build()
+            self._table(f"{inp}>{c.post}", c, inp, "input", c.post, W)
+
+    def chip_to_chip(self) -> None:
+        K = int(self.prof["io"]["decode_pairs"])
+        gk = decode_gains(K)
+        R = DECODE_RATE / self.dt
+        slope = decode_slope(gk, R, self.dt)
+        for name in self.split.chip_to_chip:
+            c: Connection = self.ops[name]
+            post: Ensemble = self.ops[c.post]
+            full = c.weights is not None or (self.opts.get("chip_connections") == "weights" and not c.learned)
+            if full:
+                if c.weights is not None:
+                    W = np.asarray(c.weights)
+                else:
+                    W = (np.asarray(post.gain) / post.radius)[:, None] * (_encoders(post, c) @ _TD(c))
+                self._table(f"{name}:weights", c, c.pre, "group", c.post, W)
+                continue
+            TD = _TD(c)
+            d = TD.shape[0]
+            sign = np.tile([1.0, -1.0], d * K)
+            gain_rows = np.tile(np.repeat(gk, 2), d)
+            dim_rows = np.repeat(np.arange(d), 2 * K)
+            rho = sign * gain_rows * (R / 2) / post.radius
+            dec = f"dec:{name}"
+            self.max_rate[dec] = np.full(2 * K * d, gain_rows * R)
+            self._group(dec, "decode", name, 2 * K * d, du=fixed.NO_FILTER_DU, dv=0, ref=1,
+                        vmin=-(2 ** self.fmt["state_bits"]), spiking=True, cs=self.dt, bias=gain_rows * R / 2)
+            learned = self._learned(c, rho, dim_rows) if c.learned else None
+            self._table(f"{name}:decode", c, c.pre, "group", dec, rho[:, None] * TD[dim_rows], learned)
+            E = _encoders(post, c)
+            Wout = (np.asarray(post.gain)[:, None] * E[:, dim_rows]) * sign[None, :] / slope
+            self._table(f"{dec}>{c.post}", c, dec, "group", c.post, Wout)
+
+    def chip_to_host(self) -> None:
+        for name in self.split.chip_to_host:
+            c: Connection = self.ops[name]
+            TD = _TD(c)
+            d = TD.shape[0]
+            grp = f"out:{name}"
+            self._group(grp, "readout", name, d, du=fixed.synapse_du(c.synapse, self.dt), dv=0, ref=1,
+                        vmin=-(2 ** self.fmt["state_bits"]), spiking=False, cs=1.0, bias=np.zeros(d), tau=c.synapse)
+            learned = self._learned(c, np.ones(d), np.arange(d)) if c.learned else None
+            self._table(f"{name}:readout", c, c.pre, "group", grp, TD, learned)
+            self.readouts.append(chips.Readout(conn=name, group=grp, source=f"{name}:fromchip", size=d))
+
+    def _learned(self, c: Connection, rho: np.ndarray, err_row: np.ndarray) -> chips.FloatLearning:
+        r: PES = self.pes[c.name]
+        lf = self.prof["learning"]
+        T = lf["trace_every"] * self.dt
+        a2 = math.exp(-T / r.pre_synapse) if r.pre_synapse else 0.0
+        rmax = 1.5 * max(float(np.max(self.max_rate[c.pre])), 1.0)
+        imp = int(np.clip(math.floor(lf["trace_max"] * (1 - a2 ** (1.0 / (rmax * T)))), 1, lf["trace_max"]))
+        q = imp * T / (1 - a2)  # trace units per Hz of pre activity
+        mean_rate = max(float(np.mean(self.max_rate[c.pre])), 1.0)
+        # Decoders of size w_est reach twice the rule's range where the pre ensemble is least active
+        # (10th percentile of its summed rate over its sample points), and 8 x range for a dense ensemble.
+        w_est = r.range * max(8.0 / (r.n_pre * mean_rate), 2.0 / self.activity.sparse_rate(c.pre))
+        return chips.FloatLearning(
+            pes=r.name, error=r.error, error_index=tuple(r.error_index) if r.error_index else None,
+            rho=chips.frozen(rho, float), err_row=chips.frozen(err_row, np.int64), a2=float(a2), imp=imp,
+            q=float(q), range=float(r.range), kappa=float(r.learning_rate), n_pre=int(r.n_pre), w_est=float(w_est),
+            error_scale=float(self.prof["learning"]["error_scale"]) / r.range)
+
+    def build(self, chip: chips.Chip) -> chips.Chip:
+        self.ensembles()
+        self.host_inputs()
+        self.chip_to_chip()
+        self.chip_to_host()
+        src = sum(g.n for g in self.groups)
+        inputs = []
+        for i in self.inputs:
+            inputs.append(dataclasses.replace(i, offset=src))
+            src += i.n
+        return dataclasses.replace(chip, groups=tuple(self.groups), inputs=tuple(inputs), tables=tuple(self.tables),
+                                   readouts=tuple(self.readouts))
+
+
+def run(graph: Graph, ctx) -> Graph:
+    chip = chips.get(graph)
+    return chips.put(graph, Builder(graph, chip, ctx.options).build(chip))
