@@ -106,6 +106,7 @@ CODES: dict[str, str] = {
     "NS305": "decoder cache cannot be used (warning)",
     "NS306": "results file problem",
     "NS307": "lint configuration problem",
+    "NS310": "a loihi pass runs before a pass it requires",
     # NS4xx: targets and hardware fit
     "NS400": "unknown target",
     "NS401": "feature not supported by the target",

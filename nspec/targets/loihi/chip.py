@@ -23,11 +23,13 @@ the artifact (registered by class name in :data:`nspec.ir.serialize.VALUE_TYPES`
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ...diagnostics import Diagnostic, NSpecError
 from ...ir import serialize
 from . import profile as profiles
 from .profile import RESOURCES
@@ -262,6 +264,7 @@ class Chip:
     """Everything on the chip and at its interface (module docstring: which pass fills what)."""
 
     dt: float
+    passes: tuple[str, ...]  # the passes that filled it, in order
     profile: str  # its name
     profile_data: str  # the checked profile file, as JSON
     partition: Partition
@@ -290,10 +293,20 @@ def get(graph) -> Chip | None:
     return graph.meta_dict().get(KEY)
 
 
-def put(graph, chip: Chip):
-    import dataclasses
-
+def put(graph, chip: Chip, by: str):
+    """The graph with ``chip`` as its chip IR, filled by pass ``by``."""
+    chip = dataclasses.replace(chip, passes=tuple(p for p in chip.passes if p != by) + (by,))
     return dataclasses.replace(graph, meta=tuple((k, v) for k, v in graph.meta if k != KEY) + ((KEY, chip),))
+
+
+def require(graph, by: str, needs: str, source: dict | None = None) -> Chip:
+    """The graph's chip IR, which pass ``by`` needs filled by pass ``needs``; else NS310 (a custom pipeline)."""
+    chip = get(graph)
+    if not isinstance(chip, Chip) or needs not in chip.passes:
+        raise NSpecError([Diagnostic("NS310", f"pass '{by}' needs pass '{needs}' before it", notes=(
+            "the loihi passes run in the order loihi_split, nef_build, loihi_groups, loihi_blocks, "
+            "loihi_quantise, loihi_allocate",))], source or {})
+    return chip
 
 
 def profile_of(chip: Chip) -> profiles.Profile:

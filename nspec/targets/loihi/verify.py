@@ -9,6 +9,7 @@ as NS300, naming the pass) at the first violation of:
   max_rate) one per compartment; inputs numbered contiguously after them;
 - tables (float or quantised): post is a group, pre is a group or an input as
   ``pre_kind`` says (so every axon has a target), shapes (rows, pre columns);
+- stages: each part present exactly when the pass that fills it has run (``passes``);
 - blocks: each group's blocks cover it in order; quantised blocks have a
   positive scale, and spiking ones a threshold vth = vth_mant 2^vth_exp and bias
   mantissas within the profile's formats; readouts read a quantised block;
@@ -55,6 +56,7 @@ def verify_chip(graph: Graph) -> None:
                   f"float table {t.name}: learning rows do not match its {rows[0]} rows")
     _blocks(chip, prof["formats"])
     _synapses(chip, sizes, prof["formats"])
+    _need((chip.placement is not None) == ("loihi_allocate" in chip.passes), "placement without loihi_allocate")
     if chip.placement is not None:
         _placement(chip, prof)
 
@@ -97,7 +99,8 @@ def _pre_post(t, sizes: dict[str, int], chip: chips.Chip) -> None:
 
 
 def _blocks(chip: chips.Chip, fmt: dict) -> None:
-    if not chip.blocks:
+    if "loihi_blocks" not in chip.passes:
+        _need(not chip.blocks, "blocks before pass loihi_blocks")
         return
     names = [b.name for b in chip.blocks]
     _need(len(set(names)) == len(names), "block names are not unique")
@@ -109,9 +112,10 @@ def _blocks(chip: chips.Chip, fmt: dict) -> None:
     groups = {g.name: g for g in chip.groups}
     _need(all(b.group in groups for b in chip.blocks), "a block names a group the chip lacks")
     quantised = [b.scale is not None for b in chip.blocks]
-    _need(all(quantised) or not any(quantised), "some blocks are quantised, others not")
-    if not any(quantised):
+    if "loihi_quantise" not in chip.passes:
+        _need(not any(quantised) and not chip.synapses, "fixed point before pass loihi_quantise")
         return
+    _need(all(quantised) and not chip.tables, "pass loihi_quantise left a block or float table unquantised")
     bias_lim = 2 ** (fmt["bias_mantissa_bits"] - 1) - 1
     for b in chip.blocks:
         _need(np.isfinite(b.scale) and b.scale > 0, f"block {b.name}: scale {b.scale}")

@@ -23,7 +23,7 @@ from ..cost import block_resources
 
 
 def run(graph: Graph, ctx) -> Graph:
-    chip = chips.get(graph)
+    chip = chips.require(graph, "loihi_allocate", "loihi_quantise", ctx.source)
     prof = chips.profile_of(chip)
     use = block_resources(chip, prof)
     cap = prof.capacity
@@ -67,4 +67,4 @@ def run(graph: Graph, ctx) -> Graph:
     placement = chips.Placement(allocator=name, status=str(info["status"]), lower_bound=int(alloc.lower_bound(use, cap)),
                                 n_chips=n_chips, capacity=chips.resources(cap),
                                 block_use=tuple(chips.resources(u) for u in use), cores=placed)
-    return chips.put(graph, dataclasses.replace(chip, placement=placement))
+    return chips.put(graph, dataclasses.replace(chip, placement=placement), "loihi_allocate")

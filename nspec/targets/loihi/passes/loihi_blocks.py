@@ -84,8 +84,8 @@ def block_sizes(chip: chips.Chip, ops: dict, source: dict) -> dict[str, int]:
 
 
 def run(graph: Graph, ctx) -> Graph:
-    chip = chips.get(graph)
+    chip = chips.require(graph, "loihi_blocks", "loihi_groups", ctx.source)
     size = block_sizes(chip, graph.by_name(), ctx.source)
     blocks = tuple(chips.Block(name=f"{g.name}[{i}]", group=g.name, index=i, lo=lo, hi=min(lo + size[g.name], g.n))
                    for g in chip.groups for i, lo in enumerate(range(0, g.n, size[g.name])))
-    return chips.put(graph, dataclasses.replace(chip, blocks=blocks))
+    return chips.put(graph, dataclasses.replace(chip, blocks=blocks), "loihi_blocks")

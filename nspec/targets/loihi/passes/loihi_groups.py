@@ -213,5 +213,5 @@ class Builder:
 
 
 def run(graph: Graph, ctx) -> Graph:
-    chip = chips.get(graph)
-    return chips.put(graph, Builder(graph, chip, ctx.options).build(chip))
+    chip = chips.require(graph, "loihi_groups", "loihi_split", ctx.source)
+    return chips.put(graph, Builder(graph, chip, ctx.options).build(chip), "loihi_groups")

@@ -132,4 +132,5 @@ class Quantiser:
 
 
 def run(graph: Graph, ctx) -> Graph:
-    return chips.put(graph, Quantiser(graph, chips.get(graph)).build())
+    chip = chips.require(graph, "loihi_quantise", "loihi_blocks", ctx.source)
+    return chips.put(graph, Quantiser(graph, chip).build(), "loihi_quantise")

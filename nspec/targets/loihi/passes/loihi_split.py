@@ -48,5 +48,5 @@ def run(graph: Graph, ctx) -> Graph:
                     [f"give every connection into '{c.post}' the same synapse"])
     if out.diagnostics:
         raise NSpecError(out.diagnostics, ctx.source)
-    return chips.put(graph, chips.Chip(dt=graph.dt, profile=prof.name, profile_data=chips.profile_json(prof),
-                                       partition=split))
+    return chips.put(graph, chips.Chip(dt=graph.dt, passes=(), profile=prof.name,
+                                       profile_data=chips.profile_json(prof), partition=split), "loihi_split")
