@@ -121,7 +121,8 @@ def board(graph) -> tuple[dict, dict[str, np.ndarray]]:
                               "core": where[t.block][1]})
     cores = {}
     for c in chip.placement.cores:
-        cores.setdefault(c.chip, []).append({"core": c.core, "blocks": list(c.blocks), "use": dataclasses.asdict(c.use)})
+        cores.setdefault(c.chip, []).append({"core": c.core, "blocks": list(c.blocks),
+                                             "use": dataclasses.asdict(c.use)})
     doc = {"format": "nspec-loihi-board/1", "profile": chip.profile, "dt": chip.dt,
            "chips": [{"chip": k, "cores": v} for k, v in sorted(cores.items())], "blocks": blocks,
            "synapse_tables": tables, "axon_maps": list(axons.values()),

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -39,7 +38,7 @@ TYPES: list[type] = []
 
 def chip_type(cls):
     """Frozen, slotted, keyword-only; registered for the artifact serializer."""
-    cls = dataclass(frozen=True, slots=True, kw_only=True, eq=False)(cls)
+    cls = dataclasses.dataclass(frozen=True, slots=True, kw_only=True, eq=False)(cls)
     assert cls.__name__ not in serialize.VALUE_TYPES, cls.__name__
     serialize.VALUE_TYPES[cls.__name__] = cls
     TYPES.append(cls)
@@ -229,7 +228,7 @@ class Resources:
     trace_configs: int
 
 
-assert tuple(f.name for f in fields(Resources)) == RESOURCES
+assert tuple(f.name for f in dataclasses.fields(Resources)) == RESOURCES
 
 
 @chip_type

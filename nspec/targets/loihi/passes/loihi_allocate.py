@@ -64,7 +64,7 @@ def run(graph: Graph, ctx) -> Graph:
     placed = tuple(chips.Core(chip=i // per_chip, core=i % per_chip, blocks=tuple(chip.blocks[b].name for b in c),
                               use=chips.resources({r: sum(use[b][r] for b in c) for r in cap}))
                    for i, c in enumerate(cores))
-    placement = chips.Placement(allocator=name, status=str(info["status"]), lower_bound=int(alloc.lower_bound(use, cap)),
-                                n_chips=n_chips, capacity=chips.resources(cap),
+    placement = chips.Placement(allocator=name, status=str(info["status"]),
+                                lower_bound=int(alloc.lower_bound(use, cap)), n_chips=n_chips, capacity=chips.resources(cap),
                                 block_use=tuple(chips.resources(u) for u in use), cores=placed)
     return chips.put(graph, dataclasses.replace(chip, placement=placement), "loihi_allocate")
