@@ -16,12 +16,12 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .diagnostics import Diagnostic, NSpecError, render_github, render_json, render_sarif, render_text
+from .diagnostics import EXIT_FINDINGS, EXIT_INTERNAL, EXIT_OK, EXIT_USAGE  # noqa: F401
+from .diagnostics import Diagnostic, NSpecError, UsageError, render_github, render_json, render_sarif, render_text
 
-EXIT_OK, EXIT_FINDINGS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
-
-# Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...).
-COMMAND_MODULES: list[str] = ["nspec.experiments.cli", "nspec.targets.torch.train", "nspec.robots.cli"]
+# Modules with a ``register(subparsers)`` that adds their commands (sweep, train, ...): the CLI of
+# nspec.experiments, nspec.targets.torch.train and nspec.robots.
+COMMAND_MODULES: list[str] = ["nspec.commands.experiments", "nspec.commands.train", "nspec.commands.robot"]
 
 
 def _expand(patterns: list[str]) -> list[str]:
@@ -33,10 +33,6 @@ def _expand(patterns: list[str]) -> list[str]:
             raise UsageError(f"no files match '{pat}'")
         files.extend(hits)
     return files
-
-
-class UsageError(Exception):
-    pass
 
 
 def _root_dir(text: str) -> Path:
@@ -176,6 +172,27 @@ def _codes(text: str) -> list[str]:
     return [c.strip() for c in text.split(",") if c.strip()]
 
 
+def _pass_list(text: str) -> list[str]:
+    names = _codes(text)
+    if not names:
+        raise argparse.ArgumentTypeError("give pass names separated by commas, e.g. seed,fold_linear,nef_build")
+    return names
+
+
+def _option(text: str) -> tuple[str, object]:
+    """``KEY=VALUE``, the value read as a YAML scalar (``batch=4`` is the integer 4)."""
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else value
+    except yaml.YAMLError:
+        parsed = value
+    return key.strip(), parsed if isinstance(parsed, (str, int, float, bool)) or parsed is None else value
+
+
 def cmd_schema(args: argparse.Namespace) -> int:
     from .schema.models import json_schema
 
@@ -206,7 +223,8 @@ def _compile(spec_path: str, target: str, args: argparse.Namespace, duration: fl
         if too_many:
             raise NSpecError(too_many, {ls.source.file: ls.source.text})
     art = compile_spec(ls, target, cache=not getattr(args, "no_cache", False),
-                       print_after_each=getattr(args, "print_after_each", False), log=log, budget=budget)
+                       print_after_each=getattr(args, "print_after_each", False), log=log, budget=budget,
+                       options=dict(getattr(args, "option", None) or ()), pipeline=getattr(args, "pipeline", None))
     if log.warnings:
         print(render_text(log.warnings, color=sys.stderr.isatty()), file=sys.stderr)
     for name, dump in log.dumps:
@@ -235,6 +253,8 @@ def _artifact_or_spec(path: str, target: str, args: argparse.Namespace, duration
     from .artifact import is_artifact, open_artifact
 
     if is_artifact(path):
+        if getattr(args, "pipeline", None) or getattr(args, "option", None):
+            raise UsageError(f"{path} is a compiled artifact: --pipeline and --option apply when compiling a spec")
         return open_artifact(path), None
     if Path(path).is_dir():
         raise UsageError(f"{path} is a directory without manifest.json: not an nspec artifact")
@@ -294,6 +314,21 @@ def _probe_figures(art, data, kinds, overlays: dict[str, str], fmt: str, names: 
     return written
 
 
+def _learned_file(name: str | None, sim) -> str | None:
+    """The checked --save-learned file name (inside the run folder), or None; NS429 when nothing learns,
+    NS427 when the target cannot read its learned weights."""
+    if name is None:
+        return None
+    from .outputs import file_name
+
+    stem = name.removesuffix(".npz")
+    rel = file_name(stem, ".npz")
+    if not sim.learned():
+        raise NSpecError([Diagnostic("NS429", "--save-learned: no connection of this network learns", notes=(
+            "it saves the decoders of connections with 'learning: {rule: pes, ...}'",))])
+    return rel
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -310,10 +345,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if overlays and art.robot is not None:
         raise UsageError("--overlay draws probes of a network run; a robot run draws its own figures "
                          "(trajectory, controls, vision, rover_figure)")
+    if args.save_learned and art.robot is not None:
+        raise UsageError("--save-learned saves a network run's learned decoders; a robot run does not save them")
     figures = {} if args.no_plots else {name: file_name(name, f".{fmt}") for name in kinds}  # checked before running
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
-        from .robots.cli import run_robot
+        from .commands.robot import run_robot
 
         return run_robot(art, args, out)
     from .ir import Source
@@ -324,14 +361,19 @@ def cmd_run(args: argparse.Namespace) -> int:
               "(give them from Python with sim.step({name: value}) or sim.run(duration, inputs={...}))",
               file=sys.stderr)
     sim = art.simulator()
+    learned = _learned_file(args.save_learned, sim)  # refused before running when there is nothing to save
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))
+    arrays = sim.learned() if learned else {}
+    saved = out.write(learned, lambda f: np.savez(f, **arrays)) if learned else None
     written = _probe_figures(art, data, kinds, overlays, fmt, figures, out)
     print(f"ran {art.graph.name} on {art.target} for {args.duration:g} s ({len(data['t'])} steps)")
     rates = sim.layer_rates() if hasattr(sim, "layer_rates") else {}
     if rates:
         print("mean firing rate per layer: " + ", ".join(f"{k} {v:.1f} Hz" for k, v in rates.items()))
     print(f"wrote {out.root / 'probes.npz'}" + (f" and {len(written)} figure(s) ({fmt})" if written else ""))
+    if saved is not None:
+        print(f"wrote {saved}: the learned decoders of {', '.join(arrays)}")
     if len(data) == 1:
         print("note: the spec has no probes, so nothing was recorded", file=sys.stderr)
     return EXIT_OK
@@ -431,6 +473,11 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--no-cache", action="store_true", help="solve decoders again instead of using the cache")
         c.add_argument("--print-after-each", action="store_true", help="print the IR after every pass")
         c.add_argument("--time-passes", action="store_true", help="print how long each pass took")
+        c.add_argument("--pipeline", type=_pass_list, metavar="PASSES",
+                       help="run these passes (comma-separated, e.g. seed,fold_linear,nef_build) instead of the "
+                            "target's pipeline: its passes in its order; only fold_linear and prune may be left out")
+        c.add_argument("--option", action="append", type=_option, metavar="KEY=VALUE",
+                       help="set a target option over the spec's targets: block, e.g. dtype=float32 (repeatable)")
         add_root(c)
         budget_flags(c, steps=c.prog.endswith(" run"))
 
@@ -451,6 +498,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also draw PROBE against REF, an expression of t (e.g. 'sin(2*pi*t)') or another probe; "
                         "repeatable")
     figure_flags(r)
+    r.add_argument("--save-learned", metavar="NAME.npz",
+                   help="also write every PES-learned connection's final decoders into the output folder, by "
+                        "connection name (a connection's 'decoders: {file, key}' starts from them)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--video", action="store_true", help="robot specs: an mp4 of the tracking camera")
     r.add_argument("--video-camera", metavar="CAMERA", help="robot specs: the camera to film (default: track)")

@@ -8,8 +8,11 @@ connection into a probe sink plus a probe of that sink.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import math
 
 import numpy as np
 
@@ -21,7 +24,9 @@ from .ir import layers as ir_layers
 from .passes.seed import derive
 from .schema.check import index_length, sample_steps
 from .schema.errors import dotted
-from .schema.layers import has_bias, kernel_size, layer_neuron
+from .schema.layers import has_bias, layer_neuron
+from .kinds.layers import LAYERS
+from .kinds.layers.flatten import file_order
 
 
 class Lowering:
@@ -109,8 +114,6 @@ class Lowering:
 
     def ensembles(self) -> None:
         for name, e in self.spec.ensembles.items():
-            neuron = e.neuron
-            kw = {"tau_rc": neuron.tau_rc, "tau_ref": neuron.tau_ref} if isinstance(neuron, m.LIFNeuron) else {}
             proj = None
             if e.input_projection is not None:
                 p = e.input_projection
@@ -118,7 +121,7 @@ class Lowering:
                                      ir.frozen_array(np.broadcast_to(p.scales, e.dimensions)))
             self.ops.append(ir.Ensemble(
                 name=name, n_neurons=e.n_neurons, dimensions=e.dimensions, radius=e.radius,
-                neuron=ir.Neuron(neuron.type, **kw), max_rates=self.dist(e.max_rates),
+                neuron=ir_neuron(e.neuron), max_rates=self.dist(e.max_rates),
                 intercepts=self.dist(e.intercepts), encoders_dist=self.dist(e.encoders),
                 eval_points_dist=self.dist(e.eval_points), n_eval_points=e.n_eval_points,
                 projection=proj, seed=e.seed, **self.where(("ensembles", name)),
@@ -154,9 +157,10 @@ class Lowering:
             path = ("connections", i)
             pre, _ = m.parse_ref(c.from_)
             post, _ = m.parse_ref(c.to)
+            pre_neurons, post_neurons = m.is_neurons(c.from_), m.is_neurons(c.to)
             pre_kind = self.facts.kinds[pre]
-            pre_size = self.facts.sizes[pre]
-            post_size = self.facts.in_sizes[post]
+            pre_size = self.spec.ensembles[pre].n_neurons if pre_neurons else self.facts.sizes[pre]
+            post_size = self.spec.ensembles[post].n_neurons if post_neurons else self.facts.in_sizes[post]
             pre_index = self.index(c.from_, pre_size)
             post_index = self.index(c.to, post_size)
             mid = len(pre_index) if pre_index is not None else pre_size
@@ -166,13 +170,17 @@ class Lowering:
             out = len(post_index) if post_index is not None else post_size
             name = c.name or f"c{i}_{pre}_{post}"
             solver = ir.Solver(reg=c.solver.reg, weights=c.solver.weights, method=c.solver.method)
-            self.ops.append(ir.Connection(
+            conn = ir.Connection(
                 name=name, pre=pre, pre_size=pre_size, post=post, post_size=post_size, mid_size=mid,
                 from_ensemble=pre_kind == "ensembles", pre_index=pre_index, post_index=post_index,
                 function=c.function, transform=self.transform(c.transform, mid, out),
                 synapse=self.tau(c.synapse), solver=solver, learned=c.learning is not None,
-                **self.where(path),
-            ))
+                post_neurons=post_neurons, **self.where(path),
+            )
+            if c.decoders is not None:  # the solve replaced: (out, n_pre), the transform folded in
+                conn = replace(conn, decoders=ir.frozen_array(np.asarray(self.array(c.decoders), dtype=float)),
+                               function=None, transform=None, mid_size=out)
+            self.ops.append(from_neurons(conn) if pre_neurons else conn)
             if c.learning is not None:
                 self.pes(name, pre, c.learning, path + ("learning",))
 
@@ -209,6 +217,13 @@ class Lowering:
             kw = self.where(("probes", name))
             tau = self.tau(p.synapse)
             every = sample_steps(p.sample_every, self.spec.dt)
+            if m.is_neurons(p.of):  # Nengo's Probe(ens.neurons[...]): activities (output, spikes) or voltages
+                signal = f"{target}.state" if p.kind == "voltage" else f"{target}.act"
+                size = self.signals[signal].size
+                self.ops.append(ir.Probe(name=f"probe:{name}", target=signal, size=size, index=self.index(p.of, size),
+                                         synapse=tau, what="voltage" if p.kind == "voltage" else "spikes",
+                                         sample_every=every, **kw))
+                continue
             if kind == "ensembles" and p.kind == "output":
                 d = self.spec.ensembles[target].dimensions
                 idx = self.index(p.of, d)
@@ -288,31 +303,13 @@ class Lowering:
         op_name = f"{name}:layer{i}"
         bias = kernels.get(f"layer{i}.bias")
         bias = ir.frozen_array(bias) if bias is not None else None
-        if isinstance(layer, m.Conv2D):
-            kh, kw_ = _pair(layer.kernel)
-            sh, sw = _pair(layer.strides)
-            _, top, bottom = ir_layers.conv_pads(in_shape[0], kh, sh, layer.padding)
-            _, left, right = ir_layers.conv_pads(in_shape[1], kw_, sw, layer.padding)
-            self.ops.append(ir_layers.Conv2D(name=op_name, input=x, output=pre, in_shape=in_shape, out_shape=out_shape,
-                                             kernel=ir.frozen_array(kernels[f"layer{i}.kernel"]), strides=(sh, sw),
-                                             pads=(top, bottom, left, right), bias=bias, **kw))
-        elif isinstance(layer, m.Dense):
-            self.ops.append(ir_layers.Dense(name=op_name, input=x, output=pre,
-                                            kernel=ir.frozen_array(kernels[f"layer{i}.kernel"]), bias=bias, **kw))
-        elif isinstance(layer, m.AvgPool2D):
-            pool = _pair(layer.pool)
-            strides = _pair(layer.strides) if layer.strides is not None else pool
-            self.ops.append(ir_layers.AvgPool2D(name=op_name, input=x, output=pre, in_shape=in_shape,
-                                                out_shape=out_shape, pool=pool, strides=strides, **kw))
-        else:
-            self.ops.append(ir_layers.Reshape(name=op_name, input=x, output=pre, in_size=int(np.prod(in_shape)),
-                                              out_shape=out_shape, **kw))
+        self.ops.append(LAYERS[layer.type].lower(layer, in_shape, out_shape, kernels.get(f"layer{i}.kernel"), bias,
+                                                 name=op_name, input=x, output=pre, **kw))
         size = int(np.prod(out_shape))
         self.signal(pre, size, out_shape if len(out_shape) > 1 else ())
         if neuron is not None:
-            params = {"tau_rc": neuron.tau_rc, "tau_ref": neuron.tau_ref} if isinstance(neuron, m.LIFNeuron) else {}
             self.ops.append(ir_layers.LayerNeuron(
-                name=f"{op_name}:neuron", input=pre, output=out, size=size, neuron=ir.Neuron(neuron.type, **params),
+                name=f"{op_name}:neuron", input=pre, output=out, size=size, neuron=ir_neuron(neuron),
                 scale=float(stack.scale_firing_rates), seed=derive(self.spec.seed, f"{op_name}:neuron"), **kw))
             self.signal(out, size, out_shape if len(out_shape) > 1 else ())
         return out
@@ -329,51 +326,73 @@ class Lowering:
                         signals=tuple(self.signals.values()), params=tuple(self.spec.params.items()), meta=meta)
 
 
+def ir_neuron(neuron) -> ir.Neuron:
+    """The IR form of a spec neuron model: its kind and every parameter's value."""
+    return ir.Neuron(neuron.type, tuple((k, float(v)) for k, v in neuron.model_dump(exclude={"type"}).items()))
+
+
+def from_neurons(c: ir.Connection) -> ir.Connection:
+    """A connection from neurons, u = T . a[pre_index], with its map given instead of solved.
+
+    M = T . S (S selecting pre_index among the n_pre activities) becomes the connection's
+    decoders, (out, n_pre). Into neurons as well, the full weights W = P . M (n_post, n_pre),
+    P placing the rows at post_index, sit beside the transform they come from. Either way no
+    solve is left for the NEF build."""
+    out = len(c.post_index) if c.post_index is not None else c.post_size
+    T = np.asarray(c.transform) if c.transform is not None else np.eye(out, c.mid_size)
+    cols = list(c.pre_index) if c.pre_index is not None else list(range(c.pre_size))
+    M = np.zeros((c.pre_size, out))
+    np.add.at(M, cols, T.T)  # a repeated index adds, as a selection followed by the transform does
+    if not c.post_neurons:
+        return replace(c, pre_neurons=True, decoders=ir.frozen_array(M.T), pre_index=None, transform=None,
+                       mid_size=out)
+    rows = list(c.post_index) if c.post_index is not None else list(range(c.post_size))
+    W = np.zeros((c.post_size, c.pre_size))
+    np.add.at(W, rows, M.T)
+    return replace(c, pre_neurons=True, transform=ir.frozen_array(T), weights=ir.frozen_array(W))
+
+
 def lower(ls: LoadedSpec) -> ir.Graph:
     return Lowering(ls).run()
 
 
 # --------------------------------------------------------------------------- layer weights
 #
-# Internally conv kernels are (kh, kw, in, out) and dense kernels (in, out), and every
-# image signal is channels-last (H, W, C), whatever the stack's ``layout``. The layout
-# names the weights file's convention: channels_first files hold OIHW / (out, in)
-# kernels as PyTorch does, and a dense layer right after a flatten of an image reads the
-# image flattened channel-major (C, H, W), as PyTorch's flatten gives; its rows are
+# Each layer kind declares its kernel's internal shape and how a channels_first file
+# holds it (nspec/kinds/layers/); every signal is channels-last whatever the stack's
+# ``layout``. The layout names the weights file's convention: channels_first files hold
+# OIHW / (out, in) kernels as PyTorch does, and a layer right after a flatten reads the
+# input flattened channel-major (C, H, W), as PyTorch's flatten gives; its rows are
 # permuted into the (H, W, C) order of the internal flatten. Without a weights file
 # every kernel is Glorot-uniform, U(-l, l) with l = sqrt(6 / (fan_in + fan_out)) (conv:
 # fan = kh kw in, kh kw out), drawn from a seed derived from the spec seed and
 # "<stack>/layer<i>" (so each layer's draw is independent of the others); biases are 0.
 
 
-def _pair(v: Any) -> tuple[int, int]:
-    return (v, v) if isinstance(v, int) else (int(v[0]), int(v[1]))
-
-
 def _flatten_perm(stack: m.LayerStack, shapes: list, i: int) -> np.ndarray | None:
-    """For dense layer i of a channels_first stack fed by a flatten of an image: internal row -> file row."""
-    if stack.layout != "channels_first" or i == 0 or not isinstance(stack.stack[i - 1], m.Flatten):
+    """For layer i of a stack, right after a flatten: internal row -> weights-file row (see flatten.file_order)."""
+    if i == 0 or stack.stack[i - 1].type != "flatten":
         return None
-    image = shapes[i - 1]
-    if len(image) != 3:
-        return None
-    h, w, c = image
-    return np.arange(h * w * c).reshape(c, h, w).transpose(1, 2, 0).ravel()
+    return file_order(shapes[i - 1], stack.layout)
+
+
+def _weighted(stack: m.LayerStack, shapes: list):
+    """(i, layer, its kind, its internal kernel shape) for every layer of the stack that has weights."""
+    for i, layer in enumerate(stack.stack):
+        kind = LAYERS[layer.type]
+        shape = kind.kernel_shape(layer, shapes[i])
+        if shape is not None:
+            yield i, layer, kind, shape
 
 
 def glorot_kernels(stack: m.LayerStack, shapes: list, seed: int, name: str) -> dict[str, np.ndarray]:
-    """Seeded Glorot-uniform kernels (internal layout) and zero biases for every layer that has weights."""
+    """Seeded Glorot-uniform kernels (internal layout) and zero biases for every layer that has weights.
+
+    A kernel (*window, in, out) has fan_in = prod(window) in and fan_out = prod(window) out."""
     out: dict[str, np.ndarray] = {}
-    for i, layer in enumerate(stack.stack):
-        if isinstance(layer, m.Conv2D):
-            kh, kw = kernel_size(layer)
-            shape = (kh, kw, shapes[i][2], layer.filters)
-            fan_in, fan_out = kh * kw * shapes[i][2], kh * kw * layer.filters
-        elif isinstance(layer, m.Dense):
-            shape = (shapes[i][0], layer.units)
-            fan_in, fan_out = shape
-        else:
-            continue
+    for i, layer, _, shape in _weighted(stack, shapes):
+        window = math.prod(shape[:-2])
+        fan_in, fan_out = window * shape[-2], window * shape[-1]
         rng = np.random.default_rng(derive(seed, f"{name}/layer{i}"))
         limit = np.sqrt(6.0 / (fan_in + fan_out))
         out[f"layer{i}.kernel"] = rng.uniform(-limit, limit, size=shape)
@@ -385,14 +404,9 @@ def glorot_kernels(stack: m.LayerStack, shapes: list, seed: int, name: str) -> d
 def kernels_from_file(stack: m.LayerStack, shapes: list, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Weights-file arrays (in the stack's layout) -> internal layout."""
     out: dict[str, np.ndarray] = {}
-    first = stack.layout == "channels_first"
-    for i, layer in enumerate(stack.stack):
-        if not isinstance(layer, (m.Conv2D, m.Dense)):
-            continue
-        k = np.asarray(arrays[f"layer{i}.kernel"], dtype=float)
-        if first:
-            k = k.transpose(2, 3, 1, 0) if isinstance(layer, m.Conv2D) else k.T
-        perm = _flatten_perm(stack, shapes, i) if isinstance(layer, m.Dense) else None
+    for i, layer, kind, _ in _weighted(stack, shapes):
+        k = kind.to_internal(np.asarray(arrays[f"layer{i}.kernel"], dtype=float), stack.layout)
+        perm = _flatten_perm(stack, shapes, i)
         out[f"layer{i}.kernel"] = k[perm] if perm is not None else k
         if has_bias(stack, layer):
             out[f"layer{i}.bias"] = np.asarray(arrays[f"layer{i}.bias"], dtype=float)
@@ -402,17 +416,12 @@ def kernels_from_file(stack: m.LayerStack, shapes: list, arrays: dict[str, np.nd
 def kernels_to_file(stack: m.LayerStack, shapes: list, kernels: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Internal layout -> the arrays of the stack's weights file (inverse of kernels_from_file)."""
     out: dict[str, np.ndarray] = {}
-    first = stack.layout == "channels_first"
-    for i, layer in enumerate(stack.stack):
-        if not isinstance(layer, (m.Conv2D, m.Dense)):
-            continue
+    for i, _, kind, _ in _weighted(stack, shapes):
         k = np.asarray(kernels[f"layer{i}.kernel"], dtype=float)
-        perm = _flatten_perm(stack, shapes, i) if isinstance(layer, m.Dense) else None
+        perm = _flatten_perm(stack, shapes, i)
         if perm is not None:
             k = k[np.argsort(perm)]
-        if first:
-            k = k.transpose(3, 2, 0, 1) if isinstance(layer, m.Conv2D) else k.T
-        out[f"layer{i}.kernel"] = k
+        out[f"layer{i}.kernel"] = kind.to_file(k, stack.layout)
         if f"layer{i}.bias" in kernels:
             out[f"layer{i}.bias"] = np.asarray(kernels[f"layer{i}.bias"], dtype=float)
     return out

@@ -56,7 +56,7 @@ def decoding_error(ctx: Context):
     ens = {e.name: e for e in ctx.graph.of_type(ir.Ensemble)}
     params = dict(ctx.graph.params)
     for c, spec_conn in _spec_connections(ctx):
-        if not c.from_ensemble or c.learned:
+        if not c.from_ensemble or c.learned or c.pre_neurons:
             continue
         e = ens[c.pre]
         D = nef_build.solve(c, e, ctx.points[e.name], ctx.graph.dt, params, ctx.cache)
@@ -82,10 +82,10 @@ def silent_neurons(ctx: Context):
 
 def _affine_fit(ctx: Context, c: ir.Connection) -> tuple[np.ndarray, np.ndarray] | None:
     """(L (mid, d), b (mid,)) with f(x[pre_index]) = L x + b over the pre ensemble's eval points, if the
-    decoded function is affine there (to 1e-9 of its scale); None if it is not, or is learned."""
+    decoded function is affine there (to 1e-9 of its scale); None if it is not, is learned or reads neurons."""
     e = ctx.graph.by_name()[c.pre]
-    if c.learned:
-        return None  # what PES will learn is not known
+    if c.learned or c.pre_neurons:
+        return None  # what PES will learn is not known; activities are no function of x alone
     X = ctx.points[e.name].inputs
     if c.function is None:
         L = np.eye(e.dimensions)
@@ -165,13 +165,11 @@ def chip_rates(e: ir.Ensemble, chip: str, dt: float) -> tuple[np.ndarray, np.nda
 def loihi_rate_snap(ctx: Context):
     """Each neuron keeps its max rate m and intercept c, but the chip gives 1/(dt ceil(1/(m dt))) at x = radius
     (the loihi rate curves of nef.neurons): at dt = 1 ms, 200-400 Hz land on 333, 250 and 200 Hz only."""
-    from ..targets.loihi.passes.loihi_neurons import CHIP_KIND
-
     if not ctx.for_target("loihi"):
         return
     dt = ctx.graph.dt
     for e in ctx.graph.of_type(ir.Ensemble):
-        chip = CHIP_KIND.get(e.neuron.kind)
+        chip = e.neuron.definition.hardware.get("loihi")  # the chip kind it runs as
         if chip is None:
             continue
         asked, given = chip_rates(e, chip, dt)
@@ -307,7 +305,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
     params = dict(ctx.graph.params)
     incoming: dict[str, list] = {}
     for c, _ in _spec_connections(ctx):
-        if c.post in ens and c.weights is None:
+        if c.post in ens and (c.weights is None or c.post_neurons):
             incoming.setdefault(c.post, []).append(c)
     loops = {name: _self_loop(ctx, ens[name], incoming.get(name, [])) for name in ens}
     bounds: dict[str, np.ndarray | None] = {}
@@ -330,7 +328,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
         for c in incoming.get(name, []):
             if c.pre == name:
                 continue
-            vals = None if c.from_ensemble or c.function is not None else _source_series(ctx, c.pre)
+            vals = None if c.from_ensemble or c.function is not None or c.post_neurons else _source_series(ctx, c.pre)
             if vals is None:
                 return None
             vals = vals if c.pre_index is None else vals[:, list(c.pre_index)]
@@ -343,7 +341,7 @@ def _bounds(ctx: Context) -> dict[str, np.ndarray | None]:
             for c in incoming.get(name, []):
                 if loops[name] is not None and c.pre == name:
                     continue  # bounded below, as a loop
-                if c.learned:  # what PES will learn is not derivable
+                if c.learned or c.pre_neurons or c.post_neurons:  # PES, activities, currents: not derived
                     total = None
                     break
                 if c.from_ensemble:

@@ -16,16 +16,17 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import expr, files
+from ..kinds.neurons import NEURONS
 from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
+from ..kinds.layers import LAYERS, ShapeError
 from .layers import expected_weights
 from .loader import Loaded
 
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
 SINKS = ("ensembles", "nodes", "outputs", "actuators")
 MAX_SAMPLE_VALUES = 1_000_000  # values computed to check that one function is finite (8 MB)
-MAX_LIF_RATIO = 30.0  # (1/max_rate - tau_ref) / tau_rc; exp(-30) = 1e-13 keeps three digits of a gain
 
 
 @dataclass
@@ -265,19 +266,32 @@ class Checker:
                 self.check_finite_at(fn, "t", t, self.facts.sizes[path[1]], path + ("function",))
 
     # -- references ----------------------------------------------------------
-    def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str):
-        """(name, selected positions) of a reference, or None after reporting why."""
+    def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str, neurons_ok: bool = False):
+        """(name, selected positions) of a reference, or None after reporting why.
+
+        ``name.neurons[index]`` selects neurons of an ensemble (where ``neurons_ok``): positions
+        among its n_neurons, not its dimensions."""
         name, index = m.parse_ref(text)
         kind = self.facts.kinds.get(name)
         if kind is None:
             valid = [n for n, k in self.facts.kinds.items() if k in allowed]
             self.err("NS201", f"'{name}' is not defined", path, did_you_mean(name, valid), one_of(valid))
             return None
+        neurons = m.is_neurons(text)
+        if neurons and (kind != "ensembles" or not neurons_ok):
+            self.err("NS245", f"'{name}.neurons' cannot be {role} here" if kind == "ensembles" else
+                     f"'{name}' ({kind}) has no neurons", path,
+                     "'.neurons' names an ensemble's neurons on either end of a connection or in a probe's "
+                     f"'of'; here use '{name}' or '{name}[index]'")
+            return None
         if kind not in allowed:
             self.err("NS209", f"'{name}' ({kind}) cannot be {role}", path,
                      f"{role} must be one of: {', '.join(allowed)}")
             return None
-        size = (self.facts.sizes if role == "a source" else self.facts.in_sizes).get(name)
+        if neurons:
+            size = self.spec.ensembles[name].n_neurons
+        else:
+            size = (self.facts.sizes if role == "a source" else self.facts.in_sizes).get(name)
         if size is None:
             return None  # its own definition already failed
         picked = index_length(index, size)
@@ -314,35 +328,14 @@ class Checker:
                 self.check_weights(stack, shape, shapes, path)
 
     def layer_shapes(self, stack: m.LayerStack, shape: tuple, path: tuple) -> list[tuple] | None:
+        """The input shape of every layer and the stack's output shape, inferred by each layer's kind."""
         shapes = [shape]
         for i, layer in enumerate(stack.stack):
-            lpath = path + ("stack", i)
-            if isinstance(layer, m.Flatten):
-                shape = (math.prod(shape),)
-            elif isinstance(layer, m.Dense):
-                if len(shape) != 1:
-                    self.err("NS212", f"dense needs a flat input, got shape {list(shape)}", lpath,
-                             "add {type: flatten} before it")
-                    return None
-                shape = (layer.units,)
-            else:
-                if len(shape) != 3:
-                    self.err("NS212", f"{layer.type} needs an image (height, width, channels), got shape "
-                             f"{list(shape)}", lpath, "set input_shape on the stack")
-                    return None
-                k = layer.kernel if isinstance(layer, m.Conv2D) else layer.pool
-                s = layer.strides if layer.strides is not None else k
-                kh, kw = (k, k) if isinstance(k, int) else k
-                sh, sw = (s, s) if isinstance(s, int) else s
-                h, w, c = shape
-                if getattr(layer, "padding", "valid") == "same":
-                    oh, ow = -(-h // sh), -(-w // sw)
-                else:
-                    oh, ow = (h - kh) // sh + 1, (w - kw) // sw + 1
-                if oh < 1 or ow < 1:
-                    self.err("NS212", f"kernel {kh}x{kw} does not fit the input of {h}x{w}", lpath)
-                    return None
-                shape = (oh, ow, layer.filters if isinstance(layer, m.Conv2D) else c)
+            try:
+                shape = tuple(LAYERS[layer.type].infer(layer, shape))
+            except ShapeError as e:
+                self.err("NS212", str(e), path + ("stack", i), e.note)
+                return None
             shapes.append(shape)
         return shapes
 
@@ -363,13 +356,15 @@ class Checker:
     def check_connections(self) -> None:
         for i, conn in enumerate(self.spec.connections):
             path = ("connections", i)
-            pre = self.resolve(conn.from_, path + ("from",), SOURCES, "a source")
-            post = self.resolve(conn.to, path + ("to",), SINKS, "a destination")
+            pre = self.resolve(conn.from_, path + ("from",), SOURCES, "a source", neurons_ok=True)
+            post = self.resolve(conn.to, path + ("to",), SINKS, "a destination", neurons_ok=True)
             if pre is None or post is None:
                 continue
             (pre_name, pre_idx), (post_name, post_idx) = pre, post
             pre_kind, post_kind = self.facts.kinds[pre_name], self.facts.kinds[post_name]
             mid = len(pre_idx)
+            if not self.check_neuron_ends(conn, len(pre_idx), path):
+                continue
             if conn.function is not None:
                 fn = self.parse_expr(conn.function, {"x"}, path + ("function",))
                 mid = fn and self.expr_size(fn, {"x": len(pre_idx)}, path + ("function",))
@@ -378,12 +373,60 @@ class Checker:
                 if pre_kind == "ensembles":
                     points = self.represented_points(self.spec.ensembles[pre_name])
                     self.check_finite_at(fn, "x", points[:, pre_idx], mid, path + ("function",))
-            if not self.check_transform(conn.transform, mid, len(post_idx), path):
+            if conn.decoders is not None:  # they replace the solve and hold the transform
+                if not self.check_decoders(conn, pre_kind, len(post_idx), path):
+                    continue
+            elif not self.check_transform(conn.transform, mid, len(post_idx), path):
                 continue
             if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
                 self.err("NS214", "solver.weights needs an ensemble on both ends", path + ("solver", "weights"))
             if conn.learning is not None:
                 self.check_learning(conn, pre_kind, len(post_idx), path)
+
+    def check_neuron_ends(self, conn: m.Connection, n_pre: int, path: tuple) -> bool:
+        """A '.neurons' end has no decoders: no function from it, no solver.weights, PES only from a whole
+        population into a decoded value (Nengo's rules for ``ens.neurons``)."""
+        pre_n, post_n = m.is_neurons(conn.from_), m.is_neurons(conn.to)
+        ok = True
+        if pre_n and conn.function is not None:
+            self.err("NS246", f"a function needs decoders, and '{conn.from_}' gives neuron activities",
+                     path + ("function",), f"connect from '{m.parse_ref(conn.from_)[0]}' to decode a function, "
+                     "or give a transform on the activities")
+            ok = False
+        if (pre_n or post_n) and conn.solver.weights:
+            self.err("NS245", "solver.weights solves decoders, a '.neurons' end has none",
+                     path + ("solver", "weights"), "a '.neurons' connection applies its transform as weights")
+            ok = False
+        if conn.learning is not None and post_n:
+            self.err("NS247", f"PES into neuron currents ('{conn.to}') is not supported", path + ("to",),
+                     "learn into a decoded value ('to: name' or 'to: name[index]')")
+            ok = False
+        elif conn.learning is not None and pre_n:
+            name = m.parse_ref(conn.from_)[0]
+            if n_pre != self.spec.ensembles[name].n_neurons:
+                self.err("NS247", "PES from a subset of neurons is not supported", path + ("from",),
+                         f"learn from '{name}.neurons' (all of them) or from '{name}'")
+                ok = False
+        return ok
+
+    def check_decoders(self, conn: m.Connection, pre_kind: str, out: int, path: tuple) -> bool:
+        """Given decoders replace the solve of a decoded connection: (out, n_pre), the transform in them."""
+        dpath = path + ("decoders",)
+        pre = m.parse_ref(conn.from_)[0]
+        if pre_kind != "ensembles" or m.is_neurons(conn.from_) or m.is_neurons(conn.to) or conn.solver.weights:
+            self.err("NS248", "decoders are given only to a decoded connection from an ensemble", dpath,
+                     "from 'ensemble' or 'ensemble[index]' into a value (not '.neurons', not solver.weights)")
+            return False
+        if conn.transform is not None:
+            self.err("NS248", "given decoders hold the transform already (as --save-learned saves them)",
+                     path + ("transform",), "remove the transform, or fold it into the decoders")
+            return False
+        arr = self.load_array(conn.decoders, dpath)
+        want = (out, self.spec.ensembles[pre].n_neurons)
+        if arr is not None and arr.shape != want:
+            self.err("NS248", f"decoders of shape {list(arr.shape)}, the connection needs {list(want)} "
+                     f"({out} values out of {want[1]} neurons of '{pre}')", dpath + ("file",))
+        return arr is not None and arr.shape == want
 
     def check_transform(self, tr: Any, mid: int, out: int, path: tuple) -> bool:
         tpath = path + ("transform",)
@@ -427,23 +470,16 @@ class Checker:
         for name, ens in self.spec.ensembles.items():
             path = ("ensembles", name)
             neuron = ens.neuron
-            limit = None
-            if isinstance(neuron, m.LIFNeuron) and neuron.tau_ref > 0:
-                limit, why = 1.0 / neuron.tau_ref, f"1/tau_ref = {1.0 / neuron.tau_ref:g} Hz"
-            elif neuron.type == "loihi_spiking_relu":
-                limit, why = 1.0 / self.spec.dt, f"1/dt = {1.0 / self.spec.dt:g} Hz"
             rates = self.values(ens.max_rates, path + ("max_rates",), scalar=True)
-            rates_ok = rates is None or not rates.size or np.isfinite(rates).all()
-            if rates is not None and rates.size:
-                if rates.min() <= 0:
-                    self.err("NS207", "max_rates must be above 0 Hz", path + ("max_rates",))
-                    rates_ok = False
-                elif limit is not None and rates.max() >= limit:
-                    self.err("NS207", f"max_rates reach {rates.max():g} Hz; a {neuron.type} neuron fires below "
-                             f"{why}", path + ("max_rates",))
-                    rates_ok = False
-            if isinstance(neuron, m.LIFNeuron) and rates_ok:
-                self.check_lif_range(neuron, rates if rates is not None and rates.size else None, path)
+            if rates is not None and rates.size and rates.min() <= 0:
+                self.err("NS207", "max_rates must be above 0 Hz", path + ("max_rates",))
+            elif rates is None or not rates.size or np.isfinite(rates).all():
+                kind = NEURONS[neuron.type]
+                for code, msg, fld, note in kind.check(kind.params(neuron.model_dump(exclude={"type"})),
+                                                      rates if rates is not None and rates.size else None,
+                                                      self.spec.dt):
+                    where = path + (("max_rates",) if fld == "max_rates" else ("neuron", fld))
+                    self.err(code, msg, where, *([note] if note else []))
             icpt = self.values(ens.intercepts, path + ("intercepts",), scalar=True)
             if icpt is not None and icpt.size and (icpt.min() < -1 or icpt.max() >= 1):
                 self.err("NS208", f"intercepts span [{icpt.min():g}, {icpt.max():g}]; they must lie in [-1, 1)",
@@ -460,27 +496,6 @@ class Checker:
                 s = ens.input_projection.scales
                 if np.any(np.asarray(s, dtype=float) == 0):
                     self.err("NS215", "input_projection.scales must not be 0", path + ("input_projection", "scales"))
-
-    def check_lif_range(self, neuron: m.LIFNeuron, rates: np.ndarray | None, path: tuple) -> None:
-        """NS221 where float64 cannot compute a LIF neuron with these constants.
-
-        The refractory step uses exp(tau_ref / tau_rc), inf above e^700; reaching a
-        rate r needs a current exp(-(1/r - tau_ref) / tau_rc) above threshold, whose
-        gain underflows to 0 beyond e^-MAX_LIF_RATIO.
-        """
-        tau_rc, tau_ref = neuron.tau_rc, neuron.tau_ref
-        low = float(rates.min()) if rates is not None else (100.0 if neuron.type == "loihi_lif" else 200.0)
-        if tau_ref / tau_rc > 700:
-            self.err("NS221", f"tau_ref / tau_rc = {tau_ref / tau_rc:g}; the neuron step computes "
-                     "exp(tau_ref / tau_rc), which overflows above 700", path + ("neuron", "tau_rc"),
-                     "use a tau_rc of at least tau_ref / 700")
-        elif (1.0 / low - tau_ref) / tau_rc > MAX_LIF_RATIO:
-            where = path + (("max_rates",) if rates is not None else ("neuron", "tau_rc"))
-            self.err("NS221", f"a rate of {low:g} Hz with tau_rc = {tau_rc:g} s and tau_ref = {tau_ref:g} s "
-                     f"needs a current within e^-{(1.0 / low - tau_ref) / tau_rc:.3g} of threshold: the gain "
-                     "underflows to 0", where,
-                     f"keep (1/max_rate - tau_ref) / tau_rc below {MAX_LIF_RATIO:g}, e.g. a larger tau_rc "
-                     "or higher max_rates")
 
     def values(self, dist: Any, path: tuple, scalar: bool) -> np.ndarray | None:
         """The range of values a scalar distribution can produce (its bounds or its values)."""
@@ -554,8 +569,12 @@ class Checker:
             target, _ = m.parse_ref(probe.of)
             kind = self.facts.kinds.get(target)
             role = "a source" if kind in SOURCES else "a destination"
-            hit = self.resolve(probe.of, path, everything, role)
-            if hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
+            hit = self.resolve(probe.of, path, everything, role, neurons_ok=True)
+            if hit and m.is_neurons(probe.of) and probe.kind == "input":
+                self.err("NS249", "'input' probes read an ensemble's decoded input, not its neurons",
+                         ("probes", name, "kind"), "valid for '.neurons': output (the activities), spikes, "
+                         f"voltage; or probe 'of: {target}' with kind input")
+            elif hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
                 self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
                          ("probes", name, "kind"))
 

@@ -27,14 +27,16 @@ from pydantic import (
     Tag,
     ValidationInfo,
     WithJsonSchema,
+    create_model,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
 
 from .. import expr
+from ..kinds.neurons import NEURONS
 
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # used with fullmatch ($ would allow a trailing newline)
-REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*$")
+REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)(\.neurons)?\s*(?:\[(.*)\])?\s*$")
 
 # Bounds that stop absurd sizes before anything is allocated.
 MAX_NEURONS = 10_000_000
@@ -134,11 +136,12 @@ ParamName = Annotated[str, AfterValidator(_param_name)]
 
 
 def parse_ref(text: str) -> tuple[str, Any]:
-    """Split ``name[index]`` into (name, index); index is None, an int, a slice or a list of ints."""
+    """Split ``name[index]`` (or ``name.neurons[index]``) into (name, index); index is None, an int, a
+    slice or a list of ints. :func:`is_neurons` tells the two forms apart."""
     m = REF_RE.match(text)
     if not m:
-        raise ValueError(f"'{text}' is not a name or name[index]")
-    name, inner = m.group(1), m.group(2)
+        raise ValueError(f"'{text}' is not a name, name[index], name.neurons or name.neurons[index]")
+    name, inner = m.group(1), m.group(3)
     if inner is None:
         return name, None
     inner = inner.strip()
@@ -154,6 +157,13 @@ def parse_ref(text: str) -> tuple[str, Any]:
         return name, int(inner)
     except ValueError:
         raise ValueError(f"'[{inner}]' is not an index, a slice like [1:3] or a list like [0, 2]") from None
+
+
+def is_neurons(text: str) -> bool:
+    """Whether a reference names an ensemble's neurons (``a.neurons``, ``a.neurons[0:10]``), as Nengo's
+    ``ens.neurons``: its activities as a source, its neurons' input currents as a destination."""
+    m = REF_RE.match(text)
+    return bool(m and m.group(2))
 
 
 def _check_ref(value: Any) -> Any:
@@ -207,18 +217,16 @@ def _single_key(options: tuple[str, ...], scalar_tag: str | None = None, list_ta
 # --------------------------------------------------------------------------- neurons
 
 
-class LIFNeuron(Base):
-    """Leaky integrate-and-fire, spiking (lif), rate (lif_rate) or as on Loihi (loihi_lif)."""
+def _neuron_model(kind) -> type[Base]:
+    """The spec model of a neuron kind: ``type`` and its parameters with their defaults and bounds."""
+    bound = {"positive": Positive, "nonnegative": NonNegative}
+    fields = {q.name: (bound[q.low], Field(q.default, description=q.doc)) for q in kind.parameters}
+    name = "".join(w.capitalize() for w in kind.name.split("_")) + "Neuron"
+    return create_model(name, __base__=Base, __doc__=kind.summary, type=(Literal[kind.name], ...), **fields)
 
-    type: Literal["lif", "lif_rate", "loihi_lif"]
-    tau_rc: Positive = 0.02
-    tau_ref: NonNegative = 0.002
 
-
-class ReLUNeuron(Base):
-    """Rectified linear, rate (relu), spiking (spiking_relu) or as on Loihi (loihi_spiking_relu)."""
-
-    type: Literal["relu", "spiking_relu", "loihi_spiking_relu"]
+NEURON_MODELS: dict[str, type[Base]] = {k.name: _neuron_model(k) for k in NEURONS.values()}
+NEURON_TYPES = tuple(NEURON_MODELS)
 
 
 def _neuron_shorthand(v: Any) -> Any:
@@ -226,9 +234,8 @@ def _neuron_shorthand(v: Any) -> Any:
 
 
 Neuron = Annotated[
-    Union[LIFNeuron, ReLUNeuron], Field(discriminator="type"), BeforeValidator(_neuron_shorthand)
+    Union[tuple(NEURON_MODELS.values())], Field(discriminator="type"), BeforeValidator(_neuron_shorthand)
 ]
-NEURON_TYPES = ("lif", "lif_rate", "loihi_lif", "relu", "spiking_relu", "loihi_spiking_relu")
 
 
 # --------------------------------------------------------------------------- distributions
@@ -310,7 +317,7 @@ class Ensemble(Base):
     n_neurons: NeuronCount
     dimensions: Dimensions
     radius: Positive = 1.0
-    neuron: Neuron = LIFNeuron(type="lif")
+    neuron: Neuron = NEURON_MODELS["lif"](type="lif")
     max_rates: Distribution | None = None
     intercepts: Distribution | None = None
     encoders: Distribution | None = None
@@ -446,6 +453,9 @@ class Connection(Base):
     synapse: Synapse = 0.005
     solver: Solver = Solver()
     learning: PES | None = None
+    # Start from these decoders (out, n_pre) instead of solving: an array saved by
+    # `nspec run --save-learned` or sim.learned(), the transform folded in.
+    decoders: FileArray | None = None
     lint: ConnectionLint | None = None
 
 
@@ -459,30 +469,11 @@ class LayerBase(Base):
     bias: bool | None = None  # absent: the stack's setting
 
 
-class Conv2D(LayerBase):
-    type: Literal["conv2d"]
-    filters: PosInt
-    kernel: Pair
-    strides: Pair = 1
-    padding: Literal["valid", "same"] = "valid"
+# Each layer kind's model is defined with its kind (nspec/kinds/layers/), extending
+# LayerBase when the layer has weights and a neuron; the union is built from them.
+from ..kinds.layers.base import load_kinds  # noqa: E402  (after LayerBase, which the kinds extend)
 
-
-class Dense(LayerBase):
-    type: Literal["dense"]
-    units: PosInt
-
-
-class AvgPool2D(Base):
-    type: Literal["avg_pool2d"]
-    pool: Pair
-    strides: Pair | None = None
-
-
-class Flatten(Base):
-    type: Literal["flatten"]
-
-
-Layer = Annotated[Union[Conv2D, Dense, AvgPool2D, Flatten], Field(discriminator="type")]
+Layer = Annotated[Union[tuple(k.model for k in load_kinds().values())], Field(discriminator="type")]
 
 
 class LayerStack(Base):
@@ -492,7 +483,7 @@ class LayerStack(Base):
     input_shape: list[PosInt] | None = None
     weights: str | None = None
     layout: Literal["channels_last", "channels_first"] = "channels_last"
-    neuron: Neuron = ReLUNeuron(type="relu")
+    neuron: Neuron = NEURON_MODELS["relu"](type="relu")
     scale_firing_rates: Positive = 1.0
     bias: bool = True
     stack: Annotated[list[Layer], Field(min_length=1)]
@@ -568,12 +559,15 @@ class TorchOptions(Base):
     dtype: Literal["float32", "float64"] = "float32"
     device: str = "cpu"
     batch: PosInt = 1
+    layer_mode: Literal["spiking", "rate"] = "spiking"  # layers as spiking neurons or as their rate curves
 
 
 class LoihiOptions(Base):
     profile: str = "loihi1"  # a shipped profile name or a path relative to the spec
     allocator: Literal["first_fit", "optimal"] = "first_fit"
+    allocator_time_limit: Positive = 10.0  # seconds the optimal allocator may search
     chip_connections: Literal["decode_neurons", "weights"] = "decode_neurons"
+    emulator_seed: Int | None = None  # the emulator's rounding streams (default: the spec's seed)
 
 
 class Targets(Base):

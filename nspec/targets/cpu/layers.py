@@ -1,9 +1,12 @@
 """Layer kernels of the ``cpu`` target: one call per layer op on the engine's flat buffer.
 
-Each layer op (nspec/ir/layers.py) is planned once into a small callable that
-reads its input from ``buf`` and writes its output into ``buf``:
+Each layer op (nspec/ir/layers.py, nspec/kinds/layers/) is planned once into a
+small callable that reads its input from ``buf`` and writes its output into
+``buf``. ``LAYER_KERNELS`` maps each IR op class name to its planner
+``(op, layout, dtype, dt) -> callable``; an op with no entry is a KeyError at
+plan time, never run as something else:
 
-- conv2d: im2col through a planned gather of buffer positions (padding reads
+- conv2d (and conv1d, as a conv2d of height 1): im2col through a planned gather of buffer positions (padding reads
   position 0, which always holds 0.0), then one BLAS matmul with the
   (kh kw in, out) kernel; a 1x1 stride-1 conv is a plain (H W, C) matmul;
 - dense: one matmul; avg_pool2d: a planned gather and one sum;
@@ -18,11 +21,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ...ir import layers as L
-from ...nef import neurons as nef_neurons
-from . import kernels as K
+from ...kinds import Table
+from .kernels import NEURON_KERNELS, constants, neuron_layer
+
+LAYER_KERNELS: Table = Table("layer op", "cpu")
 
 
 def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np.ndarray:
@@ -40,19 +44,22 @@ def _gather_positions(lo: int, in_shape, out_shape, kernel, strides, pads) -> np
 
 
 class Conv:
-    def __init__(self, o: L.Conv2D, layout, dtype):
-        kh, kw, cin, f = o.kernel.shape
+    """A conv op as im2col and one matmul; ``geometry`` is its (H, W, C) view (see conv1d_geometry)."""
+
+    def __init__(self, o, layout, dtype, dt=None, geometry=None):
+        in_shape, out_shape, kernel, strides, pads = geometry or (o.in_shape, o.out_shape, o.kernel, o.strides,
+                                                                  o.pads)
+        kh, kw, cin, f = kernel.shape
         lo = layout.offsets[o.input][0]
         self.out = layout.slice(o.output)
-        n_out = o.out_shape[0] * o.out_shape[1]
-        self.K = np.ascontiguousarray(np.asarray(o.kernel).reshape(kh * kw * cin, f), dtype=dtype)
+        n_out = out_shape[0] * out_shape[1]
+        self.K = np.ascontiguousarray(np.asarray(kernel).reshape(kh * kw * cin, f), dtype=dtype)
         self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
         self.tmp = np.empty((n_out, f), dtype)
-        self.pointwise = (kh, kw) == (1, 1) and o.strides == (1, 1) and o.pads == (0, 0, 0, 0)
-        self.src = slice(lo, lo + o.in_shape[0] * o.in_shape[1] * cin)
+        self.pointwise = (kh, kw) == (1, 1) and strides == (1, 1) and pads == (0, 0, 0, 0)
+        self.src = slice(lo, lo + in_shape[0] * in_shape[1] * cin)
         self.shape = (n_out, cin)
-        self.idx = None if self.pointwise else _gather_positions(lo, o.in_shape, o.out_shape, (kh, kw),
-                                                                 o.strides, o.pads)
+        self.idx = None if self.pointwise else _gather_positions(lo, in_shape, out_shape, (kh, kw), strides, pads)
 
     def __call__(self, buf):
         x = buf[self.src].reshape(self.shape) if self.pointwise else buf[self.idx]
@@ -62,8 +69,18 @@ class Conv:
         buf[self.out] = self.tmp.reshape(-1)
 
 
+def conv1d_geometry(o) -> tuple:
+    """A Conv1D as a conv2d of height 1: (L, C) -> (1, L, C), kernel (k, in, out) -> (1, k, in, out)."""
+    (L, C), (OL, F) = o.in_shape, o.out_shape
+    return (1, L, C), (1, OL, F), np.asarray(o.kernel)[None], (1, o.stride), (0, 0, *o.pads)
+
+
+def conv1d(o, layout, dtype, dt=None) -> Conv:
+    return Conv(o, layout, dtype, dt, conv1d_geometry(o))
+
+
 class DenseStep:
-    def __init__(self, o: L.Dense, layout, dtype):
+    def __init__(self, o, layout, dtype, dt=None):
         self.src, self.out = layout.slice(o.input), layout.slice(o.output)
         self.W = np.ascontiguousarray(o.kernel, dtype=dtype)
         self.bias = None if o.bias is None else np.asarray(o.bias, dtype)
@@ -77,7 +94,7 @@ class DenseStep:
 
 
 class Pool:
-    def __init__(self, o: L.AvgPool2D, layout, dtype):
+    def __init__(self, o, layout, dtype, dt=None):
         lo = layout.offsets[o.input][0]
         C = o.in_shape[2]
         idx = _gather_positions(lo, o.in_shape, o.out_shape, o.pool, o.strides, (0, 0, 0, 0))
@@ -95,7 +112,7 @@ class Pool:
 
 
 class Copy:
-    def __init__(self, o: L.Reshape, layout, dtype):
+    def __init__(self, o: L.Reshape, layout, dtype, dt=None):
         self.out = layout.slice(o.output)
         self.src = layout.pos(o.input, o.index) if o.index is not None else layout.slice(o.input)
 
@@ -103,60 +120,35 @@ class Copy:
         buf[self.out] = buf[self.src]
 
 
-@njit(cache=True, nogil=True)
-def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, ref, p1, p2, p3, dt, spikes, n_spikes):
-    """out = G(scale * in) / scale on buf[lo_out:], G one step of the neuron kind; returns sum of G (Hz).
-
-    spikes, n_spikes: the kernel's spike-list scratch (a layer's spikes are not listed)."""
-    n = J.shape[0]
-    for i in range(n):
-        J[i] = scale * buf[lo_in + i]
-    out = buf[lo_out:lo_out + n]
-    n_spikes[0] = 0
-    K.step_neurons(kind, J, out, 0, v, ref, p1, p2, p3, dt, spikes, n_spikes)
-    total = 0.0
-    inv = 1.0 / scale
-    for i in range(n):
-        total += out[i]
-        out[i] *= inv
-    return total
-
-
 class NeuronStep:
     def __init__(self, o: L.LayerNeuron, layout, dtype, dt):
         n, kind, nrn = o.size, o.neuron.kind, o.neuron
         self.op = o
-        self.kind = K.KIND_IDS[kind]
+        entry = NEURON_KERNELS[kind]
+        self.kind = entry.id
         self.lo_in, self.lo_out = layout.offsets[o.input][0], layout.offsets[o.output][0]
         self.scale, self.dt = float(o.scale), dt
         self.J = np.zeros(n, dtype)
         self.v0 = L.initial_voltage(o).astype(dtype)
         self.v = self.v0.copy()
-        self.ref = np.zeros(n, dtype)
-        if kind == "lif":
-            self.p = K.lif_constants(nrn.tau_rc, nrn.tau_ref, dt)
-        elif kind == "lif_rate":
-            self.p = (nrn.tau_rc, nrn.tau_ref, 0.0)
-        elif kind == "loihi_lif":
-            self.p = (1.0 - nef_neurons.loihi_decay(nrn.tau_rc, dt) / 4095.0, float(round(nrn.tau_ref / dt)), 0.0)
-        else:
-            self.p = (0.0, 0.0, 0.0)
+        self.ref = np.zeros(max(entry.state_rows, 1) * n, dtype)  # the kind's extra state rows
+        self.p = np.asarray(constants(kind, nrn.params(), dt), np.float64)
         self.spikes, self.n_spikes = np.zeros(n + 1, np.int64), np.zeros(1, np.int64)  # kernel scratch
         self.total = 0.0  # sum over steps and neurons of G (Hz)
 
     def __call__(self, buf):
         self.total += neuron_layer(self.kind, buf, self.lo_in, self.lo_out, self.scale, self.J, self.v, self.ref,
-                                   *self.p, self.dt, self.spikes, self.n_spikes)
+                                   self.p, self.dt, self.spikes, self.n_spikes)
+
+
+LAYER_KERNELS.register("Conv2D", Conv)
+LAYER_KERNELS.register("Conv1D", conv1d)
+LAYER_KERNELS.register("Dense", DenseStep)
+LAYER_KERNELS.register("AvgPool2D", Pool)
+LAYER_KERNELS.register("Reshape", Copy)
+LAYER_KERNELS.register("LayerNeuron", NeuronStep)
 
 
 def plan(o, layout, dtype, dt):
-    """The callable that runs layer op ``o`` on the buffer."""
-    if isinstance(o, L.Conv2D):
-        return Conv(o, layout, dtype)
-    if isinstance(o, L.Dense):
-        return DenseStep(o, layout, dtype)
-    if isinstance(o, L.AvgPool2D):
-        return Pool(o, layout, dtype)
-    if isinstance(o, L.Reshape):
-        return Copy(o, layout, dtype)
-    return NeuronStep(o, layout, dtype, dt)
+    """The callable that runs layer op ``o`` on the buffer (KeyError for an op the table lacks)."""
+    return LAYER_KERNELS[type(o).__name__](o, layout, dtype, dt)

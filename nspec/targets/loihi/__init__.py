@@ -12,13 +12,16 @@ and printed after every pass.
 
 from __future__ import annotations
 
-from .. import Capabilities
+from .. import Capabilities, all_ops, op_table, rules_table
+from ..cpu import CAPABILITIES as HOST  # the host side runs on the cpu engine
 from . import chip  # noqa: F401  (registers the chip IR's types with the artifact decoder)
+from .passes.loihi_neurons import NEURON_KERNELS
 
 CAPABILITIES = Capabilities(
-    # lif and spiking_relu run as their chip versions (pass loihi_neurons)
-    neuron_types=frozenset({"lif", "loihi_lif", "spiking_relu", "loihi_spiking_relu"}),
-    learning_rules=frozenset({"pes"}),
+    ops=op_table("loihi", all_ops()),
+    neurons=NEURON_KERNELS,  # on the chip; lif and spiking_relu run as their chip versions (pass loihi_neurons)
+    layer_neurons=HOST.neurons,  # layer stacks run on the host
+    learning_rules=rules_table("loihi", ("pes",)),
     dtypes=("int",),
     features=frozenset({"host_nodes", "full_weights"}),
 )
@@ -26,6 +29,7 @@ CAPABILITIES = Capabilities(
 
 def pipeline(options: dict) -> list[str]:
     return [
+        "capabilities",    # every NS401: what the graph uses that the target has no entry for
         "seed",            # every ensemble and noise input gets its own seed, derived from its name
         "loihi_neurons",   # lif -> loihi_lif, spiking_relu -> loihi_spiking_relu (chip rate curves)
         "fold_linear",     # remove pass-through/sum nodes between linear maps
@@ -55,3 +59,12 @@ def artifact_files(artifact) -> dict:
     from .board import artifact_files as files
 
     return files(artifact.graph)
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: layer stacks run on the host, on the cpu engine, so this is cpu's layer-op table."""
+    if name == "LAYER_KERNELS":
+        from ..cpu.layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

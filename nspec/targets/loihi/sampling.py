@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ... import seeds
 from ...ir import Ensemble
 from ...nef import neurons
 from ...passes.nef_build import build_ensemble
@@ -23,7 +24,7 @@ def points(e: Ensemble, dt: float) -> np.ndarray:
     m = EVAL_POINTS if e.projection is not None else EVAL_POINTS // 2
     pts = built.eval_points[:: max(1, len(built.eval_points) // m)][:m]
     if e.projection is None:
-        rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(6)[5])
+        rng = seeds.rng(e.seed, seeds.CHIP_SAMPLE_POINTS)
         pts = np.concatenate([pts, rng.uniform(-1, 1, size=(EVAL_POINTS - len(pts), e.represented))])
     return pts
 

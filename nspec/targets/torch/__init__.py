@@ -13,12 +13,15 @@ device round trip per step.
 
 from __future__ import annotations
 
-from .. import Capabilities
+from .. import Capabilities, all_ops, op_table, rules_table
 from ..cpu import pipeline  # noqa: F401 - the same built graph as cpu
+from .neurons import NEURON_KERNELS
 
 CAPABILITIES = Capabilities(
-    neuron_types=frozenset({"lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu"}),
-    learning_rules=frozenset({"pes"}),
+    ops=op_table("torch", all_ops()),
+    neurons=NEURON_KERNELS,
+    layer_neurons=NEURON_KERNELS,
+    learning_rules=rules_table("torch", ("pes",)),
     dtypes=("float32", "float64"),
     features=frozenset({"host_nodes", "input_projection", "full_weights", "layers", "batch", "cuda"}),
 )
@@ -44,3 +47,12 @@ def simulator(graph, options: dict):
 
     return Simulator(graph, batch=options.get("batch", 1), device=options.get("device", "cpu"),
                      dtype=options.get("dtype", "float32"), layer_mode=options.get("layer_mode", "spiking"))
+
+
+def __getattr__(name: str):
+    """``LAYER_KERNELS``: the layer-op table (nspec/targets/torch/layers.py), imported on first use (torch)."""
+    if name == "LAYER_KERNELS":
+        from .layers import LAYER_KERNELS
+
+        return LAYER_KERNELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

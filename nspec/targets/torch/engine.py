@@ -31,29 +31,18 @@ from graphlib import TopologicalSorter
 import numpy as np
 import torch
 
-from ... import expr
+from ... import expr, seeds
 from .. import check_finite_run
 from ..simulator import SimulatorBase, initial_voltages
 from ...noise import KINDS as NOISE_KINDS, Noise
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir import layers as L
 from ...ir.verify import same_step_edges
+from ...nef.projection import project
 from . import layers as TL
 from . import neurons as N
 
 TABLE_STEPS = 1024
-
-
-def to_sphere(x: torch.Tensor, means: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
-    """Hypersphere projection D -> D+1 (nspec/nef/projection.py), batched over rows."""
-    z = torch.clamp((x - means) / scales, -1.0, 1.0)
-    theta = 0.5 * math.pi * (z + 1.0)
-    cols, prod = [], torch.ones_like(x[:, 0])
-    for k in range(x.shape[1]):
-        cols.append(prod * torch.cos(theta[:, k]))
-        prod = prod * torch.sin(theta[:, k])
-    cols.append(prod)
-    return torch.stack(cols, dim=1)
 
 
 class Network(torch.nn.Module):
@@ -81,7 +70,7 @@ class Network(torch.nn.Module):
 
     def _plan(self) -> None:
         g = self.graph
-        self.direct = {c.post for c in g.of_type(Connection) if c.weights is not None}
+        self.direct = {c.post for c in g.of_type(Connection) if c.weights is not None or c.post_neurons}
         self.acc = [s.name for s in g.signals if s.name.endswith(".in")] + \
                    [f"{e.name}.J" for e in g.of_type(Ensemble) if e.name in self.direct]
         self.host = [o.name for o in g.of_type(Source) if o.source in ("host", "sensor")]
@@ -94,10 +83,10 @@ class Network(torch.nn.Module):
         self.conns = {c.name: self._plan_connection(c) for c in g.of_type(Connection)}
         self.node_fns = {n.name: expr.parse(n.function, {"x", "t"} | set(self.params)) if n.function else None
                          for n in g.of_type(Node)}
-        self.layer_w = {}
-        for o in g.ops:
-            if isinstance(o, (L.Conv2D, L.Dense)):
-                self.layer_w[o.name] = (self.T(o.kernel), None if o.bias is None else self.T(o.bias))
+        layer_ops = [o for o in g.ops if isinstance(o, L.LayerOp)]
+        self.layer_fn = {o.name: TL.LAYER_KERNELS[type(o).__name__] for o in layer_ops}  # KeyError: unknown op
+        self.layer_w = {o.name: (self.T(o.kernel), None if o.bias is None else self.T(o.bias))
+                        if isinstance(o, L.WeightedLayerOp) else (None, None) for o in layer_ops}
         self.pes = g.of_type(PES)
         self.probes = g.of_type(Probe)
         self.probe_idx = {p.name: self._idx(p.index) for p in self.probes}
@@ -113,21 +102,24 @@ class Network(torch.nn.Module):
                       if not isinstance(ops[n], (Source, Sink, Probe, PES))
                       and not (isinstance(ops[n], Connection) and ops[n].synapse is not None)]
         self.synaptic = [c for c in g.of_type(Connection) if c.synapse is not None]
+        unknown = [o.name for o in self.order if not isinstance(o, (Ensemble, Connection, Node, L.LayerOp))]
+        if unknown:
+            raise TypeError(f"the torch engine has no same-step rule for {', '.join(unknown)}")
 
     def _plan_ensemble(self, e: Ensemble) -> dict:
         enc = np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]
         plan = {"enc": self.T(enc.T.copy()), "bias": self.T(e.bias),
-                "p": N.params(e.neuron.kind, e.neuron.tau_rc, e.neuron.tau_ref, self.dt), "v0": np.zeros(e.n_neurons)}
+                "p": N.params(e.neuron.kind, e.neuron.params(), self.dt), "v0": np.zeros(e.n_neurons)}
         if e.projection is not None:
             plan["proj"] = (self.T(e.projection.means), self.T(e.projection.scales))
-        if e.neuron.spiking:  # the cpu engine's initial voltages: stream 4 of the ensemble's seed
-            rng = np.random.default_rng(np.random.SeedSequence(e.seed).spawn(5)[4])
+        if e.neuron.spiking:  # the cpu engine's initial voltages (nspec.seeds)
+            rng = seeds.rng(e.seed, seeds.INITIAL_VOLTAGES)
             plan["v0"] = rng.uniform(0.0, 1.0, size=e.n_neurons)
         return plan
 
     def _plan_connection(self, c: Connection) -> dict:
         out = len(c.post_index) if c.post_index is not None else c.post_size
-        plan = {"target": f"{c.post}.J" if c.weights is not None else f"{c.post}.in",
+        plan = {"target": f"{c.post}.J" if c.weights is not None or c.post_neurons else f"{c.post}.in",
                 "tidx": None if c.weights is not None else self._idx(c.post_index), "pidx": None, "fx": None}
         if c.weights is not None:
             plan.update(provider=f"{c.pre}.act", M=self.T(np.asarray(c.weights).T.copy()))
@@ -155,18 +147,18 @@ class Network(torch.nn.Module):
         self.sig = {name: z(size) for name, size in self.sizes.items()}
         for name, value in self.constants:
             self.sig[name][:] = value
-        self.v, self.ref = {}, {}
+        self.v, self.ref, self.aux = {}, {}, {}  # voltages and the kinds' extra states
         spiking = [e.name for e in self.graph.of_type(Ensemble) if e.neuron.spiking]
         for name, p in self.ens.items():
             v0 = p["v0"] if seed is None or name not in spiking else \
-                initial_voltages(len(p["v0"]), seed, 0, spiking.index(name))
+                initial_voltages(len(p["v0"]), seed, seeds.RESET_ENSEMBLES, spiking.index(name))
             self.v[name] = self.T(v0).expand(B, -1).clone()
-            self.ref[name] = torch.zeros_like(self.v[name])
+            self.ref[name], self.aux[name] = torch.zeros_like(self.v[name]), torch.zeros_like(self.v[name])
         self.layer_rate_sum: dict[str, float] = {}
         for k, o in enumerate(o for o in self.graph.ops if isinstance(o, L.LayerNeuron)):
-            v0 = L.initial_voltage(o) if seed is None or not o.neuron.spiking else initial_voltages(o.size, seed, 1, k)
+            v0 = L.initial_voltage(o) if seed is None or not o.neuron.spiking else initial_voltages(o.size, seed, seeds.RESET_LAYERS, k)
             self.v[o.name] = self.T(v0).expand(B, -1).clone()
-            self.ref[o.name] = torch.zeros_like(self.v[o.name])
+            self.ref[o.name], self.aux[o.name] = torch.zeros_like(self.v[o.name]), torch.zeros_like(self.v[o.name])
             self.layer_rate_sum[o.name] = 0.0
         self.y = {c.name: z(self._out_size(c)) for c in self.synaptic}
         self.D = {name: self.T(p["D0"]).expand(B, -1, -1).clone() for name, p in self.conns.items() if "D0" in p}
@@ -232,12 +224,13 @@ class Network(torch.nn.Module):
         p = self.ens[e.name]
         x = self.sig[f"{e.name}.in"]
         if "proj" in p:
-            x = to_sphere(x, *p["proj"])
+            x = project(x, *p["proj"], xp=torch)
         J = x @ p["enc"] + p["bias"]
         if e.name in self.direct:
             J = J + self.sig[f"{e.name}.J"]
-        out, self.v[e.name], self.ref[e.name] = N.step(e.neuron.kind, J, self.v[e.name], self.ref[e.name], p["p"],
-                                                       self.dt)
+        n = e.name
+        out, self.v[n], self.ref[n], self.aux[n] = N.step(e.neuron.kind, J, self.v[n], self.ref[n], self.aux[n],
+                                                          p["p"], self.dt)
         self.sig[f"{e.name}.act"] = out
         if f"{e.name}.state" in self.sig:
             self.sig[f"{e.name}.state"] = self.v[e.name]
@@ -255,22 +248,17 @@ class Network(torch.nn.Module):
 
     def _layer(self, o) -> None:
         x = self.sig[o.input]
-        if isinstance(o, L.Conv2D):
-            y = TL.conv2d(x, o, *self.layer_w[o.name])
-        elif isinstance(o, L.Dense):
-            y = TL.dense(x, *self.layer_w[o.name])
-        elif isinstance(o, L.AvgPool2D):
-            y = TL.avg_pool2d(x, o)
-        elif isinstance(o, L.Reshape):
-            y = TL.reshape(x, o).clone()
+        if not isinstance(o, L.LayerNeuron):
+            y = self.layer_fn[o.name](x, o, *self.layer_w[o.name])
+            y = y.clone() if y is x else y
         elif self.layer_mode == "rate":
-            y, r = TL.neuron_rate(x, o, self.dt)
+            y, r = self.layer_fn[o.name](x, o, self.dt)
             self.layer_rate_sum[o.name] += float(r.sum())
         else:
             kind = o.neuron.kind
-            p = N.params(kind, o.neuron.tau_rc, o.neuron.tau_ref, self.dt)
-            r, self.v[o.name], self.ref[o.name] = N.step(kind, o.scale * x, self.v[o.name], self.ref[o.name], p,
-                                                         self.dt)
+            p, n = N.params(kind, o.neuron.params(), self.dt), o.name
+            r, self.v[n], self.ref[n], self.aux[n] = N.step(kind, o.scale * x, self.v[n], self.ref[n], self.aux[n],
+                                                            p, self.dt)
             self.layer_rate_sum[o.name] += float(r.sum())
             y = r / o.scale
         self.sig[o.output] = y
@@ -289,7 +277,7 @@ class Network(torch.nn.Module):
                 self._deliver(self.conns[o.name], self._provide(o, self.conns[o.name]))
             elif isinstance(o, Node):
                 self._node(o)
-            else:
+            elif isinstance(o, L.LayerOp):
                 self._layer(o)
         for c in self.synaptic:
             p = self.conns[c.name]

@@ -73,7 +73,7 @@ def _encoders(post: Ensemble, c: Connection) -> np.ndarray:
 class Builder:
     """Collects groups, inputs, float tables and readouts in chip order."""
 
-    def __init__(self, graph: Graph, chip: chips.Chip, options: dict):
+    def __init__(self, graph: Graph, chip: chips.Chip, options):
         self.dt = graph.dt
         self.prof = chips.profile_of(chip)
         self.fmt = self.prof["formats"]
@@ -144,7 +144,7 @@ class Builder:
         for name in self.split.chip_to_chip:
             c: Connection = self.ops[name]
             post: Ensemble = self.ops[c.post]
-            full = c.weights is not None or (self.opts.get("chip_connections") == "weights" and not c.learned)
+            full = c.weights is not None or (self.opts.chip_connections == "weights" and not c.learned)
             if full:
                 if c.weights is not None:
                     W = np.asarray(c.weights)
