@@ -175,3 +175,11 @@ def test_op_table_and_layer_kernels_agree(target):
     layer_ops = {n for n in ops.supported() if issubclass(OP_TYPES[n], LayerOp)}
     assert layer_ops <= kernels.supported()
     assert all(kernels.refusal(n) for n in layer_ops - kernels.supported())
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_every_synapse_kind_has_an_entry_or_a_refusal(target):
+    from nspec.kinds.synapses import SYNAPSES
+
+    t = caps(target).synapses
+    assert [k for k in SYNAPSES if k not in t and t.refusal(k) is None] == []

@@ -13,7 +13,7 @@ from collections import Counter
 
 import numpy as np
 
-from .connection import Connection
+from .connection import Connection, Synapse
 from .core import Graph, Op
 from .ensemble import Ensemble
 from .io import Sink, Source
@@ -125,6 +125,26 @@ def _check_connection(c: Connection, ops: dict[str, Op]) -> None:
         raise VerifyError(f"{c.name}: weights {c.weights.shape} do not map {n_pre} neurons to {post.n_neurons}")
     if c.weights is not None and not np.all(np.isfinite(c.weights)):
         raise VerifyError(f"{c.name}: weights are not finite")
+    _check_synapse(c)
+
+
+def _check_synapse(c: Connection) -> None:
+    """A synapse of a kind other than lowpass: a registered kind with its params, each of its type, valid."""
+    from ..kinds.synapses import SYNAPSES
+
+    s = c.synapse
+    if not isinstance(s, Synapse):
+        return  # None, or a lowpass's tau (checked where artifacts are read)
+    kind = SYNAPSES[s.kind] if s.kind in SYNAPSES else None
+    if kind is None or tuple(p for p, _ in s.params) != tuple(p.name for p in kind.params):
+        raise VerifyError(f"{c.name}: synapse {s.kind!r} is not a registered kind with these params")
+    for p, (_, v) in zip(kind.params, s.params):
+        values = v if isinstance(v, tuple) else (v,)
+        if not values or not all(isinstance(x, float) and np.isfinite(x) for x in values) \
+                or p.type == "positive" and not (len(values) == 1 and values[0] > 0):
+            raise VerifyError(f"{c.name}: synapse param {p.name} is not a {p.type} value")
+    if kind.check(dict(s.params)):
+        raise VerifyError(f"{c.name}: synapse params are not valid for {s.kind}")
 
 
 def same_step_edges(g: Graph) -> dict[str, set[str]]:

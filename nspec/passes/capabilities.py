@@ -16,6 +16,7 @@ from __future__ import annotations
 from ..diagnostics import Collector, NSpecError
 from ..ir import PES, Connection, Ensemble, Graph
 from ..ir.layers import LayerNeuron
+from ..kinds.synapses import kind_of
 
 # features an op needs: (what it is, the feature, does this op need it)
 FEATURES = (
@@ -46,6 +47,10 @@ def run(graph: Graph, ctx) -> Graph:
             _refuse(out, target, caps.layer_neurons, o.neuron.kind, f"{o.neuron.kind} neurons in layer stacks", o)
         elif isinstance(o, PES) and "pes" not in caps.learning_rules:
             _refuse(out, target, caps.learning_rules, "pes", "PES learning", o)
+        elif isinstance(o, Connection) and caps.synapses is not None:
+            kind = kind_of(o.synapse)
+            if kind is not None and kind[0] not in caps.synapses:
+                _refuse(out, target, caps.synapses, kind[0], f"{kind[0]} synapses", o)
         for what, feature, needs in FEATURES:
             if feature not in caps.features and needs(o):
                 out.add("NS401", f"target '{target}' cannot run {what}", o.loc, o.path)

@@ -16,11 +16,13 @@ from .. import Capabilities, all_ops, op_table, rules_table
 from ..cpu import CAPABILITIES as HOST  # the host side runs on the cpu engine
 from . import chip  # noqa: F401  (registers the chip IR's types with the artifact decoder)
 from .passes.loihi_neurons import NEURON_KERNELS
+from .synapses import SYNAPSE_KERNELS
 
 CAPABILITIES = Capabilities(
     ops=op_table("loihi", all_ops()),
     neurons=NEURON_KERNELS,  # on the chip; lif and spiking_relu run as their chip versions (pass loihi_neurons)
     layer_neurons=HOST.neurons,  # layer stacks run on the host
+    synapses=SYNAPSE_KERNELS,
     learning_rules=rules_table("loihi", ("pes",)),
     dtypes=("int",),
     features=frozenset({"host_nodes", "full_weights"}),

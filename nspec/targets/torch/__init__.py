@@ -14,6 +14,7 @@ device round trip per step.
 from __future__ import annotations
 
 from .. import Capabilities, all_ops, op_table, rules_table
+from .synapses import SYNAPSE_KERNELS
 from ..cpu import pipeline  # noqa: F401 - the same built graph as cpu
 from .neurons import NEURON_KERNELS
 
@@ -21,6 +22,7 @@ CAPABILITIES = Capabilities(
     ops=op_table("torch", all_ops()),
     neurons=NEURON_KERNELS,
     layer_neurons=NEURON_KERNELS,
+    synapses=SYNAPSE_KERNELS,
     learning_rules=rules_table("torch", ("pes",)),
     dtypes=("float32", "float64"),
     features=frozenset({"host_nodes", "input_projection", "full_weights", "layers", "batch", "cuda"}),
