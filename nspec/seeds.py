@@ -13,7 +13,7 @@ Streams of an ensemble's seed (``Ensemble.seed``, set by the ``seed`` pass):
     2    ENCODERS              nef_build: the encoders
     3    EVAL_POINTS           nef_build: the decoder solve's evaluation points
     4    INITIAL_VOLTAGES      cpu and torch engines: U(0, 1) voltages of spiking neurons
-    5    CHIP_SAMPLE_POINTS    loihi_chip: points in [-1, 1]^d where chip tables are sized
+    5    CHIP_SAMPLE_POINTS    loihi (sampling): points in [-1, 1]^d where chip tables are sized
 
 Streams of ``reset(seed)`` (the seed a user gives a simulator), key ``(family, k)``:
 
