@@ -268,8 +268,8 @@ def read_options(directory: Path, manifest: Manifest) -> dict[str, Any]:
     """The target options, checked by the spec's own model of them (extra keys are kept as they are)."""
     from .schema import models as m
 
-    if manifest.target not in m.Targets.model_fields:  # a target with no options in the spec (ref)
-        return dict(manifest.options)
+    if manifest.target not in m.Targets.model_fields:
+        raise problem(directory, "manifest.json", f"unknown target '{manifest.target}'", "target")
     model = m.Targets.model_fields[manifest.target].annotation
     known = {k: v for k, v in manifest.options.items() if k in model.model_fields}
     try:

@@ -171,7 +171,11 @@ def test_op_table_and_layer_kernels_agree(target):
     """A layer op the op table accepts is one the target's LAYER_KERNELS can plan (or declares it refuses)."""
     from nspec.ir.layers import LayerOp
 
-    ops, kernels = caps(target).ops, targets.get(target).LAYER_KERNELS
+    module = targets.get(target)
+    if not hasattr(module, "LAYER_KERNELS"):  # ref: its op table is the one table it dispatches every op by
+        assert module.CAPABILITIES.ops is module.engine.STEPS
+        return
+    ops, kernels = caps(target).ops, module.LAYER_KERNELS
     layer_ops = {n for n in ops.supported() if issubclass(OP_TYPES[n], LayerOp)}
     assert layer_ops <= kernels.supported()
     assert all(kernels.refusal(n) for n in layer_ops - kernels.supported())

@@ -33,7 +33,8 @@ from nspec.targets.ref.engine import Simulator as RefSimulator
 EXAMPLES = Path(__file__).resolve().parents[1] / "specs" / "examples"
 STEPS = 300
 TOL = 1e-9
-RATE = {"lif": "lif_rate", "spiking_relu": "relu", "loihi_lif": "lif_rate", "loihi_spiking_relu": "relu"}
+RATE = {"lif": "lif_rate", "spiking_relu": "relu", "loihi_lif": "lif_rate", "loihi_spiking_relu": "relu",
+        "adaptive_lif": "adaptive_lif_rate"}
 
 # Recurrent oscillator, noise, host inputs, a function source, a sum node and full weights.
 DYNAMICS = """
@@ -53,6 +54,8 @@ ensembles:
   osc: {n_neurons: 120, dimensions: 2}
   noisy: {n_neurons: 60, dimensions: 2, neuron: spiking_relu}
   full: {n_neurons: 50, dimensions: 2}
+  adapt: {n_neurons: 40, dimensions: 2, neuron: {type: adaptive_lif, tau_n: 0.1, inc_n: 0.05}}
+  adapt_r: {n_neurons: 40, dimensions: 2, neuron: {type: adaptive_lif_rate, tau_n: 0.1, inc_n: 0.05}}
 connections:
   - {from: kick, to: osc}
   - {from: osc, to: osc, transform: [[1, -0.6], [0.6, 1]], synapse: 0.1}
@@ -61,7 +64,11 @@ connections:
   - {from: h, to: noisy, synapse: null}
   - {from: noisy, to: full, solver: {weights: true}}
   - {from: h, to: total, synapse: null}
+  - {from: osc, to: adapt, synapse: {alpha: 0.01}}
+  - {from: osc, to: adapt_r, synapse: {lti: {num: [1], den: [0.0001, 0.02, 1]}}}
 probes:
+  adapt: {of: adapt, synapse: 0.01}
+  adapt_r: {of: adapt_r, synapse: 0.01}
   osc: {of: osc, synapse: 0.01}
   full: {of: full, synapse: 0.01}
   spikes: {of: noisy, kind: spikes}
@@ -100,7 +107,32 @@ probes:
   e: {of: e, synapse: 0.02}
 """
 
-SPECS = {**{p.stem: p for p in sorted(EXAMPLES.glob("*.yaml"))}, "dynamics": DYNAMICS, "stack": LAYERS}
+# A conv1d stack over a host sequence (length 12, 2 channels).
+SEQUENCE = """
+nspec: 1
+name: sequence
+dt: 0.001
+seed: 4
+inputs:
+  seq: {host: [12, 2]}
+layers:
+  net:
+    input: seq
+    neuron: relu
+    stack:
+      - {type: conv1d, filters: 3, kernel: 3, strides: 2, padding: same}
+      - {type: flatten}
+      - {type: dense, units: 2, neuron: null}
+outputs:
+  y: {dimensions: 2}
+connections:
+  - {from: net, to: y, synapse: null}
+probes:
+  net: {of: net}
+"""
+
+SPECS = {**{p.stem: p for p in sorted(EXAMPLES.glob("*.yaml"))}, "dynamics": DYNAMICS, "stack": LAYERS,
+         "sequence": SEQUENCE}
 
 
 def compiled(spec, target: str = "ref", **options):
@@ -230,10 +262,10 @@ def test_sample_every_and_the_api(graphs):
     assert sim.closed
 
 
-def test_float32_is_refused_ns401():
+def test_float32_is_refused():
     with pytest.raises(NSpecError) as e:
         compiled(SPECS["channel"], dtype="float32")
-    assert [d.code for d in e.value.diagnostics] == ["NS401"]
+    assert [d.code for d in e.value.diagnostics] == ["NS431"]  # the ref target's options: float64 only
 
 
 @pytest.mark.parametrize("value,code", [(np.zeros(5), "NS410"), (np.full(126, np.nan), "NS411")])
@@ -285,7 +317,7 @@ probes:
 def test_loihi_host_side_matches_ref():
     emu = compiled(LOIHI, "loihi").simulator()
     host_graph = emu.host._graph
-    assert {type(o) for o in host_graph.ops} >= {ir.Node, L.Conv2D, L.AvgPool2D, L.Dense}
+    assert {type(o).__name__ for o in host_graph.ops} >= {"Node", "Conv2D", "AvgPool2D", "Dense"}
     r = RefSimulator(host_graph)
     cpu_step = emu.host.step
     worst = []

@@ -615,7 +615,12 @@ class LoihiOptions(Base):
     emulator_seed: Int | None = None  # the emulator's rounding streams (default: the spec's seed)
 
 
+class RefOptions(Base):
+    dtype: Literal["float64"] = "float64"  # the reference computes in float64 only
+
+
 class Targets(Base):
+    ref: RefOptions = RefOptions()
     cpu: CpuOptions = CpuOptions()
     torch: TorchOptions = TorchOptions()
     loihi: LoihiOptions = LoihiOptions()

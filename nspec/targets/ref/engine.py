@@ -11,30 +11,33 @@ step of length dt (the first step has t = dt) runs the ops in this order:
    (nspec.ir.verify.same_step_edges): input projection, encoding and neuron step
    of ensembles, layer ops, host nodes, ``synapse: null`` connections (their post
    gets u in this step);
-4. synaptic connections take this step's u: y <- c y + (1 - c) u, c = exp(-dt/tau);
+4. synaptic connections take this step's u through their synapse kind's discrete
+   form (nspec.kinds.synapses): y = Cs x + Ds u, x <- A x + B u (a lowpass:
+   y <- c y + (1 - c) u, c = exp(-dt/tau)); y is delivered next step;
 5. PES moves learned decoders (after this step read them);
 6. probes filter and record.
 
 :data:`STEPS` holds the function each op class runs in its place of that order;
 an op class without an entry is refused (NS401) by the capability pass.
 Neurons step through their kind's reference step (nspec.kinds.neurons), with
-the initial voltages the cpu engine draws, so seeded runs of the two agree.
+the initial voltages the cpu engine draws, so seeded runs of the two agree;
+layer ops through their layer kind's reference forward (nspec.kinds.layers).
 """
 
 from __future__ import annotations
 
-import math
 from graphlib import TopologicalSorter
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
-from ... import expr
+from ... import expr, seeds
 from ...ir import PES, Connection, Ensemble, Graph, Node, Probe, Sink, Source
 from ...ir import layers as L
 from ...ir.verify import same_step_edges
 from ...kinds import Table
+from ...kinds.layers import forward, op_kinds
 from ...kinds.neurons import NEURONS
+from ...kinds.synapses import SYNAPSES, discretise, kind_of, lowpass_decay, step_form
 from ...nef.projection import to_sphere
 from ...noise import KINDS as NOISE_KINDS, Noise
 from .. import check_finite_run
@@ -43,12 +46,21 @@ from ..simulator import SimulatorBase, initial_voltages
 NEURON_STEPS: Table = Table("neuron kind", "ref")  # every kind, by its own reference step
 for _kind in NEURONS.values():
     NEURON_STEPS.register(_kind.name, _kind.step)
+SYNAPSE_STEPS: Table = Table("synapse", "ref")  # every kind, by its discrete state-space form (synapse_step)
+for _name in SYNAPSES:
+    SYNAPSE_STEPS.register(_name, "state_space")
 
 
 def lowpass(y: np.ndarray, u: np.ndarray, tau: float, dt: float) -> np.ndarray:
-    """One step of the lowpass synapse: y <- c y + (1 - c) u, c = exp(-dt/tau)."""
-    c = math.exp(-dt / tau)
+    """One step of the lowpass filter of probes and PES traces: y <- c y + (1 - c) u, c = exp(-dt/tau)."""
+    c = lowpass_decay(tau, dt)
     return c * y + (1.0 - c) * u
+
+
+def synapse_step(x: np.ndarray, u: np.ndarray, form) -> tuple[np.ndarray, np.ndarray]:
+    """(y, new x) of one step of a synapse in step form (A, B, Cs, Ds): y = Cs x + Ds u, x <- A x + B u."""
+    A, B, Cs, Ds = form
+    return np.tensordot(Cs, x, 1) + Ds * u, np.tensordot(A, x, 1) + np.multiply.outer(B, u)
 
 
 # -- the step of each op class: f(sim, op) ----------------------------------------------------
@@ -109,7 +121,7 @@ def connection(s: "Simulator", c: Connection) -> None:
     if c.synapse is None:
         deliver(s, c, drive(s, c))
     else:
-        s.y[c.name] = lowpass(s.y[c.name], drive(s, c), c.synapse, s.dt)
+        s.y[c.name], s.x[c.name] = synapse_step(s.x[c.name], drive(s, c), s.forms[c.name])
 
 
 def sink(s: "Simulator", o: Sink) -> None:
@@ -130,36 +142,10 @@ def probe(s: "Simulator", p: Probe) -> None:
     s.probed[p.name] = lowpass(s.probed[p.name], x, p.synapse, s.dt) if p.synapse else x.copy()
 
 
-# -- layers (nspec/ir/layers.py): x is the flat input, the result the flat output ----------------
-def windows(x: np.ndarray, shape, size, strides, pads=(0, 0, 0, 0)) -> np.ndarray:
-    """(OH, OW, C, kh, kw): the window of x (H, W, C), zero-padded by pads, under every output position."""
-    top, bottom, left, right = pads
-    xp = np.pad(x.reshape(shape), ((top, bottom), (left, right), (0, 0)))
-    return sliding_window_view(xp, size, axis=(0, 1))[::strides[0], ::strides[1]]
-
-
-def conv2d(s: "Simulator", o: L.Conv2D) -> None:
-    """y[i, j, o] = b[o] + sum_{p, q, c} xp[i sh + p, j sw + q, c] K[p, q, c, o]."""
-    w = windows(s.sig[o.input], o.in_shape, o.kernel.shape[:2], o.strides, o.pads)
-    y = np.einsum("ijcpq,pqco->ijo", w, o.kernel)
-    s.sig[o.output] = (y if o.bias is None else y + o.bias).ravel()
-
-
-def dense(s: "Simulator", o: L.Dense) -> None:
-    """y = b + x W."""
-    y = s.sig[o.input] @ o.kernel
-    s.sig[o.output] = y if o.bias is None else y + o.bias
-
-
-def avg_pool2d(s: "Simulator", o: L.AvgPool2D) -> None:
-    """y[i, j, c] = mean_{p < ph, q < pw} x[i sh + p, j sw + q, c]."""
-    s.sig[o.output] = windows(s.sig[o.input], o.in_shape, o.pool, o.strides).mean(axis=(3, 4)).ravel()
-
-
-def reshape(s: "Simulator", o: L.Reshape) -> None:
-    """y = x[index] (flat storage: a new shape is the same values)."""
-    x = s.sig[o.input]
-    s.sig[o.output] = x.copy() if o.index is None else x[list(o.index)]
+# -- layers: x is the flat input, the result the flat output ------------------------------------
+def layer(s: "Simulator", o: L.LayerOp) -> None:
+    """y = the layer kind's reference forward of x (nspec.kinds.layers: conv, dense, pool, flatten...)."""
+    s.sig[o.output] = forward(o, s.sig[o.input])
 
 
 def layer_neuron(s: "Simulator", o: L.LayerNeuron) -> None:
@@ -171,9 +157,10 @@ def layer_neuron(s: "Simulator", o: L.LayerNeuron) -> None:
 
 STEPS: Table = Table("op", "ref")
 for _cls, _fn in ((Source, source), (Sink, sink), (Node, node), (Ensemble, ensemble), (Connection, connection),
-                  (Probe, probe), (PES, pes), (L.Conv2D, conv2d), (L.Dense, dense), (L.AvgPool2D, avg_pool2d),
-                  (L.Reshape, reshape), (L.LayerNeuron, layer_neuron)):
+                  (Probe, probe), (PES, pes), (L.LayerNeuron, layer_neuron)):
     STEPS.register(_cls.__name__, _fn)
+for _name in sorted(op_kinds()):  # every layer kind's op (Reshape: flatten's)
+    STEPS.register(_name, layer)
 
 
 def order(g: Graph) -> list:
@@ -200,6 +187,7 @@ class Simulator(SimulatorBase):
         self.dt, self.params = graph.dt, dict(graph.params)
         self.program = [(STEPS[type(o).__name__], o) for o in order(graph)]
         self.synaptic = [c for c in graph.of_type(Connection) if c.synapse is not None]
+        self.forms = {c.name: step_form(discretise(*kind_of(c.synapse), graph.dt)) for c in self.synaptic}
         self.host_sources = [o for o in graph.of_type(Source) if o.source in ("host", "sensor")]
         self.outputs = [o.name for o in graph.of_type(Sink) if o.sink in ("output", "actuator")]
         self.probe_ops = graph.of_type(Probe)
@@ -238,6 +226,7 @@ class Simulator(SimulatorBase):
         self.M = {c.name: np.array(c.decoders, float) if c.learned else self._built_weights(c)
                   for c in g.of_type(Connection)}
         self.y = {c.name: np.zeros(_out_size(c)) for c in self.synaptic}
+        self.x = {c.name: np.zeros((len(self.forms[c.name][1]), _out_size(c))) for c in self.synaptic}
         self.trace = {r.name: np.zeros(r.n_pre) for r in g.of_type(PES)}
         self.probed = {p.name: np.zeros(_size(p)) for p in self.probe_ops}
 
@@ -245,13 +234,14 @@ class Simulator(SimulatorBase):
         """Each ensemble's and neuron layer's state (its kind's initial_state): voltages U(0, 1) drawn as the
         cpu engine draws them, from the op's seed; after reset(seed), from that seed (initial_voltages)."""
         ens, layers = self._graph.of_type(Ensemble), self._graph.of_type(L.LayerNeuron)
-        built = {e.name: np.random.SeedSequence(e.seed).spawn(5)[4] for e in ens} | {o.name: o.seed for o in layers}
+        built = {e.name: seeds.rng(e.seed, seeds.INITIAL_VOLTAGES) for e in ens} | \
+            {o.name: np.random.default_rng(o.seed) for o in layers}
         redraw = {e.name: (0, k) for k, e in enumerate(e for e in ens if e.neuron.spiking)}
         redraw |= {o.name: (1, k) for k, o in enumerate(layers)}
         states = {}
         for o in (*ens, *layers):
             n = o.n_neurons if isinstance(o, Ensemble) else o.size
-            state = states[o.name] = NEURONS[o.neuron.kind].initial_state(n, np.random.default_rng(built[o.name]))
+            state = states[o.name] = NEURONS[o.neuron.kind].initial_state(n, built[o.name])
             if seed is not None and o.neuron.spiking and "voltage" in state:
                 state["voltage"] = initial_voltages(n, seed, *redraw[o.name])
         return states
