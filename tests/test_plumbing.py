@@ -157,14 +157,14 @@ def test_unknown_pass_from_python():
 
 
 def test_optional_passes_may_be_left_out():
-    assert check_pipeline(["seed", "nef_build"], "cpu", CPU) == ["capabilities", "seed", "nef_build"]
+    assert check_pipeline(["seed", "nef_build"], "cpu", CPU) == ["seed", "capabilities", "nef_build"]
     assert set(PASSES) >= set(CPU)
 
 
 def test_custom_pipeline_compiles_and_runs(tmp_path):
     log = nspec.passes.PassLog()
     art = nspec.compile(EXAMPLES / "pes.yaml", "cpu", pipeline=["seed", "fold_linear", "nef_build"], log=log)
-    assert [n for n, _ in log.timings] == ["capabilities", "seed", "fold_linear", "nef_build"]
+    assert [n for n, _ in log.timings] == ["seed", "fold_linear", "capabilities", "nef_build"]
     data = art.simulator().run(0.05)
     assert np.isfinite(data["t"]).all()
 

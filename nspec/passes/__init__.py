@@ -72,7 +72,7 @@ class PassLog:
 
 # Optimisations: a target's graph runs without them, so a custom pipeline may leave them out.
 OPTIONAL = frozenset({"fold_linear", "prune"})
-ALWAYS = "capabilities"  # the first pass of every pipeline, added to a custom one
+ALWAYS = "capabilities"  # in every pipeline, added to a custom one
 
 
 def check_pipeline(names: list[str], target: str, default: list[str]) -> list[str]:
@@ -81,14 +81,15 @@ def check_pipeline(names: list[str], target: str, default: list[str]) -> list[st
     Runnable: every name is a known pass (else NS432), one of the target's passes, each
     at most once and in the target's order (else NS433), and every pass of ``default``
     that is not in OPTIONAL is there (else NS434): the graph it leaves is what the
-    target's simulator and emit expect. The capability pass (every NS401) always runs
-    first, named or not."""
+    target's simulator and emit expect. The capability pass (every NS401) always runs,
+    named or not, in its place in the target's order."""
     def fail(code: str, msg: str, note: str):
         raise NSpecError([Diagnostic(code, msg, notes=(note,))])
 
     order = f"{target}'s passes, in order: {', '.join(default)}"
-    if ALWAYS in default and names[:1] != [ALWAYS]:
-        names = [ALWAYS, *names]
+    if ALWAYS in default and ALWAYS not in names:  # in its place: after the passes the target runs before it
+        at = sum(1 for n in names if n in default and default.index(n) < default.index(ALWAYS))
+        names = [*names[:at], ALWAYS, *names[at:]]
     for name in names:
         if name not in PASSES:
             raise _unknown(name, "--pipeline: ")

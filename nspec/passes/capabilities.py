@@ -3,12 +3,14 @@
 Requires: a lowered graph and ``ctx.capabilities`` (nspec.targets.Capabilities).
 Ensures: every op class, ensemble neuron kind, layer neuron kind, synapse kind
 and learning rule in the graph has an entry in the target's tables, every
-feature the graph uses is one the target has, and the dtype option is one
-the target computes in; otherwise NS401 at each offending spec line, with the
-table's reason and what the target does support. The graph is unchanged.
+feature the graph uses is one the target has, the dtype option is one the
+target computes in, and the target's placement puts nothing where it cannot
+run; otherwise NS401 at each offending spec line, with the table's reason and
+what the target does support. The graph is unchanged.
 
-This is where host/chip placement will be decided: a target with a chip says
-here which ops run on it.
+A target with a chip declares its placement (``Capabilities.placement``):
+what it puts on the chip that the chip cannot run is refused here too. Runs
+after fold_linear and prune, so that it judges the graph that will be built.
 """
 
 from __future__ import annotations
@@ -54,6 +56,9 @@ def run(graph: Graph, ctx) -> Graph:
         for what, feature, needs in FEATURES:
             if feature not in caps.features and needs(o):
                 out.add("NS401", f"target '{target}' cannot run {what}", o.loc, o.path)
+    if caps.placement is not None and not out.diagnostics:  # placement assumes ops the target has
+        for msg, o, notes in caps.placement(graph):
+            out.add("NS401", msg, o.loc, o.path, notes)
     dtype = getattr(ctx.options, "dtype", None)  # the typed options of the target (loihi has none)
     if dtype is not None and str(dtype) not in caps.dtypes:
         out.add("NS401", f"target '{target}' does not compute in {dtype}", None, "",

@@ -17,7 +17,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Mapping
+from typing import Any, Callable, Mapping
 
 from ..kinds import Table
 
@@ -31,7 +31,8 @@ class Capabilities:
 
     The capability pass (nspec/passes/capabilities.py) makes every NS401 decision from
     these: op classes, ensemble neuron kinds, neuron kinds inside layer stacks, synapse
-    kinds, learning rules, features, dtypes and limits.
+    kinds, learning rules, features, dtypes, and for a target with a chip what its
+    placement puts where the chip cannot run it.
     """
 
     ops: Table  # IR op classes (by class name) the target plans
@@ -42,6 +43,8 @@ class Capabilities:
     features: frozenset[str]  # "host_nodes", "input_projection", "full_weights", ...
     synapses: Table | None = None  # synapse kinds (None: every kind)
     limits: Mapping[str, float] = field(default_factory=dict)
+    # a target with a chip: what the chip cannot run where the target places it, as (message, op, notes)
+    placement: Callable[[Any], list[tuple[str, Any, list[str]]]] | None = None
 
     @property
     def neuron_types(self) -> frozenset[str]:

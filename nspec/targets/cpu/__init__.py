@@ -20,9 +20,9 @@ import numpy as np
 
 from .. import Capabilities, all_ops, op_table, rules_table
 from .kernels import NEURON_KERNELS
+from .synapses import SYNAPSE_KERNELS
 
 OPS = op_table("cpu", all_ops())
-from .synapses import SYNAPSE_KERNELS
 
 CAPABILITIES = Capabilities(
     ops=OPS,
@@ -37,10 +37,10 @@ CAPABILITIES = Capabilities(
 
 def pipeline(options: dict) -> list[str]:
     return [
-        "capabilities",  # every NS401: what the graph uses that the target has no entry for
         "seed",         # every ensemble and noise input gets its own seed, derived from its name
         "fold_linear",  # remove pass-through/sum nodes between linear maps
         "prune",        # drop what no probe or output depends on
+        "capabilities",  # every NS401: what the graph uses that the target has no entry for
         "nef_build",    # gains, biases, encoders; decoders and full weights
     ]
 

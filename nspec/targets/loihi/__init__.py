@@ -16,6 +16,7 @@ from .. import Capabilities, all_ops, op_table, rules_table
 from ..cpu import CAPABILITIES as HOST  # the host side runs on the cpu engine
 from . import chip  # noqa: F401  (registers the chip IR's types with the artifact decoder)
 from .passes.loihi_neurons import NEURON_KERNELS
+from .split import refusals
 from .synapses import SYNAPSE_KERNELS
 
 CAPABILITIES = Capabilities(
@@ -26,17 +27,18 @@ CAPABILITIES = Capabilities(
     learning_rules=rules_table("loihi", ("pes",)),
     dtypes=("int",),
     features=frozenset({"host_nodes", "full_weights"}),
+    placement=refusals,  # ensembles and the connections between them on the chip (split.py)
 )
 
 
 def pipeline(options: dict) -> list[str]:
     return [
-        "capabilities",    # every NS401: what the graph uses that the target has no entry for
         "seed",            # every ensemble and noise input gets its own seed, derived from its name
-        "loihi_neurons",   # lif -> loihi_lif, spiking_relu -> loihi_spiking_relu (chip rate curves)
         "fold_linear",     # remove pass-through/sum nodes between linear maps
         "prune",           # drop what no probe or output depends on
-        "loihi_split",     # host/chip partition; read the hardware profile; chip feature checks
+        "capabilities",    # every NS401: kinds and ops the target lacks, and what the chip cannot run
+        "loihi_neurons",   # lif -> loihi_lif, spiking_relu -> loihi_spiking_relu (chip rate curves)
+        "loihi_split",     # host/chip partition; read the hardware profile
         "nef_build",       # gains, biases, encoders; decoders solved with the Loihi rate curves
         "loihi_groups",    # compartment groups: ensembles, on/off inputs, decode neurons, readouts; float tables
         "loihi_blocks",    # split each group into blocks that fit one core
