@@ -25,7 +25,7 @@ from .diagnostics import Collector, NSpecError
 from .ir.serialize import graph_to_data
 from .passes import Context, PassLog, check_pipeline, run_pipeline
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: neuron kinds with their parameters, synapse kinds, the typed loihi chip IR
 
 
 @dataclass

@@ -144,7 +144,7 @@ def read_manifest(directory: Path) -> Manifest:
     version = data.get("format_version")
     if version != artifact.FORMAT_VERSION:
         raise problem(directory, "manifest.json", f"has artifact format {str(version)[:20]}; this nspec reads "
-                      f"format {artifact.FORMAT_VERSION}", "format_version")
+                      f"format {artifact.FORMAT_VERSION}: compile the spec again", "format_version")
     try:
         return Manifest.model_validate(data)
     except ValidationError as e:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import nspec
+from nspec.artifact import FORMAT_VERSION
 from nspec import ir
 from nspec.targets.cpu.engine import Plan
 
@@ -59,7 +60,7 @@ def test_artifact_round_trip_is_bit_identical(artifacts, tmp_path):
     art = artifacts["nodes"]
     art.save(tmp_path / "art")
     manifest = json.loads((tmp_path / "art" / "manifest.json").read_text())
-    assert manifest["format_version"] == 1 and manifest["target"] == "cpu"
+    assert manifest["format_version"] == FORMAT_VERSION and manifest["target"] == "cpu"
     assert manifest["spec_sha256"] == nspec.load(EXAMPLES / "nodes.yaml").sha256
     assert set(manifest["io"]["outputs"]) == {"result"}
     again = nspec.open(tmp_path / "art")

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import nspec
+from nspec.artifact import FORMAT_VERSION
 from nspec.artifact import open_artifact
 from nspec.cli import main
 from nspec.diagnostics import NSpecError
@@ -107,7 +108,7 @@ def test_tampered_manifest_is_ns302(art, edit, key):
 
 
 @pytest.mark.parametrize("text", ["[1, 2, 3]", "{", "\xff\xfe", "[" * 100_000 + "]" * 100_000, "null",
-                                  json.dumps({"format_version": 1, "x": [[[[[[[]]]]]]]})])
+                                  json.dumps({"format_version": FORMAT_VERSION, "x": [[[[[[[]]]]]]]})])
 def test_unreadable_manifest_is_ns302(art, text):
     (art / "manifest.json").write_bytes(text.encode("utf-8", "surrogateescape") if "\xff" not in text
                                        else b"\xff\xfe")
