@@ -38,6 +38,7 @@ from ....nef import neurons
 from .. import chip as chips
 from .. import fixed
 from ..sampling import Activity
+from .loihi_neurons import NEURON_KERNELS
 
 DECODE_RATE = 0.75  # decode neurons fire at most DECODE_RATE / dt (0.75: measured best of 0.3-1.0 on the channel)
 
@@ -110,12 +111,8 @@ class Builder:
             e: Ensemble = self.ops[name]
             tau = taus.get(name)
             du = fixed.synapse_du(tau, self.dt)
-            if e.neuron.kind == "loihi_lif":
-                dv = fixed.loihi_decay(e.neuron.tau_rc, self.dt)
-                ref = min(fixed.loihi_refractory_steps(e.neuron.tau_ref, self.dt), self.fmt["refractory_max"])
-                cs, vmin = dv / 4096.0, 0  # v >= 0 (as Nengo's LIF); also keeps v from wrapping
-            else:  # loihi_spiking_relu: no leak, no hold, v >= 0 as on the cpu target
-                dv, ref, cs, vmin = 0, 1, self.dt, 0
+            dv, ref, cs, vmin = NEURON_KERNELS[e.neuron.kind].config(e.neuron.params(), self.dt,
+                                                                      self.fmt["refractory_max"])
             J = np.asarray(e.gain) + np.asarray(e.bias)
             self.max_rate[name] = neurons.rates(e.neuron.kind, J, e.neuron.params(), self.dt)
             self._group(name, "ensemble", name, e.n_neurons, du=du, dv=dv, ref=ref, vmin=vmin, spiking=True,

@@ -14,31 +14,53 @@ ensembles written as loihi_lif / loihi_spiking_relu.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
+from typing import Callable
 
 from ....ir import Ensemble, Graph
 from ....kinds import Table
 from ....kinds.neurons import NEURONS
+from ....kinds.neurons.loihi import loihi_decay, loihi_refractory_steps
 from ....passes.nef_build import DEFAULT_INTERCEPTS, DEFAULT_RATES
 
-CHIP_KINDS = ("loihi_lif", "loihi_spiking_relu")  # what a Loihi 1 compartment computes
+@dataclass(frozen=True)
+class Compartment:
+    """How a chip kind runs on a Loihi 1 compartment: ``config(params, dt, refractory_max)`` gives
+    (dv voltage decay, refractory delay in steps, current scale cs, vmin)."""
 
-# ensemble neuron kinds on the chip -> the chip kind each runs as
-NEURON_KERNELS: Table[str] = Table(
+    chip_kind: str
+    config: Callable[[dict, float, int], tuple[int, int, float, int]]
+
+
+def _lif(p: dict, dt: float, refractory_max: int) -> tuple[int, int, float, int]:
+    dv = loihi_decay(p["tau_rc"], dt)
+    return dv, min(loihi_refractory_steps(p["tau_ref"], dt), refractory_max), dv / 4096.0, 0  # v >= 0, as Nengo
+
+
+def _relu(p: dict, dt: float, refractory_max: int) -> tuple[int, int, float, int]:
+    return 0, 1, dt, 0  # no leak, no hold, v >= 0 as on the cpu target
+
+
+CHIP = {"loihi_lif": Compartment("loihi_lif", _lif), "loihi_spiking_relu": Compartment("loihi_spiking_relu", _relu)}
+
+# ensemble neuron kinds on the chip -> the compartment each runs as (a kind's hardware["loihi"] names it)
+NEURON_KERNELS: Table[Compartment] = Table(
     "neuron kind", "loihi",
     otherwise="a Loihi 1 compartment is a spiking LIF (a leak, a threshold, a refractory delay): it has no rate "
               "neurons and no adaptation current; use lif, spiking_relu, loihi_lif or loihi_spiking_relu")
-for _k in CHIP_KINDS:
-    NEURON_KERNELS.register(_k, _k)
+for _name, _c in CHIP.items():
+    NEURON_KERNELS.register(_name, _c)
 for _k in NEURONS.values():
-    if "loihi" in _k.hardware:
-        NEURON_KERNELS.register(_k.name, _k.hardware["loihi"])
+    if _k.hardware.get("loihi") in CHIP:
+        NEURON_KERNELS.register(_k.name, CHIP[_k.hardware["loihi"]])
 
 
 def run(graph: Graph, ctx) -> Graph:
     ops = []
     for o in graph.ops:
-        if isinstance(o, Ensemble) and NEURON_KERNELS[o.neuron.kind] != o.neuron.kind:
-            o = dataclasses.replace(o, neuron=dataclasses.replace(o.neuron, kind=NEURON_KERNELS[o.neuron.kind]),
+        if isinstance(o, Ensemble) and NEURON_KERNELS[o.neuron.kind].chip_kind != o.neuron.kind:
+            chip_kind = NEURON_KERNELS[o.neuron.kind].chip_kind
+            o = dataclasses.replace(o, neuron=dataclasses.replace(o.neuron, kind=chip_kind),
                                     max_rates=o.max_rates or DEFAULT_RATES["other"],
                                     intercepts=o.intercepts or DEFAULT_INTERCEPTS["other"])
         ops.append(o)
