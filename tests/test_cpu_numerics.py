@@ -13,7 +13,7 @@ from .helpers import PES, best_lag_rmse, channel, channel_rmse, lowpass, pes_err
 
 def kernel_step(kind: str, J, out, v, ref, p, dt) -> None:
     """One kernel step of len(J) neurons (with the spike-list scratch the kernel needs)."""
-    CN.step_neurons(CN.NEURON_KERNELS[kind].id, J, out, 0, v, ref, ref[:0], np.asarray(p, float), dt,
+    CN.step_neurons(CN.NEURON_KERNELS[kind].id, J, out, 0, v, ref, ref[:0], *np.asarray(p, float), dt,
                     np.zeros(len(J) + 1, np.int64), np.zeros(1, np.int64))
 
 
@@ -77,7 +77,7 @@ def test_lif_kernel_equals_the_documented_update():
     v0 = rng.uniform(0, 1, n)
     v, ref, out = v0.copy(), np.zeros(n), np.zeros(n)
     vr, r = v0.copy(), np.zeros(n)
-    p = CN.lif_constants(tau_rc, tau_ref, dt)
+    p = CN.constants("lif", {"tau_rc": tau_rc, "tau_ref": tau_ref}, dt)
     spikes = 0
     for step in range(3000):
         J = rng.uniform(0.5, 8.0, n)

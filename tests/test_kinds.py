@@ -77,7 +77,7 @@ def cpu_run(kind, J, steps, v0):
     p = np.asarray(CN.constants(kind, NEURONS[kind].params(), DT))
     out, rows = np.zeros(len(J)), []
     for _ in range(steps):
-        CN.step_neurons(entry.id, J.copy(), out, 0, v, s[:len(J)], s[len(J):], p, DT,
+        CN.step_neurons(entry.id, J.copy(), out, 0, v, s[:len(J)], s[len(J):], *p, DT,
                         np.zeros(len(J) + 1, np.int64), np.zeros(1, np.int64))
         rows.append(out.copy())
     return np.array(rows)

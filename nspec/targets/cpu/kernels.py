@@ -93,32 +93,6 @@ def constants(kind: str, params: dict, dt: float) -> tuple[float, ...]:
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _lif_step(J, out, pos, v, ref, p1, p2, p3, inv, spikes, ns):
-    # ref holds c = exp((r - dt) / tau_rc) for the refractory clock r (0 once r <= 0 is
-    # reached), so that the clock's step r <- r - dt is c <- c k (k = exp(-dt/tau_rc)),
-    # the partial integration 1 - exp(-(dt - r)/tau_rc) is 1 - c, and the clock set at a
-    # spike, r = tau_ref + dt + tau_rc log1p(-(x - 1)/(J - 1)), is
-    # c = exp(tau_ref/tau_rc) (J - x)/(J - 1): the same arithmetic as the clock in seconds
-    # without a logarithm or exponential a spike. The pass over the neurons is then
-    # branch-free and vectorises (branches on who spikes are unpredictable: a branchy
-    # loop is 10x slower); a second, branch-free pass lists the spikes.
-    n = J.shape[0]
-    for i in range(n):
-        c = ref[i] * p2
-        g = p1 if c <= p2 else (1.0 - c if c < 1.0 else 0.0)  # full, part of the step, none
-        Ji = J[i]
-        x = v[i] + (Ji - v[i]) * g
-        fire = x > 1.0
-        out[i] = inv if fire else 0.0
-        ref[i] = p3 * (Ji - x) / (Ji - 1.0) if fire else (c if c >= 1.0 else 0.0)
-        v[i] = 0.0 if fire | (x < 0.0) else x
-    for i in range(n):
-        spikes[ns] = pos + i  # the list keeps a spare last slot
-        ns += out[i] != 0.0
-    return ns
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _lif_rate(J, out, tau_rc, tau_ref):
     for i in range(J.shape[0]):
         out[i] = 1.0 / (tau_ref + tau_rc * math.log1p(1.0 / (J[i] - 1.0))) if J[i] > 1.0 else 0.0
@@ -131,10 +105,11 @@ def _adapt(out, a, inc, adaptation):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def step_neurons(kind, J, out, pos, v, s1, s2, p, dt, spikes, n_spikes):
+def step_neurons(kind, J, out, pos, v, s1, s2, p0, p1, p2, p3, p4, dt, spikes, n_spikes):
     """One step of len(J) neurons of one kind; activities go to ``out``.
 
-    v: voltages; s1, s2: the kind's extra state rows; p: its constants (see NEURON_KERNELS).
+    v: voltages; s1, s2: the kind's extra state rows; p0..p4: its constants (see NEURON_KERNELS;
+    scalars, not an array: a small ensemble's step is dominated by what a call costs).
     A spiking neuron i that fires appends pos + i (its buffer position) to ``spikes``
     (count in n_spikes[0]), which needs a slot for every spiking neuron of the step and
     one spare. J may be overwritten.
@@ -142,10 +117,34 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p, dt, spikes, n_spikes):
     inv = 1.0 / dt
     n = J.shape[0]
     ns = n_spikes[0]
-    if kind == LIF:
-        ns = _lif_step(J, out, pos, v, s1, p[0], p[1], p[2], inv, spikes, ns)
+    if kind == LIF or kind == ADAPTIVE_LIF:  # s1: the lif clock; adaptive_lif: s2 the adaptation n
+        if kind == ADAPTIVE_LIF:
+            for i in range(n):
+                J[i] -= s2[i]
+        # s1 holds c = exp((r - dt) / tau_rc) for the refractory clock r (0 once r <= 0 is
+        # reached), so that the clock's step r <- r - dt is c <- c k (k = exp(-dt/tau_rc)),
+        # the partial integration 1 - exp(-(dt - r)/tau_rc) is 1 - c, and the clock set at a
+        # spike, r = tau_ref + dt + tau_rc log1p(-(x - 1)/(J - 1)), is
+        # c = exp(tau_ref/tau_rc) (J - x)/(J - 1): the same arithmetic as the clock in seconds
+        # without a logarithm or exponential a spike. The pass over the neurons is then
+        # branch-free and vectorises (branches on who spikes are unpredictable: a branchy
+        # loop is 10x slower); a second, branch-free pass lists the spikes.
+        for i in range(n):
+            c = s1[i] * p1
+            g = p0 if c <= p1 else (1.0 - c if c < 1.0 else 0.0)  # full, part of the step, none
+            Ji = J[i]
+            x = v[i] + (Ji - v[i]) * g
+            fire = x > 1.0
+            out[i] = inv if fire else 0.0
+            s1[i] = p2 * (Ji - x) / (Ji - 1.0) if fire else (c if c >= 1.0 else 0.0)
+            v[i] = 0.0 if fire | (x < 0.0) else x
+        for i in range(n):
+            spikes[ns] = pos + i  # the list keeps a spare last slot
+            ns += out[i] != 0.0
+        if kind == ADAPTIVE_LIF:
+            _adapt(out, p3, p4, s2)
     elif kind == LIF_RATE:
-        _lif_rate(J, out, p[0], p[1])
+        _lif_rate(J, out, p0, p1)
     elif kind == RELU:
         for i in range(n):
             out[i] = J[i] if J[i] > 0.0 else 0.0
@@ -159,7 +158,7 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p, dt, spikes, n_spikes):
                 spikes[ns] = pos + i
                 ns += 1
     elif kind == LOIHI_LIF:
-        keep, steps = p[0], p[1]
+        keep, steps = p0, p1
         for i in range(n):
             if s1[i] > 0.0:
                 s1[i] -= 1.0
@@ -189,16 +188,11 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p, dt, spikes, n_spikes):
             else:
                 out[i] = 0.0
             v[i] = x
-    elif kind == ADAPTIVE_LIF:  # s1: the lif clock, s2: the adaptation n
-        for i in range(n):
-            J[i] -= s2[i]
-        ns = _lif_step(J, out, pos, v, s1, p[0], p[1], p[2], inv, spikes, ns)
-        _adapt(out, p[3], p[4], s2)
     elif kind == ADAPTIVE_LIF_RATE:  # s1: the adaptation n
         for i in range(n):
             J[i] -= s1[i]
-        _lif_rate(J, out, p[0], p[1])
-        _adapt(out, p[2], p[3], s1)
+        _lif_rate(J, out, p0, p1)
+        _adapt(out, p2, p3, s1)
     n_spikes[0] = ns
 
 
@@ -245,7 +239,8 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
         if d0 >= 0:
             Js += buf[d0:d0 + n]
         step_neurons(kind, Js, buf[act_lo + r0:act_lo + r1], act_lo + r0, v[r0:r1], state[r0:r1],
-                     state[tot + r0:tot + r1], seg_p[s], dt, spikes, n_spikes)
+                     state[tot + r0:tot + r1], seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], seg_p[s, 3],
+                     seg_p[s, 4], dt, spikes, n_spikes)
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
@@ -458,7 +453,8 @@ def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, state, p, dt, spikes, n_
         J[i] = scale * buf[lo_in + i]
     out = buf[lo_out:lo_out + n]
     n_spikes[0] = 0
-    step_neurons(kind, J, out, 0, v, state[:n], state[n:], p, dt, spikes, n_spikes)
+    step_neurons(kind, J, out, 0, v, state[:n], state[n:], p[0], p[1], p[2], p[3], p[4], dt, spikes,
+                 n_spikes)
     total = 0.0
     inv = 1.0 / scale
     for i in range(n):
