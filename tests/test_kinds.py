@@ -187,3 +187,16 @@ def test_every_synapse_kind_has_an_entry_or_a_refusal(target):
 
     t = caps(target).synapses
     assert [k for k in SYNAPSES if k not in t and t.refusal(k) is None] == []
+
+
+@pytest.mark.parametrize("neuron", ["{type: lif, tau_ref: 0.004}", "{type: adaptive_lif_rate, tau_ref: 1}"])
+def test_default_tuning_out_of_a_kinds_reach_is_ns207_at_the_neuron(neuron):
+    """max_rates left out take the kind's default U(200, 400): a tau_ref that cannot reach them is NS207."""
+    assert codes(SPEC.replace("NEURON", neuron)) == [("NS207", 9)]
+
+
+def test_default_tuning_is_the_kinds():
+    from nspec.passes.nef_build import default_tuning
+
+    assert default_tuning("lif")[0].args == (200.0, 400.0)
+    assert default_tuning("loihi_lif")[0].args == (100.0, 120.0) == NEURONS["loihi_spiking_relu"].default_max_rates

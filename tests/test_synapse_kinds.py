@@ -272,6 +272,10 @@ def test_lti_validation_at_the_line(num, den, code):
     assert load_error(spec(lti(num, den).replace("'", ""))) == [(code, 9)]
 
 
+def test_an_alpha_whose_discretisation_overflows_is_ns256():
+    assert load_error(spec("{alpha: 1e300}")) == [("NS256", 9)]
+
+
 @pytest.mark.skipif(importlib.util.find_spec("nengo") is None, reason="nengo not installed")
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # nengo's own use of numpy.core
 @pytest.mark.parametrize("num, den", LTI_SYSTEMS[:3])

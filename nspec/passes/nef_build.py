@@ -26,15 +26,14 @@ import numpy as np
 from .. import expr, seeds
 from ..diagnostics import Diagnostic, NSpecError
 from ..ir import Connection, Dist, Ensemble, Graph, frozen_array
+from ..kinds.neurons import NEURONS
 from ..nef import dists, neurons, projection, solvers
 from ..nef.cache import cached_solve
 
-DEFAULT_RATES = {"loihi": Dist("uniform", (100.0, 120.0)), "other": Dist("uniform", (200.0, 400.0))}
-DEFAULT_INTERCEPTS = {"loihi": Dist("uniform", (-1.0, 0.5)), "other": Dist("uniform", (-1.0, 0.9))}
-
-
-def _family(e: Ensemble) -> str:
-    return "loihi" if e.neuron.kind.startswith("loihi") else "other"
+def default_tuning(kind: str) -> tuple[Dist, Dist]:
+    """The max_rates and intercepts distributions of an ensemble of ``kind`` whose spec leaves them out."""
+    k = NEURONS[kind]
+    return Dist("uniform", k.default_max_rates), Dist("uniform", k.default_intercepts)
 
 
 def draw_scalars(d: Dist, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -75,10 +74,10 @@ class Built:
 def build_ensemble(e: Ensemble, dt: float) -> tuple[Ensemble, Built]:
     rates_rng, icpt_rng, enc_rng, eval_rng = (seeds.rng(e.seed, k) for k in (
         seeds.MAX_RATES, seeds.INTERCEPTS, seeds.ENCODERS, seeds.EVAL_POINTS))
-    fam = _family(e)
+    default_rates, default_intercepts = default_tuning(e.neuron.kind)
     n, dim = e.n_neurons, e.represented
-    max_rates = draw_scalars(e.max_rates or DEFAULT_RATES[fam], n, rates_rng)
-    intercepts = draw_scalars(e.intercepts or DEFAULT_INTERCEPTS[fam], n, icpt_rng)
+    max_rates = draw_scalars(e.max_rates or default_rates, n, rates_rng)
+    intercepts = draw_scalars(e.intercepts or default_intercepts, n, icpt_rng)
     gain, bias = neurons.gain_bias(e.neuron.kind, max_rates, intercepts, e.neuron.params(), dt)
     if not (np.isfinite(gain).all() and np.isfinite(bias).all() and (gain > 0).all()):
         raise NSpecError([Diagnostic(

@@ -70,8 +70,11 @@ def sample_steps(sample_every: float | None, dt: float) -> int | None:
 
 
 def _finite_discretisation(kind: str, params: dict, dt: float) -> bool:
-    with np.errstate(all="ignore"):
-        ss = discretise(kind, params, dt)
+    try:
+        with np.errstate(all="ignore"):
+            ss = discretise(kind, params, dt)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError):  # overflow on the way (alpha: 1e300)
+        return False
     return all(np.all(np.isfinite(a)) for a in (ss.A, ss.B, ss.C, ss.D))
 
 
@@ -482,10 +485,15 @@ class Checker:
                 self.err("NS207", "max_rates must be above 0 Hz", path + ("max_rates",))
             elif rates is None or not rates.size or np.isfinite(rates).all():
                 kind = NEURONS[neuron.type]
-                for code, msg, fld, note in kind.check(kind.params(neuron.model_dump(exclude={"type"})),
-                                                      rates if rates is not None and rates.size else None,
+                given = rates is not None and rates.size
+                m_ = rates if given else np.asarray(kind.default_max_rates)  # the default tuning, if left out
+                for code, msg, fld, note in kind.check(kind.params(neuron.model_dump(exclude={"type"})), m_,
                                                       self.spec.dt):
-                    where = path + (("max_rates",) if fld == "max_rates" else ("neuron", fld))
+                    if fld == "max_rates" and not given:
+                        where, note = path + ("neuron",), (f"max_rates defaults to U{kind.default_max_rates}: "
+                                                            "give max_rates the neuron can reach")
+                    else:
+                        where = path + (("max_rates",) if fld == "max_rates" else ("neuron", fld))
                     self.err(code, msg, where, *([note] if note else []))
             icpt = self.values(ens.intercepts, path + ("intercepts",), scalar=True)
             if icpt is not None and icpt.size and (icpt.min() < -1 or icpt.max() >= 1):

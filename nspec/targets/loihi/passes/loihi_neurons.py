@@ -21,7 +21,7 @@ from ....ir import Ensemble, Graph
 from ....kinds import Table
 from ....kinds.neurons import NEURONS
 from ....kinds.neurons.loihi import loihi_decay, loihi_refractory_steps
-from ....passes.nef_build import DEFAULT_INTERCEPTS, DEFAULT_RATES
+from ....passes.nef_build import default_tuning
 
 @dataclass(frozen=True)
 class Compartment:
@@ -60,8 +60,8 @@ def run(graph: Graph, ctx) -> Graph:
     for o in graph.ops:
         if isinstance(o, Ensemble) and NEURON_KERNELS[o.neuron.kind].chip_kind != o.neuron.kind:
             chip_kind = NEURON_KERNELS[o.neuron.kind].chip_kind
+            rates, intercepts = default_tuning(o.neuron.kind)  # the written kind's
             o = dataclasses.replace(o, neuron=dataclasses.replace(o.neuron, kind=chip_kind),
-                                    max_rates=o.max_rates or DEFAULT_RATES["other"],
-                                    intercepts=o.intercepts or DEFAULT_INTERCEPTS["other"])
+                                    max_rates=o.max_rates or rates, intercepts=o.intercepts or intercepts)
         ops.append(o)
     return graph.replace_ops(ops)
