@@ -15,6 +15,7 @@ the held-out set), RMSE in units of (x, y)/pi:
 """
 
 import copy
+import shutil
 
 import numpy as np
 import pytest
@@ -35,7 +36,8 @@ def stack_only_spec(tmp_path):
     """rover_full's vision stack alone, fed by a host input of the tiled camera frame."""
     full = yaml.safe_load((ROVER / "rover_full.yaml").read_text())
     stack = copy.deepcopy(full["layers"]["vision"])
-    stack["weights"] = str(ROVER / stack["weights"])
+    shutil.copy(ROVER / stack["weights"], tmp_path / "vision.npz")  # files a spec names lie under its root
+    stack["weights"] = "vision.npz"
     stack["input"] = "cams"
     spec = {"nspec": 1, "name": "rover_vision", "dt": full["dt"], "seed": full["seed"],
             "inputs": {"cams": {"host": [32, 128, 3]}}, "layers": {"vision": stack},
