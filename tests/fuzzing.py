@@ -6,7 +6,7 @@ the tests get shrinking and a database, and ``random.Random`` drives the same
 code in ``bench/fuzz.py`` at 100,000 cases without hypothesis's per-example cost.
 
 - :func:`gen_valid` builds a spec dict from the models of ``nspec/schema/models.py``:
-  inputs (value, function of t, host), ensembles (every neuron type, distributions),
+  inputs (value, function of t, host), ensembles (every neuron kind, distributions),
   nodes, outputs, layer stacks, connections (slices, functions, transforms,
   synapses, PES learning), probes and target options, sizes kept small so a
   compile and a 50 ms run are cheap. It is valid by construction: acyclic
@@ -142,7 +142,13 @@ def to_yaml(spec: dict) -> str:
 
 # --------------------------------------------------------------------------- valid specs
 
-NEURONS = ("lif", "lif_rate", "loihi_lif", "relu", "spiking_relu", "loihi_spiking_relu")
+NEURONS = ("lif", "lif_rate", "loihi_lif", "relu", "spiking_relu", "loihi_spiking_relu", "adaptive_lif",
+           "adaptive_lif_rate")
+
+
+def _synapses() -> list:
+    """Every synapse kind, built afresh for each draw (mutations edit a case's dicts in place)."""
+    return [0.005, 0.01, {"lowpass": 0.02}, {"alpha": 0.01}, {"lti": {"num": [1], "den": [0.0001, 0.02, 1]}}]
 SAME_SIZE = ("x", "x ** 2", "tanh(x)", "0.5 * x", "abs(x) - 0.5", "sin(x)", "clip(x, -0.5, 0.5)", "-x")
 TO_ONE = ("sum(x)", "norm(x)", "prod(x)", "mean(x)", "max(x)", "x[0] * x[0]")
 TIME_FUNCS = ("sin(2 * pi * t)", "0.5 * cos(3 * t)", "t % 1 - 0.5", "where(t > 0.02, 0.5, -0.5)")
@@ -213,7 +219,7 @@ def _connect(d: Draw, pre: _Obj, post: _Obj) -> dict:
     if t is not None:
         c["transform"] = t
     if d.coin(0.5):
-        c["synapse"] = d.choice([0.005, 0.01, {"lowpass": 0.02}] + ([None] if pre.kind != "ensemble" else []))
+        c["synapse"] = d.choice(_synapses() + ([None] if pre.kind != "ensemble" else []))
     if pre.kind == "ensemble" and d.coin(0.15):
         c["solver"] = d.choice([{"reg": 0.05}, {"method": "lsqr"},
                                 {"weights": True}] if post.kind == "ensemble" else [{"reg": 0.05}])
@@ -246,15 +252,19 @@ def gen_valid(d: Draw) -> dict:
     layers: dict = {}
     if d.coin(0.15):
         units = d.integers(2, 6)
-        if d.coin():
+        shape = d.choice(["flat", "sequence", "image"])
+        if shape == "flat":
             inputs["img"] = {"host": 6}
             stack = [{"type": "dense", "units": units}]
+        elif shape == "sequence":
+            inputs["img"] = {"host": [8, 2]}
+            stack = [{"type": "conv1d", "filters": 2, "kernel": 3}, {"type": "flatten"}, {"type": "dense", "units": units}]
         else:
             inputs["img"] = {"host": [6, 6, 1]}
             stack = [{"type": "conv2d", "filters": 2, "kernel": 3}, {"type": "flatten"}, {"type": "dense", "units": units}]
         layers["net"] = {"input": "img", "stack": stack}
         if d.coin(0.3):
-            layers["net"]["neuron"] = d.choice(["relu", "spiking_relu", "lif_rate"])
+            layers["net"]["neuron"] = d.choice(["relu", "spiking_relu", "lif_rate", "adaptive_lif_rate"])
         spec["layers"] = layers
         objs.append(_Obj("net", "layers", units))
     order = list(objs)
