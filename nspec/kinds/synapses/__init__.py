@@ -86,12 +86,16 @@ def zoh(num, den, dt: float) -> StateSpace:
 
         [[Ad, Bd], [0, I]] = expm(dt [[A, B], [0, 0]]),   Cd = C, Dd = D.
     """
+    import warnings
+
     from scipy.linalg import expm
-    from scipy.signal import tf2ss
+    from scipy.signal import BadCoefficients, tf2ss
 
     if len(den) == 1:  # a pure gain: no state (scipy's tf2ss would give one dead state)
         return StateSpace(np.zeros((0, 0)), np.zeros(0), np.zeros(0), float(num[-1] / den[0]))
-    A, B, C, D = tf2ss(np.asarray(num, float), np.asarray(den, float))
+    with warnings.catch_warnings():  # scipy's note on tiny leading numerator terms, which it drops: a
+        warnings.simplefilter("ignore", BadCoefficients)  # non-finite result is NS256 at the spec line
+        A, B, C, D = tf2ss(np.asarray(num, float), np.asarray(den, float))
     n = A.shape[0]
     M = np.zeros((n + 1, n + 1))
     M[:n, :n], M[:n, n:] = A, B
