@@ -132,16 +132,12 @@ def low_rates(ctx: Context):
 @rule("W105", "loihi-quantisation", "Loihi's rates snap to 1/(k dt): the chosen max rates are far from what the chip gives")
 def loihi_quantisation(ctx: Context):
     for e in ctx.graph.of_type(ir.Ensemble):
-        kind = e.neuron.kind
-        if not kind.startswith("loihi"):
+        unsnapped = e.neuron.definition.unsnapped  # the curve a kind that snaps its rates snaps from
+        if unsnapped is None:
             continue
         J = e.gain + e.bias
-        chip = neurons.rates(kind, J, e.neuron.params(), ctx.graph.dt)
-        if kind == "loihi_lif":
-            tau_rc, tau_ref = neurons.loihi_lif_constants(e.neuron.tau_rc, e.neuron.tau_ref, ctx.graph.dt)
-            ideal = neurons.rates("lif", J, {"tau_rc": tau_rc, "tau_ref": tau_ref})
-        else:
-            ideal = neurons.rates("relu", J, {})
+        chip = neurons.rates(e.neuron.kind, J, e.neuron.params(), ctx.graph.dt)
+        ideal = unsnapped(np.asarray(J, float), e.neuron.params(), ctx.graph.dt)
         err = float(np.mean(np.abs(chip - ideal) / np.maximum(ideal, 1e-9)))
         if err > ctx.settings.max_quantisation:
             yield _warn(e, "W105", f"on Loihi these neurons' peak rates are off by {err:.1%} on average "

@@ -65,6 +65,8 @@ class NeuronKind:
     rate_kind: str | None = None  # the rate kind with this kind's curve (training a spiking kind)
     hardware: Mapping[str, str] = field(default_factory=dict)  # target -> the kind it runs as there
     rates_in_place: bool = False  # rates(J, p, dt, out=J) computes without a temporary
+    unsnapped: Callable[..., np.ndarray] | None = None  # a kind whose rates snap to 1/(dt k): the curve
+    #                                                     they snap from, (J, p, dt) -> Hz (lint W105)
     default_max_rates: tuple[float, float] = (200.0, 400.0)  # U(lo, hi): an ensemble's tuning, where the
     default_intercepts: tuple[float, float] = (-1.0, 0.9)     # spec leaves it out
 

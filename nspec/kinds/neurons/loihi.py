@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import NEURONS, NeuronKind
-from .lif import TAU_RC, TAU_REF, lif_check, lif_gain_bias, lif_intercepts, lif_period
-from .relu import relu_gain_bias, relu_intercepts
+from .lif import TAU_RC, TAU_REF, lif_check, lif_gain_bias, lif_intercepts, lif_period, lif_rates
+from .relu import relu_gain_bias, relu_intercepts, relu_rates
 
 LOIHI_DECAY_SCALE = 4095  # decays are 12-bit: state *= (4096 - d) / 4096
 # rates that snap little (1000/k Hz at dt = 1 ms) and intercepts that leave every neuron some range
@@ -109,10 +109,11 @@ NEURONS.register(NeuronKind(
     name="loihi_lif", summary="Leaky integrate-and-fire as Loihi computes it (12-bit decays, whole-step refractory).",
     parameters=(TAU_RC, TAU_REF), state=("voltage", "refractory_steps"), spiking=True, rates=_lif_rates,
     gain_bias=_lif_gain_bias, intercepts=lif_intercepts, step=_lif_step,
-    check=lambda p, m, dt: lif_check("loihi_lif", p, m, dt, low_default=100.0), **CHIP_TUNING))
+    check=lambda p, m, dt: lif_check("loihi_lif", p, m, dt, low_default=100.0),
+    unsnapped=lambda J, p, dt: lif_rates(J, *loihi_lif_constants(p["tau_rc"], p["tau_ref"], dt)), **CHIP_TUNING))
 
 NEURONS.register(NeuronKind(
     name="loihi_spiking_relu", summary="Spiking rectified linear as Loihi computes it (rates snap to 1/(dt k)).",
     parameters=(), state=("voltage",), spiking=True, rates=_relu_rates,
     gain_bias=lambda m, c, p, dt: relu_gain_bias("loihi_spiking_relu", m, c), intercepts=relu_intercepts,
-    step=_relu_step, check=_relu_check, **CHIP_TUNING))
+    step=_relu_step, check=_relu_check, unsnapped=lambda J, p, dt: relu_rates(J), **CHIP_TUNING))
