@@ -39,7 +39,8 @@ TYPES: list[type] = []
 def chip_type(cls):
     """Frozen, slotted, keyword-only; registered for the artifact serializer."""
     cls = dataclasses.dataclass(frozen=True, slots=True, kw_only=True, eq=False)(cls)
-    assert cls.__name__ not in serialize.VALUE_TYPES, cls.__name__
+    if cls.__name__ in serialize.VALUE_TYPES:  # a second class of one name would decode as the first
+        raise TypeError(f"chip IR type {cls.__name__} is defined twice")
     serialize.VALUE_TYPES[cls.__name__] = cls
     TYPES.append(cls)
     return cls
@@ -228,7 +229,8 @@ class Resources:
     trace_configs: int
 
 
-assert tuple(f.name for f in dataclasses.fields(Resources)) == RESOURCES
+if tuple(f.name for f in dataclasses.fields(Resources)) != RESOURCES:  # the report's columns are the fields
+    raise TypeError("Resources' fields and RESOURCES differ")
 
 
 @chip_type
