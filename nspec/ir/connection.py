@@ -32,7 +32,7 @@ from .core import Op, op
 class Solver:
     reg: float = 0.1
     weights: bool = False
-    method: str = "cholesky"
+    method: str = "auto"
 
 
 @dataclass(frozen=True, slots=True)

@@ -33,7 +33,7 @@ from ..diagnostics import Diagnostic, NSpecError, Severity
 from ..outputs import write_file
 from .solvers import SolveInfo, solve_lstsq
 
-SOLVER_VERSION = "nspec-nef-solver-3"  # bump when decoder numerics change (tests/nef/test_solver_version.py catches it)
+SOLVER_VERSION = "nspec-nef-solver-4"  # bump when decoder numerics change (tests/nef/test_solver_version.py catches it)
 # 3: the float32 Gram matrix (refined in float64) from 512 unknowns instead of 1024
 ENTRY_RE = re.compile(r"[0-9a-f]{64}\.npz")
 
@@ -149,7 +149,7 @@ class DecoderCache:
 
 
 def cached_solve(cache: DecoderCache | None, A_fn: Callable[[], np.ndarray], Y,
-                 reg: float = 0.1, method: str = "cholesky", n_neurons: int | None = None,
+                 reg: float = 0.1, method: str = "auto", n_neurons: int | None = None,
                  **key_parts) -> tuple[np.ndarray, SolveInfo]:
     """Decoders for solve_lstsq(A_fn(), Y, reg, method), via the cache.
 
@@ -171,7 +171,7 @@ def cached_solve(cache: DecoderCache | None, A_fn: Callable[[], np.ndarray], Y,
     return D, info
 
 
-def cached(cache: DecoderCache | None, Y, reg: float = 0.1, method: str = "cholesky", n_neurons: int | None = None,
+def cached(cache: DecoderCache | None, Y, reg: float = 0.1, method: str = "auto", n_neurons: int | None = None,
            **key_parts) -> np.ndarray | None:
     """The decoders :func:`cached_solve` would serve from the cache for these arguments, or None."""
     if cache is None:

@@ -14,8 +14,22 @@ numpy A.T @ A best 1.16-1.28 s (numpy also calls syrk, then mirrors the
 triangle); single-threaded both 2.1 s.  The whole cholesky solve is ~1.8 s.
 ``lsqr`` (scipy.sparse.linalg.lsqr, damp = sqrt(m)*sigma, one column at a time)
 never forms the Gram matrix: 62 iterations at tol 1e-6, ~1.2 s per column,
-RMSE within 6e-6 (relative) of cholesky.  So lsqr wins for k = 1, cholesky
-for k >= 2, at this size.
+RMSE within 6e-6 (relative) of cholesky.
+
+``pcg`` never forms the Gram matrix either: conjugate gradients on the same
+normal equations, preconditioned with a randomised Nystrom approximation of
+the Gram matrix's top eigenspace (Frangella, Tropp & Udell, "Randomized Nystrom
+preconditioning", SIAM J. Matrix Anal. Appl. 44, 2023). The rates of a
+low-dimensional ensemble have few singular values above the regulariser (for
+the rover's 2-D and 3-D 4096-neuron ensembles 83 and 138 with s^2 > m sigma^2),
+so a rank-64 sketch (two float32 passes over A) leaves a system that CG solves
+in 10-35 iterations of two float32 passes over A each, with float64 iterates and
+residuals (see _pcg). Single-threaded, n = 4096, m = 8192: 0.85-1.1 s against
+2.6-3.4 s for the mixed cholesky, the same decoders to 1e-8; n = 1000, m = 2000:
+0.048 s against 0.072 s. A 13-D ensemble of 1000 neurons with 6 right-hand sides
+takes 36 iterations (0.86 s against 0.30 s), so ``auto`` (the default) uses pcg
+from PCG_MIN unknowns with at most PCG_MAX_RHS right-hand sides, cholesky
+otherwise, and cholesky after a pcg that does not converge within its budget.
 """
 
 from __future__ import annotations
@@ -28,7 +42,7 @@ import numpy as np
 # scipy.linalg is imported where a solve needs it: a compile whose decoders all come from the
 # cache (and `nspec validate`) never pays its import.
 
-METHODS = ("cholesky", "lsqr")
+METHODS = ("auto", "cholesky", "pcg", "lsqr")
 
 
 @dataclass
@@ -121,6 +135,81 @@ def _cholesky(A: np.ndarray, Y: np.ndarray, damp2: float) -> tuple[np.ndarray, s
     return scipy.linalg.cho_solve(cf, A.T @ Y, check_finite=False), "primal"
 
 
+PCG_MIN = 1000  # "auto" uses pcg from this many unknowns (below, forming the Gram matrix is cheap)
+PCG_MAX_RHS = 4  # ... and up to this many right-hand sides (each costs its own matvecs)
+PCG_RANK = 64  # rank of the Nystrom sketch
+PCG_TOL = 1e-11  # pcg stops when each column's residual is below this fraction of its right-hand side
+PCG_RELIABLE = 1e-2  # ... recomputing it in float64 whenever it has fallen by this factor
+PCG_MAX_ITER = 300  # a pcg solve that needs more iterations (n // 10 below 3000 unknowns) falls back
+
+
+def _nystrom(B32: np.ndarray, rank: int) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvectors U (n, r) and eigenvalues lam (r,) of a rank-r Nystrom approximation of B^T B.
+
+    The sketch is B^T (B Q) for an orthonormal Gaussian Q of a fixed seed (so a solve is
+    reproducible), in float32, shifted by nu (a multiple of float32's epsilon) so that its
+    core is positive definite, as in Frangella, Tropp & Udell's Algorithm 2.1."""
+    import scipy.linalg
+
+    n = B32.shape[1]
+    Q = np.linalg.qr(np.random.default_rng(0).standard_normal((n, rank)))[0]
+    S = (B32.T @ (B32 @ Q.astype(np.float32))).astype(np.float64)
+    nu = np.sqrt(n) * np.finfo(np.float32).eps * np.linalg.norm(S, 2)
+    S += nu * Q
+    core = Q.T @ S
+    C = np.linalg.cholesky((core + core.T) / 2)
+    F = scipy.linalg.solve_triangular(C, S.T, lower=True, check_finite=False).T
+    U, s, _ = np.linalg.svd(F, full_matrices=False)
+    return U, np.maximum(s * s - nu, 0.0)
+
+
+def _pcg(A: np.ndarray, Y: np.ndarray, damp2: float, dual: bool, max_iter: int) -> tuple[np.ndarray, int] | None:
+    """(D, iterations) of the regularised normal equations by Nystrom-preconditioned CG, or None where
+    CG does not converge in ``max_iter`` iterations (the caller then uses cholesky).
+
+    B is A (primal) or A^T (dual); the system is (B^T B + damp2 I) x = b. The iterates are float64,
+    the products with B float32 (half the memory traffic, which bounds their speed), with reliable
+    updates: whenever a column's residual has fallen PCG_RELIABLE below its last exact value, the
+    residual is recomputed from B in float64, so the float32 rounding never accumulates. A column
+    stops when its exact residual is below PCG_TOL of b's."""
+    B = A.T if dual else A
+    B32 = B.astype(np.float32)
+    U, lam = _nystrom(B32, min(PCG_RANK, B.shape[1]))
+    scale = ((lam[-1] + damp2) / (lam + damp2) - 1.0)[:, None]
+
+    def precondition(R):  # P^-1 = (lam_r + damp2) U (Lam + damp2)^-1 U^T + (I - U U^T)
+        return R + U @ (scale * (U.T @ R))
+
+    def dot(U, V):
+        return np.einsum("ij,ij->j", U, V)
+
+    b = Y if dual else A.T @ Y
+    X = np.zeros_like(b)
+    R = b.copy()
+    Z = precondition(R)
+    P = Z.copy()
+    rz = dot(R, Z)
+    stop = PCG_TOL * np.linalg.norm(b, axis=0)
+    exact = np.linalg.norm(R, axis=0)  # each column's residual at its last exact computation
+    for it in range(1, max_iter + 1):
+        Q = (B32.T @ (B32 @ P.astype(np.float32))).astype(np.float64) + damp2 * P
+        pq = dot(P, Q)
+        alpha = np.divide(rz, pq, out=np.zeros_like(rz), where=pq > 0)
+        X += alpha * P
+        R -= alpha * Q
+        norm = np.linalg.norm(R, axis=0)
+        if np.any(norm < PCG_RELIABLE * exact) or np.all(norm <= stop):
+            R = b - (B.T @ (B @ X) + damp2 * X)
+            exact = norm = np.linalg.norm(R, axis=0)
+            if np.all(norm <= stop):
+                return (A.T @ X if dual else X), it
+        Z = precondition(R)
+        rz_new = dot(R, Z)
+        P = Z + np.divide(rz_new, rz, out=np.zeros_like(rz), where=rz > 0) * P
+        rz = rz_new
+    return None
+
+
 def _lsqr(A, Y, damp, tol, iter_lim):
     from scipy.sparse.linalg import lsqr
 
@@ -132,7 +221,7 @@ def _lsqr(A, Y, damp, tol, iter_lim):
     return D, its
 
 
-def solve_lstsq(A, Y, reg: float = 0.1, method: str = "cholesky", tol: float = 1e-6,
+def solve_lstsq(A, Y, reg: float = 0.1, method: str = "auto", tol: float = 1e-6,
                 iter_lim: int | None = None) -> tuple[np.ndarray, SolveInfo]:
     """Decoders D (n, k) [or (n,) for 1-D Y] for rates A (m, n) and targets Y (m, k).
 
@@ -153,12 +242,25 @@ def solve_lstsq(A, Y, reg: float = 0.1, method: str = "cholesky", tol: float = 1
     m = A.shape[0]
     sigma = reg * float(A.max()) if A.size else 0.0
     its = 0
+    damp2 = m * (sigma * sigma)  # inf, not OverflowError, for a huge reg
+    n_unknowns = min(A.shape)
+    if method == "auto":
+        method = "pcg" if n_unknowns >= PCG_MIN and Y2.shape[1] <= PCG_MAX_RHS else "cholesky"
+    D = None
     if method == "lsqr":
         D, its = _lsqr(A, Y2, np.sqrt(m) * sigma, tol, iter_lim)
         form = "iterative"
-    else:
+    elif method == "pcg" and 0 < damp2 < np.inf and n_unknowns > 1:
         try:
-            D, form = _cholesky(A, Y2, m * (sigma * sigma))  # inf, not OverflowError, for a huge reg
+            found = _pcg(A, Y2, damp2, A.shape[0] < A.shape[1], min(PCG_MAX_ITER, max(30, n_unknowns // 10)))
+        except np.linalg.LinAlgError:  # a sketch too degenerate to factor
+            found = None
+        if found is not None:
+            D, its = found
+            form = "pcg"
+    if D is None and method != "lsqr":
+        try:
+            D, form = _cholesky(A, Y2, damp2)
         except np.linalg.LinAlgError:
             import scipy.linalg
 

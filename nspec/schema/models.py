@@ -466,7 +466,7 @@ class Solver(Base):
     type: Literal["lstsq"] = "lstsq"
     reg: NonNegative = 0.1
     weights: bool = False
-    method: Literal["cholesky", "lsqr"] = "cholesky"
+    method: Literal["auto", "cholesky", "pcg", "lsqr"] = "auto"
 
 
 class PES(Base):

@@ -47,6 +47,39 @@ def test_mixed_precision_solve_matches_the_float64_normal_equations():
     np.testing.assert_allclose(D, _reference(A, Y, 0.1), rtol=1e-7, atol=1e-10 * np.abs(D).max())
 
 
+@pytest.mark.parametrize("shape,d", [((2000, 1000), 1), ((2400, 1200), 3), ((600, 1100), 2)])
+def test_pcg_matches_the_float64_normal_equations(shape, d):
+    """Nystrom-preconditioned CG: primal (m >= n) and dual, 1-D and 3-D ensembles, several
+    right-hand sides and an all-zero one (a PES connection that starts at 0): the direct
+    solution to 1e-7 (its stopping rule is a 1e-11 residual; measured 1e-10 to 1e-8)."""
+    m, n = shape
+    A, X = _population(n, m, d, seed=1)
+    Y = np.column_stack([X[:, 0], np.sin(3 * X[:, -1]), np.zeros(m)])
+    D, info = solvers.solve_lstsq(A, Y, reg=0.1, method="pcg")
+    assert info.form == "pcg" and 0 < info.iterations < 300
+    ref = _reference(A, Y, 0.1)
+    np.testing.assert_allclose(D, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
+    assert np.all(D[:, 2] == 0)
+
+
+def test_auto_picks_pcg_for_large_ensembles_and_few_outputs():
+    n = solvers.PCG_MIN
+    A, X = _population(n, 2 * n, 2, seed=2)
+    assert solvers.solve_lstsq(A, X[:, 0])[1].form == "pcg"
+    many = np.tile(X, solvers.PCG_MAX_RHS)  # more right-hand sides than pcg takes
+    assert solvers.solve_lstsq(A, many)[1].form == "primal"
+    small, Xs = _population(n - 1, 2 * n, 2, seed=2)
+    assert solvers.solve_lstsq(small, Xs[:, 0])[1].form == "primal"
+
+
+def test_pcg_falls_back_to_cholesky_when_it_does_not_converge(monkeypatch):
+    A, X = _population(1000, 2000, 2, seed=4)
+    monkeypatch.setattr(solvers, "PCG_MAX_ITER", 1)
+    D, info = solvers.solve_lstsq(A, X, method="pcg")
+    assert info.form == "primal"
+    np.testing.assert_allclose(D, _reference(A, X, 0.1), rtol=1e-7, atol=1e-10 * np.abs(D).max())
+
+
 def test_gram_is_symmetric_product():
     A = np.random.default_rng(0).standard_normal((50, 20))
     for M in (A, np.asfortranarray(A), A[::2]):

@@ -35,12 +35,16 @@ def lif_period(J: np.ndarray, tau_rc: float, tau_ref: float, out=None) -> tuple[
     Computed in place over the whole array, no warnings: callers multiply by the mask.
     Ufuncs with ``where=`` masks lose their SIMD loops (4x slower on the (eval points x
     neurons) matrices of large ensembles), and boolean-indexed copies cost memory.
+    log1p(1/(J-1)) is taken as log(1 + 1/(J-1)): numpy's log has SIMD loops and log1p
+    does not (10 vs 21 ns an entry); 1 + 1/(J-1) rounds to within 1e-16 of itself, so
+    the log term keeps 13 digits up to J = 1000.
     """
     on = J > 1
     period = np.subtract(J, 1.0, out=np.empty(J.shape) if out is None else out)  # out may be J itself
     np.maximum(period, 1e-300, out=period)
     np.reciprocal(period, out=period)
-    np.log1p(period, out=period)
+    period += 1.0
+    np.log(period, out=period)
     period *= tau_rc
     period += tau_ref
     return period, on
