@@ -9,7 +9,8 @@ Two cases, each run ``--reps`` times in a new Python process (the median counts)
   ``cpu``, make its simulator and take one step. Goal: within 1.0 s of wall time. Run with a warm
   decoder cache (the case of a user who runs a spec again; the cache lives in a temporary
   NSPEC_CACHE_DIR filled by one run before the timed ones) and with ``cache=False`` (a cold
-  solve). numba's on-disk kernel cache is warm in both: one untimed run fills it.
+  solve). numba's on-disk kernel cache is warm in both: one untimed run fills it, and with it
+Python's bytecode cache (the children run without PYTHONDONTWRITEBYTECODE, as a user's shell).
 
 Each figure is wall time (what a user waits) and CPU time (user + system of the child, which
 other processes on a loaded machine inflate less than the wall time); the load average is
@@ -79,6 +80,9 @@ def main() -> None:
 
     cache_dir = tempfile.mkdtemp(prefix="nspec-startup-")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "NSPEC_CACHE_DIR": cache_dir}
+    # Python's default: compiled modules are cached. A shell with PYTHONDONTWRITEBYTECODE set (this
+    # project's development machines) recompiles nspec's ~50 modules in every process (0.15 s).
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     nspec_cmd = shutil.which("nspec")
     validate = ([nspec_cmd] if nspec_cmd else [sys.executable, "-m", "nspec.cli"]) + [
         "validate", "specs/examples/channel.yaml"]
