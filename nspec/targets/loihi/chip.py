@@ -53,7 +53,7 @@ class OnHost:
 
     name: str
     path: str
-    what: str  # "ensemble", "layers" or "projection"
+    what: str  # "ensemble", "layers" (a whole stack), "layer" (``stack.layerI``) or "projection"
     reason: str
     forced: bool
 
@@ -82,6 +82,8 @@ class Partition:
     moved: tuple[OnHost, ...] = ()
     # connections into a chip ensemble with a synapse other than its block's: through relay compartments
     relayed: tuple[str, ...] = ()
+    # layer ops of stacks on chip (the rest of each stack runs on the host, before them: :mod:`.layers`)
+    layers: tuple[str, ...] = ()
 
 
 @chip_type
@@ -93,7 +95,8 @@ class Group:
 
     kind: ``ensemble`` (a chip ensemble), ``decode`` (the 2 K d on/off decode neurons
     of a chip -> chip connection ``source``), ``readout`` (the d non-spiking
-    compartments of a chip -> host connection ``source``). Float model: current
+    compartments of a chip -> host connection ``source``, or of a chip layer stack's
+    output), ``layer`` (the neurons of a layer of a stack, ``source`` its LayerNeuron op). Float model: current
     J = bias + sum_tables W a with threshold 1; cs = c / vth, the current scale of
     its blocks (:mod:`.fixed`); max_rate (Hz) bounds its spikes (None: readouts).
     """
@@ -130,6 +133,9 @@ class SpikeInput:
     # to_sphere(y, means, scales) (nspec.nef.projection) of its summed input y
     means: np.ndarray | None = None
     scales: np.ndarray | None = None
+    # spikes of host neurons (a host layer of a stack, signal ``conn``): n = dims sources, each firing when
+    # its neuron spiked on the host this step (no on/off coding, no rate)
+    spikes: bool = False
 
 
 @chip_type
@@ -169,13 +175,37 @@ class FloatTable:
 
 
 @chip_type
-class Readout:
-    """The host reads y = u / S of ``group`` (S its block's scale) into source ``source`` (size values)."""
+class FloatConvTable:
+    """A convolution with shared weights from ``pre`` (an image in_shape (H, W, C), channels last) into
+    ``post`` (out_shape (OH, OW, F)): row (i OW + j) F + f takes, in current per Hz of pre activity,
 
+      sum_{p, q, c} K[p, q, c, f] a[i sh + p - top, j sw + q - left, c]   (outside the image: nothing)
+
+    The kernel is stored once (Loihi's population axons: one axon a pre pixel, its channel the atom),
+    not as a (post, pre) matrix; :mod:`.layers` expands it where a step or a count needs it."""
+
+    name: str
     conn: str
+    pre: str
+    pre_kind: str
+    post: str
+    kernel: np.ndarray  # (kh, kw, C, F)
+    in_shape: tuple[int, int, int]
+    out_shape: tuple[int, int, int]
+    strides: tuple[int, int]
+    pads: tuple[int, int, int, int]  # top, bottom, left, right
+    learned: None = None
+
+
+@chip_type
+class Readout:
+    """The host reads y = u / S (+ offset) of ``group`` (S its block's scale) into source ``source`` (size values)."""
+
+    conn: str  # the connection, or the layer stack whose output the host reads
     group: str
     source: str
     size: int
+    offset: np.ndarray | None = None  # added on the host (the bias of a stack's linear readout)
 
 
 @chip_type
@@ -219,6 +249,30 @@ class SynapseTable:
     exp: np.ndarray  # int64
     w: np.ndarray  # (hi - lo, columns) int16
     learned: bool
+
+
+@chip_type
+class ConvSynapseTable:
+    """Rows lo .. hi - 1 of a shared-weight convolution (a :class:`FloatConvTable`) on ``block``.
+
+    A spike of pre (y, x, c) adds kernel[p, q, c, f] 2^(7 + exp) to row (i OW + j) F + f of every output
+    (i, j) whose window holds (y, x) at offset (p, q); one exponent. |kernel| <= the weight mantissa."""
+
+    name: str
+    conn: str
+    pre: str
+    pre_kind: str
+    post: str
+    block: str
+    lo: int
+    hi: int
+    exp: np.ndarray  # int64, shape ()
+    kernel: np.ndarray  # (kh, kw, C, F) int16
+    in_shape: tuple[int, int, int]
+    out_shape: tuple[int, int, int]
+    strides: tuple[int, int]
+    pads: tuple[int, int, int, int]
+    learned: bool = False
 
 
 @chip_type

@@ -6,7 +6,9 @@ Synapse memory (per axon's list of weights into one block of b compartments):
   an axon costs the cheaper of the two; an axon with no nonzero weight is not wired
   (a learned table keeps every axon: its weights change).
 Input axons: wired axons into the block. Output axons: one per (compartment,
-post block it sends to). Configurations: one compartment and one threshold
+post block it sends to). A shared-weight convolution (:mod:`.layers`): one
+input axon a wired pre pixel, its weight sets stored once per core, and one
+output axon a pre pixel and post block. Configurations: one compartment and one threshold
 configuration per block, one synapse configuration per distinct weight
 exponent, one trace configuration per learned table.
 """
@@ -51,21 +53,23 @@ def block_resources(chip, profile) -> list[dict[str, int]]:
     cost, word = profile["synapse_cost"], profile["core"]["word_bits"]
     index = {b.name: i for i, b in enumerate(chip.blocks)}
     use = [dict.fromkeys(RESOURCES, 0) for _ in chip.blocks]
-    out_tables: dict[str, int] = {}
     exps: list[set] = [set() for _ in chip.blocks]
+    from .layers import output_axons, words_and_axons
+
+    out_tables: dict[str, list] = {}
     for t in chip.synapses:
-        words, axons = table_words(t.w, t.learned, cost, word)
+        words, axons = words_and_axons(t, cost, word)
         u = use[index[t.block]]
         u["synapse_words"] += words
         u["input_axons"] += axons
         u["trace_configs"] += int(t.learned)
         exps[index[t.block]].update(np.atleast_1d(t.exp).tolist())  # a synapse format per exponent
         if t.pre_kind == "group" and (axons or t.learned):
-            out_tables[t.pre] = out_tables.get(t.pre, 0) + 1
+            out_tables.setdefault(t.pre, []).append(t)
     for i, (b, u) in enumerate(zip(chip.blocks, use)):
         n = b.hi - b.lo
         u["compartments"] = n
-        u["output_axons"] = n * out_tables.get(b.group, 0)
+        u["output_axons"] = sum(output_axons(t, n) for t in out_tables.get(b.group, []))
         u["compartment_configs"] = 1
         u["threshold_configs"] = 1
         u["synapse_configs"] = len(exps[i])

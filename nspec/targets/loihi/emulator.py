@@ -30,7 +30,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ... import seeds
-from ...ir import Connection, Graph, Probe, Sink, Source
+from ...ir import Connection, Graph, Probe, Sink, Source, frozen_array
+from ...ir.layers import Reshape
+from ...kinds.layers.dense import Dense
 from ...ir.verify import verify
 from ...nef.projection import project
 from .. import check_finite_run
@@ -39,6 +41,7 @@ from ..simulator import SimulatorBase
 from . import chip as chips
 from . import energy
 from . import kernels as K
+from .layers import coo
 from .verify import verify_chip
 
 INT = np.int64
@@ -50,7 +53,7 @@ def host_graph(graph: Graph, chip: chips.Chip) -> tuple[Graph, dict]:
     sizes = graph.signal_sizes()
     new = [ops[n] for n in chip.partition.host]
     signals = {}
-    io = {"tochip": [], "fromchip": [], "errors": {}}
+    io = {"tochip": [], "fromchip": [], "errors": {}, "spikes": []}
     projected = set(chip.partition.projected)
     for name in chip.partition.host_to_chip:
         c: Connection = ops[name]
@@ -69,7 +72,27 @@ def host_graph(graph: Graph, chip: chips.Chip) -> tuple[Graph, dict]:
         new.append(dataclasses.replace(c, post=sink, post_size=out, post_index=None, synapse=None))
         signals[f"{sink}.in"] = out
         io["tochip"].append((sink, out))
+    for i in chip.inputs:
+        if i.spikes:  # a host layer's neurons: their values (nonzero where they spiked) go to the chip as spikes
+            sink = f"{i.conn}:tochip"
+            new.append(Sink(name=sink, size=i.n, sink="output"))
+            new.append(Connection(name=f"{sink}:from", pre=i.conn, pre_size=i.n, post=sink, post_size=i.n,
+                                  mid_size=i.n, synapse=None))
+            signals[f"{sink}.in"] = i.n
+            io["spikes"].append((sink, i.offset, i.n))
     for r in chip.readouts:
+        if r.conn not in ops or not isinstance(ops[r.conn], Connection):  # a chip stack's output, as the host reads it
+            last = next(o for o in graph.ops if getattr(o, "output", None) == r.conn)
+            new.append(Source(name=r.source, size=r.size, source="host", loc=last.loc, path=last.path))
+            if r.offset is None:
+                new.append(Reshape(name=f"{r.source}:copy", input=r.source, output=r.conn, in_size=r.size,
+                                   out_shape=(r.size,), loc=last.loc, path=last.path))
+            else:
+                new.append(Dense(name=f"{r.source}:copy", input=r.source, output=r.conn, loc=last.loc, path=last.path,
+                                 kernel=frozen_array(np.eye(r.size)), bias=frozen_array(np.asarray(r.offset, float))))
+            signals[r.source] = r.size
+            io["fromchip"].append((r.source, r.size))
+            continue
         c: Connection = ops[r.conn]
         d = r.size
         new.append(Source(name=r.source, size=d, source="host", loc=c.loc, path=c.path))
@@ -178,19 +201,18 @@ class Emulator(SimulatorBase):
         rows, cols, vals = [], [], []
         self.learned_tables: dict[str, dict] = {}
         for t in self.chip.synapses:
-            w = np.asarray(t.w, INT)
             post = self.groups[t.post].offset + t.lo
             pre = self._pre_offset(t)
             if t.learned:
+                w = np.asarray(t.w, INT)
                 self.learned_tables[t.name] = dict(
                     w=w.copy(), w0=w.copy(), pre_off=pre, rows=np.arange(post, post + w.shape[0], dtype=INT),
                     shift=np.full(w.shape[0], 7 + int(t.exp), INT))
                 continue
-            r, k = np.nonzero(w)
+            r, k, m, e = coo(t)  # every stored synapse, a convolution's expanded from its shared kernel
             rows.append(post + r)
             cols.append(pre + k)
-            shift = 7 + np.broadcast_to(np.asarray(t.exp, INT), (w.shape[1],))  # one exponent, or one a column
-            vals.append(w[r, k] << shift[k])
+            vals.append(m << (7 + e))
         S = self.chip.n_sources
         if rows:
             m = sp.csc_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
@@ -218,7 +240,8 @@ class Emulator(SimulatorBase):
 
     def _plan_inputs(self) -> None:
         dim, sign, inv_r, inc = [], [], [], []
-        by_conn = {i.conn: i for i in self.chip.inputs}
+        by_conn = {i.conn: i for i in self.chip.inputs if not i.spikes}
+        self.spike_inputs = [(sink, slice(off, off + n)) for sink, off, n in self.io["spikes"]]
         self.y = np.zeros(sum(by_conn[sink.removesuffix(":tochip")].dims for sink, _ in self.io["tochip"]))
         self.y_slices = []
         lo = 0
@@ -305,6 +328,8 @@ class Emulator(SimulatorBase):
         outs = self.host.step(feed)
         for sink, s, proj in self.y_slices:
             self.y[s] = outs[sink] if proj is None else project(outs[sink], *proj)
+        for sink, s in self.spike_inputs:
+            self.sv[s] = outs[sink] != 0.0
         K.inputs_and_deliver(self.sv, self.y, self.gen_dim, self.gen_sign, self.gen_inv_r, self.gen_inc, self.gen_v,
                              self.gen_offset, self.colptr, self.rows, self.wacc, self.run_start, self.acc)
         for t in self.learned_tables.values():

@@ -87,6 +87,8 @@ def _column_synapses(t: chips.SynapseTable, prof) -> np.ndarray:
 
 
 def routes(chip: chips.Chip, prof) -> Routes:
+    from .layers import column_synapses
+
     place = chip.placement
     core_of = {b: i for i, c in enumerate(place.cores) for b in c.blocks}
     groups = {g.name: g for g in chip.groups}
@@ -105,9 +107,9 @@ def routes(chip: chips.Chip, prof) -> Routes:
     for t in chip.synapses:
         dst = core_of[t.block]
         off = groups[t.pre].offset if t.pre_kind == "group" else inputs[t.pre].offset
-        for k, n in enumerate(_column_synapses(t, prof)):
-            if n:
-                per_src[off + k].append((dst, int(n)))
+        syn = column_synapses(t, prof)
+        for k in np.flatnonzero(syn):
+            per_src[off + k].append((dst, int(syn[k])))
         if t.learned:
             learn[dst] += t.w.size
     lens = [len(r) for r in per_src]

@@ -17,8 +17,17 @@ error, NS441). The chip cannot run, so these go to the host:
   input: where every connection into the ensemble comes from the host, the host
   computes it (filters, sums, projects) and sends the projected vector to the
   ensemble, which stays on the chip; otherwise the ensemble goes to the host;
-- layer stacks: the chip has no mapping of layer ops in this version, so they
-  run on the host.
+- layers of a stack (:mod:`.layers`): the chip runs a stack's layers after
+  its last host layer. On the host: the first spiking layer and those before
+  it (they turn the stack's input, host values, into spikes: the chip's input
+  is the spikes of a host layer, like the paper's rover with its first 1x1
+  convolution off the chip), layers named in ``on_host`` and those before
+  them, layers of a kind the chip lacks (conv1d, neurons other than
+  loihi_spiking_relu and loihi_lif) and those before them, up to the next
+  spiking layer. The whole stack runs on the host when it is named, when no
+  spiking layer is left for the chip, when a segment between two layers is too
+  large to expand, or when its output feeds anything but connections and
+  probes, a learned connection, neuron currents or a function.
 
 Sources, sinks, nodes and the connections between host objects are on the host
 by nature (no diagnostic). Interface connections: host -> chip (sent as on/off
@@ -29,13 +38,15 @@ spikes), chip -> host (read out of non-spiking compartments) and chip -> chip
 from __future__ import annotations
 
 from ...ir import PES, Connection, Ensemble, Graph, Probe
-from ...ir.layers import LayerOp
+from ...ir.layers import LayerNeuron, LayerOp
 from ...kinds.synapses import kind_of
 from .chip import OnHost, Partition
+from .layers import MAX_EXPANDED, chip_refusal, expanded_size, segments, single_conv
 from .passes.loihi_neurons import NEURON_KERNELS
 from .synapses import SYNAPSE_KERNELS
 
-LAYERS_ON_HOST = "the chip has no mapping of layer ops in this version of nspec; the stack runs on the host"
+FIRST_SPIKES = ("it turns the stack's input (host values) into spikes, and the chip takes a host layer's spikes as "
+                "its input (pixels to spikes on the host, as the paper's rover)")
 
 
 def _ms(tau) -> str:
@@ -92,11 +103,95 @@ def object_names(graph: Graph) -> set[str]:
     return names
 
 
+def _stack_path(stack: str, layer_ops: list[LayerOp]) -> str:
+    first = next((o for o in layer_ops if o.layer >= 0), layer_ops[0])
+    return (first.path or stack).split(".stack")[0]
+
+
+def stack_placement(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[list[str], list[OnHost]]:
+    """(the layer ops of every stack that run on the chip, in graph order; the layers or stacks on the host)."""
+    readers: dict[str, list] = {}
+    for o in graph.ops:
+        for s in o.reads:
+            readers.setdefault(s, []).append(o)
+    chip_ops: list[str] = []
+    moved: list[OnHost] = []
+    for stack, layer_ops in stacks(graph).items():
+        path = _stack_path(stack, layer_ops)
+
+        def whole(reason: str, forced: bool = False) -> None:
+            moved.append(OnHost(name=stack, path=path, what="layers", reason=reason, forced=forced))
+
+        if stack in on_host:
+            whole("named in targets: loihi: on_host", True)
+            continue
+        out = readers.get(stack, [])
+        other = next((o for o in out if not isinstance(o, (Connection, Probe))), None)
+        odd = next((c for c in out if isinstance(c, Connection) and (c.learned or c.post_neurons or c.function)), None)
+        if other is not None:
+            whole(f"its output feeds '{other.name}' in the same step, which only the host can read")
+            continue
+        if odd is not None:
+            whole(f"connection '{odd.name}' from it " + ("learns" if odd.learned else "drives neuron currents"
+                                                         if odd.post_neurons else "computes a function")
+                  + "; the chip sends a stack's output as a linear map only")
+            continue
+        by_layer: dict[int, list[LayerOp]] = {}
+        for o in layer_ops:
+            if o.layer >= 0:
+                by_layer.setdefault(o.layer, []).append(o)
+        forced = {i for i in by_layer if f"{stack}.layer{i}" in on_host}
+        refused = {i: r for i, ops in by_layer.items() for r in [next((x for x in map(chip_refusal, ops) if x), None)]
+                   if r}
+        spiking = [i for i in sorted(by_layer) if any(isinstance(o, LayerNeuron) and o.neuron.spiking
+                                                      for o in by_layer[i])]
+        last = max(forced | set(refused) | set(spiking[:1]), default=-1)
+        boundary = next((i for i in spiking if i >= last), None)
+        chip_list = [o for o in layer_ops if boundary is not None and o.layer > boundary]
+        segs, readout = segments(chip_list)
+        if not segs:
+            why = refused.get(last) or ("named in targets: loihi: on_host" if last in forced else FIRST_SPIKES)
+            whole(f"no spiking layer is left for the chip after {stack}.layer{last} ({why})", not refused and
+                  last in forced)
+            continue
+        big = next((seg for seg in [s for s, _ in segs] + [readout] if seg and single_conv(seg) is None
+                    and expanded_size(seg) > MAX_EXPANDED), None)
+        if big is not None:
+            whole(f"the layers from '{big[0].name}' compose into a {expanded_size(big):,}-entry table, over the "
+                  f"{MAX_EXPANDED:,} nspec expands")
+            continue
+        chip_ops += [o.name for o in chip_list]
+        for i in sorted(by_layer):
+            if i > boundary:
+                break
+            name = f"{stack}.layer{i}"
+            if i in forced:
+                reason = "named in targets: loihi: on_host"
+            elif i in refused:
+                reason = refused[i]
+            elif i == spiking[0] and i >= last:
+                reason = FIRST_SPIKES
+            elif i < last:
+                reason = f"{stack}.layer{last} after it runs on the host; the chip runs the layers after the last host layer"
+            else:
+                reason = (f"the chip takes spikes: the host runs up to the next spiking layer after {stack}.layer{last}")
+            o = by_layer[i][0]
+            moved.append(OnHost(name=name, path=(o.path or name), what="layer", reason=reason, forced=i in forced))
+    return chip_ops, moved
+
+
+def chip_stacks(graph: Graph, layers: tuple[str, ...] | list[str]) -> set[str]:
+    """The stacks whose output the chip computes (those with layer ops on chip)."""
+    ops = graph.by_name()
+    return {ops[n].stack for n in layers}
+
+
 def assign(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[frozenset[str], frozenset[str], list[OnHost]]:
     """(chip ensembles, those of them projected on the host, what went to the host and why)."""
     ops = graph.by_name()
     ens = {e.name: e for e in graph.of_type(Ensemble)}
     conns = graph.of_type(Connection)
+    on_chip_stacks = chip_stacks(graph, stack_placement(graph, on_host)[0])
     into: dict[str, list[Connection]] = {n: [] for n in ens}
     for c in conns:
         if c.post in into:
@@ -123,7 +218,7 @@ def assign(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[frozenset[str],
         chip = {n for n in ens if n not in moved}
         for name in sorted(chip):
             e, ins = ens[name], into[name]
-            from_chip = [c for c in ins if c.from_ensemble and c.pre in chip]
+            from_chip = [c for c in ins if (c.from_ensemble and c.pre in chip) or c.pre in on_chip_stacks]
             why = None
             if e.projection is not None:
                 if from_chip or any(c.post_neurons for c in ins):
@@ -161,24 +256,23 @@ def assign(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[frozenset[str],
         out.append(OnHost(name=f"{n}.projection", path=ens[n].path or n, what="projection", forced=False,
                           reason="the input projection onto the hypersphere is a nonlinear map of the filtered "
                                  "input; the host computes it from the host inputs and sends the projected vector"))
-    for stack, layer_ops in stacks(graph).items():
-        forced = stack in on_host or any(f"{stack}.layer{o.layer}" in on_host for o in layer_ops)
-        first = next((o for o in layer_ops if o.layer >= 0), layer_ops[0])
-        path = (first.path or stack).split(".stack")[0]
-        out.append(OnHost(name=stack, path=path, what="layers", reason=LAYERS_ON_HOST,
-                          forced=forced))
+    out += stack_placement(graph, on_host)[1]
     return chip, projected, out
 
 
 def partition(graph: Graph, on_host: tuple[str, ...] = ()) -> Partition:
     """Where every op of the graph runs (the module docstring's rules)."""
     chip, projected, moved = assign(graph, on_host)
+    layers = stack_placement(graph, on_host)[0]
+    on_chip_layers, stacks_on_chip = set(layers), chip_stacks(graph, layers)
     s = {k: [] for k in ("host", "host_to_chip", "chip_to_host", "chip_to_chip", "chip_probes", "learning")}
     learned_on_chip = {c.name for c in graph.of_type(Connection) if c.learned and c.from_ensemble and c.pre in chip}
     for o in graph.ops:
-        if isinstance(o, Ensemble) and o.name in chip:
+        if (isinstance(o, Ensemble) and o.name in chip) or o.name in on_chip_layers:
             continue
-        if isinstance(o, Connection):
+        if isinstance(o, Connection) and o.pre in stacks_on_chip:  # a chip stack's output: folded or read out
+            s["chip_to_chip" if o.post in chip else "host"].append(o.name)
+        elif isinstance(o, Connection):
             pre_chip, post_chip = o.from_ensemble and o.pre in chip, o.post in chip
             if pre_chip and post_chip:
                 s["chip_to_chip"].append(o.name)
@@ -197,7 +291,7 @@ def partition(graph: Graph, on_host: tuple[str, ...] = ()) -> Partition:
     names = tuple(o.name for o in graph.ops if o.name in chip)
     return Partition(chip=names, **{k: tuple(v) for k, v in s.items()},
                      projected=tuple(n for n in names if n in projected), moved=tuple(moved),
-                     relayed=relayed(graph, chip))
+                     relayed=relayed(graph, chip), layers=tuple(layers))
 
 
 def host_ops(graph: Graph) -> frozenset[str]:

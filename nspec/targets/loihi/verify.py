@@ -28,6 +28,7 @@ import dataclasses
 import numpy as np
 
 from ...ir import Ensemble, Graph
+from ...ir.layers import LayerOp
 from . import chip as chips
 from .profile import RESOURCES
 
@@ -49,6 +50,9 @@ def verify_chip(graph: Graph) -> None:
     sizes = _groups(chip, prof["formats"])
     for t in chip.tables:
         _pre_post(t, sizes, chip)
+        if isinstance(t, chips.FloatConvTable):
+            _conv_shapes(t, sizes)
+            continue
         _need(t.W.shape == (sizes[t.post], sizes[t.pre]), f"float table {t.name}: W has shape {t.W.shape}")
         if t.learned:
             rows = (sizes[t.post],)
@@ -70,6 +74,8 @@ def _partition(p: chips.Partition, graph: Graph) -> None:
             _need(name in ops, f"partition.{f.name} names '{name}', which the graph lacks")
     for name in p.chip:
         _need(isinstance(ops[name], Ensemble), f"partition: '{name}' on chip is not an ensemble")
+    for name in p.layers:
+        _need(isinstance(ops[name], LayerOp) and name not in p.host, f"partition: '{name}' on chip is not a layer op")
     for name in p.projected:
         _need(name in p.chip and ops[name].projection is not None,
               f"partition: '{name}' is projected on the host but is not a chip ensemble with a projection")
@@ -86,14 +92,15 @@ def _groups(chip: chips.Chip, fmt: dict) -> dict[str, int]:
         _need(g.n > 0 and g.offset == offset, f"group {g.name}: n={g.n} at offset {g.offset}, expected {offset}")
         _need(0 <= g.du <= 4095 and 0 <= g.dv <= 4095, f"group {g.name}: decays du={g.du}, dv={g.dv}")
         _need(1 <= g.ref <= max(1, fmt["refractory_max"]), f"group {g.name}: refractory delay {g.ref}")
-        _need(g.vmin <= 0 and g.kind in ("ensemble", "decode", "readout"), f"group {g.name}: kind {g.kind}")
+        _need(g.vmin <= 0 and g.kind in ("ensemble", "decode", "readout", "layer"), f"group {g.name}: kind {g.kind}")
         _need(g.bias.shape == (g.n,) and (g.max_rate is None or g.max_rate.shape == (g.n,)),
               f"group {g.name}: bias or max_rate is not one per compartment")
         sizes[g.name] = g.n
         offset += g.n
     for i in chip.inputs:
-        _need(i.name not in sizes and i.n == 2 * i.dims and i.offset == offset,
-              f"input {i.name}: n={i.n} at offset {i.offset}, expected {2 * i.dims} at {offset}")
+        n = i.dims if i.spikes else 2 * i.dims
+        _need(i.name not in sizes and i.n == n and i.offset == offset,
+              f"input {i.name}: n={i.n} at offset {i.offset}, expected {n} at {offset}")
         sizes[i.name] = i.n
         offset += i.n
     return sizes
@@ -103,6 +110,16 @@ def _pre_post(t, sizes: dict[str, int], chip: chips.Chip) -> None:
     pres = {g.name for g in chip.groups} if t.pre_kind == "group" else {i.name for i in chip.inputs}
     _need(t.pre_kind in ("group", "input") and t.pre in pres, f"table {t.name}: no {t.pre_kind} '{t.pre}'")
     _need(t.post in {g.name for g in chip.groups}, f"table {t.name}: no group '{t.post}'")
+
+
+def _conv_shapes(t, sizes: dict[str, int]) -> None:
+    kh, kw, c, f = t.kernel.shape
+    _need(int(np.prod(t.in_shape)) == sizes[t.pre] and t.in_shape[2] == c and t.out_shape[2] == f
+          and len(t.strides) == 2 and min(t.strides) >= 1 and len(t.pads) == 4 and min(t.pads) >= 0,
+          f"conv table {t.name}: kernel {t.kernel.shape} does not fit {t.in_shape} -> {t.out_shape}")
+    for a, (n, k, s, p0, p1) in enumerate(((t.in_shape[0], kh, t.strides[0], *t.pads[:2]),
+                                           (t.in_shape[1], kw, t.strides[1], *t.pads[2:]))):
+        _need(t.out_shape[a] == (n + p0 + p1 - k) // s + 1, f"conv table {t.name}: output size on axis {a}")
 
 
 def _blocks(chip: chips.Chip, fmt: dict) -> None:
@@ -151,6 +168,13 @@ def _synapses(chip: chips.Chip, sizes: dict[str, int], fmt: dict) -> None:
         _need(b is not None and (b.group, b.lo, b.hi) == (t.post, t.lo, t.hi),
               f"synapse table {t.name}: not on block {t.block} of {t.post}")
         cols = sizes[t.pre]
+        if isinstance(t, chips.ConvSynapseTable):
+            _conv_shapes(t, sizes)
+            _need(int(np.prod(t.out_shape)) == sizes[t.post] and t.exp.shape == () and not t.learned
+                  and t.kernel.dtype.kind == "i", f"conv table {t.name}: not a fixed, one-exponent table of {t.post}")
+            _need(bool(np.all(np.abs(t.kernel) <= fmt["weight_mantissa"])), f"conv table {t.name}: a mantissa is too big")
+            _need(bool(lo_e <= t.exp <= hi_e), f"conv table {t.name}: exponent out of range")
+            continue
         _need(t.w.shape == (t.hi - t.lo, cols) and t.w.dtype.kind == "i", f"synapse table {t.name}: w {t.w.shape}")
         _need(bool(np.all(np.abs(t.w) <= fmt["weight_mantissa"])), f"synapse table {t.name}: a mantissa is too big")
         _need(t.exp.shape in ((), (cols,)) and (not t.learned or t.exp.shape == ()),

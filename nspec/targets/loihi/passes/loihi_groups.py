@@ -10,6 +10,14 @@ profile and partition (pass ``loihi_split``). Ensures: the chip's ``groups``
   (``chip_connections: weights``, or the connection's solver asks for weights;
   learned connections always use decode neurons);
 - one group of d non-spiking readout compartments per chip -> host connection;
+- layer stacks on chip (:mod:`..layers`): one group per neuron layer (its chip
+  neuron constants, no input filter: a layer computes from this step's input),
+  fed by the table of the linear ops before it (a shared-weight convolution, or
+  their composed matrix) from the layer before or from the spikes of the host
+  layer before the chip's part (an input of n spike sources); the stack's
+  linear readout folded into each connection to a chip ensemble (full weights,
+  or a relay's decode neurons), and, where the host reads the stack's output, a
+  readout group of its d values (no filter; the readout's bias added on the host);
 - one input of 2 d on/off host spike generators per host -> chip connection
   (rate rho (1 +- y/radius) Hz, rho = io.input_rate, at most 1/(2 dt)); one
   input of 2 (D + 1) generators per projected ensemble (the host sends its
@@ -37,8 +45,10 @@ import numpy as np
 
 from ....ir import PES, Connection, Ensemble, Graph
 from ....nef import neurons
+from ....ir.layers import LayerNeuron
 from .. import chip as chips
 from .. import fixed
+from .. import layers as chip_layers
 from ..sampling import Activity
 from .loihi_neurons import NEURON_KERNELS
 
@@ -94,6 +104,10 @@ class Builder:
         self.max_rate: dict[str, np.ndarray] = {}
         self.activity = Activity(self.ops, self.dt)
         self.pes = {o.connection: o for o in graph.of_type(PES)}
+        self.graph = graph
+        self.spike_inputs: list[chips.SpikeInput] = []
+        self.stack_out: dict[str, tuple[str, np.ndarray, np.ndarray | None]] = {}  # stack -> (group, M per Hz, c)
+        self.extra_bias: dict[str, np.ndarray] = {}  # ensemble -> current from folded readout biases
 
     def _group(self, name: str, kind: str, source: str, n: int, *, du: int, dv: int, ref: int, vmin: int,
                spiking: bool, cs: float, bias: np.ndarray, tau: float | None = None) -> None:
@@ -126,6 +140,64 @@ class Builder:
             self.max_rate[name] = neurons.rates(e.neuron.kind, J, e.neuron.params(), self.dt)
             self._group(name, "ensemble", name, e.n_neurons, du=du, dv=dv, ref=ref, vmin=vmin, spiking=True,
                         cs=cs, bias=e.bias, tau=tau)
+
+    def layers(self) -> None:
+        """A group per chip neuron layer and the table into it (module docstring)."""
+        by_stack: dict[str, list] = {}
+        for name in self.split.layers:
+            by_stack.setdefault(self.ops[name].stack, []).append(self.ops[name])
+        writer = {o.output: o for o in self.graph.ops if isinstance(o, LayerNeuron)}
+        for stack, chip_ops in by_stack.items():
+            segs, readout = chip_layers.segments(chip_ops)
+            first = segs[0][0][0].input if segs[0][0] else segs[0][1].input
+            host: LayerNeuron = writer[first]  # the host's last layer: its spikes are the chip's input
+            pre, pre_kind, s_pre = f"in:{first}", "input", host.scale
+            self.spike_inputs.append(chips.SpikeInput(name=pre, conn=first, dims=host.size, n=host.size, rate=0.0,
+                                                      inv_radius=0.0, offset=-1, spikes=True))
+            for seg, nrn in segs:
+                dv, ref, cs, vmin = NEURON_KERNELS[nrn.neuron.kind].config(nrn.neuron.params(), self.dt,
+                                                                          self.fmt["refractory_max"])
+                ratio = nrn.scale / s_pre
+                conv = chip_layers.single_conv(seg)
+                bias = np.zeros(nrn.size)
+                if conv is not None:
+                    if conv.bias is not None:
+                        bias = nrn.scale * np.tile(np.asarray(conv.bias, float), nrn.size // conv.out_shape[2])
+                    self.tables.append(chips.FloatConvTable(
+                        name=f"{conv.name}:conv", conn=conv.name, pre=pre, pre_kind=pre_kind, post=nrn.name,
+                        kernel=chips.frozen(ratio * np.asarray(conv.kernel, float)), in_shape=tuple(conv.in_shape),
+                        out_shape=tuple(conv.out_shape), strides=tuple(conv.strides), pads=tuple(conv.pads)))
+                else:
+                    M, c = chip_layers.compose(seg)
+                    if c is not None:
+                        bias = nrn.scale * c
+                    self.tables.append(chips.FloatTable(name=f"{seg[0].name}:table", conn=seg[0].name, pre=pre,
+                                                        pre_kind=pre_kind, post=nrn.name,
+                                                        W=chips.frozen(ratio * M, float)))
+                self._group(nrn.name, "layer", nrn.name, nrn.size, du=fixed.NO_FILTER_DU, dv=dv, ref=ref, vmin=vmin,
+                            spiking=True, cs=cs, bias=bias)
+                pre, pre_kind, s_pre = nrn.name, "group", nrn.scale
+            if readout:
+                M, c = chip_layers.compose(readout)
+            else:
+                M, c = np.eye(segs[-1][1].size), None
+            self.stack_out[stack] = (pre, M / s_pre, c)
+
+    def stack_readouts(self) -> None:
+        """A readout group of each chip stack whose output the host reads (probes, host connections)."""
+        host = [self.ops[n] for n in self.split.host]
+        for stack, (pre, M, c) in self.stack_out.items():
+            if not any(stack in o.reads for o in host):
+                continue
+            d = M.shape[0]
+            grp = f"out:{stack}"
+            last = next(o for o in self.graph.ops if getattr(o, "output", None) == stack)
+            self._group(grp, "readout", last.name, d, du=fixed.NO_FILTER_DU, dv=0, ref=1,
+                        vmin=-(2 ** self.fmt["state_bits"]), spiking=False, cs=1.0, bias=np.zeros(d))
+            self.tables.append(chips.FloatTable(name=f"{stack}:readout", conn=last.name, pre=pre, pre_kind="group",
+                                                post=grp, W=chips.frozen(M, float)))
+            self.readouts.append(chips.Readout(conn=stack, group=grp, source=f"{stack}:fromchip", size=d,
+                                               offset=None if c is None else chips.frozen(c, float)))
 
     def host_inputs(self) -> None:
         rho = min(float(self.prof["io"]["input_rate"]), 0.5 / self.dt)
@@ -173,6 +245,9 @@ class Builder:
             c: Connection = self.ops[name]
             post: Ensemble = self.ops[c.post]
             relay = name in self.split.relayed  # decode neurons that filter with the connection's own synapse
+            if c.pre in self.stack_out:
+                self._from_stack(c, post, relay, gk, K, R)
+                continue
             full = c.weights is not None or (not relay and self.opts.chip_connections == "weights" and not c.learned)
             if full:
                 if c.weights is not None:
@@ -191,6 +266,26 @@ class Builder:
             self._relay(c, post, f"dec:{name}", c.pre, "group", rho[:, None] * TD[dim_rows], learned,
                         fixed.synapse_du(c.synapse, self.dt) if relay else fixed.NO_FILTER_DU,
                         _encoders(post, c), dim_rows)
+
+    def _from_stack(self, c: Connection, post: Ensemble, relay: bool, gk: np.ndarray, K: int, R: float) -> None:
+        """A chip stack's output into a chip ensemble: its readout folded into the connection's table."""
+        pre, M, const = self.stack_out[c.pre]
+        idx = list(c.pre_index) if c.pre_index is not None else slice(None)
+        T = np.asarray(c.transform) if c.transform is not None else np.eye(M[idx].shape[0])
+        TD = T @ M[idx]
+        E = _encoders(post, c)
+        if const is not None:  # y = M a / s + c: the constant's current joins the ensemble's bias
+            b = (np.asarray(post.gain) / post.radius) * (E @ (T @ const[idx]))
+            self.extra_bias[post.name] = self.extra_bias.get(post.name, 0.0) + b
+        if not relay:
+            W = (np.asarray(post.gain) / post.radius)[:, None] * (E @ TD)
+            self._table(f"{c.name}:weights", c, pre, "group", c.post, W)
+            return
+        d = TD.shape[0]
+        sign, gain_rows, dim_rows = np.tile([1.0, -1.0], d * K), np.tile(np.repeat(gk, 2), d), np.repeat(np.arange(d), 2 * K)
+        rho = sign * gain_rows * (R / 2) / post.radius
+        self._relay(c, post, f"dec:{c.name}", pre, "group", rho[:, None] * TD[dim_rows], None,
+                    fixed.synapse_du(c.synapse, self.dt), E, dim_rows)
 
     def _relay(self, c: Connection, post: Ensemble, dec: str, pre: str, pre_kind: str, Win: np.ndarray,
                learned, du: int, E: np.ndarray, dim_rows: np.ndarray) -> None:
@@ -240,12 +335,16 @@ class Builder:
 
     def build(self, chip: chips.Chip) -> chips.Chip:
         self.ensembles()
+        self.layers()
         self.host_inputs()
         self.chip_to_chip()
         self.chip_to_host()
+        self.stack_readouts()
+        self.groups = [dataclasses.replace(g, bias=chips.frozen(np.asarray(g.bias) + self.extra_bias[g.name], float))
+                       if g.name in self.extra_bias else g for g in self.groups]
         src = sum(g.n for g in self.groups)
         inputs = []
-        for i in self.inputs:
+        for i in self.inputs + self.spike_inputs:  # on/off generators first, then host spikes
             inputs.append(dataclasses.replace(i, offset=src))
             src += i.n
         return dataclasses.replace(chip, groups=tuple(self.groups), inputs=tuple(inputs), tables=tuple(self.tables),

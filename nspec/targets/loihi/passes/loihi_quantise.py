@@ -22,7 +22,12 @@ scale times the float lowpass of W a.
   rover's steering 1-2 of 127); a learned table: one exponent, sized for its
   weights reaching w_est;
 - learning: per row, the update factor F = scale (1 - k) / dt / 2^(7 + e)
-  rho kappa (weight_every dt) / (n_pre error_scale q).
+  rho kappa (weight_every dt) / (n_pre error_scale q);
+- a layer block (the neurons of a chip layer stack) has no rate bound for its
+  inputs: one step's input is taken to reach at most LAYER_HEADROOM thresholds
+  (above one a step, a layer neuron fires every step anyway), so vth leaves the
+  weights their precision; a convolution (:class:`..chip.FloatConvTable`) keeps
+  its kernel, with one exponent, per block.
 """
 
 from __future__ import annotations
@@ -32,9 +37,24 @@ import dataclasses
 import numpy as np
 
 from ....ir import Graph
+from ....ir import Ensemble
 from .. import chip as chips
 from .. import fixed
+from .. import layers as chip_layers
 from ..sampling import Activity
+
+LAYER_HEADROOM = 4.0  # thresholds one step's input may reach in a layer block without wrapping the accumulator
+
+
+def _block_W(t, b: chips.Block, factor: float):
+    """Rows b.lo .. b.hi - 1 of a float table times ``factor``: dense, or sparse for a convolution."""
+    if isinstance(t, chips.FloatConvTable):
+        return chip_layers.conv_matrix(t.in_shape, t.out_shape, t.kernel, t.strides, t.pads, b.lo, b.hi) * factor
+    return t.W[b.lo:b.hi] * factor
+
+
+def _abs_max(W) -> float:
+    return float(abs(W).max()) if W.shape[0] * W.shape[1] else 0.0
 
 
 def readout_reach(A: np.ndarray, W: np.ndarray, keep: float, dt: float) -> float:
@@ -54,6 +74,7 @@ class Quantiser:
         self.prof = chips.profile_of(chip)
         self.fmt = self.prof["formats"]
         self.activity = Activity(graph.by_name(), self.dt)
+        self.ensembles = {e.name for e in graph.of_type(Ensemble)}
         self.max_rate = {g.name: g.max_rate for g in chip.groups if g.max_rate is not None}
         self.into: dict[str, list[chips.FloatTable]] = {g.name: [] for g in chip.groups}
         for t in chip.tables:
@@ -66,10 +87,10 @@ class Quantiser:
         per_hz = {}
         step_sum = np.zeros(b.hi - b.lo)  # bound on one step's accumulator input, per unit scale
         for t in self.into[g.name]:
-            W = t.W[b.lo:b.hi] * (1 - keep) / self.dt
-            rates = self.max_rate.get(t.pre, np.full(t.W.shape[1], 1.0 / self.dt))
-            step_sum += np.abs(W) @ np.minimum(1.0, 4.0 * rates * self.dt)
-            top = float(np.max(np.abs(W))) if W.size else 0.0
+            W = _block_W(t, b, (1 - keep) / self.dt)
+            rates = self.max_rate.get(t.pre, np.full(chip_layers.columns(t), 1.0 / self.dt))
+            step_sum += abs(W) @ np.minimum(1.0, 4.0 * rates * self.dt)
+            top = _abs_max(W)
             if t.learned:
                 top = max(top, float(np.max(np.abs(t.learned.rho[b.lo:b.hi]))) * t.learned.w_est
                           * (1 - keep) / self.dt)
@@ -85,7 +106,7 @@ class Quantiser:
                        2.0 ** (fmt["accumulator_bits"] - 2))
             y_est = 2.0 * max([t.learned.range for t in self.into[g.name] if t.learned] + [1.0])
             for t in self.into[g.name]:
-                if not t.learned:  # a readout's pre is a chip ensemble
+                if not t.learned and t.pre in self.ensembles:  # else a layer's: acc_lim bounds the worst case
                     y_est = max(y_est, readout_reach(self.activity(t.pre), t.W[b.lo:b.hi], keep, self.dt))
             top = max([v[1] for v in per_hz.values()] + [1e-300])
             acc_lim = 0.9 * 2.0 ** fmt["accumulator_bits"] / max(float(np.max(step_sum)), 1e-300)
@@ -93,8 +114,10 @@ class Quantiser:
         else:
             top = max([v[1] for v in per_hz.values()] + [0.0]) * g.cs
             bias = g.bias[b.lo:b.hi]
-            vth = fixed.block_vth(g.cs, float(np.max(np.abs(bias))) if bias.size else 0.0, top, fmt,
-                                  float(np.max(step_sum)) * g.cs if step_sum.size else 0.0)
+            max_sum = float(np.max(step_sum)) * g.cs if step_sum.size else 0.0
+            if g.kind == "layer":
+                max_sum = min(max_sum, LAYER_HEADROOM)
+            vth = fixed.block_vth(g.cs, float(np.max(np.abs(bias))) if bias.size else 0.0, top, fmt, max_sum)
             scale = vth * g.cs
             mant, bexp = fixed.bias_parts(np.round(scale * bias), fmt)
             b = dataclasses.replace(b, scale=scale, vth=vth, vth_mant=vth >> fmt["vth_exp"],
@@ -105,6 +128,14 @@ class Quantiser:
 
     def table(self, t: chips.FloatTable, b: chips.Block, keep: float, W: np.ndarray, top_hz: float) -> None:
         fmt = self.fmt
+        if isinstance(t, chips.FloatConvTable):
+            acc = b.scale * np.asarray(t.kernel) * (1 - keep) / self.dt
+            e = int(fixed.table_exponent(float(np.max(np.abs(acc), initial=0.0)), fmt))
+            self.synapses.append(chips.ConvSynapseTable(
+                name=f"{t.name}@{b.index}", conn=t.conn, pre=t.pre, pre_kind=t.pre_kind, post=t.post, block=b.name,
+                lo=b.lo, hi=b.hi, exp=chips.frozen(e, np.int64), kernel=chips.frozen(fixed.quantise_weights(acc, e, fmt)),
+                in_shape=t.in_shape, out_shape=t.out_shape, strides=t.strides, pads=t.pads))
+            return
         acc = b.scale * W
         if t.learned:
             e = fixed.table_exponent(b.scale * top_hz, fmt)

@@ -24,6 +24,10 @@ from ..split import object_names, partition
 def _loc(graph: Graph, m: chips.OnHost):
     ops = graph.by_name()
     o = ops.get(m.name.removesuffix(".projection"))
+    if o is None and m.what == "layer":  # stack.layerI: that layer's line
+        stack, _, i = m.name.rpartition(".layer")
+        o = next((x for x in graph.ops if getattr(x, "stack", "") == stack and str(getattr(x, "layer", "")) == i
+                  and x.loc is not None), None)
     if o is None:  # a layer stack: its first layer's line
         o = next((x for x in graph.ops if getattr(x, "stack", "") == m.name and x.loc is not None), None)
     return o.loc if o is not None else None
@@ -62,5 +66,5 @@ def run(graph: Graph, ctx) -> Graph:
 
 
 def _what(m: chips.OnHost) -> str:
-    return {"ensemble": f"ensemble '{m.name}'", "layers": f"layer stack '{m.name}'",
+    return {"ensemble": f"ensemble '{m.name}'", "layers": f"layer stack '{m.name}'", "layer": f"layer '{m.name}'",
             "projection": f"the input projection of '{m.name.removesuffix('.projection')}'"}[m.what]
