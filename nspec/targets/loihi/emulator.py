@@ -41,10 +41,11 @@ from ..simulator import SimulatorBase
 from . import chip as chips
 from . import energy
 from . import kernels as K
-from .layers import coo
+from .layers import conv_coo, coo
 from .verify import verify_chip
 
 INT = np.int64
+RUN_GAP = 4  # rows of zero weights a run of a column's synapses may span
 
 
 def host_graph(graph: Graph, chip: chips.Chip) -> tuple[Graph, dict]:
@@ -73,13 +74,8 @@ def host_graph(graph: Graph, chip: chips.Chip) -> tuple[Graph, dict]:
         signals[f"{sink}.in"] = out
         io["tochip"].append((sink, out))
     for i in chip.inputs:
-        if i.spikes:  # a host layer's neurons: their values (nonzero where they spiked) go to the chip as spikes
-            sink = f"{i.conn}:tochip"
-            new.append(Sink(name=sink, size=i.n, sink="output"))
-            new.append(Connection(name=f"{sink}:from", pre=i.conn, pre_size=i.n, post=sink, post_size=i.n,
-                                  mid_size=i.n, synapse=None))
-            signals[f"{sink}.in"] = i.n
-            io["spikes"].append((sink, i.offset, i.n))
+        if i.spikes:  # a host layer's neurons: read from the host's buffer, nonzero where they spiked
+            io["spikes"].append((i.conn, i.offset, i.n))
     for r in chip.readouts:
         if r.conn not in ops or not isinstance(ops[r.conn], Connection):  # a chip stack's output, as the host reads it
             last = next(o for o in graph.ops if getattr(o, "output", None) == r.conn)
@@ -198,7 +194,11 @@ class Emulator(SimulatorBase):
         return next(i.offset for i in self.chip.inputs if i.name == t.pre)
 
     def _plan_synapses(self) -> None:
+        """Static synapses as runs (kernels.inputs_and_deliver): per source, slices of weights added to slices of
+        accumulators; learned tables apart (deliver_dense)."""
         rows, cols, vals = [], [], []
+        runs_src, runs_row, runs_w, runs_len, wacc = [], [], [], [], []
+        n_w = 0
         self.learned_tables: dict[str, dict] = {}
         for t in self.chip.synapses:
             post = self.groups[t.post].offset + t.lo
@@ -209,7 +209,20 @@ class Emulator(SimulatorBase):
                     w=w.copy(), w0=w.copy(), pre_off=pre, rows=np.arange(post, post + w.shape[0], dtype=INT),
                     shift=np.full(w.shape[0], 7 + int(t.exp), INT))
                 continue
-            r, k, m, e = coo(t)  # every stored synapse, a convolution's expanded from its shared kernel
+            if isinstance(t, chips.ConvSynapseTable):  # runs into one copy of its kernel
+                r, col, k = conv_coo(t.in_shape, t.out_shape, t.kernel.shape[:2], t.strides, t.pads, t.lo, t.hi)
+                order = np.lexsort((r, col))
+                r, col, k = r[order], col[order], k[order]
+                start = np.flatnonzero(np.r_[True, (np.diff(col) != 0) | (np.diff(r) != 1) | (np.diff(k) != 1)])
+                runs_src.append(pre + col[start])
+                runs_row.append(post + r[start])
+                runs_w.append(n_w + k[start])
+                runs_len.append(np.diff(np.r_[start, r.size]))
+                kern = np.asarray(t.kernel, INT).reshape(-1) << (7 + int(t.exp))
+                wacc.append(kern)
+                n_w += kern.size
+                continue
+            r, k, m, e = coo(t)  # every stored synapse
             rows.append(post + r)
             cols.append(pre + k)
             vals.append(m << (7 + e))
@@ -219,29 +232,35 @@ class Emulator(SimulatorBase):
                              shape=(self.N, S), dtype=np.float64)
             m.sum_duplicates()
             ptr, idx, val = m.indptr, m.indices, np.rint(m.data)
-        else:
-            ptr, idx, val = np.zeros(S + 1, INT), np.zeros(0, INT), np.zeros(0)
-        # a column that fills at least half of its row span is stored as one contiguous run
-        # (zeros included: a dense table's small weights round to 0), which vectorises
-        self.run_start = np.full(S, -1, INT)
-        cols_r, cols_w = [], []
-        for j in range(S):
-            r, w = idx[ptr[j]:ptr[j + 1]], val[ptr[j]:ptr[j + 1]]
-            if r.size and 2 * r.size >= r[-1] - r[0] + 1:
-                self.run_start[j] = r[0]
-                full = np.zeros(r[-1] - r[0] + 1)
-                full[r - r[0]] = w
-                r, w = np.arange(r[0], r[-1] + 1), full
-            cols_r.append(r)
-            cols_w.append(w)
-        self.colptr = np.concatenate([[0], np.cumsum([len(r) for r in cols_r])]).astype(INT)
-        self.rows = np.concatenate(cols_r + [np.zeros(0)]).astype(INT)
-        self.wacc = np.concatenate(cols_w + [np.zeros(0)]).astype(INT)
+            # each column's rows as runs of consecutive rows; gaps of fewer than RUN_GAP rows are filled with
+            # zero weights (a dense table's small weights round to 0)
+            for j in np.flatnonzero(np.diff(ptr)):
+                r, w = idx[ptr[j]:ptr[j + 1]], val[ptr[j]:ptr[j + 1]]
+                cut = np.flatnonzero(np.diff(r) > RUN_GAP) + 1
+                for a, b in zip(np.r_[0, cut], np.r_[cut, r.size]):
+                    full = np.zeros(r[b - 1] - r[a] + 1)
+                    full[r[a:b] - r[a]] = w[a:b]
+                    runs_src.append([j])
+                    runs_row.append([r[a]])
+                    runs_w.append([n_w])
+                    runs_len.append([full.size])
+                    wacc.append(full)
+                    n_w += full.size
+        cat = lambda x: np.concatenate([np.asarray(v, INT) for v in x] + [np.zeros(0, INT)])  # noqa: E731
+        src, order = cat(runs_src), None
+        order = np.argsort(src, kind="stable")
+        self.run_row, self.run_w, self.run_len = cat(runs_row)[order], cat(runs_w)[order], cat(runs_len)[order]
+        self.colptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=S))]).astype(INT)
+        w = cat(wacc)
+        small = not w.size or int(np.abs(w).max()) < 2 ** 31
+        self.wacc = w.astype(np.int32) if small else w  # int32: half the memory a step reads
+        self.spike_list = np.zeros(S, INT)
 
     def _plan_inputs(self) -> None:
         dim, sign, inv_r, inc = [], [], [], []
         by_conn = {i.conn: i for i in self.chip.inputs if not i.spikes}
-        self.spike_inputs = [(sink, slice(off, off + n)) for sink, off, n in self.io["spikes"]]
+        hl = self.host.plan.layout
+        self.spike_inputs = [(hl.slice(signal), slice(off, off + n)) for signal, off, n in self.io["spikes"]]
         self.y = np.zeros(sum(by_conn[sink.removesuffix(":tochip")].dims for sink, _ in self.io["tochip"]))
         self.y_slices = []
         lo = 0
@@ -328,10 +347,12 @@ class Emulator(SimulatorBase):
         outs = self.host.step(feed)
         for sink, s, proj in self.y_slices:
             self.y[s] = outs[sink] if proj is None else project(outs[sink], *proj)
-        for sink, s in self.spike_inputs:
-            self.sv[s] = outs[sink] != 0.0
+        buf = self.host.plan.buf
+        for src, s in self.spike_inputs:
+            np.not_equal(buf[src], 0.0, out=self.sv[s])
         K.inputs_and_deliver(self.sv, self.y, self.gen_dim, self.gen_sign, self.gen_inv_r, self.gen_inc, self.gen_v,
-                             self.gen_offset, self.colptr, self.rows, self.wacc, self.run_start, self.acc)
+                             self.gen_offset, self.colptr, self.run_row, self.run_w, self.run_len, self.wacc,
+                             self.spike_list, self.acc)
         for t in self.learned_tables.values():
             K.deliver_dense(self.sv, t["pre_off"], t["w"], t["shift"], t["rows"], self.acc)
         K.compartments(self.sv, self.acc, self.u, self.v, self.cnt, self.ukeep, self.vkeep, self.bias, self.vth,

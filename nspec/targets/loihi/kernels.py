@@ -55,12 +55,14 @@ def _decay(x, keep):
 
 
 @njit(cache=True, nogil=True)
-def inputs_and_deliver(sv, y, gen_dim, gen_sign, gen_inv_r, gen_inc, gen_v, gen_offset, colptr, rows, wacc,
-                       run_start, acc):
+def inputs_and_deliver(sv, y, gen_dim, gen_sign, gen_inv_r, gen_inc, gen_v, gen_offset, colptr, run_row, run_w,
+                       run_len, wacc, spikes, acc):
     """Host generators write their spikes into sv; acc <- sum of static synapses over spiking sources.
 
-    run_start[j] >= 0: column j's rows are run_start[j], run_start[j] + 1, ... (a dense
-    table's column), added as one contiguous run, which vectorises."""
+    Source j's synapses are runs colptr[j] .. colptr[j + 1] - 1: run k adds wacc[run_w[k] .. run_w[k] + run_len[k]
+    - 1] to acc[run_row[k] ..] as one contiguous slice (which vectorises). Runs of a shared-weight convolution
+    point into one copy of its kernel (the F filters of one kernel offset and channel), so a spike reads
+    weights from cache, not an expanded table from memory."""
     for m in range(gen_v.shape[0]):
         z = y[gen_dim[m]] * gen_inv_r[m]
         if z > 1.0:
@@ -76,18 +78,19 @@ def inputs_and_deliver(sv, y, gen_dim, gen_sign, gen_inv_r, gen_inc, gen_v, gen_
         gen_v[m] = g
     for i in range(acc.shape[0]):
         acc[i] = 0
-    for j in range(colptr.shape[0] - 1):
+    n = 0
+    for j in range(sv.shape[0]):
         if sv[j] != 0:
-            p0, p1 = colptr[j], colptr[j + 1]
-            r0 = run_start[j]
-            if r0 >= 0:
-                a = acc[r0:r0 + p1 - p0]
-                w = wacc[p0:p1]
-                for k in range(p1 - p0):
-                    a[k] += w[k]
-            else:
-                for p in range(p0, p1):
-                    acc[rows[p]] += wacc[p]
+            spikes[n] = j
+            n += 1
+    for s in range(n):
+        j = spikes[s]
+        for k in range(colptr[j], colptr[j + 1]):
+            r0, w0, m = run_row[k], run_w[k], run_len[k]
+            a = acc[r0:r0 + m]
+            w = wacc[w0:w0 + m]
+            for q in range(m):
+                a[q] += w[q]
 
 
 @njit(cache=True, nogil=True)
