@@ -56,6 +56,11 @@ def placement(chip: chips.Chip) -> list[dict]:
             where.setdefault(b.rsplit("[", 1)[0], []).append(f"{c.chip}.{c.core}")
     rows = [{"object": n, "where": "chip", "cores": sorted(set(where.get(n, []))), "reason": "", "forced": False}
             for n in chip.partition.chip]
+    for g in chip.groups:  # the layers of chip stacks: stack.layerI, by the LayerNeuron op each group runs
+        if g.kind == "layer":
+            stack, layer = g.name.split(":")[0], g.name.split(":")[1]
+            rows.append({"object": f"{stack}.{layer}", "what": "layer", "where": "chip",
+                         "cores": sorted(set(where.get(g.name, []))), "reason": "", "forced": False})
     rows += [{"object": m.name, "what": m.what, "path": m.path, "where": "host", "cores": [], "reason": m.reason,
               "forced": m.forced} for m in chip.partition.moved]
     return rows
@@ -68,7 +73,8 @@ def text_report(graph) -> str:
     lines = [f"loihi: profile {r['profile']}, {r['cores']} core(s) on {r['chips']} chip(s) "
              f"(lower bound {r['lower_bound_cores']}), {r['blocks']} block(s), {r['compartments']} compartments; "
              f"allocator {r['allocator']}: {r['status']}"]
-    lines.append("  on chip: " + (", ".join(r["chip"]) or "nothing"))
+    lines.append("  on chip: " + (", ".join(r["chip"] + [p["object"] for p in r["placement"]
+                                                     if p.get("what") == "layer" and p["where"] == "chip"]) or "nothing"))
     lines.append("  on host: " + (", ".join(r["host"]) or "nothing"))
     lines.append("  placement:")
     for p in r["placement"]:
@@ -80,8 +86,10 @@ def text_report(graph) -> str:
     kinds = {}
     for g in chip.groups:
         kinds.setdefault(g.kind, []).append(g.n)
+    spikes = sum(i.n for i in chip.inputs if i.spikes)
     lines.append("  interface: " + f"{len(r['host_to_chip'])} host->chip (on/off spike inputs, "
-                 f"{sum(i.n for i in chip.inputs)} generators), {len(r['chip_to_host'])} chip->host "
+                 f"{sum(i.n for i in chip.inputs if not i.spikes)} generators"
+                 + (f"; {spikes} host layer neurons' spikes" if spikes else "") + f"), {len(r['chip_to_host'])} chip->host "
                  f"({sum(kinds.get('readout', []))} readout compartments), {len(r['chip_to_chip'])} chip->chip "
                  f"({sum(kinds.get('decode', []))} decode neurons)")
     short = {"compartments": "cx", "input_axons": "in-ax", "output_axons": "out-ax", "synapse_words": "syn-w"}
@@ -143,15 +151,20 @@ def board(graph) -> tuple[dict, dict[str, np.ndarray]]:
     blocks = [_block(b, groups[b.group], where[b.name], fmt["vth_exp"]) for b in chip.blocks]
     tables, axons = [], {}
     for t in chip.synapses:
+        conv = isinstance(t, chips.ConvSynapseTable)
+        w = t.kernel if conv else t.w
         e = {"name": t.name, "connection": t.conn, "pre": t.pre, "post_block": t.block,
              "learned": t.learned, "format": {"mantissa_limit": fmt["weight_mantissa"],
                                               "exp": t.exp.tolist(),  # one, or one per pre column
                                               "acc_weight": "m * 2^(7 + exp)"},
-             "shape": list(t.w.shape)}
-        if t.w.size <= INLINE_WEIGHTS:
-            e["mantissas"] = t.w.tolist()
+             "shape": list(w.shape)}
+        if conv:  # shared weights: the kernel (kh, kw, C, F) once, and how pre pixels reach the block's rows
+            e["convolution"] = {"rows": [t.lo, t.hi], "in_shape": list(t.in_shape), "out_shape": list(t.out_shape),
+                                "strides": list(t.strides), "pads": list(t.pads), "axons": "one per pre pixel"}
+        if w.size <= INLINE_WEIGHTS:
+            e["mantissas"] = w.tolist()
         else:
-            arrays[t.name] = t.w
+            arrays[t.name] = w
             e["mantissas"] = {"npz": "board.npz", "key": t.name}
         tables.append(e)
         ax = axons.setdefault(t.pre, {"source": t.pre, "kind": t.pre_kind, "targets": []})
