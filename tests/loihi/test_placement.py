@@ -103,15 +103,16 @@ def test_the_projected_ensemble_fires_as_on_the_cpu():
     assert np.corrcoef(rates["cpu"], rates["loihi"])[0, 1] > 0.95  # the same neurons active (measured 0.98)
 
 
-def test_layer_stacks_run_on_the_host_with_a_note_per_stack():
+def test_a_layer_stack_keeps_its_first_spiking_layer_on_the_host_with_a_note():
+    """The rest of the stack runs on the chip (tests/loihi/test_layers.py); naming the stack puts it all on the host."""
     log = PassLog()
-    nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", log=log)
+    art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", log=log)
     (d,) = [d for d in log.warnings if d.code == "NS440"]
-    assert d.severity == Severity.NOTE and d.path == "layers.vision"
-    art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi",
-                        options={"on_host": ("vision.layer0",)})
+    assert d.severity == Severity.NOTE and d.path == "layers.vision.stack[0]"
+    assert chips.get(art.graph).partition.layers
+    art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", options={"on_host": ("vision",)})
     (m,) = chips.get(art.graph).partition.moved
-    assert m.forced and m.what == "layers"
+    assert m.forced and m.what == "layers" and not chips.get(art.graph).partition.layers
 
 
 BIG = {"specs/rover/rover_full.yaml", "specs/rover/rover_nef.yaml", "specs/examples/functions.yaml"}  # 10-45 s

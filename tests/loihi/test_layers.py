@@ -1,0 +1,205 @@
+"""Layer stacks on Loihi cores: placement, the shared-weight convolution table, fit and accuracy against cpu."""
+
+import copy
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import nspec
+from nspec.diagnostics import NSpecError, Severity
+from nspec.passes import PassLog
+from nspec.targets.loihi import chip as chips
+from nspec.targets.loihi import kernels as K
+from nspec.targets.loihi.layers import coo
+
+ROOT = Path(__file__).resolve().parents[2]
+ROVER = ROOT / "specs" / "rover"
+
+
+def small_stack(tmp_path: Path, into: str = "xy", on_host: tuple = (), seed: int = 0) -> Path:
+    """A host image (12x24x3) into: 1x1 conv (host), 4x4/2 conv, avg_pool 2, flatten, dense 24, linear dense 2."""
+    rng = np.random.default_rng(seed)
+    w = {"layer0.kernel": rng.uniform(0.3, 1.0, (1, 1, 3, 3)),
+         "layer1.kernel": rng.normal(0, 1, (4, 4, 3, 6)) / np.sqrt(48),
+         "layer4.kernel": rng.normal(0, 1, (2 * 5 * 6, 24)) / np.sqrt(60) * 1.5,  # after the pool: 2x5x6
+         "layer5.kernel": rng.normal(0, 1, (24, 2)) / np.sqrt(24) * 2}
+    np.savez(tmp_path / "w.npz", **w)
+    spec = {"nspec": 1, "name": "stack", "dt": 0.001, "seed": 0, "inputs": {"img": {"host": [12, 24, 3]}},
+            "layers": {"vision": {"input": "img", "weights": "w.npz", "neuron": {"type": "loihi_spiking_relu"},
+                                  "scale_firing_rates": 400, "bias": False, "stack": [
+                                      {"type": "conv2d", "filters": 3, "kernel": 1},
+                                      {"type": "conv2d", "filters": 6, "kernel": 4, "strides": 2},
+                                      {"type": "avg_pool2d", "pool": 2},
+                                      {"type": "flatten"},
+                                      {"type": "dense", "units": 24},
+                                      {"type": "dense", "units": 2, "neuron": None}]}},
+            "probes": {"v": {"of": "vision", "synapse": 0.05}}}
+    if into == "xy":
+        spec["outputs"] = {"xy": {"dimensions": 2}}
+        spec["connections"] = [{"from": "vision", "to": "xy", "synapse": None}]
+    else:  # into an ensemble on the chip: the readout folds into its table
+        spec["ensembles"] = {"e": {"n_neurons": 200, "dimensions": 2}}
+        spec["connections"] = [{"from": "vision", "to": "e", "synapse": 0.05}]
+        spec["probes"] = {"e": {"of": "e", "synapse": 0.05}}
+    if on_host:
+        spec["targets"] = {"loihi": {"on_host": list(on_host)}}
+    path = tmp_path / "stack.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+def vision_spec(tmp_path: Path) -> Path:
+    """rover_full's vision stack alone, fed by a host input of the tiled camera frame (as tests/robots does)."""
+    full = yaml.safe_load((ROVER / "rover_full.yaml").read_text())
+    stack = copy.deepcopy(full["layers"]["vision"])
+    shutil.copy(ROVER / stack["weights"], tmp_path / "vision.npz")
+    stack["weights"] = "vision.npz"
+    spec = {"nspec": 1, "name": "rover_vision", "dt": full["dt"], "seed": full["seed"],
+            "inputs": {"cams": {"host": [32, 128, 3]}}, "layers": {"vision": stack},
+            "outputs": {"xy": {"dimensions": 2}}, "connections": [{"from": "vision", "to": "xy", "synapse": None}]}
+    path = tmp_path / "vision.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+def test_the_first_spiking_layer_stays_on_the_host_and_the_rest_goes_on_chip(tmp_path):
+    log = PassLog()
+    art = nspec.compile(small_stack(tmp_path), "loihi", log=log)
+    chip = chips.get(art.graph)
+    (d,) = [d for d in log.warnings if d.code == "NS440"]
+    assert d.severity == Severity.NOTE and d.path == "layers.vision.stack[0]" and d.loc.line > 0
+    assert {o for o in chip.partition.layers} == {"vision:layer1", "vision:layer1:neuron", "vision:layer2",
+                                                  "vision:layer3", "vision:layer4", "vision:layer4:neuron",
+                                                  "vision:layer5"}
+    assert [g.kind for g in chip.groups] == ["layer", "layer", "readout"]
+    (inp,) = chip.inputs
+    assert inp.spikes and inp.n == 12 * 24 * 3
+    convs = [t for t in chip.synapses if isinstance(t, chips.ConvSynapseTable)]
+    assert convs and all(t.kernel.shape == (4, 4, 3, 6) for t in convs)
+
+
+def test_on_host_naming_a_later_layer_moves_the_layers_before_it(tmp_path):
+    art = nspec.compile(small_stack(tmp_path, on_host=("vision.layer1",)), "loihi")
+    chip = chips.get(art.graph)
+    assert {m.name: m.forced for m in chip.partition.moved} == {"vision.layer0": False, "vision.layer1": True}
+    assert [g.kind for g in chip.groups] == ["layer", "readout"] and chip.inputs[0].n == 5 * 11 * 6
+    # the pool (layer2) is linear: the host would run up to the next spiking layer, layer4, and only the linear
+    # readout would be left, so the whole stack runs on the host
+    log = PassLog()
+    art = nspec.compile(small_stack(tmp_path, on_host=("vision.layer2",)), "loihi", log=log)
+    (m,) = chips.get(art.graph).partition.moved
+    assert m.name == "vision" and m.what == "layers" and m.forced
+    assert [d.path for d in log.warnings if d.code == "NS440"] == ["layers.vision"]
+
+
+def test_strict_refuses_the_automatic_host_layer_and_on_host_satisfies_it(tmp_path):
+    path = small_stack(tmp_path)
+    with pytest.raises(NSpecError) as e:
+        nspec.compile(path, "loihi", options={"strict": True})
+    assert [d.code for d in e.value.diagnostics] == ["NS441"]
+    art = nspec.compile(path, "loihi", options={"strict": True, "on_host": ("vision.layer0",)})
+    assert chips.get(art.graph).partition.layers
+
+
+def test_the_stack_readout_folds_into_a_chip_ensembles_weights(tmp_path):
+    art = nspec.compile(small_stack(tmp_path, into="ensemble"), "loihi")
+    chip = chips.get(art.graph)
+    # no decode compartments, no readout of the stack: only the probe of e reads out
+    assert [g.kind for g in chip.groups] == ["ensemble", "layer", "layer", "readout"]
+    (t,) = [t for t in chip.synapses if t.post == "e"]
+    assert t.pre == "vision:layer4:neuron" and t.w.shape == (200, 24)
+
+
+def test_a_convolution_delivers_what_its_expanded_table_holds(tmp_path):
+    """The emulator's runs into the shared kernel add exactly the expanded table's weights."""
+    art = nspec.compile(small_stack(tmp_path), "loihi")
+    sim = art.simulator()
+    chip = chips.get(art.graph)
+    sim.sv[:] = np.random.default_rng(1).random(sim.sv.size) < 0.3
+    sv = sim.sv.copy()
+    K.inputs_and_deliver(sim.sv, sim.y, sim.gen_dim, sim.gen_sign, sim.gen_inv_r, sim.gen_inc, sim.gen_v,
+                         sim.gen_offset, sim.colptr, sim.run_row, sim.run_w, sim.run_len, sim.wacc, sim.spike_list,
+                         sim.acc)
+    ref = np.zeros(sim.N, np.int64)
+    for t in chip.synapses:
+        r, k, m, e = coo(t)
+        np.add.at(ref, sim.groups[t.post].offset + t.lo + r, np.where(sv[sim._pre_offset(t) + k] != 0, m << (7 + e), 0))
+    assert np.abs(ref).max() > 0 and np.array_equal(ref, sim.acc)
+
+
+@pytest.mark.parametrize("into", ["xy", "ensemble"])
+def test_a_small_stack_on_chip_computes_what_it_computes_on_cpu(tmp_path, into):
+    """Constant image, 1 s: the chip's stack output (probe v, 50 ms) and, into an ensemble, its decoded value
+    against the cpu's, averaged over 0.3-1 s. Measured: |difference| / output scale 0.024 (xy), 0.029 (ensemble)."""
+    path = small_stack(tmp_path, into=into)
+    img = np.random.default_rng(3).uniform(0, 1, 12 * 24 * 3)
+    out = {}
+    for target in ("cpu", "loihi"):
+        sim = nspec.compile(path, target).simulator()
+        key, rows = "v" if into == "xy" else "e", []
+        for _ in range(1000):
+            sim.step({"img": img})
+            rows.append(sim.probes()[key])
+        out[target] = np.mean(rows[300:], axis=0)
+    scale = max(np.abs(out["cpu"]).max(), 0.1)
+    assert np.abs(out["cpu"]).max() > 0.05
+    assert np.abs(out["loihi"] - out["cpu"]).max() / scale < 0.08, out
+
+
+def test_the_rover_vision_net_fits_five_loihi1_cores(tmp_path):
+    """conv1 10x10/5 (shared weights) + dense 200 + dense 100 + readout: at most 5 cores (NengoLoihi 1.1.0: 7)."""
+    art = nspec.compile(vision_spec(tmp_path), "loihi")
+    chip = chips.get(art.graph)
+    assert chip.placement.n_cores <= 5
+    assert [g.kind for g in chip.groups] == ["layer", "layer", "layer", "readout"]
+    assert [m.name for m in chip.partition.moved] == ["vision.layer0"]
+    report = art.report()
+    assert "vision.layer1 -> chip" in report and "vision.layer0 (layer) -> host" in report
+
+
+def _frames(tmp_path, n: int):
+    pytest.importorskip("mujoco")
+    from nspec.cli import main
+
+    data = tmp_path / "frames.npz"
+    # seed 7: a target sequence used neither for training (0) nor for the held-out set (1)
+    assert main(["dataset", str(ROVER / "rover_ideal.yaml"), "--frames", str(n), "--every", "50", "--seed", "7",
+                 "-o", str(data), "--quiet"]) == 0
+    with np.load(data) as d:
+        return d["x"], d["y"]
+
+
+HOLD, TAU = 300, 0.05  # each frame held 0.3 s; the output filtered 50 ms, read at the end of each hold
+
+
+def vision_rmse(path, target, x, y) -> float:
+    sim = nspec.compile(path, target).simulator()
+    a = np.exp(-0.001 / TAU)
+    f, pred = np.zeros(2), []
+    for frame in x:
+        frame = frame.ravel()
+        for _ in range(HOLD):
+            f = a * f + (1 - a) * sim.step({"cams": frame})["xy"]
+        pred.append(f.copy())
+    return float(np.sqrt(np.mean((np.array(pred) - y) ** 2)))
+
+
+@pytest.mark.mujoco
+@pytest.mark.slow
+def test_the_rover_vision_net_on_chip_is_within_10_percent_of_cpu(tmp_path):
+    x, y = _frames(tmp_path, 120)
+    path = vision_spec(tmp_path)
+    cpu, loihi = vision_rmse(path, "cpu", x, y), vision_rmse(path, "loihi", x, y)
+    assert loihi <= 1.10 * cpu, (cpu, loihi)
+
+
+@pytest.mark.mujoco
+def test_the_rover_vision_net_on_chip_is_close_to_cpu_on_a_few_frames(tmp_path):
+    """The default run's share of the slow test above: 4 frames, loihi within 10% of cpu + 0.01."""
+    x, y = _frames(tmp_path, 4)
+    path = vision_spec(tmp_path)
+    cpu, loihi = vision_rmse(path, "cpu", x, y), vision_rmse(path, "loihi", x, y)
+    assert loihi <= 1.10 * cpu + 0.01, (cpu, loihi)
