@@ -116,7 +116,9 @@ def predicted_rates(graph, chip: chips.Chip, points: int = 1000) -> np.ndarray:
     """Each spike source's expected rate (Hz) before anything runs: an ensemble's neurons averaged over
     inputs spread uniformly in its ball (its radius), each with the rate curve it runs with; decode
     neurons at the rate their bias gives (their on/off pairs move in opposite directions about it, as
-    the on/off host inputs do about their base rate, which they get); readouts do not spike."""
+    the on/off host inputs do about their base rate, which they get); readouts do not spike. A chip layer
+    stack's rates depend on the images it sees, which the compile does not have: its host spike inputs and
+    layer compartments get no rate here (only a run counts them)."""
     from ...ir import Ensemble
     from ...nef import neurons
 
@@ -154,9 +156,12 @@ def predict(chip: chips.Chip, prof, rates: np.ndarray, steps: int = 1000) -> dic
     np.add.at(per[:, OUT], cs[src][on_chip], pm[on_chip])
     fed = np.zeros(chip.n_compartments, bool)
     groups = {g.name: g for g in chip.groups}
+    inputs = {i.name: i for i in chip.inputs}
     for t in chip.synapses:
         g = groups[t.post]
-        fed[g.offset + t.lo:g.offset + t.hi] = True
+        pre = groups[t.pre] if t.pre_kind == "group" else inputs[t.pre]
+        if np.any(p[pre.offset:pre.offset + pre.n] > 0):  # a table from silent sources feeds nothing
+            fed[g.offset + t.lo:g.offset + t.hi] = True
     for g in chip.groups:
         fed[g.offset:g.offset + g.n] |= np.asarray(g.bias) != 0
     np.add.at(per[:, ACT], r.comp_core, fed.astype(float))
