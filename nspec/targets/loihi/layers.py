@@ -179,9 +179,9 @@ def coo(t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     return r, k, w[r, k], np.broadcast_to(np.asarray(t.exp, np.int64), (w.shape[1],))[k]
 
 
-def _conv_sets(t, lo: int, hi: int) -> tuple[int, list[np.ndarray]]:
-    """(wired pixels, the block rows of each distinct weight set relative to its first) of rows lo .. hi - 1 of
-    a conv table (float or quantised).
+def _conv_sets(t, lo: int, hi: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """(wired pixels, the block rows of each distinct weight set relative to its first (sets x L, -1 padded),
+    the targets of each set) of rows lo .. hi - 1 of a conv table (float or quantised).
 
     A pixel's population axon carries its C channels; pixels whose targets have the same pattern relative
     to their first target (same kernel offsets, same block rows) share one weight set."""
@@ -190,16 +190,21 @@ def _conv_sets(t, lo: int, hi: int) -> tuple[int, list[np.ndarray]]:
     first = col % C == 0
     r, pix, k = r[first], col[first] // C, k[first]
     if not r.size:
-        return 0, []
+        return 0, np.zeros((0, 1), np.int64), np.zeros(0, np.int64)
     order = np.lexsort((r, pix))
     r, pix, k = r[order], pix[order], k[order]
     starts = np.flatnonzero(np.r_[True, pix[1:] != pix[:-1]])
-    ends = np.r_[starts[1:], r.size]
-    sets: dict[tuple, np.ndarray] = {}
-    for a, b in zip(starts, ends):
-        rel = r[a:b] - r[a]
-        sets.setdefault((rel.tobytes(), k[a:b].tobytes()), rel)
-    return len(starts), list(sets.values())
+    counts = np.diff(np.r_[starts, r.size])
+    grp = np.repeat(np.arange(starts.size), counts)
+    pos = np.arange(r.size) - starts[grp]
+    L = int(counts.max())
+    M = np.full((starts.size, 2 * L + 1), -1, np.int64)  # a pixel's pattern: relative rows, kernel entries, count
+    M[grp, pos] = r - r[starts][grp]
+    M[grp, L + pos] = k
+    M[:, 2 * L] = counts
+    M = M[np.lexsort(M.T[::-1])]
+    sets = M[np.r_[True, np.any(M[1:] != M[:-1], axis=1)]]  # the distinct patterns
+    return int(starts.size), sets[:, :L], sets[:, 2 * L]
 
 
 def words_and_axons(t, cost: dict, word: int) -> tuple[int, int]:
@@ -219,14 +224,18 @@ def conv_words_and_axons(t, lo: int, hi: int, cost: dict, word: int) -> tuple[in
     """(synapse words, input axons) of rows lo .. hi - 1 of a convolution on one block (words_and_axons)."""
     from .cost import _chunks_words
 
-    pixels, sets = _conv_sets(t, lo, hi)
+    pixels, rel, n = _conv_sets(t, lo, hi)
+    if not n.size:
+        return 0, 0
     idx = max(1, math.ceil(math.log2(max(hi - lo, 2))))
-    words = 0
-    for rel in sets:  # the cheaper of the sparse format and dense runs of consecutive compartments
-        runs = np.diff(np.flatnonzero(np.r_[True, np.diff(rel) != 1, True]))
-        dense = int(np.sum(_chunks_words(runs, cost["weight_bits"], cost, word)))
-        words += min(int(_chunks_words(rel.size, cost["weight_bits"] + idx, cost, word)), dense)
-    return t.in_shape[2] * words, pixels
+    L = rel.shape[1]
+    valid = np.arange(L)[None, :] < n[:, None]
+    start = valid & np.c_[np.ones((len(n), 1), bool), np.diff(rel, axis=1) != 1]  # a run of consecutive rows begins
+    run = np.cumsum(start, axis=1) - 1 + (np.arange(len(n)) * L)[:, None]
+    lens = np.bincount(run[valid], minlength=len(n) * L).reshape(len(n), L)
+    dense = _chunks_words(lens, cost["weight_bits"], cost, word).sum(axis=1)  # dense runs of compartments
+    sparse = _chunks_words(n, cost["weight_bits"] + idx, cost, word)
+    return int(t.in_shape[2] * np.minimum(dense, sparse).sum()), pixels
 
 
 def output_axons(t, n_pre: int) -> int:

@@ -153,7 +153,8 @@ def _blocks(chip: chips.Chip, fmt: dict) -> None:
         _need(b.bias_mant.shape == (b.hi - b.lo,) and bool(np.all(np.abs(b.bias_mant) <= bias_lim))
               and 0 <= b.bias_exp <= fmt["bias_exp_max"], f"block {b.name}: biases out of format")
     for r in chip.readouts:
-        _need(r.group in groups and groups[r.group].kind == "readout" and r.size == groups[r.group].n,
+        _need(r.group in groups and groups[r.group].kind == "readout" and r.size == groups[r.group].n
+              and (r.offset is None or r.offset.shape == (r.size,)),
               f"readout {r.conn}: group '{r.group}' is not a readout of {r.size}")
 
 

@@ -31,6 +31,8 @@ import dataclasses
 import itertools
 import math
 
+import numpy as np
+
 from ....diagnostics import Diagnostic, NSpecError
 from ....ir import Graph
 from .. import alloc
@@ -150,7 +152,9 @@ class LayerSplit:
         use = [self.block_use(n, lo, hi, counts) for n in self.groups for lo, hi in self.spans(n, counts[n])]
         if not all(self.fits(u) for u in use):
             return math.inf
-        return len(alloc.first_fit(use, self.cap)[0])
+        U, cap = alloc._matrix(use), alloc._cap(self.cap)
+        order = sorted(range(len(use)), key=lambda b: -float(np.max(U[b] / cap)))  # first-fit decreasing, one order
+        return len(alloc._pack(order, U, cap))
 
     def sizes(self, layers: list[chips.Group]) -> dict[str, int]:
         counts = dict(self.fixed)
