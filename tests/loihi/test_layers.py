@@ -19,19 +19,21 @@ ROOT = Path(__file__).resolve().parents[2]
 ROVER = ROOT / "specs" / "rover"
 
 
-def small_stack(tmp_path: Path, into: str = "xy", on_host: tuple = (), seed: int = 0) -> Path:
+def small_stack(tmp_path: Path, into: str = "xy", on_host: tuple = (), seed: int = 0, padding: str = "valid") -> Path:
     """A host image (12x24x3) into: 1x1 conv (host), 4x4/2 conv, avg_pool 2, flatten, dense 24, linear dense 2."""
     rng = np.random.default_rng(seed)
+    flat = 2 * 5 * 6 if padding == "valid" else 3 * 6 * 6  # after the pool
     w = {"layer0.kernel": rng.uniform(0.3, 1.0, (1, 1, 3, 3)),
          "layer1.kernel": rng.normal(0, 1, (4, 4, 3, 6)) / np.sqrt(48),
-         "layer4.kernel": rng.normal(0, 1, (2 * 5 * 6, 24)) / np.sqrt(60) * 1.5,  # after the pool: 2x5x6
+         "layer4.kernel": rng.normal(0, 1, (flat, 24)) / np.sqrt(flat) * 1.5,
          "layer5.kernel": rng.normal(0, 1, (24, 2)) / np.sqrt(24) * 2}
     np.savez(tmp_path / "w.npz", **w)
     spec = {"nspec": 1, "name": "stack", "dt": 0.001, "seed": 0, "inputs": {"img": {"host": [12, 24, 3]}},
             "layers": {"vision": {"input": "img", "weights": "w.npz", "neuron": {"type": "loihi_spiking_relu"},
                                   "scale_firing_rates": 400, "bias": False, "stack": [
                                       {"type": "conv2d", "filters": 3, "kernel": 1},
-                                      {"type": "conv2d", "filters": 6, "kernel": 4, "strides": 2},
+                                      {"type": "conv2d", "filters": 6, "kernel": 4, "strides": 2,
+                                       "padding": padding},
                                       {"type": "avg_pool2d", "pool": 2},
                                       {"type": "flatten"},
                                       {"type": "dense", "units": 24},
@@ -113,9 +115,10 @@ def test_the_stack_readout_folds_into_a_chip_ensembles_weights(tmp_path):
     assert t.pre == "vision:layer4:neuron" and t.w.shape == (200, 24)
 
 
-def test_a_convolution_delivers_what_its_expanded_table_holds(tmp_path):
+@pytest.mark.parametrize("padding", ["valid", "same"])
+def test_a_convolution_delivers_what_its_expanded_table_holds(tmp_path, padding):
     """The emulator's runs into the shared kernel add exactly the expanded table's weights."""
-    art = nspec.compile(small_stack(tmp_path), "loihi")
+    art = nspec.compile(small_stack(tmp_path, padding=padding), "loihi")
     sim = art.simulator()
     chip = chips.get(art.graph)
     sim.sv[:] = np.random.default_rng(1).random(sim.sv.size) < 0.3
@@ -130,11 +133,12 @@ def test_a_convolution_delivers_what_its_expanded_table_holds(tmp_path):
     assert np.abs(ref).max() > 0 and np.array_equal(ref, sim.acc)
 
 
-@pytest.mark.parametrize("into", ["xy", "ensemble"])
-def test_a_small_stack_on_chip_computes_what_it_computes_on_cpu(tmp_path, into):
+@pytest.mark.parametrize("into, padding", [("xy", "valid"), ("ensemble", "valid"), ("xy", "same")])
+def test_a_small_stack_on_chip_computes_what_it_computes_on_cpu(tmp_path, into, padding):
     """Constant image, 1 s: the chip's stack output (probe v, 50 ms) and, into an ensemble, its decoded value
-    against the cpu's, averaged over 0.3-1 s. Measured: |difference| / output scale 0.024 (xy), 0.029 (ensemble)."""
-    path = small_stack(tmp_path, into=into)
+    against the cpu's, averaged over 0.3-1 s. Measured: |difference| / output scale 0.024 (xy), 0.029 (ensemble),
+    0.021 (same padding)."""
+    path = small_stack(tmp_path, into=into, padding=padding)
     img = np.random.default_rng(3).uniform(0, 1, 12 * 24 * 3)
     out = {}
     for target in ("cpu", "loihi"):

@@ -73,8 +73,8 @@ def text_report(graph) -> str:
     lines = [f"loihi: profile {r['profile']}, {r['cores']} core(s) on {r['chips']} chip(s) "
              f"(lower bound {r['lower_bound_cores']}), {r['blocks']} block(s), {r['compartments']} compartments; "
              f"allocator {r['allocator']}: {r['status']}"]
-    lines.append("  on chip: " + (", ".join(r["chip"] + [p["object"] for p in r["placement"]
-                                                     if p.get("what") == "layer" and p["where"] == "chip"]) or "nothing"))
+    chip_layers = [p["object"] for p in r["placement"] if p.get("what") == "layer" and p["where"] == "chip"]
+    lines.append("  on chip: " + (", ".join(r["chip"] + chip_layers) or "nothing"))
     lines.append("  on host: " + (", ".join(r["host"]) or "nothing"))
     lines.append("  placement:")
     for p in r["placement"]:
@@ -89,7 +89,8 @@ def text_report(graph) -> str:
     spikes = sum(i.n for i in chip.inputs if i.spikes)
     lines.append("  interface: " + f"{len(r['host_to_chip'])} host->chip (on/off spike inputs, "
                  f"{sum(i.n for i in chip.inputs if not i.spikes)} generators"
-                 + (f"; {spikes} host layer neurons' spikes" if spikes else "") + f"), {len(r['chip_to_host'])} chip->host "
+                 + (f"; {spikes} host layer neurons' spikes" if spikes else "")
+                 + f"), {len(r['chip_to_host'])} chip->host "
                  f"({sum(kinds.get('readout', []))} readout compartments), {len(r['chip_to_chip'])} chip->chip "
                  f"({sum(kinds.get('decode', []))} decode neurons)")
     short = {"compartments": "cx", "input_axons": "in-ax", "output_axons": "out-ax", "synapse_words": "syn-w"}

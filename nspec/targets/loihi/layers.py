@@ -115,10 +115,6 @@ def linear(o) -> tuple:
     raise TypeError(f"no linear form for {type(o).__name__}")
 
 
-def size_in(o) -> int:
-    return linear(o)[0].shape[1]
-
-
 def single_conv(ops: list) -> Conv2D | None:
     """The conv2d of a segment that is one conv2d (and identity reshapes): kept as a shared-weight table."""
     convs = [o for o in ops if isinstance(o, Conv2D)]

@@ -172,9 +172,10 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[list[s
             elif i == spiking[0] and i >= last:
                 reason = FIRST_SPIKES
             elif i < last:
-                reason = f"{stack}.layer{last} after it runs on the host; the chip runs the layers after the last host layer"
+                reason = (f"{stack}.layer{last} after it runs on the host; the chip runs the layers after the last "
+                          "host layer")
             else:
-                reason = (f"the chip takes spikes: the host runs up to the next spiking layer after {stack}.layer{last}")
+                reason = f"the chip takes spikes: the host runs up to the next spiking layer after {stack}.layer{last}"
             o = by_layer[i][0]
             moved.append(OnHost(name=name, path=(o.path or name), what="layer", reason=reason, forced=i in forced))
     return chip_ops, moved

@@ -173,7 +173,8 @@ def _synapses(chip: chips.Chip, sizes: dict[str, int], fmt: dict) -> None:
             _conv_shapes(t, sizes)
             _need(int(np.prod(t.out_shape)) == sizes[t.post] and t.exp.shape == () and not t.learned
                   and t.kernel.dtype.kind == "i", f"conv table {t.name}: not a fixed, one-exponent table of {t.post}")
-            _need(bool(np.all(np.abs(t.kernel) <= fmt["weight_mantissa"])), f"conv table {t.name}: a mantissa is too big")
+            _need(bool(np.all(np.abs(t.kernel) <= fmt["weight_mantissa"])),
+                  f"conv table {t.name}: a mantissa is too big")
             _need(bool(lo_e <= t.exp <= hi_e), f"conv table {t.name}: exponent out of range")
             continue
         _need(t.w.shape == (t.hi - t.lo, cols) and t.w.dtype.kind == "i", f"synapse table {t.name}: w {t.w.shape}")

@@ -282,7 +282,8 @@ class Builder:
             self._table(f"{c.name}:weights", c, pre, "group", c.post, W)
             return
         d = TD.shape[0]
-        sign, gain_rows, dim_rows = np.tile([1.0, -1.0], d * K), np.tile(np.repeat(gk, 2), d), np.repeat(np.arange(d), 2 * K)
+        sign, gain_rows = np.tile([1.0, -1.0], d * K), np.tile(np.repeat(gk, 2), d)
+        dim_rows = np.repeat(np.arange(d), 2 * K)
         rho = sign * gain_rows * (R / 2) / post.radius
         self._relay(c, post, f"dec:{c.name}", pre, "group", rho[:, None] * TD[dim_rows], None,
                     fixed.synapse_du(c.synapse, self.dt), E, dim_rows)

@@ -133,7 +133,8 @@ class Quantiser:
             e = int(fixed.table_exponent(float(np.max(np.abs(acc), initial=0.0)), fmt))
             self.synapses.append(chips.ConvSynapseTable(
                 name=f"{t.name}@{b.index}", conn=t.conn, pre=t.pre, pre_kind=t.pre_kind, post=t.post, block=b.name,
-                lo=b.lo, hi=b.hi, exp=chips.frozen(e, np.int64), kernel=chips.frozen(fixed.quantise_weights(acc, e, fmt)),
+                lo=b.lo, hi=b.hi, exp=chips.frozen(e, np.int64),
+                kernel=chips.frozen(fixed.quantise_weights(acc, e, fmt)),
                 in_shape=t.in_shape, out_shape=t.out_shape, strides=t.strides, pads=t.pads))
             return
         acc = b.scale * W
