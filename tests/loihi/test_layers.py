@@ -207,3 +207,19 @@ def test_the_rover_vision_net_on_chip_is_close_to_cpu_on_a_few_frames(tmp_path):
     path = vision_spec(tmp_path)
     cpu, loihi = vision_rmse(path, "cpu", x, y), vision_rmse(path, "loihi", x, y)
     assert loihi <= 1.10 * cpu + 0.01, (cpu, loihi)
+
+
+def test_a_table_wider_than_a_cores_axons_keeps_the_stack_on_the_host(tmp_path):
+    """A readout from 5,000 layer neurons would need 5,000 input axons on one core (4,096): host, with a note."""
+    np.savez(tmp_path / "w.npz", **{"layer0.kernel": np.full((300, 50), 0.01), "layer1.kernel": np.ones((50, 5000)),
+                                    "layer2.kernel": np.ones((5000, 2))})
+    spec = {"nspec": 1, "name": "wide", "dt": 0.001, "seed": 0, "inputs": {"x": {"host": 300}},
+            "layers": {"v": {"input": "x", "weights": "w.npz", "neuron": {"type": "loihi_spiking_relu"},
+                             "bias": False, "stack": [{"type": "dense", "units": 50}, {"type": "dense", "units": 5000},
+                                                      {"type": "dense", "units": 2, "neuron": None}]}},
+            "outputs": {"y": {"dimensions": 2}}, "connections": [{"from": "v", "to": "y", "synapse": None}]}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(spec))
+    log = PassLog()
+    art = nspec.compile(tmp_path / "s.yaml", "loihi", log=log)
+    assert [(d.code, d.path) for d in log.warnings] == [("NS440", "layers.v")]
+    assert not chips.get(art.graph).partition.layers

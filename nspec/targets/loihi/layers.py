@@ -124,6 +124,11 @@ def single_conv(ops: list) -> Conv2D | None:
     return None
 
 
+def fan_in(ops: list) -> int:
+    """Pre neurons the segment's composed table reads (its input size)."""
+    return linear(ops[0])[0].shape[1]
+
+
 def expanded_size(ops: list) -> int:
     """Entries of the segment's composed (out, in) matrix."""
     n_in = linear(ops[0])[0].shape[1]

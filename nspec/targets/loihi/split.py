@@ -41,7 +41,7 @@ from ...ir import PES, Connection, Ensemble, Graph, Probe
 from ...ir.layers import LayerNeuron, LayerOp
 from ...kinds.synapses import kind_of
 from .chip import OnHost, Partition
-from .layers import MAX_EXPANDED, chip_refusal, expanded_size, segments, single_conv
+from .layers import MAX_EXPANDED, chip_refusal, expanded_size, fan_in, segments, single_conv
 from .passes.loihi_neurons import NEURON_KERNELS
 from .synapses import SYNAPSE_KERNELS
 
@@ -108,8 +108,10 @@ def _stack_path(stack: str, layer_ops: list[LayerOp]) -> str:
     return (first.path or stack).split(".stack")[0]
 
 
-def stack_placement(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[list[str], list[OnHost]]:
-    """(the layer ops of every stack that run on the chip, in graph order; the layers or stacks on the host)."""
+def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int | None = None
+                    ) -> tuple[list[str], list[OnHost]]:
+    """(the layer ops of every stack that run on the chip, in graph order; the layers or stacks on the host).
+    ``max_fan_in``: a core's input axons; a layer whose expanded table reads more pre neurons runs on the host."""
     readers: dict[str, list] = {}
     for o in graph.ops:
         for s in o.reads:
@@ -160,6 +162,16 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[list[s
             whole(f"the layers from '{big[0].name}' compose into a {expanded_size(big):,}-entry table, over the "
                   f"{MAX_EXPANDED:,} nspec expands")
             continue
+        # a convolution's blocks read their receptive fields only; any other table reads every pre neuron, as
+        # does the readout from the last layer
+        wide = next((seg for seg in [s for s, _ in segs] if max_fan_in and single_conv(seg) is None
+                     and fan_in(seg) > max_fan_in), None)
+        if wide is None and max_fan_in and segs[-1][1].size > max_fan_in:
+            wide = [segs[-1][1]]
+        if wide is not None:
+            n = fan_in(wide) if not isinstance(wide[0], LayerNeuron) else wide[0].size
+            whole(f"a table from '{wide[0].name}' reads {n:,} neurons, over the {max_fan_in:,} input axons of a core")
+            continue
         chip_ops += [o.name for o in chip_list]
         for i in sorted(by_layer):
             if i > boundary:
@@ -187,12 +199,13 @@ def chip_stacks(graph: Graph, layers: tuple[str, ...] | list[str]) -> set[str]:
     return {ops[n].stack for n in layers}
 
 
-def assign(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[frozenset[str], frozenset[str], list[OnHost]]:
+def assign(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int | None = None
+           ) -> tuple[frozenset[str], frozenset[str], list[OnHost]]:
     """(chip ensembles, those of them projected on the host, what went to the host and why)."""
     ops = graph.by_name()
     ens = {e.name: e for e in graph.of_type(Ensemble)}
     conns = graph.of_type(Connection)
-    on_chip_stacks = chip_stacks(graph, stack_placement(graph, on_host)[0])
+    on_chip_stacks = chip_stacks(graph, stack_placement(graph, on_host, max_fan_in)[0])
     into: dict[str, list[Connection]] = {n: [] for n in ens}
     for c in conns:
         if c.post in into:
@@ -257,14 +270,14 @@ def assign(graph: Graph, on_host: tuple[str, ...] = ()) -> tuple[frozenset[str],
         out.append(OnHost(name=f"{n}.projection", path=ens[n].path or n, what="projection", forced=False,
                           reason="the input projection onto the hypersphere is a nonlinear map of the filtered "
                                  "input; the host computes it from the host inputs and sends the projected vector"))
-    out += stack_placement(graph, on_host)[1]
+    out += stack_placement(graph, on_host, max_fan_in)[1]
     return chip, projected, out
 
 
-def partition(graph: Graph, on_host: tuple[str, ...] = ()) -> Partition:
+def partition(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int | None = None) -> Partition:
     """Where every op of the graph runs (the module docstring's rules)."""
-    chip, projected, moved = assign(graph, on_host)
-    layers = stack_placement(graph, on_host)[0]
+    chip, projected, moved = assign(graph, on_host, max_fan_in)
+    layers = stack_placement(graph, on_host, max_fan_in)[0]
     on_chip_layers, stacks_on_chip = set(layers), chip_stacks(graph, layers)
     s = {k: [] for k in ("host", "host_to_chip", "chip_to_host", "chip_to_chip", "chip_probes", "learning")}
     learned_on_chip = {c.name for c in graph.of_type(Connection) if c.learned and c.from_ensemble and c.pre in chip}

@@ -49,7 +49,7 @@ def run(graph: Graph, ctx) -> Graph:
                      "counting from 0)"])
     if out.diagnostics:
         raise NSpecError(out.diagnostics, ctx.source)
-    split = partition(graph, on_host)
+    split = partition(graph, on_host, prof.capacity["input_axons"])
     for m in split.moved:
         where = _loc(graph, m)
         if ctx.options.strict and not m.forced:
