@@ -24,7 +24,7 @@ from .synapses import SYNAPSE_KERNELS
 CAPABILITIES = Capabilities(
     ops=op_table("loihi", all_ops()),
     neurons=NEURON_KERNELS,  # on the chip; lif and spiking_relu run as their chip versions (pass loihi_neurons)
-    layer_neurons=HOST.neurons,  # layer stacks run on the host
+    layer_neurons=HOST.neurons,  # checked as the host's: the chip takes a layer's neurons or leaves it to the host
     synapses=SYNAPSE_KERNELS,
     learning_rules=rules_table("loihi", ("pes",)),
     dtypes=("int",),
@@ -69,7 +69,8 @@ def artifact_files(artifact) -> dict:
 
 
 def __getattr__(name: str):
-    """``LAYER_KERNELS``: layer stacks run on the host, on the cpu engine, so this is cpu's layer-op table."""
+    """``LAYER_KERNELS``: cpu's layer-op table. Whatever layer the chip cannot run runs on the host's cpu engine
+    (pass loihi_split, :mod:`.layers`), so a layer op is refused (NS401) only where the host lacks it."""
     if name == "LAYER_KERNELS":
         from ..cpu.layers import LAYER_KERNELS
 

@@ -12,7 +12,8 @@ in its part (``dataclasses.replace``), and the pass driver verifies it
 
 Numbering. Compartments: the groups in order, group g holding
 ``g.offset .. g.offset + g.n - 1``. Spike sources: every compartment, then the
-host inputs' generators from each input's ``offset``. A table's ``pre`` names a
+host inputs' generators from each input's ``offset`` (on/off inputs first, then
+the spikes of host layer neurons). A table's ``pre`` names a
 group (``pre_kind == "group"``) or an input (``"input"``); its columns are the
 pre's compartments or generators in order.
 

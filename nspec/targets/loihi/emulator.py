@@ -6,10 +6,12 @@ A step (t = n dt, the first step has t = dt):
    ``cpu`` step, reading the readout values the chip produced last step
    (``<conn>:fromchip`` sources) and producing the values it sends to the chip
    (``<conn>:tochip`` outputs) and the PES errors;
-2. host values become on/off spikes, and every spike of the chip's last step
-   and the host's spikes of this step are delivered through the synapse tables
-   into the input accumulators; learned tables deliver from their current
-   weights;
+2. host values become on/off spikes, the spikes of host layer neurons (the
+   host part of a chip layer stack) are read from the host's buffer, and every
+   spike of the chip's last step and the host's spikes of this step are
+   delivered through the synapse tables into the input accumulators (a
+   convolution's from one copy of its kernel); learned tables deliver from
+   their current weights;
 3. all compartments step with the chip's integer arithmetic (see
    :mod:`.kernels` for the equations);
 4. readout compartments give y = u / S (the block scale) to the host for the
