@@ -223,3 +223,27 @@ def test_a_table_wider_than_a_cores_axons_keeps_the_stack_on_the_host(tmp_path):
     art = nspec.compile(tmp_path / "s.yaml", "loihi", log=log)
     assert [(d.code, d.path) for d in log.warnings] == [("NS440", "layers.v")]
     assert not chips.get(art.graph).partition.layers
+
+
+def test_a_stack_connection_with_another_synapse_goes_through_relay_neurons(tmp_path):
+    """Into an ensemble whose block filters 10 ms (another input), the stack's 50 ms connection is relayed:
+    decode neurons fed by the stack's last layer; the decoded value stays near the cpu's (measured 0.03)."""
+    path = small_stack(tmp_path, into="ensemble")
+    spec = yaml.safe_load(path.read_text())
+    spec["inputs"]["u"] = {"value": [0.0, 0.0]}
+    spec["connections"].append({"from": "u", "to": "e", "synapse": 0.01})
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    art = nspec.compile(path, "loihi")
+    chip = chips.get(art.graph)
+    (dec,) = [g for g in chip.groups if g.kind == "decode"]
+    assert {t.pre for t in chip.synapses if t.post == dec.name} == {"vision:layer4:neuron"}
+    img = np.random.default_rng(3).uniform(0, 1, 12 * 24 * 3)
+    out = {}
+    for target in ("cpu", "loihi"):
+        sim = nspec.compile(path, target).simulator()
+        rows = []
+        for _ in range(1000):
+            sim.step({"img": img})
+            rows.append(sim.probes()["e"])
+        out[target] = np.mean(rows[300:], axis=0)
+    assert np.abs(out["loihi"] - out["cpu"]).max() / max(np.abs(out["cpu"]).max(), 0.1) < 0.1, out
