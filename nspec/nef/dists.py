@@ -18,6 +18,10 @@ the first coordinate t has density ~ (1 - t^2)^((k-3)/2), i.e.
 rest is sqrt(1 - t^2) times a point on S^(k-2), recursively down to the circle
 (cos 2*pi*u, sin 2*pi*u).  The ball adds one coordinate for the radius
 r = u**(1/d).  In 1-D the surface is {-1, +1} and the ball is U(-1, 1).
+The map costs about 3 us per point and coordinate (one betaincinv each), so
+beyond SCATTERED_MAX_DIMENSIONS dimensions "scattered" draws what "random"
+does: 2,500 eval points of a 1,000-D ensemble would take 8 s, and a fuzzed
+99,999-D one 40 s.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ def choice(n: int, options, rng: np.random.Generator) -> np.ndarray:
 
 
 SOBOL_MAX_DIMENSIONS = 21201  # scipy's direction numbers; beyond them points are uniform random
+SCATTERED_MAX_DIMENSIONS = 256  # beyond this the sphere and ball points are random (see the module doc)
 
 
 SOBOL_BITS = 30  # scipy's default: points on a grid of 2^-30
@@ -169,7 +174,7 @@ def sphere_surface(n: int, d: int, rng: np.random.Generator,
                    method: str = "scattered") -> np.ndarray:
     """(n, d) points on the unit sphere surface (unit-norm rows)."""
     _check(method, d)
-    if method == "random":
+    if method == "random" or d > SCATTERED_MAX_DIMENSIONS:
         g = rng.standard_normal((n, d))
         norm = np.linalg.norm(g, axis=1, keepdims=True)
         bad = norm[:, 0] == 0
@@ -183,7 +188,7 @@ def sphere_surface(n: int, d: int, rng: np.random.Generator,
 def ball(n: int, d: int, rng: np.random.Generator, method: str = "scattered") -> np.ndarray:
     """(n, d) points uniformly filling the unit ball (radius r = u**(1/d))."""
     _check(method, d)
-    if method == "random":
+    if method == "random" or d > SCATTERED_MAX_DIMENSIONS:
         return sphere_surface(n, d, rng, "random") * rng.uniform(size=(n, 1)) ** (1.0 / d)
     if d == 1:
         return 2.0 * cube(n, 1, rng) - 1.0

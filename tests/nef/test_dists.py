@@ -119,3 +119,19 @@ def test_cube_without_scipy_table_falls_back(monkeypatch):
     a = dists.cube(100, 3, np.random.default_rng(5))
     monkeypatch.setattr(dists, "_direction_table", lambda: None)
     assert np.array_equal(dists.cube(100, 3, np.random.default_rng(5)), a)
+
+
+def test_very_high_dimensional_points_are_drawn_at_once():
+    """Beyond SCATTERED_MAX_DIMENSIONS "scattered" is "random": the sphere map's betaincinv per
+    coordinate would take ~40 s for a fuzzed 99,999-D ensemble."""
+    import time
+
+    d = dists.SCATTERED_MAX_DIMENSIONS + 1
+    t = time.perf_counter()
+    for draw in (dists.sphere_surface, dists.ball):
+        a = draw(300, d, np.random.default_rng(0))
+        b = draw(300, d, np.random.default_rng(0), method="random")
+        np.testing.assert_array_equal(a, b)
+    big = dists.sphere_surface(100, 99_999, np.random.default_rng(1))
+    np.testing.assert_allclose(np.linalg.norm(big, axis=1), 1.0, rtol=1e-12)
+    assert time.perf_counter() - t < 5.0
