@@ -48,7 +48,8 @@ def simulator(graph, options: dict):
     from .engine import Simulator
 
     return Simulator(graph, batch=options.get("batch", 1), device=options.get("device", "cpu"),
-                     dtype=options.get("dtype", "float32"), layer_mode=options.get("layer_mode", "spiking"))
+                     dtype=options.get("dtype", "float32"), layer_mode=options.get("layer_mode", "spiking"),
+                     compile=options.get("compile", False))
 
 
 def __getattr__(name: str):
