@@ -49,6 +49,7 @@ from graphlib import TopologicalSorter
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from ... import expr, seeds
 from .. import check_finite_run
@@ -63,12 +64,11 @@ from . import layers as TL
 from . import neurons as N
 
 TABLE_STEPS = 1024
-DENSE_SLACK = 1 << 16  # a merged dense matrix may hold this many more entries than its parts
 
 
 # -- columns -----------------------------------------------------------------------------
 def _cols(pos, device) -> slice | torch.Tensor:
-    """Buffer columns as a slice where they are one contiguous range, else an index tensor."""
+    """Columns as a slice where they are one contiguous range, else an index tensor."""
     pos = np.asarray(pos, np.int64).ravel()
     if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
         return slice(int(pos[0]), int(pos[0]) + pos.size)
@@ -86,101 +86,107 @@ def _add(a: torch.Tensor, cols, u: torch.Tensor) -> None:
         a.index_add_(1, cols, u)
 
 
-class Layout:
-    """Column ranges of every signal and state in the buffer; column 0 holds 0.0."""
+class Store:
+    """Where every signal lives: a state tensor (B, size) and its columns there.
+
+    A step writes each tensor whole (an ensemble group's activities, a node's output) or,
+    for the accumulators (every ``.in``, ``.proj`` and direct ``.J``: tensor ACC, column 0
+    always 0.0), adds into it; so a compiled step updates its inputs in place."""
 
     def __init__(self) -> None:
-        self.offsets: dict[str, tuple[int, int]] = {}
-        self.size = 1
+        self.at: dict[str, tuple[int, int, int]] = {}  # name -> (tensor, lo, hi)
+        self.sizes: list[int] = []
 
-    def add(self, name: str, size: int) -> int:
-        lo = self.size
-        self.offsets[name] = (lo, lo + size)
-        self.size += size
-        return lo
+    def new(self, signals) -> int:
+        t, lo = len(self.sizes), 0
+        for name, size in signals:
+            self.at[name] = (t, lo, lo + size)
+            lo += size
+        self.sizes.append(lo)
+        return t
 
-    def pos(self, name: str, index=None) -> np.ndarray:
-        lo, hi = self.offsets[name]
+    def pos(self, name: str, index=None) -> tuple[int, np.ndarray]:
+        t, lo, hi = self.at[name]
         p = np.arange(lo, hi, dtype=np.int64)
-        return p if index is None else p[list(index)]
+        return t, (p if index is None else p[list(index)])
 
-    def slice(self, name: str) -> slice:
-        lo, hi = self.offsets[name]
-        return slice(lo, hi)
+    def slice(self, name: str) -> tuple[int, slice]:
+        t, lo, hi = self.at[name]
+        return t, slice(lo, hi)
+
+
+ACC = 0
 
 
 class Linear:
-    """u = sum of buf[:, P] @ W over a few dense parts, each adding into its target columns.
+    """u = sum over provider tensors of S[t][:, P] @ W, each part adding into its target columns.
 
-    Built from (target positions, provider positions, M (targets, providers)) entries: one
-    part per provider signal, merged into one part where the merged matrix is no more than
-    twice their sizes (+ DENSE_SLACK)."""
+    Built from (target positions, (provider tensor, positions), M (targets, providers)) entries:
+    one dense part per provider tensor, W kept (targets, providers) for torch's linear."""
 
-    def __init__(self, entries: list[tuple[np.ndarray, np.ndarray, np.ndarray]], T, device):
-        groups: dict[bytes, list] = {}
-        for e in entries:
-            if e[0].size and e[1].size:
-                groups.setdefault(np.asarray(e[1]).tobytes(), []).append(e)
-        parts = [self._dense(es) for es in groups.values()]
-        merged = self._dense([e for es in groups.values() for e in es]) if len(parts) > 1 else None
-        if merged is not None and merged[2].size <= 2 * sum(p[2].size for p in parts) + DENSE_SLACK:
-            parts = [merged]
-        self.parts = [(_cols(P, device), T(W), _cols(Tp, device)) for P, Tp, W in parts]
-        self.targets = [Tp for P, Tp, W in parts]
+    def __init__(self, entries: list, T, device):
+        groups: dict[int, list] = {}
+        for target, (t, p), M in entries:
+            if len(target) and len(p):
+                groups.setdefault(t, []).append((np.asarray(target), np.asarray(p), M))
+        self.parts = []
+        for t, es in groups.items():
+            P = np.unique(np.concatenate([e[1] for e in es]))
+            Tp = np.unique(np.concatenate([e[0] for e in es]))
+            W = np.zeros((Tp.size, P.size))
+            for tg, p, M in es:
+                np.add.at(W, np.ix_(np.searchsorted(Tp, tg), np.searchsorted(P, p)), np.asarray(M, float))
+            self.parts.append((t, _cols(P, device), T(W), _cols(Tp, device)))
 
-    @staticmethod
-    def _dense(entries):
-        P = np.unique(np.concatenate([e[1] for e in entries]))
-        Tp = np.unique(np.concatenate([e[0] for e in entries]))
-        W = np.zeros((P.size, Tp.size))
-        for t, p, M in entries:
-            np.add.at(W, np.ix_(np.searchsorted(P, p), np.searchsorted(Tp, t)), np.asarray(M, float).T)
-        return P, Tp, W
+    def add_into(self, S: list, out: torch.Tensor) -> None:
+        for t, P, W, Tc in self.parts:
+            _add(out, Tc, F.linear(_take(S[t], P), W))
 
-    def add_into(self, buf: torch.Tensor, out: torch.Tensor) -> None:
-        for P, W, Tc in self.parts:
-            _add(out, Tc, _take(buf, P) @ W)
-
-    def value(self, buf: torch.Tensor, n: int) -> torch.Tensor:
+    def value(self, S: list, like: torch.Tensor, n: int) -> torch.Tensor:
         """(B, n): the sum into n slots (every target is a slot 0 .. n - 1)."""
-        if len(self.parts) == 1 and type(self.parts[0][2]) is slice and self.parts[0][2] == slice(0, n):
-            P, W, _ = self.parts[0]
-            return _take(buf, P) @ W
-        out = buf.new_zeros((buf.shape[0], n))
-        self.add_into(buf, out)
+        if len(self.parts) == 1 and type(self.parts[0][3]) is slice and self.parts[0][3] == slice(0, n):
+            t, P, W, _ = self.parts[0]
+            return F.linear(_take(S[t], P), W)
+        out = like.new_zeros((like.shape[0], n))
+        self.add_into(S, out)
         return out
 
 
 # -- the plan -----------------------------------------------------------------------------
+DENSE_SLACK = 1 << 16  # block-diagonal encoders may hold this many more entries than their blocks
+
+
 @dataclass
 class Group:
-    """Ensembles of one neuron kind with the same constants at one level: one encoding, one neuron step."""
+    """Ensembles of one neuron kind with the same constants at one level: one encoding, one neuron step.
+
+    Its activities and states are tensors ``act``, ``v``, ``s1``, ``s2`` (B, n)."""
 
     kind: str
     c: tuple  # the kind's step constants
     n: int
-    x: object  # input columns
-    enc: torch.Tensor  # (inputs, n) block-diagonal, or (n, dmax) padded with gather
-    gather: torch.Tensor | None  # (n dmax,) columns of the padded gather
+    x: object  # input columns of ACC
+    enc: torch.Tensor  # (n, inputs) block-diagonal, or (n, dmax) padded with gather
+    gather: torch.Tensor | None  # (n dmax,) ACC columns of the padded gather (0: the zero column)
     bias: torch.Tensor
-    direct: object  # columns of the direct inputs (.J), or None
-    act: slice
-    v: slice
-    s1: slice
-    s2: slice
+    direct: object  # ACC columns of the direct inputs (.J), 0 where a member has none; or None
+    act: int
+    v: int
+    s1: int
+    s2: int
 
 
 @dataclass
 class Level:
     fx_links: Linear | None = None  # same-step links from connection functions the previous level ran
-    projections: list = field(default_factory=list)  # (in cols, out slice, means, scales)
+    projections: list = field(default_factory=list)  # (in cols, out cols, means, scales), in ACC
     groups: list[Group] = field(default_factory=list)
-    layers: list = field(default_factory=list)  # (op, fn, in cols, out slice, kernel, bias, k or None)
-    nodes: list = field(default_factory=list)  # (kind, in slice, out slice)
+    layers: list = field(default_factory=list)  # (op, fn, (t, in cols), out t, kernel, bias, k, states)
+    nodes: list = field(default_factory=list)  # (kind, in cols, out t)
     links: Linear | None = None
-    learned: list = field(default_factory=list)  # (D index, pre cols, target cols)
-    host_nodes: list = field(default_factory=list)  # (expr, in slice, out slice, size)
-    host_functions: list = field(default_factory=list)  # (expr, pre cols, out slice, size)
+    learned: list = field(default_factory=list)  # (D index, pre t, target cols)
+    host_nodes: list = field(default_factory=list)  # (expr, in cols, out t, size)
+    host_functions: list = field(default_factory=list)  # (expr, (t, pre cols), out t, size)
 
     @property
     def host(self) -> bool:
@@ -222,101 +228,94 @@ class Network(torch.nn.Module):
     def _c(self, pos):
         return _cols(pos, self.device)
 
+    def _acc(self, name: str, index=None):
+        t, p = self.store.pos(name, index)
+        assert t == ACC, name
+        return p
+
     # -- planning ------------------------------------------------------------------------
     def _plan(self) -> None:
         g = self.graph
-        lay = self.layout = Layout()
+        st = self.store = Store()
         level = _levels(g)
         ens = g.of_type(Ensemble)
+        sizes = g.signal_sizes()
         self.direct = {c.post for c in g.of_type(Connection) if c.weights is not None or c.post_neurons}
         self.fx_conns = [c for c in g.of_type(Connection) if c.function is not None and not c.from_ensemble]
-        sources = g.of_type(Source)
-        self.timed_src = [o for o in sources if o.source == "function" or o.source in NOISE_KINDS]
-        for o in self.timed_src:  # contiguous: one copy from the table a step
-            lay.add(o.name, o.size)
-        for o in sources:
-            if o not in self.timed_src:
-                lay.add(o.name, o.size)
-        for n in g.of_type(Node):
-            lay.add(n.name, n.size_out)
-        for c in self.fx_conns:
-            lay.add(f"{c.name}.fx", c.mid_size)
-        for e in ens:
-            if e.projection is not None:
-                lay.add(f"{e.name}.proj", e.represented)
-        self.layer_ops = [o for o in g.ops if isinstance(o, L.LayerOp)]
-        sizes = g.signal_sizes()
-        for o in self.layer_ops:
-            lay.add(o.output, sizes[o.output])
-        neuron_layers = [o for o in self.layer_ops if isinstance(o, L.LayerNeuron)]
-        for o in neuron_layers:
-            for s in ("v", "s1", "s2"):
-                lay.add(f"{o.output}:{s}", o.size)
         by_group: dict[tuple, list[Ensemble]] = {}
         for e in ens:
             c = N.params(e.neuron.kind, e.neuron.params(), self.dt)
             by_group.setdefault((level[e.name], e.neuron.kind, c), []).append(e)
         self.group_keys = sorted(by_group, key=lambda k: (k[0], k[1], str(k[2])))
+        # ACC: column 0, then each group's inputs side by side, its direct inputs, every other summed input
+        acc = [("", 1)]
         for key in self.group_keys:
-            for part in ("act", "state", "s1", "s2"):
-                for e in by_group[key]:
-                    lay.add(f"{e.name}.{part}", e.n_neurons)
-        self.acc_lo = lay.size
-        for key in self.group_keys:  # a group's inputs side by side
-            for e in by_group[key]:
-                lay.add(f"{e.name}.in", sizes[f"{e.name}.in"])
-        for s in g.signals:  # every other summed input, also of a pruned object that is probed
-            if s.name.endswith(".in") and s.name not in lay.offsets:
-                lay.add(s.name, s.size)
+            acc += [(f"{e.name}.proj" if e.projection is not None else f"{e.name}.in",
+                     e.represented if e.projection is not None else sizes[f"{e.name}.in"]) for e in by_group[key]]
         for key in self.group_keys:
-            for e in by_group[key]:
-                if e.name in self.direct:
-                    lay.add(f"{e.name}.J", e.n_neurons)
-        self.acc_hi = lay.size
+            acc += [(f"{e.name}.J", e.n_neurons) for e in by_group[key] if e.name in self.direct]
+        named = {name for name, _ in acc}
+        acc += [(s.name, s.size) for s in g.signals if s.name.endswith(".in") and s.name not in named]
+        st.new(acc)
+        sources = g.of_type(Source)
+        self.timed_src = [o for o in sources if o.source == "function" or o.source in NOISE_KINDS]
+        self.timed_t = st.new([(o.name, o.size) for o in self.timed_src]) if self.timed_src else None
+        for o in sources:
+            if o not in self.timed_src:
+                st.new([(o.name, o.size)])
+        for n in g.of_type(Node):
+            st.new([(n.name, n.size_out)])
+        for c in self.fx_conns:
+            st.new([(f"{c.name}.fx", c.mid_size)])
+        self.layer_ops = [o for o in g.ops if isinstance(o, L.LayerOp)]
+        for o in self.layer_ops:
+            st.new([(o.output, sizes[o.output])])
+        self.neuron_layers = [o for o in self.layer_ops if isinstance(o, L.LayerNeuron)]
+        self.layer_states = {o.name: tuple(st.new([(f"{o.output}:{s}", o.size)]) for s in ("v", "s1", "s2"))
+                             for o in self.neuron_layers}
+        self.group_tensors = {}
+        for key in self.group_keys:
+            self.group_tensors[key] = tuple(st.new([(f"{e.name}.{part}", e.n_neurons) for e in by_group[key]])
+                                            for part in ("act", "state", "s1", "s2"))
 
-        n_levels = 1 + max(level.values(), default=0)
-        self.levels = [Level() for _ in range(n_levels + 1)]  # one spare: fx links of the last level
+        self.levels = [Level() for _ in range(2 + max(level.values(), default=0))]  # a spare for fx links
         for key in self.group_keys:
             lvl = self.levels[key[0]]
-            lvl.groups.append(self._group(key[1], key[2], by_group[key]))
+            lvl.groups.append(self._group(key, by_group[key]))
             for e in by_group[key]:
                 if e.projection is not None:
-                    lvl.projections.append((lay.slice(f"{e.name}.in"), lay.slice(f"{e.name}.proj"),
+                    lvl.projections.append((self._c(self._acc(f"{e.name}.in")), self._c(self._acc(f"{e.name}.proj")),
                                             self.T(e.projection.means), self.T(e.projection.scales)))
-        self.constants = [(lay.slice(o.name), self.T(np.broadcast_to(o.value, (o.size,)))) for o in sources
+        self.constants = [(st.at[o.name][0], self.T(np.broadcast_to(o.value, (o.size,)))) for o in sources
                           if o.source == "constant"]
-        self.host = {o.name: lay.slice(o.name) for o in sources if o.source in ("host", "sensor")}
+        self.host = {o.name: st.at[o.name][0] for o in sources if o.source in ("host", "sensor")}
         self.timed = [(expr.parse(o.function, {"t"} | set(self.params)) if o.source == "function"
                        else Noise(o, self.dt), o.size) for o in self.timed_src]
-        self.timed_cols = slice(self.acc_lo, self.acc_lo)
-        if self.timed_src:
-            self.timed_cols = slice(lay.offsets[self.timed_src[0].name][0], lay.offsets[self.timed_src[-1].name][1])
-        # nodes and host functions
         names = {"x", "t"} | set(self.params)
         for n in g.of_type(Node):
             lvl = self.levels[level[n.name]]
+            src, dst = self._c(self._acc(f"{n.name}.in")), st.at[n.name][0]
             if n.function:
-                lvl.host_nodes.append((expr.parse(n.function, names), lay.slice(f"{n.name}.in"), lay.slice(n.name),
-                                       n.size_out))
+                lvl.host_nodes.append((expr.parse(n.function, names), src, dst, n.size_out))
             else:
-                lvl.nodes.append((n.node, lay.slice(f"{n.name}.in"), lay.slice(n.name)))
+                lvl.nodes.append((n.node, src, dst))
         for c in self.fx_conns:
+            t, p = st.pos(c.pre, c.pre_index)
             self.levels[level[c.name]].host_functions.append(
-                (expr.parse(c.function, {"x"} | set(self.params)), self._c(lay.pos(c.pre, c.pre_index)),
-                 lay.slice(f"{c.name}.fx"), c.mid_size))
-        # layer ops
-        self.neuron_layers = neuron_layers
+                (expr.parse(c.function, {"x"} | set(self.params)), (t, self._c(p)), st.at[f"{c.name}.fx"][0],
+                 c.mid_size))
         for o in self.layer_ops:
             w = (self.T(o.kernel), None if o.bias is None else self.T(o.bias)) if isinstance(o, L.WeightedLayerOp) \
                 else (None, None)
-            k = neuron_layers.index(o) if isinstance(o, L.LayerNeuron) else None
-            self.levels[level[o.name]].layers.append((o, TL.LAYER_KERNELS[type(o).__name__],
-                                                      self._c(lay.pos(o.input)), lay.slice(o.output), *w, k))
+            k = self.neuron_layers.index(o) if isinstance(o, L.LayerNeuron) else None
+            t, p = st.pos(o.input)
+            self.levels[level[o.name]].layers.append((o, TL.LAYER_KERNELS[type(o).__name__], (t, self._c(p)),
+                                                      st.at[o.output][0], *w, k, self.layer_states.get(o.name)))
         self._plan_connections(level)
         self._plan_probes()
-        self.outputs = {o.name: lay.slice(f"{o.name}.in") for o in g.of_type(Sink)
+        self.outputs = {o.name: slice(*st.at[f"{o.name}.in"][1:]) for o in g.of_type(Sink)
                         if o.sink in ("output", "actuator")}
-        out = [lay.pos(f"{name}.in") for name in self.outputs]
+        out = [self._acc(f"{name}.in") for name in self.outputs]
         self.output_cols = self._c(np.concatenate(out)) if out else None
         # segments: runs of levels ending where host Python runs
         self.segments: list[tuple[int, int]] = []
@@ -327,82 +326,81 @@ class Network(torch.nn.Module):
                 lo = i + 1
         self.segments.append((lo, len(self.levels)))
 
-    def _group(self, kind: str, c: tuple, members: list[Ensemble]) -> Group:
-        lay = self.layout
+    def _group(self, key: tuple, members: list[Ensemble]) -> Group:
+        _, kind, c = key
         n = sum(e.n_neurons for e in members)
-        ins = [lay.pos(f"{e.name}.proj" if e.projection is not None else f"{e.name}.in") for e in members]
+        ins = [self._acc(f"{e.name}.proj" if e.projection is not None else f"{e.name}.in") for e in members]
         d = [len(p) for p in ins]
         blocks = sum(di * e.n_neurons for di, e in zip(d, members))
         encs = [(np.asarray(e.encoders) * (np.asarray(e.gain) / e.radius)[:, None]) for e in members]  # (n_i, d_i)
         gather = None
         if sum(d) * n <= 2 * blocks + DENSE_SLACK:
-            E = np.zeros((sum(d), n))
+            E = np.zeros((n, sum(d)))
             r = k = 0
             for di, Ei in zip(d, encs):
-                E[r:r + di, k:k + len(Ei)] = Ei.T
+                E[k:k + len(Ei), r:r + di] = Ei
                 r, k = r + di, k + len(Ei)
-            enc = self.T(E)
         else:  # many small ensembles: (B, n, dmax) gathered inputs times padded encoders
             dmax = max(d)
-            cols = np.zeros((n, dmax), np.int64)  # column 0 holds 0.0
+            cols = np.zeros((n, dmax), np.int64)  # ACC column 0 holds 0.0
             E = np.zeros((n, dmax))
             k = 0
             for p, Ei in zip(ins, encs):
                 cols[k:k + len(Ei), :len(p)] = p
                 E[k:k + len(Ei), :len(p)] = Ei
                 k += len(Ei)
-            gather, enc = torch.as_tensor(cols.ravel(), device=self.device), self.T(E)
+            gather = torch.as_tensor(cols.ravel(), device=self.device)
         direct = None
         if any(e.name in self.direct for e in members):
-            direct = self._c(np.concatenate([lay.pos(f"{e.name}.J") if e.name in self.direct
+            direct = self._c(np.concatenate([self._acc(f"{e.name}.J") if e.name in self.direct
                                              else np.zeros(e.n_neurons, np.int64) for e in members]))
-        first, last = members[0].name, members[-1].name
-        span = lambda part: slice(lay.offsets[f"{first}.{part}"][0], lay.offsets[f"{last}.{part}"][1])  # noqa: E731
-        return Group(kind, c, n, self._c(np.concatenate(ins)), enc, gather,
-                     self.T(np.concatenate([e.bias for e in members])), direct,
-                     span("act"), span("state"), span("s1"), span("s2"))
+        return Group(kind, c, n, self._c(np.concatenate(ins)), self.T(E), gather,
+                     self.T(np.concatenate([e.bias for e in members])), direct, *self.group_tensors[key])
 
-    def _matrix(self, c: Connection) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(M, provider positions, target positions): u = M . buf[provider] goes to target."""
-        lay = self.layout
+    def _matrix(self, c: Connection):
+        """(M, (provider tensor, positions), ACC target positions): u = M . provider goes to target."""
+        st = self.store
         if c.weights is not None:
-            return np.asarray(c.weights), lay.pos(f"{c.pre}.act"), lay.pos(f"{c.post}.J")
+            return np.asarray(c.weights), st.pos(f"{c.pre}.act"), self._acc(f"{c.post}.J")
         out = len(c.post_index) if c.post_index is not None else c.post_size
         T = np.asarray(c.transform) if c.transform is not None else np.eye(out, c.mid_size)
-        target = lay.pos(f"{c.post}.J" if c.post_neurons else f"{c.post}.in", c.post_index)
+        target = self._acc(f"{c.post}.J" if c.post_neurons else f"{c.post}.in", c.post_index)
         if c.from_ensemble:
-            return T @ np.asarray(c.decoders), lay.pos(f"{c.pre}.act"), target
+            return T @ np.asarray(c.decoders), st.pos(f"{c.pre}.act"), target
         if c.function is not None:
-            return T, lay.pos(f"{c.name}.fx"), target
-        return T, lay.pos(c.pre, c.pre_index), target
+            return T, st.pos(f"{c.name}.fx"), target
+        return T, st.pos(c.pre, c.pre_index), target
+
+    def _provider(self, name: str) -> tuple[int, object]:
+        t, p = self.store.pos(name)
+        return t, self._c(p)
 
     def _plan_connections(self, level: dict[str, int]) -> None:
-        lay = self.layout
         links: list[list] = [[] for _ in self.levels]
         syn, y_pos, decay = [], [], []
         self.D0: dict[str, np.ndarray] = {}
         self.syn_learned: list[tuple] = []
+        conns = self.graph.of_type(Connection)
         groups: dict[Synapse, list[int]] = {}  # state-space synapses by (kind, params): their y slots
-        lowpass = [c for c in self.graph.of_type(Connection) if c.synapse is not None and not isinstance(c.synapse, Synapse)]
-        other = [c for c in self.graph.of_type(Connection) if isinstance(c.synapse, Synapse)]
-        for c in other:
-            groups.setdefault(c.synapse, [])
-        ordered = lowpass + [c for s in groups for c in other if c.synapse == s]  # each kind's slots contiguous
-        same_step = [c for c in self.graph.of_type(Connection) if c.synapse is None]
-        for c in same_step + ordered:
+        for c in conns:
+            if isinstance(c.synapse, Synapse):
+                groups.setdefault(c.synapse, [])
+        lowpass = [c for c in conns if c.synapse is not None and not isinstance(c.synapse, Synapse)]
+        ordered = lowpass + [c for s in groups for c in conns if c.synapse == s]  # each kind's slots contiguous
+        for c in [c for c in conns if c.synapse is None] + ordered:
             if c.learned:  # the NEF build folded any transform into these decoders
                 self.D0[c.name] = np.asarray(c.decoders)
                 k = list(self.D0).index(c.name)
-                pre = self._c(lay.pos(f"{c.pre}.act"))
-                target = lay.pos(f"{c.post}.in", c.post_index)
+                pre = self._provider(f"{c.pre}.act")
+                target = self._acc(f"{c.post}.in", c.post_index)
             else:
-                M, cols, target = self._matrix(c)
+                M, provider, target = self._matrix(c)
             if c.synapse is None:
                 lvl = level[c.name] + (1 if c in self.fx_conns else 0)
                 if c.learned:
                     self.levels[lvl].learned.append((k, pre, self._c(target)))
                 else:
-                    links[lvl].append((target, cols, M, c in self.fx_conns))
+                    links[lvl].append(((target, provider, M), c in self.fx_conns))
                 continue
             base = len(y_pos)
             y_pos.extend(target)
@@ -414,10 +412,10 @@ class Network(torch.nn.Module):
             if c.learned:
                 self.syn_learned.append((k, pre, self._c(slots)))
             else:
-                syn.append((slots, cols, M))
+                syn.append((slots, provider, M))
         for lvl, entries in zip(self.levels, links):
-            fx = [e[:3] for e in entries if e[3]]
-            rest = [e[:3] for e in entries if not e[3]]
+            fx = [e for e, is_fx in entries if is_fx]
+            rest = [e for e, is_fx in entries if not is_fx]
             lvl.fx_links = Linear(fx, self.T, self.device) if fx else None
             lvl.links = Linear(rest, self.T, self.device) if rest else None
         self.ny = len(y_pos)
@@ -434,25 +432,33 @@ class Network(torch.nn.Module):
         self.learners = []
         D_names = list(self.D0)
         for r in self.graph.of_type(PES):
-            self.learners.append((D_names.index(r.connection), self._c(lay.pos(f"{r.pre}.act")),
-                                  self._c(lay.pos(r.error, r.error_index)),
+            t, err = self.store.pos(r.error, r.error_index)
+            self.learners.append((D_names.index(r.connection), self._provider(f"{r.pre}.act"), (t, self._c(err)),
                                   math.exp(-self.dt / r.pre_synapse) if r.pre_synapse else 0.0,
                                   r.learning_rate * self.dt / r.n_pre, r.n_pre))
 
     def _plan_probes(self) -> None:
-        """Filtered probes first, then the unfiltered ones (copied each step)."""
+        """Filtered probes first, then the unfiltered ones (copied each step); columns gathered by tensor."""
         probes = sorted(self.graph.of_type(Probe), key=lambda p: not p.synapse)
-        pos, decay = [], []
+        at, decay = [], []
         self.probe_slices: dict[str, slice] = {}
         for p in probes:
-            at = self.layout.pos(p.target, p.index)
-            self.probe_slices[p.name.removeprefix("probe:")] = slice(len(pos), len(pos) + len(at))
-            pos.extend(at)
+            t, pos = self.store.pos(p.target, p.index)
+            self.probe_slices[p.name.removeprefix("probe:")] = slice(len(at), len(at) + len(pos))
+            at.extend((t, q) for q in pos)
             if p.synapse:
-                decay.extend([math.exp(-self.dt / p.synapse)] * len(at))
-        self.n_probe = len(pos)
+                decay.extend([math.exp(-self.dt / p.synapse)] * len(pos))
+        self.n_probe = len(at)
         self.n_filtered = len(decay)
-        self.probe_cols = self._c(pos) if pos else None
+        # one gather per run of columns from the same tensor
+        self.probe_parts = []
+        i = 0
+        while i < len(at):
+            j = i
+            while j < len(at) and at[j][0] == at[i][0]:
+                j += 1
+            self.probe_parts.append((at[i][0], self._c([q for _, q in at[i:j]])))
+            i = j
         self.probe_decay = self.T(decay)
         self.probe_keep = self.T(1.0 - np.asarray(decay, float))
         self.probes = self.graph.of_type(Probe)
@@ -462,51 +468,49 @@ class Network(torch.nn.Module):
         """Back to t = 0: signals, neuron and synapse states, learned decoders, probe filters.
 
         With ``seed``, initial voltages are drawn from it (as the cpu engine's reset(seed))."""
-        B, lay = self.B, self.layout
-        z = lambda *shape: torch.zeros((B, *shape), dtype=self.dtype, device=self.device)  # noqa: E731
-        v0 = np.zeros(lay.size)
+        B, st = self.B, self.store
+        init = [np.zeros(n) for n in st.sizes]
+
+        def put(name, value):
+            t, lo, hi = st.at[name]
+            init[t][lo:hi] = value
+
         spiking = [e for e in self.graph.of_type(Ensemble) if e.neuron.spiking]
         for k, e in enumerate(spiking):  # the cpu engine's initial voltages (nspec.seeds)
-            v0[lay.slice(f"{e.name}.state")] = seeds.rng(e.seed, seeds.INITIAL_VOLTAGES).uniform(
-                0.0, 1.0, size=e.n_neurons) if seed is None else \
-                initial_voltages(e.n_neurons, seed, seeds.RESET_ENSEMBLES, k)
+            put(f"{e.name}.state", seeds.rng(e.seed, seeds.INITIAL_VOLTAGES).uniform(0.0, 1.0, size=e.n_neurons)
+                if seed is None else initial_voltages(e.n_neurons, seed, seeds.RESET_ENSEMBLES, k))
         for k, o in enumerate(self.neuron_layers):
-            v0[lay.slice(f"{o.output}:v")] = L.initial_voltage(o) if seed is None or not o.neuron.spiking else \
-                initial_voltages(o.size, seed, seeds.RESET_LAYERS, k)
-        for s, value in self.constants:
-            v0[s] = value.cpu().double().numpy()
-        buf = self.T(v0).expand(B, -1).clone()
-        state = {"buf": buf, "Y": z(self.ny), "P": z(self.n_probe),
-                 "rates": torch.zeros(len(self.neuron_layers), dtype=self.dtype, device=self.device)}
-        if hasattr(self, "state"):  # in place: a compiled step keeps running on the same tensors
-            for k, t in state.items():
-                self.state[k].copy_(t)
-            for x in self.ssx:
-                x.zero_()
-            for name, D in self.D.items():
-                D.copy_(self.T(self.D0[name]).expand(B, -1, -1))
-            for tr in self.traces:
-                tr.zero_()
+            put(f"{o.output}:v", L.initial_voltage(o) if seed is None or not o.neuron.spiking else
+                initial_voltages(o.size, seed, seeds.RESET_LAYERS, k))
+        for t, value in self.constants:
+            init[t][:] = value.cpu().double().numpy()
+        z = lambda *shape: torch.zeros((B, *shape), dtype=self.dtype, device=self.device)  # noqa: E731
+        S = [self.T(a).expand(B, -1).clone() for a in init]
+        extra = [z(self.ny), z(self.n_probe), torch.zeros(len(self.neuron_layers), dtype=self.dtype,
+                                                          device=self.device)]
+        ssx = [z(n_states, sl.stop - sl.start) for sl, _, _, _, _, n_states in self.state_space]
+        D = [self.T(self.D0[name]).expand(B, -1, -1).clone() for name in self.D0]
+        traces = [z(n_pre) for *_, n_pre in self.learners]
+        fresh = S + extra + ssx + D + traces
+        if hasattr(self, "S"):  # in place: a compiled step keeps running on the same tensors
+            for old, new in zip(self.tensors(), fresh):
+                old.copy_(new)
         else:
-            self.state = state
-            self.ssx = [z(n_states, sl.stop - sl.start) for sl, _, _, _, _, n_states in self.state_space]
-            self.D = {name: self.T(D).expand(B, -1, -1).clone() for name, D in self.D0.items()}
-            self.traces = [z(n_pre) for *_, n_pre in self.learners]
+            self.S, (self.Y, self.P, self.rates), self.ssx, self.traces = S, extra, ssx, traces
+            self.D = dict(zip(self.D0, D))
         self.n_steps = 0
         self._table, self._table_start = None, 0
 
     def tensors(self) -> list[torch.Tensor]:
         """Every state tensor, in the order the segments take them."""
-        s = self.state
-        return [s["buf"], s["Y"], s["P"], s["rates"], *self.ssx, *self.D.values(), *self.traces]
+        return [*self.S, self.Y, self.P, self.rates, *self.ssx, *self.D.values(), *self.traces]
 
     # -- host values ------------------------------------------------------------------
     def set_inputs(self, inputs: dict | None) -> None:
         """Host values checked and flattened by nspec.targets.simulator.HostInputs: (size,) or (B, size)."""
-        buf = self.state["buf"]
         for name, value in (inputs or {}).items():
-            buf[:, self.host[name]] = torch.as_tensor(np.array(value, dtype=float), dtype=self.dtype,
-                                                      device=self.device)
+            self.S[self.host[name]].copy_(torch.as_tensor(np.array(value, dtype=float), dtype=self.dtype,
+                                                          device=self.device).expand_as(self.S[self.host[name]]))
 
     def _numpy(self, t: torch.Tensor) -> np.ndarray:
         return t.detach().to("cpu", torch.float64, copy=True).numpy()
@@ -514,7 +518,7 @@ class Network(torch.nn.Module):
     def _row(self) -> torch.Tensor:
         """The timed sources' values for the coming step (a row of the table, evaluated ahead)."""
         if not self.timed:
-            return self._no_row
+            return self.rates[:0]
         k = self.n_steps + 1 - self._table_start
         if self._table is None or not 0 <= k < TABLE_STEPS:
             self._table_start, k = self.n_steps + 1, 0
@@ -525,108 +529,107 @@ class Network(torch.nn.Module):
                                                 axis=1))
         return self._table[k]
 
-    @property
-    def _no_row(self) -> torch.Tensor:
-        return self.state["rates"][:0]
-
     # -- one step ---------------------------------------------------------------------
     def segment(self, i: int, row: torch.Tensor, tensors: list[torch.Tensor]) -> torch.Tensor:
         """Run segment ``i`` of the step on the state tensors (in place); the last returns the probe row."""
-        buf, Y, P, rates = tensors[:4]
-        k = 4 + len(self.ssx)
-        ssx, D, traces = tensors[4:k], tensors[k:k + len(self.D)], tensors[k + len(self.D):]
+        n = len(self.S)
+        S, (Y, P, rates) = tensors[:n], tensors[n:n + 3]
+        k = n + 3 + len(self.ssx)
+        ssx, D, traces = tensors[n + 3:k], tensors[k:k + len(self.D)], tensors[k + len(self.D):]
         lo, hi = self.segments[i]
         if i == 0:
-            if self.timed:
-                buf[:, self.timed_cols] = row
-            if self.acc_hi > self.acc_lo:
-                buf[:, self.acc_lo:self.acc_hi].zero_()
+            if self.timed_t is not None:
+                S[self.timed_t].copy_(row.expand_as(S[self.timed_t]))
+            acc = S[ACC]
+            acc.zero_()
             if self.ny:
-                _add(buf, self.y_cols, Y)
+                _add(acc, self.y_cols, Y)
         for lvl in self.levels[lo:hi]:
-            self._level(lvl, buf, D, rates)
+            self._level(lvl, S, D, rates)
         if i < len(self.segments) - 1:
-            return buf[:, :0]
-        return self._end(buf, Y, P, ssx, D, traces)
+            return rates[:0]
+        return self._end(S, Y, P, ssx, D, traces)
 
-    def _level(self, lvl: Level, buf, D, rates) -> None:
+    def _level(self, lvl: Level, S: list, D, rates) -> None:
+        acc = S[ACC]
         if lvl.fx_links is not None:
-            lvl.fx_links.add_into(buf, buf)
+            lvl.fx_links.add_into(S, acc)
         for src, dst, means, scales in lvl.projections:
-            buf[:, dst] = project(buf[:, src], means, scales, xp=torch)
+            acc[:, dst] = project(_take(acc, src), means, scales, xp=torch)
         for g in lvl.groups:
             if g.gather is None:
-                J = torch.addmm(g.bias, _take(buf, g.x), g.enc) if g.enc.shape[0] else g.bias.expand(buf.shape[0], -1)
+                J = F.linear(_take(acc, g.x), g.enc, g.bias)
             else:
-                x = buf.index_select(1, g.gather).view(buf.shape[0], g.n, -1)
-                J = (x * g.enc).sum(2) + g.bias
+                J = (acc.index_select(1, g.gather).view(acc.shape[0], g.n, -1) * g.enc).sum(2) + g.bias
             if g.direct is not None:
-                J = J + _take(buf, g.direct)
-            v, s1, s2 = buf[:, g.v], buf[:, g.s1], buf[:, g.s2]
+                J = J + _take(acc, g.direct)
+            v, s1, s2 = S[g.v], S[g.s1], S[g.s2]
             out, nv, n1, n2 = N.step(g.kind, J, v, s1, s2, g.c, self.dt)
-            buf[:, g.act] = out
+            S[g.act].copy_(out)
             for old, new in ((v, nv), (s1, n1), (s2, n2)):
                 if new is not old:
                     old.copy_(new)
-        for o, fn, src, dst, kernel, bias, k in lvl.layers:
-            x = _take(buf, src)
+        for o, fn, (t, src), dst, kernel, bias, k, states in lvl.layers:
+            x = _take(S[t], src)
             if k is None:
-                buf[:, dst] = fn(x, o, kernel, bias)
+                S[dst].copy_(fn(x, o, kernel, bias))
             elif self.layer_mode == "rate":
                 y, r = fn(x, o, self.dt)
                 rates[k] += r.sum()
-                buf[:, dst] = y
+                S[dst].copy_(y)
             else:
-                v = buf[:, self.layout.slice(f"{o.output}:v")]
-                s1 = buf[:, self.layout.slice(f"{o.output}:s1")]
-                s2 = buf[:, self.layout.slice(f"{o.output}:s2")]
+                v, s1, s2 = (S[j] for j in states)
                 r, nv, n1, n2 = N.step(o.neuron.kind, o.scale * x, v, s1, s2,
                                        N.params(o.neuron.kind, o.neuron.params(), self.dt), self.dt)
                 for old, new in ((v, nv), (s1, n1), (s2, n2)):
                     if new is not old:
                         old.copy_(new)
                 rates[k] += r.sum()
-                buf[:, dst] = r / o.scale
+                S[dst].copy_(r / o.scale)
         for kind, src, dst in lvl.nodes:
-            buf[:, dst] = buf[:, src].sum(dim=1, keepdim=True) if kind == "sum" else buf[:, src]
+            x = _take(acc, src)
+            S[dst].copy_(x.sum(dim=1, keepdim=True) if kind == "sum" else x)
         if lvl.links is not None:
-            lvl.links.add_into(buf, buf)
-        for k, pre, target in lvl.learned:
-            _add(buf, target, (D[k] * _take(buf, pre).unsqueeze(1)).sum(dim=2))  # (torch's float64 bmm is slow on CPU)
+            lvl.links.add_into(S, acc)
+        for k, (t, pre), target in lvl.learned:
+            _add(acc, target, (D[k] * _take(S[t], pre).unsqueeze(1)).sum(dim=2))  # (float64 bmm is slow on CPU)
 
-    def _end(self, buf, Y, P, ssx, D, traces) -> torch.Tensor:
+    def _end(self, S, Y, P, ssx, D, traces) -> torch.Tensor:
         if self.ny:
-            U = self.syn.value(buf, self.ny)
-            for k, pre, slots in self.syn_learned:
-                _add(U, slots, (D[k] * _take(buf, pre).unsqueeze(1)).sum(dim=2))
+            U = self.syn.value(S, Y, self.ny)
+            for k, (t, pre), slots in self.syn_learned:
+                _add(U, slots, (D[k] * _take(S[t], pre).unsqueeze(1)).sum(dim=2))
             if self.n_low:
                 Y[:, :self.n_low].mul_(self.y_decay).add_(U[:, :self.n_low] * self.y_keep)
             for (sl, A, Bm, Cs, Ds, _), x in zip(self.state_space, ssx):
                 u = U[:, sl]
                 Y[:, sl] = torch.einsum("i,bik->bk", Cs, x) + Ds * u
                 x.copy_(torch.einsum("ij,bjk->bik", A, x) + Bm[None, :, None] * u[:, None, :])
-        for (k, pre, err, decay, scale, _), tr in zip(self.learners, traces):
-            tr.mul_(decay).add_(_take(buf, pre), alpha=1.0 - decay)
-            D[k].sub_(scale * _take(buf, err).unsqueeze(2) * tr.unsqueeze(1))
+        for (k, (t, pre), (te, err), decay, scale, _), tr in zip(self.learners, traces):
+            tr.mul_(decay).add_(_take(S[t], pre), alpha=1.0 - decay)
+            D[k].sub_(scale * _take(S[te], err).unsqueeze(2) * tr.unsqueeze(1))
         if not self.n_probe:
             return P.clone()
-        x = _take(buf, self.probe_cols)
+        parts = [_take(S[t], cols) for t, cols in self.probe_parts]
+        x = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
         f = self.n_filtered
-        if f:
-            P[:, :f].mul_(self.probe_decay).add_(x[:, :f] * self.probe_keep)
-        if f < self.n_probe:
-            P[:, f:] = x[:, f:]
+        if f == self.n_probe:
+            P.mul_(self.probe_decay).add_(x * self.probe_keep)
+        elif f:
+            P.copy_(torch.cat([P[:, :f] * self.probe_decay + x[:, :f] * self.probe_keep, x[:, f:]], dim=1))
+        else:
+            P.copy_(x)
         return P.clone()
 
     def _host(self, lvl: Level) -> None:
-        buf = self.state["buf"]
+        S, acc = self.S, self.S[ACC]
         t = (self.n_steps + 1) * self.dt
         for fn, src, dst, size in lvl.host_nodes:
-            y = fn({"x": self._numpy(buf[:, src]), "t": t, **self.params})
-            buf[:, dst] = self.T(np.broadcast_to(y, (self.B, size)))
-        for fn, pre, dst, size in lvl.host_functions:
-            y = fn({"x": self._numpy(_take(buf, pre)), **self.params})
-            buf[:, dst] = self.T(np.broadcast_to(y, (self.B, size)))
+            y = fn({"x": self._numpy(_take(acc, src)), "t": t, **self.params})
+            S[dst].copy_(self.T(np.broadcast_to(y, (self.B, size))))
+        for fn, (tp, pre), dst, size in lvl.host_functions:
+            y = fn({"x": self._numpy(_take(S[tp], pre)), **self.params})
+            S[dst].copy_(self.T(np.broadcast_to(y, (self.B, size))))
 
     @torch.no_grad()
     def forward(self) -> torch.Tensor:
@@ -642,7 +645,7 @@ class Network(torch.nn.Module):
         return out
 
     def layer_rate_sums(self) -> dict[str, float]:
-        r = self._numpy(self.state["rates"])
+        r = self._numpy(self.rates)
         return {o.name: float(r[k]) for k, o in enumerate(self.neuron_layers)}
 
 
@@ -772,7 +775,7 @@ class Simulator(SimulatorBase):
             self._flush_steps()
         if not net.outputs:
             return {}
-        out, lo = net._numpy(_take(net.state["buf"], net.output_cols)), 0
+        out, lo = net._numpy(_take(net.S[ACC], net.output_cols)), 0
         values = {}
         for name, s in net.outputs.items():
             values[name], lo = out[:, lo:lo + s.stop - s.start], lo + s.stop - s.start
@@ -787,7 +790,7 @@ class Simulator(SimulatorBase):
     def probes(self) -> dict[str, np.ndarray]:
         """Every probe's value after the last step(), (B, size) each."""
         self._check_open()
-        P = self.net._numpy(self.net.state["P"])
+        P = self.net._numpy(self.net.P)
         return {name: P[:, s].copy() for name, s in self.net.probe_slices.items()}
 
     def _run_steps(self, steps: int, progress: bool) -> dict[str, np.ndarray]:
