@@ -86,6 +86,18 @@ def _add(a: torch.Tensor, cols, u: torch.Tensor) -> None:
         a.index_add_(1, cols, u)
 
 
+SMALL = 16  # compiled: a linear map with at most this many inputs or outputs is a fused multiply and sum
+
+
+def _linear(x: torch.Tensor, W: torch.Tensor, bias=None, fused: bool = False) -> torch.Tensor:
+    """x @ W.T (+ bias); ``fused`` (a compiled step) writes a thin map as a product and a sum, which
+    inductor fuses into the neighbouring kernels (a BLAS call on so thin a matrix costs more)."""
+    if fused and min(W.shape) <= SMALL:
+        y = (x.unsqueeze(1) * W).sum(2)
+        return y if bias is None else y + bias
+    return F.linear(x, W, bias)
+
+
 class Store:
     """Where every signal lives: a state tensor (B, size) and its columns there.
 
@@ -138,17 +150,17 @@ class Linear:
                 np.add.at(W, np.ix_(np.searchsorted(Tp, tg), np.searchsorted(P, p)), np.asarray(M, float))
             self.parts.append((t, _cols(P, device), T(W), _cols(Tp, device)))
 
-    def add_into(self, S: list, out: torch.Tensor) -> None:
+    def add_into(self, S: list, out: torch.Tensor, fused: bool) -> None:
         for t, P, W, Tc in self.parts:
-            _add(out, Tc, F.linear(_take(S[t], P), W))
+            _add(out, Tc, _linear(_take(S[t], P), W, fused=fused))
 
-    def value(self, S: list, like: torch.Tensor, n: int) -> torch.Tensor:
+    def value(self, S: list, like: torch.Tensor, n: int, fused: bool) -> torch.Tensor:
         """(B, n): the sum into n slots (every target is a slot 0 .. n - 1)."""
         if len(self.parts) == 1 and type(self.parts[0][3]) is slice and self.parts[0][3] == slice(0, n):
             t, P, W, _ = self.parts[0]
-            return F.linear(_take(S[t], P), W)
+            return _linear(_take(S[t], P), W, fused=fused)
         out = like.new_zeros((like.shape[0], n))
-        self.add_into(S, out)
+        self.add_into(S, out, fused)
         return out
 
 
@@ -218,9 +230,11 @@ class Network(torch.nn.Module):
         self.layer_mode = layer_mode
         self.params = dict(graph.params)
         self.n_steps = 0
+        self.fused = bool(compile)  # the step is written for inductor (see _linear)
         self._plan()
         self.reset()
         self.compiled = Compiled(self) if compile else None
+        self._tensors = self.tensors()
 
     def T(self, a) -> torch.Tensor:
         return torch.as_tensor(np.array(a, dtype=float), dtype=self.dtype, device=self.device)
@@ -553,12 +567,12 @@ class Network(torch.nn.Module):
     def _level(self, lvl: Level, S: list, D, rates) -> None:
         acc = S[ACC]
         if lvl.fx_links is not None:
-            lvl.fx_links.add_into(S, acc)
+            lvl.fx_links.add_into(S, acc, self.fused)
         for src, dst, means, scales in lvl.projections:
             acc[:, dst] = project(_take(acc, src), means, scales, xp=torch)
         for g in lvl.groups:
             if g.gather is None:
-                J = F.linear(_take(acc, g.x), g.enc, g.bias)
+                J = _linear(_take(acc, g.x), g.enc, g.bias, self.fused)
             else:
                 J = (acc.index_select(1, g.gather).view(acc.shape[0], g.n, -1) * g.enc).sum(2) + g.bias
             if g.direct is not None:
@@ -590,13 +604,13 @@ class Network(torch.nn.Module):
             x = _take(acc, src)
             S[dst].copy_(x.sum(dim=1, keepdim=True) if kind == "sum" else x)
         if lvl.links is not None:
-            lvl.links.add_into(S, acc)
+            lvl.links.add_into(S, acc, self.fused)
         for k, (t, pre), target in lvl.learned:
             _add(acc, target, (D[k] * _take(S[t], pre).unsqueeze(1)).sum(dim=2))  # (float64 bmm is slow on CPU)
 
     def _end(self, S, Y, P, ssx, D, traces) -> torch.Tensor:
         if self.ny:
-            U = self.syn.value(S, Y, self.ny)
+            U = self.syn.value(S, Y, self.ny, self.fused)
             for k, (t, pre), slots in self.syn_learned:
                 _add(U, slots, (D[k] * _take(S[t], pre).unsqueeze(1)).sum(dim=2))
             if self.n_low:
@@ -631,16 +645,20 @@ class Network(torch.nn.Module):
             y = fn({"x": self._numpy(_take(S[tp], pre)), **self.params})
             S[dst].copy_(self.T(np.broadcast_to(y, (self.B, size))))
 
-    @torch.no_grad()
     def forward(self) -> torch.Tensor:
-        """One step; returns the probe row (B, probes), a new tensor."""
-        row, tensors = self._row(), self.tensors()
-        run = self.compiled.run if self.compiled is not None else None
-        last = len(self.segments) - 1
-        for i, (lo, hi) in enumerate(self.segments):
-            out = run(i, row, tensors) if run is not None else self.segment(i, row, tensors)
-            if i < last:
-                self._host(self.levels[hi - 1])
+        """One step; returns the probe row (B, probes), a new tensor. (No state tensor requires grad.)"""
+        row, tensors = self._row(), self._tensors
+        if self.compiled is not None:
+            loaders = self.compiled.loaders
+            out = loaders[0].run([row, *tensors])[0]
+            for i in range(1, len(loaders)):
+                self._host(self.levels[self.segments[i - 1][1] - 1])
+                out = loaders[i].run([row, *tensors])[0]
+        else:
+            out = self.segment(0, row, tensors)
+            for i in range(1, len(self.segments)):
+                self._host(self.levels[self.segments[i - 1][1] - 1])
+                out = self.segment(i, row, tensors)
         self.n_steps += 1
         return out
 
@@ -684,9 +702,6 @@ class Compiled:
             self.loaders.append(aoti_load_package(str(path)).loader)
         for t, s in zip(tensors, saved):  # export traced on the real tensors: back to the state before it
             t.copy_(s)
-
-    def run(self, i: int, row: torch.Tensor, tensors: list) -> torch.Tensor:
-        return self.loaders[i].run([row, *tensors])[0]
 
 
 class _Segment(torch.nn.Module):
