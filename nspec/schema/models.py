@@ -606,6 +606,8 @@ class TorchOptions(Base):
     device: str = "cpu"
     batch: PosInt = 1
     layer_mode: Literal["spiking", "rate"] = "spiking"  # layers as spiking neurons or as their rate curves
+    compile: bool = False  # the step compiled ahead of time once (AOTInductor) and cached
+    threads: PosInt = 1  # torch's CPU threads while the step runs
 
 
 class LoihiOptions(Base):

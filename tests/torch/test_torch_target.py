@@ -4,6 +4,7 @@ Tolerances (float64): rate mode (every spiking neuron kind swapped for its rate 
 same built graph for both targets) 1e-5 absolute on every probe, measured <= 2e-12; spiking
 mode (the specs as written) 1e-6 absolute, measured <= 2e-14 (the same spikes on every example).
 float32 torch against float64 cpu, rate mode: 1e-3 relative to each probe's range.
+The compiled step (compile=True, slow tests) against cpu, float64: COMPILED_TOL absolute.
 """
 
 import dataclasses
@@ -26,6 +27,7 @@ torch.set_num_threads(1)
 EXAMPLES = Path(__file__).resolve().parents[2] / "specs" / "examples"
 SUPPORTED = ["channel", "functions", "pes", "neurons", "nodes", "arm_adapt", "rover_sketch", "layers", "layers_lif"]
 UNSUPPORTED: dict[str, str] = {}  # every example compiles and runs on torch
+COMPILED_TOL = 1e-8  # inductor computes expm1 as exp - 1 and may contract other operations
 RATE = {"lif": "lif_rate", "spiking_relu": "relu", "loihi_lif": "lif_rate", "loihi_spiking_relu": "relu"}
 
 
@@ -104,3 +106,57 @@ def test_api_names_and_errors(built):
         sim.step({"nope": 1.0})
     out = sim.step({"state": np.zeros(12)})  # (size,) is broadcast to every copy
     assert out["u_adapt"].shape == (4, 6)
+
+
+# -- the planned step: its layouts and the form a compiled step takes --------------------------
+MANY = "\n".join(["nspec: 1", "name: many", "dt: 0.001", "seed: 2", "inputs:", '  u: {function: "sin(6 * t)"}',
+                  "ensembles:"] + [f"  e{k}: {{n_neurons: 12, dimensions: {1 + k % 2}}}" for k in range(90)]
+                 + ["connections:"] + [f"  - {{from: u, to: \"e{k}[0]\", synapse: 0.005}}" for k in range(90)]
+                 + [f"  - {{from: \"e{k}[0]\", to: \"e{k + 1}[0]\", synapse: 0.01}}" for k in range(89)]
+                 + ["probes:", "  last: {of: e89, synapse: 0.01}", "  first: {of: e0, synapse: 0.01}",
+                    "  v: {of: e5, kind: voltage}"])
+
+
+def test_many_small_ensembles_take_the_gathered_encoding_and_match_cpu():
+    """90 ensembles of 12 neurons in one group: encoders padded and gathered, not a block-diagonal matrix."""
+    g = nspec.compile(nspec.loads(MANY, path="many.yaml"), "torch").graph
+    sim = TorchSimulator(g, batch=2, dtype="float64")
+    (group,) = sim.net.levels[0].groups
+    assert group.gather is not None and group.n == 90 * 12
+    a, b = CpuSimulator(g).run(0.2), sim.run(0.2)
+    for key in ("last", "first", "v"):
+        np.testing.assert_allclose(b[key][1], a[key], rtol=0, atol=1e-10, err_msg=key)
+
+
+@pytest.mark.parametrize("name", ["channel", "nodes", "neurons", "layers", "pes"])
+def test_the_compiled_form_of_the_step_matches_cpu(built, name):
+    """The step as it is written for the compiler (thin maps as fused products), run eagerly."""
+    g = built[name].graph
+    inputs = host_inputs(g)
+    sim = TorchSimulator(g, batch=2, dtype="float64")
+    sim.net.fused = True
+    a, b = CpuSimulator(g).run(0.3, inputs=inputs), sim.run(0.3, inputs=inputs)
+    for key in set(a) - {"t"}:
+        np.testing.assert_allclose(b[key][0], a[key], rtol=0, atol=1e-10, err_msg=f"{name} {key}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["channel", "nodes", "layers", "pes"])
+def test_compiled_step_matches_cpu(built, name, tmp_path, monkeypatch):
+    """compile=True: AOTInductor packages (tens of seconds to build each), cached and loaded again."""
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path))
+    g = built[name].graph
+    inputs = host_inputs(g)
+    a = CpuSimulator(g).run(0.3, inputs=inputs)
+    sim = TorchSimulator(g, batch=2, dtype="float64", compile=True)
+    assert len(sim.net.compiled.loaders) == len(sim.net.segments)
+    b = sim.run(0.3, inputs=inputs)
+    for key in set(a) - {"t"}:
+        np.testing.assert_allclose(b[key][1], a[key], rtol=0, atol=COMPILED_TOL, err_msg=f"{name} {key}")
+    packages = sorted(tmp_path.glob("nspec/step-*.pt2"))
+    assert len(packages) == len(sim.net.segments)
+    again = TorchSimulator(g, batch=2, dtype="float64", compile=True)  # loaded, not built
+    assert sorted(tmp_path.glob("nspec/step-*.pt2")) == packages
+    c = again.run(0.3, inputs=inputs)
+    for key in b:
+        np.testing.assert_array_equal(c[key], b[key])

@@ -4,7 +4,8 @@ Same passes as ``cpu``; same step semantics (tested against ``cpu``: 1e-5 in
 rate mode at float64, a stated tolerance when spiking). torch is imported only
 when a simulator is made, so nspec without torch still validates and compiles.
 Options: ``batch`` (B), ``device``, ``dtype`` (float32 default, float64),
-``layer_mode`` (spiking | rate).
+``layer_mode`` (spiking | rate), ``compile`` (the step compiled ahead of time
+once, see engine.py), ``threads`` (torch's CPU threads while a step runs, 1).
 
 Unsupported: nothing in the IR today. Host functions (nodes, connection
 functions) run on the host CPU with numpy each step, so on CUDA they cost a
@@ -49,7 +50,7 @@ def simulator(graph, options: dict):
 
     return Simulator(graph, batch=options.get("batch", 1), device=options.get("device", "cpu"),
                      dtype=options.get("dtype", "float32"), layer_mode=options.get("layer_mode", "spiking"),
-                     compile=options.get("compile", False))
+                     compile=options.get("compile", False), threads=options.get("threads", 1))
 
 
 def __getattr__(name: str):

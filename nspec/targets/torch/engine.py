@@ -42,10 +42,14 @@ training), ``compile``.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
+import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from graphlib import TopologicalSorter
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -221,7 +225,7 @@ class Network(torch.nn.Module):
     """The planned step; ``forward()`` advances every copy by one step (host parts included)."""
 
     def __init__(self, graph: Graph, batch: int = 1, device="cpu", dtype=torch.float32, layer_mode: str = "spiking",
-                 compile: bool = False):
+                 compile: bool = False, threads: int = 1):
         super().__init__()
         if layer_mode not in ("spiking", "rate"):
             raise ValueError(f"layer_mode is 'spiking' or 'rate', not {layer_mode!r}")
@@ -231,9 +235,11 @@ class Network(torch.nn.Module):
         self.params = dict(graph.params)
         self.n_steps = 0
         self.fused = bool(compile)  # the step is written for inductor (see _linear)
+        self.threads = int(threads)
         self._plan()
         self.reset()
-        self.compiled = Compiled(self) if compile else None
+        with self.threads_set():
+            self.compiled = Compiled(self) if compile else None
         self._tensors = self.tensors()
 
     def T(self, a) -> torch.Tensor:
@@ -645,6 +651,19 @@ class Network(torch.nn.Module):
             y = fn({"x": self._numpy(_take(S[tp], pre)), **self.params})
             S[dst].copy_(self.T(np.broadcast_to(y, (self.B, size))))
 
+    @contextmanager
+    def threads_set(self):
+        """torch's CPU threads set to ``threads`` (and back after): a step's ops are small, and on a loaded
+        machine torch's threads spend more time waiting for each other than computing."""
+        before = torch.get_num_threads()
+        if before != self.threads:
+            torch.set_num_threads(self.threads)
+        try:
+            yield
+        finally:
+            if before != self.threads:
+                torch.set_num_threads(before)
+
     def forward(self) -> torch.Tensor:
         """One step; returns the probe row (B, probes), a new tensor. (No state tensor requires grad.)"""
         row, tensors = self._row(), self._tensors
@@ -670,38 +689,55 @@ class Network(torch.nn.Module):
 class Compiled:
     """Each segment of the step compiled ahead of time (torch.export, then AOTInductor) and run by its loader.
 
-    A package is built once for a (graph, batch, dtype, device, layer mode) and kept under
-    torch's inductor cache directory (``TORCHINDUCTOR_CACHE_DIR``), named by a hash of the
-    segment's exported program, so a later process loads it in well under a second. The
-    compiled segments compute the same operations as the eager ones (inductor may fuse and
-    reorder float operations: agreement is tested, not bitwise)."""
+    A package is built once for a graph and the step's options (batch, dtype, device, layer
+    mode, threads) and kept under torch's inductor cache directory (``TORCHINDUCTOR_CACHE_DIR``),
+    named by a hash of the graph (every array in full), those options, torch's version and
+    this target's source, so a later process only loads it. The compiled segments compute
+    the step's operations in the same order, but inductor may contract and vectorise them
+    differently (expm1 as exp - 1, for one): they are tested against the eager step."""
 
     def __init__(self, net: Network):
         from torch._inductor import aoti_compile_and_package, aoti_load_package
         from torch._inductor.runtime.cache_dir_utils import cache_dir
 
-        self.loaders = []
-        tensors, row = net.tensors(), net._row()
-        if row.numel() == 0:
-            row = row.clone()
-        folder = __import__("pathlib").Path(cache_dir()) / "nspec"
-        folder.mkdir(parents=True, exist_ok=True)
-        saved = [t.clone() for t in tensors]
-        for i in range(len(net.segments)):
-            module = _Segment(net, i)
-            ep = torch.export.export(module, (row, *tensors))
-            key = hashlib.sha256(f"{torch.__version__} {net.device} {ep.graph_module.code}".encode())
-            for name, c in sorted(ep.constants.items()) + sorted(ep.state_dict.items()):
-                key.update(name.encode())
-                key.update(c.detach().cpu().contiguous().numpy().tobytes())
-            path = folder / f"step-{key.hexdigest()[:24]}.pt2"
-            if not path.exists():
-                tmp = path.with_suffix(f".{__import__('os').getpid()}.tmp.pt2")
-                aoti_compile_and_package(ep, package_path=str(tmp))
-                tmp.replace(path)
-            self.loaders.append(aoti_load_package(str(path)).loader)
-        for t, s in zip(tensors, saved):  # export traced on the real tensors: back to the state before it
-            t.copy_(s)
+        folder = Path(cache_dir()) / "nspec"
+        key = _key(net)
+        paths = [folder / f"step-{key}-{i}.pt2" for i in range(len(net.segments))]
+        if not all(p.exists() for p in paths):
+            folder.mkdir(parents=True, exist_ok=True)
+            tensors, row = net.tensors(), net._row()
+            saved = [t.clone() for t in tensors]
+            for i, path in enumerate(paths):
+                if path.exists():
+                    continue
+                ep = torch.export.export(_Segment(net, i), (row.clone(), *tensors))
+                tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.pt2")
+                try:
+                    aoti_compile_and_package(ep, package_path=str(tmp))
+                    tmp.replace(path)  # atomically: a process running beside this one sees all or nothing
+                finally:
+                    tmp.unlink(missing_ok=True)
+            for t, s in zip(tensors, saved):  # tracing may have written the real tensors
+                t.copy_(s)
+        self.loaders = [aoti_load_package(str(p)).loader for p in paths]
+
+
+def _key(net: Network) -> str:
+    """What a compiled step depends on: the graph (arrays in full), the options, torch, this target's code."""
+    from ...ir.printer import format_graph
+
+    h = hashlib.sha256()
+    h.update(f"{torch.__version__} {net.B} {net.dtype} {net.device} {net.layer_mode} {net.threads}\n".encode())
+    h.update(format_graph(net.graph).encode())
+    for o in net.graph.ops:
+        for f in dataclasses.fields(o):
+            v = getattr(o, f.name)
+            if isinstance(v, np.ndarray):
+                h.update(np.ascontiguousarray(v).tobytes())
+    here = Path(__file__).parent
+    for name in ("engine.py", "neurons.py", "layers.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:32]
 
 
 class _Segment(torch.nn.Module):
@@ -721,9 +757,9 @@ class Simulator(SimulatorBase):
     """
 
     def __init__(self, graph: Graph, batch: int = 1, device="cpu", dtype="float32", layer_mode: str = "spiking",
-                 compile: bool = False):
+                 compile: bool = False, threads: int = 1):
         dt = {"float32": torch.float32, "float64": torch.float64}[str(dtype)]
-        self.net = Network(graph, batch, device, dt, layer_mode, compile)
+        self.net = Network(graph, batch, device, dt, layer_mode, compile, threads)
         self._graph = graph
         self.batch = self.net.B
         net = self.net
@@ -782,7 +818,8 @@ class Simulator(SimulatorBase):
     def _step(self) -> dict[str, np.ndarray]:
         """Advance one dt; inputs are (B, size) or (size,) for all copies; returns (B, size) outputs."""
         net = self.net
-        row = net()
+        with net.threads_set():
+            row = net()
         if not self._pending:
             self._pending_first = net.n_steps - 1
         self._pending.append(row)
@@ -818,10 +855,11 @@ class Simulator(SimulatorBase):
 
             bar = tqdm(total=steps, unit="step", unit_scale=True, leave=False)
         rows = []
-        for i in range(steps):
-            rows.append(net())
-            if bar is not None and i % 500 == 499:
-                bar.update(500)
+        with net.threads_set():
+            for i in range(steps):
+                rows.append(net())
+                if bar is not None and i % 500 == 499:
+                    bar.update(500)
         if bar is not None:
             bar.close()
         if rows:
