@@ -697,13 +697,12 @@ class Compiled:
     differently (expm1 as exp - 1, for one): they are tested against the eager step."""
 
     def __init__(self, net: Network):
-        from torch._inductor import aoti_compile_and_package, aoti_load_package
-        from torch._inductor.runtime.cache_dir_utils import cache_dir
-
-        folder = Path(cache_dir()) / "nspec"
+        folder = _cache_dir() / "nspec"
         key = _key(net)
         paths = [folder / f"step-{key}-{i}.pt2" for i in range(len(net.segments))]
         if not all(p.exists() for p in paths):
+            from torch._inductor import aoti_compile_and_package  # tens of seconds to import on a loaded machine
+
             folder.mkdir(parents=True, exist_ok=True)
             tensors, row = net.tensors(), net._row()
             saved = [t.clone() for t in tensors]
@@ -719,7 +718,23 @@ class Compiled:
                     tmp.unlink(missing_ok=True)
             for t, s in zip(tensors, saved):  # tracing may have written the real tensors
                 t.copy_(s)
-        self.loaders = [aoti_load_package(str(p)).loader for p in paths]
+        # the package's own loader, without importing torch._inductor (which aoti_load_package does)
+        self.loaders = [torch._C._aoti.AOTIModelPackageLoader(str(p), "model", False, 1, -1) for p in paths]
+
+
+def _cache_dir() -> Path:
+    """torch's inductor cache directory, as torch._inductor.runtime.cache_dir_utils.cache_dir names it."""
+    if os.environ.get("TORCHINDUCTOR_CACHE_DIR"):
+        return Path(os.environ["TORCHINDUCTOR_CACHE_DIR"]).absolute()
+    import getpass
+    import re
+    import tempfile
+
+    try:
+        user = getpass.getuser()
+    except (KeyError, ModuleNotFoundError, OSError):
+        user = f"uid_{os.getuid()}" if hasattr(os, "getuid") else "unknown_user"
+    return Path(tempfile.gettempdir()) / ("torchinductor_" + re.sub(r'[\\/:*?"<>|]', "_", user))
 
 
 def _key(net: Network) -> str:
