@@ -8,14 +8,20 @@ stride 5 16 -> flatten -> dense 200 -> dense 100 -> dense 2; loihi_spiking_relu,
 torch runs B copies in one simulator; cpu runs separate simulators one after the other
 (their throughput does not depend on B, so min(B, CPU_RUNS) runs are timed and the rate
 is trials x steps / s over them). Both are float32 (torch's default; cpu's float32 option),
-timed in the same process after a warm-up. Usage:
+timed in the same process after a warm-up, in ``--repeat`` alternating rounds (medians).
+With ``--compile`` the torch step also runs compiled (the target's ``compile`` option:
+AOTInductor packages, built once and cached; building is not timed). ``--json PATH`` writes
+every row (and the conditions: load average, threads, cores). Usage:
 
-    python bench/bench_torch.py [--steps 300] [--device cpu|cuda] [--threads N]
+    python bench/bench_torch.py [--steps 300] [--device cpu|cuda] [--threads N] [--compile]
+                                [--repeat 3] [--json PATH]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -54,13 +60,19 @@ probes:
 """
 
 
-def throughput(make, batch: int, steps: int, inputs: dict, runs: int = 1) -> float:
-    sims = [make() for _ in range(runs)]
-    sims[0].run(0.02, inputs=inputs)  # warm-up (numba, torch kernels)
-    t0 = time.perf_counter()
-    for sim in sims:
-        sim.run(steps * 0.001, inputs=inputs)
-    return batch * runs * steps / (time.perf_counter() - t0)
+def rates(makers: dict, batch: dict, steps: int, inputs: dict, repeat: int) -> dict:
+    """Median trials x steps / s of each simulator set, timed in alternating rounds after a warm-up."""
+    sims = {name: make() for name, make in makers.items()}
+    for name, group in sims.items():
+        group[0].run(0.02, inputs=inputs[name])  # warm-up (numba, torch kernels)
+    times: dict[str, list[float]] = {name: [] for name in sims}
+    for _ in range(repeat):
+        for name, group in sims.items():
+            t0 = time.perf_counter()
+            for sim in group:
+                sim.run(steps * 0.001, inputs=inputs[name])
+            times[name].append(time.perf_counter() - t0)
+    return {name: batch[name] * len(sims[name]) * steps / float(np.median(t)) for name, t in times.items()}
 
 
 def main() -> None:
@@ -68,36 +80,58 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--compile", action="store_true", help="also time the compiled torch step")
+    p.add_argument("--repeat", type=int, default=3, help="alternating timed rounds (medians)")
+    p.add_argument("--batches", default="1,64,256", help="batch sizes B, comma-separated")
+    p.add_argument("--json", default=None, metavar="PATH", help="also write the rows as JSON")
     args = p.parse_args()
     import torch
 
+    from nspec.targets.cpu.engine import Simulator as CpuSimulator
     from nspec.targets.torch.engine import Simulator as TorchSimulator
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    device = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"CPU, {torch.get_num_threads()} threads"
+    threads = args.threads or torch.get_num_threads()
+    device = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"CPU, {threads} threads"
+    load0 = os.getloadavg()[0]
     print(f"torch {torch.__version__} on {args.device} ({device}); {args.steps} steps; float32; "
           "the cpu side runs its compiled step on 1 thread; both sides warm up 20 steps per model and B, "
-          "and read the same host input arrays")
+          f"and read the same host input arrays; median of {args.repeat} rounds; load average {load0:.1f}")
     specs = {"(a) channel 100->100 LIF": nspec.loads(models.spec_text("a"), path="a.yaml"),
              "rover vision net (32x128x3)": nspec.loads(VISION, path="vision.yaml")}
-    print(f"{'model':30s} {'B':>4s} {'torch trials*steps/s':>21s} {'cpu trials*steps/s':>19s} {'ratio':>7s}")
+    head = f"{'model':30s} {'B':>4s} {'torch trials*steps/s':>21s} {'cpu trials*steps/s':>19s} {'ratio':>7s}"
+    if args.compile:
+        head += f" {'compiled':>12s} {'ratio':>7s} {'us/step':>8s}"
+    print(head)
+    rows = []
     for title, ls in specs.items():
-        art = nspec.compile(ls, "torch")
-        g = art.graph
+        g = nspec.compile(ls, "torch").graph
         rng = np.random.default_rng(0)
         host = {o.name: o.size for o in g.of_type(ir.Source) if o.source == "host"}
         cpu_in = {k: rng.uniform(0, 1, n) for k, n in host.items()}
-        cpu_rate = None
-        for B in (1, 64, 256):
-            from nspec.targets.cpu.engine import Simulator as CpuSimulator
-
-            t_rate = throughput(lambda: TorchSimulator(g, batch=B, device=args.device), B, args.steps,
-                                {k: np.broadcast_to(v, (B, v.size)) for k, v in cpu_in.items()})
-            c_rate = throughput(lambda: CpuSimulator(g, dtype=np.float32), 1, args.steps, cpu_in,
-                                runs=min(B, CPU_RUNS))
-            cpu_rate = c_rate if cpu_rate is None else cpu_rate
-            print(f"{title:30s} {B:4d} {t_rate:21,.0f} {c_rate:19,.0f} {t_rate / c_rate:7.2f}")
+        for B in (int(b) for b in args.batches.split(",")):
+            batched = {k: np.broadcast_to(v, (B, v.size)) for k, v in cpu_in.items()}
+            makers = {"torch": lambda: [TorchSimulator(g, batch=B, device=args.device, threads=threads)],
+                      "cpu": lambda: [CpuSimulator(g, dtype=np.float32) for _ in range(min(B, CPU_RUNS))]}
+            if args.compile:
+                makers["compiled"] = lambda: [TorchSimulator(g, batch=B, device=args.device, threads=threads,
+                                                             compile=True)]
+            r = rates(makers, {"torch": B, "cpu": 1, "compiled": B}, args.steps,
+                      {"torch": batched, "cpu": cpu_in, "compiled": batched}, args.repeat)
+            row = {"model": title, "B": B, "torch": r["torch"], "cpu": r["cpu"], "ratio": r["torch"] / r["cpu"]}
+            line = f"{title:30s} {B:4d} {r['torch']:21,.0f} {r['cpu']:19,.0f} {row['ratio']:7.2f}"
+            if args.compile:
+                row.update(compiled=r["compiled"], compiled_ratio=r["compiled"] / r["cpu"],
+                           compiled_step_us=1e6 * B / r["compiled"])
+                line += f" {r['compiled']:12,.0f} {row['compiled_ratio']:7.2f} {row['compiled_step_us']:8.1f}"
+            rows.append(row)
+            print(line, flush=True)
+    load1 = os.getloadavg()[0]
+    print(f"load average {load0:.1f} at the start, {load1:.1f} at the end; {os.cpu_count()} cores")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"rows": rows, "torch": torch.__version__, "device": device, "threads": threads,
+                       "steps": args.steps, "repeat": args.repeat, "load": [load0, load1],
+                       "cores": os.cpu_count()}, f, indent=1)
 
 
 if __name__ == "__main__":

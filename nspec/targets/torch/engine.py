@@ -1,43 +1,44 @@
-"""The ``torch`` engine: a built graph as a planned step over a few packed tensors, for B copies at once.
+"""The ``torch`` engine: a built graph as a planned step over a few whole tensors, for B copies at once.
 
-Planning (once) lays every signal out as columns of one buffer ``buf`` (B, N),
-as the cpu engine does (nspec/targets/cpu/engine.py): sources, node outputs,
-layer outputs, and per group of ensembles (one neuron kind and its constants,
-at one same-step level) their activities, voltages and the kind's extra states
-side by side, then every summed input (``.in``, direct ``.J``) in one
-contiguous range, a group's inputs together. Column 0 always holds 0.0. The
-other state is a handful of tensors: synapse outputs ``Y`` (B, ny), probe
-filters ``P`` (B, np), state-space synapse states, PES decoders (B, out, n)
-and traces, and the neuron layers' summed rates. A step is then a short list
-of torch ops, the same on CPU and CUDA:
+Planning (once) places every signal in a state tensor (B, size), as columns:
+one tensor ACC for every summed input (``.in``, ``.proj``, direct ``.J``; an
+ensemble group's inputs side by side, column 0 always 0.0), one for the
+functions of t and noise, one per host or constant source, node, connection
+function, layer output, and per group of ensembles (one neuron kind and its
+constants, at one same-step level) one each for the activities, voltages and
+the kind's two extra states. Beside them: synapse outputs ``Y`` (B, ny), probe
+filters ``P`` (B, np), the neuron layers' summed rates, state-space synapse
+states, PES decoders (B, out, n) and traces. A step writes each tensor whole
+(or adds into ACC), so it is a short list of torch ops, the same on CPU and CUDA,
+following the cpu engine's semantics (nspec/targets/cpu/engine.py):
 
-1. host values stay in their columns until set again; functions of t and noise
+1. host values stay in their tensors until set again; functions of t and noise
    are read from a table evaluated TABLE_STEPS steps ahead;
-2. the accumulators are zeroed and ``Y`` (last step's synapse outputs) is added
-   into them with one index_add: the one-step delay of a synapse;
+2. ACC is zeroed and ``Y`` (last step's synapse outputs) added into it with one
+   index_add: the one-step delay of a synapse;
 3. level by level through the same-step graph (nspec.ir.verify.same_step_edges):
    input projections, each group's encoding (one matmul with its block-diagonal
    encoders, or a padded gather for many small ensembles) and neuron step (the
    kind's kernel, nspec/targets/torch/neurons.py), layer ops, pass-through and
-   sum nodes, then the level's ``synapse: null`` connections as a few dense
-   matrices (one per provider, or one for all where that costs no more);
-   host functions (nodes, connection functions) run on numpy between levels;
-4. synapse inputs ``U`` are a few matmuls over the buffer; lowpass states take
+   sum nodes, then the level's ``synapse: null`` connections as one dense
+   matrix per provider tensor; host functions (nodes, connection functions)
+   run on numpy between levels;
+4. synapse inputs ``U`` are one matmul per provider tensor; lowpass states take
    y <- c y + (1 - c) u in one op, other kinds y = Cs x + Ds u, x <- A x + B u
    per group of one (kind, params) (nspec.kinds.synapses);
 5. PES moves learned decoders (after this step read them);
-6. probes filter and record (one gather, one update).
+6. probes filter and record (one gather per tensor, one update).
 
 The copies share the network (weights, gains, initial voltages) and differ in
 their host inputs and, with PES, in their learned decoders. The step is split
 into segments at the host functions; each segment is a function of the state
 tensors only, so ``compile=True`` turns each into an ahead-of-time compiled
 kernel (torch.export and AOTInductor, see :class:`Compiled`), built once per
-graph, batch, dtype and device and kept in torch's inductor cache directory.
-Options: ``device`` (cpu, cuda, cuda:1, ...), ``dtype`` (float32 by default,
-float64), ``batch`` B, ``layer_mode``: ``spiking`` (each layer neuron steps its
-own model) or ``rate`` (each layer neuron is its exact rate curve, as in
-training), ``compile``.
+graph and options and kept in torch's inductor cache directory. Options:
+``device`` (cpu, cuda, cuda:1, ...), ``dtype`` (float32 by default, float64),
+``batch`` B, ``layer_mode``: ``spiking`` (each layer neuron steps its own model)
+or ``rate`` (each layer neuron is its exact rate curve, as in training),
+``compile``, ``threads`` (torch's CPU threads while a step runs, 1).
 """
 
 from __future__ import annotations
@@ -749,10 +750,11 @@ def _key(net: Network) -> str:
             v = getattr(o, f.name)
             if isinstance(v, np.ndarray):
                 h.update(np.ascontiguousarray(v).tobytes())
-    here = Path(__file__).parent
-    for name in ("engine.py", "neurons.py", "layers.py"):
-        h.update((here / name).read_bytes())
+    h.update(_SOURCE)
     return h.hexdigest()[:32]
+
+
+_SOURCE = b"".join((Path(__file__).parent / name).read_bytes() for name in ("engine.py", "neurons.py", "layers.py"))
 
 
 class _Segment(torch.nn.Module):

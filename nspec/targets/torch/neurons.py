@@ -110,17 +110,15 @@ def _relu_rate_curve(J, p, dt, surrogate):
 
 
 def _lif_step(J, v, ref, s2, c, dt):
+    """(r - dt) is -(dt - r) and (1 - x) is -(x - 1) exactly: the cpu kernel's values, in fewer ops."""
     p1, p2, p3 = c
-    inv = 1.0 / dt
-    zero = torch.zeros_like(J)
     r = ref - dt
-    g = torch.where(r <= 0.0, torch.full_like(J, p1), torch.where(r >= dt, zero, -torch.expm1(-(dt - r) / p2)))
+    g = torch.where(r <= 0.0, p1, torch.where(r >= dt, 0.0, -torch.expm1((r - dt) / p2)))
     x = v + (J - v) * g
     spk = x > 1.0
-    safe = torch.where(spk, J - 1.0, torch.ones_like(J))
-    r = torch.where(spk, p3 + dt + p2 * torch.log1p(-(x - 1.0) / safe), r)
-    out = torch.where(spk, torch.full_like(J, inv), zero)
-    x = torch.where(spk, zero, torch.clamp(x, min=0.0))
+    r = torch.where(spk, (p3 + dt) + p2 * torch.log1p((1.0 - x) / torch.where(spk, J - 1.0, 1.0)), r)
+    out = spk.to(J.dtype) * (1.0 / dt)
+    x = torch.where(spk, 0.0, torch.clamp(x, min=0.0))
     return out, x, r, s2
 
 
