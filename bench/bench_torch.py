@@ -60,19 +60,24 @@ probes:
 """
 
 
-def rates(makers: dict, batch: dict, steps: int, inputs: dict, repeat: int) -> dict:
-    """Median trials x steps / s of each simulator set, timed in alternating rounds after a warm-up."""
+def rates(makers: dict, batch: dict, steps: int, inputs: dict, repeat: int) -> tuple[dict, dict]:
+    """Median trials x steps / s of each simulator set, timed in alternating rounds after a warm-up:
+    per second of wall time, and per second of this process's CPU time (steadier on a loaded machine)."""
     sims = {name: make() for name, make in makers.items()}
     for name, group in sims.items():
         group[0].run(0.02, inputs=inputs[name])  # warm-up (numba, torch kernels)
-    times: dict[str, list[float]] = {name: [] for name in sims}
+    wall: dict[str, list[float]] = {name: [] for name in sims}
+    cpu: dict[str, list[float]] = {name: [] for name in sims}
     for _ in range(repeat):
         for name, group in sims.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for sim in group:
                 sim.run(steps * 0.001, inputs=inputs[name])
-            times[name].append(time.perf_counter() - t0)
-    return {name: batch[name] * len(sims[name]) * steps / float(np.median(t)) for name, t in times.items()}
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    work = {name: batch[name] * len(sims[name]) * steps for name in sims}
+    return ({name: work[name] / float(np.median(t)) for name, t in wall.items()},
+            {name: work[name] / float(np.median(t)) for name, t in cpu.items()})
 
 
 def main() -> None:
@@ -101,6 +106,7 @@ def main() -> None:
     head = f"{'model':30s} {'B':>4s} {'torch trials*steps/s':>21s} {'cpu trials*steps/s':>19s} {'ratio':>7s}"
     if args.compile:
         head += f" {'compiled':>12s} {'ratio':>7s} {'us/step':>8s}"
+    head += "   (ratios and compiled us/step per second of CPU time)"
     print(head)
     rows = []
     for title, ls in specs.items():
@@ -115,14 +121,18 @@ def main() -> None:
             if args.compile:
                 makers["compiled"] = lambda: [TorchSimulator(g, batch=B, device=args.device, threads=threads,
                                                              compile=True)]
-            r = rates(makers, {"torch": B, "cpu": 1, "compiled": B}, args.steps,
-                      {"torch": batched, "cpu": cpu_in, "compiled": batched}, args.repeat)
-            row = {"model": title, "B": B, "torch": r["torch"], "cpu": r["cpu"], "ratio": r["torch"] / r["cpu"]}
+            r, rc = rates(makers, {"torch": B, "cpu": 1, "compiled": B}, args.steps,
+                          {"torch": batched, "cpu": cpu_in, "compiled": batched}, args.repeat)
+            row = {"model": title, "B": B, "torch": r["torch"], "cpu": r["cpu"], "ratio": r["torch"] / r["cpu"],
+                   "process_time": {name: v for name, v in rc.items()},
+                   "process_time_ratio": {name: v / rc["cpu"] for name, v in rc.items() if name != "cpu"}}
             line = f"{title:30s} {B:4d} {r['torch']:21,.0f} {r['cpu']:19,.0f} {row['ratio']:7.2f}"
             if args.compile:
                 row.update(compiled=r["compiled"], compiled_ratio=r["compiled"] / r["cpu"],
-                           compiled_step_us=1e6 * B / r["compiled"])
+                           compiled_step_us=1e6 * B / r["compiled"], compiled_step_cpu_us=1e6 * B / rc["compiled"])
                 line += f" {r['compiled']:12,.0f} {row['compiled_ratio']:7.2f} {row['compiled_step_us']:8.1f}"
+            line += "   (CPU time: " + ", ".join(f"{k} {v:.2f}x" for k, v in row["process_time_ratio"].items()) + \
+                (f", compiled {row['compiled_step_cpu_us']:.1f} us/step)" if args.compile else ")")
             rows.append(row)
             print(line, flush=True)
     load1 = os.getloadavg()[0]

@@ -529,9 +529,9 @@ class Network(torch.nn.Module):
     # -- host values ------------------------------------------------------------------
     def set_inputs(self, inputs: dict | None) -> None:
         """Host values checked and flattened by nspec.targets.simulator.HostInputs: (size,) or (B, size)."""
-        for name, value in (inputs or {}).items():
-            self.S[self.host[name]].copy_(torch.as_tensor(np.array(value, dtype=float), dtype=self.dtype,
-                                                          device=self.device).expand_as(self.S[self.host[name]]))
+        for name, value in (inputs or {}).items():  # copy_ converts the dtype and broadcasts (size,) to the copies
+            a = np.ascontiguousarray(value, dtype=np.float64)
+            self.S[self.host[name]].copy_(torch.from_numpy(a if a.flags.writeable else a.copy()))
 
     def _numpy(self, t: torch.Tensor) -> np.ndarray:
         return t.detach().to("cpu", torch.float64, copy=True).numpy()
