@@ -160,3 +160,19 @@ def test_compiled_step_matches_cpu(built, name, tmp_path, monkeypatch):
     c = again.run(0.3, inputs=inputs)
     for key in b:
         np.testing.assert_array_equal(c[key], b[key])
+
+
+def test_threads_option_holds_while_stepping_and_is_restored(built):
+    g = built["channel"].graph
+    before = torch.get_num_threads()
+    seen = []
+    sim = TorchSimulator(g, threads=1)
+    real = sim.net.forward
+    sim.net.forward = lambda: (seen.append(torch.get_num_threads()), real())[1]
+    torch.set_num_threads(2)
+    try:
+        sim.run(0.005)
+        sim.step()
+        assert seen and set(seen) == {1} and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
