@@ -8,6 +8,8 @@ The compiled step (compile=True, slow tests) against cpu, float64: COMPILED_TOL 
 """
 
 import dataclasses
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,7 @@ import pytest
 
 import nspec
 from nspec import ir
+from nspec.diagnostics import NSpecError
 from nspec.ir import layers as L
 from nspec.targets.cpu.engine import Simulator as CpuSimulator
 
@@ -144,7 +147,8 @@ def test_the_compiled_form_of_the_step_matches_cpu(built, name):
 @pytest.mark.parametrize("name", ["channel", "nodes", "layers", "pes"])
 def test_compiled_step_matches_cpu(built, name, tmp_path, monkeypatch):
     """compile=True: AOTInductor packages (tens of seconds to build each), cached and loaded again."""
-    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path / "inductor"))
+    monkeypatch.setenv("NSPEC_TORCH_CACHE_DIR", str(tmp_path / "nspec"))
     g = built[name].graph
     inputs = host_inputs(g)
     a = CpuSimulator(g).run(0.3, inputs=inputs)
@@ -160,6 +164,27 @@ def test_compiled_step_matches_cpu(built, name, tmp_path, monkeypatch):
     c = again.run(0.3, inputs=inputs)
     for key in b:
         np.testing.assert_array_equal(c[key], b[key])
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX permissions")
+def test_compiled_steps_are_kept_only_in_a_private_folder(tmp_path, monkeypatch):
+    """A package is a shared library that loading runs: a folder others can write to, or a link, is
+    refused (NS485), and a new one is made private."""
+    from nspec.targets.torch.engine import _cache_dir
+
+    fresh = tmp_path / "fresh"
+    monkeypatch.setenv("NSPEC_TORCH_CACHE_DIR", str(fresh))
+    assert _cache_dir() == fresh and stat.S_IMODE(fresh.stat().st_mode) & 0o077 == 0
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    link = tmp_path / "link"
+    link.symlink_to(fresh)
+    for bad in (shared, link):
+        monkeypatch.setenv("NSPEC_TORCH_CACHE_DIR", str(bad))
+        with pytest.raises(NSpecError) as e:
+            _cache_dir()
+        assert e.value.codes == ["NS485"]
 
 
 def test_threads_option_holds_while_stepping_and_is_restored(built):

@@ -691,14 +691,14 @@ class Compiled:
     """Each segment of the step compiled ahead of time (torch.export, then AOTInductor) and run by its loader.
 
     A package is built once for a graph and the step's options (batch, dtype, device, layer
-    mode, threads) and kept under torch's inductor cache directory (``TORCHINDUCTOR_CACHE_DIR``),
+    mode, threads) and kept in nspec's folder for them (:func:`_cache_dir`),
     named by a hash of the graph (every array in full), those options, torch's version and
     this target's source, so a later process only loads it. The compiled segments compute
     the step's operations in the same order, but inductor may contract and vectorise them
     differently (expm1 as exp - 1, for one): they are tested against the eager step."""
 
     def __init__(self, net: Network):
-        folder = _cache_dir() / "nspec"
+        folder = _cache_dir()
         key = _key(net)
         paths = [folder / f"step-{key}-{i}.pt2" for i in range(len(net.segments))]
         if not all(p.exists() for p in paths):
@@ -724,18 +724,34 @@ class Compiled:
 
 
 def _cache_dir() -> Path:
-    """torch's inductor cache directory, as torch._inductor.runtime.cache_dir_utils.cache_dir names it."""
-    if os.environ.get("TORCHINDUCTOR_CACHE_DIR"):
-        return Path(os.environ["TORCHINDUCTOR_CACHE_DIR"]).absolute()
-    import getpass
-    import re
-    import tempfile
+    """Where compiled steps are kept: $NSPEC_TORCH_CACHE_DIR, else ~/.cache/nspec/torch.
 
+    A package holds a shared library that loading runs, so the folder must be this user's own:
+    it is made private (0700), and one that is a link, someone else's, or writable by others is
+    refused (NS485) rather than read."""
+    import stat
+
+    from ...diagnostics import Diagnostic, NSpecError
+
+    env = os.environ.get("NSPEC_TORCH_CACHE_DIR")
+    root = Path(env).absolute() if env else Path.home() / ".cache" / "nspec" / "torch"
+    why = None
     try:
-        user = getpass.getuser()
-    except (KeyError, ModuleNotFoundError, OSError):
-        user = f"uid_{os.getuid()}" if hasattr(os, "getuid") else "unknown_user"
-    return Path(tempfile.gettempdir()) / ("torchinductor_" + re.sub(r'[\\/:*?"<>|]', "_", user))
+        root.mkdir(mode=0o700, parents=True, exist_ok=True)
+        st = root.lstat()
+        if not stat.S_ISDIR(st.st_mode):
+            why = "it is not a folder"
+        elif hasattr(os, "getuid") and st.st_uid != os.getuid():
+            why = "another user owns it"
+        elif st.st_mode & 0o022:
+            why = "others can write to it"
+    except OSError as e:
+        why = e.strerror or type(e).__name__
+    if why is not None:
+        raise NSpecError([Diagnostic(
+            "NS485", f"compiled torch steps cannot be kept in {root} ({why})",
+            notes=("set NSPEC_TORCH_CACHE_DIR to a folder of your own, or run without compile: true",))])
+    return root
 
 
 def _key(net: Network) -> str:
