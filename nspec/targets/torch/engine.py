@@ -47,6 +47,7 @@ import dataclasses
 import hashlib
 import math
 import os
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from graphlib import TopologicalSorter
@@ -698,6 +699,11 @@ class Compiled:
     differently (expm1 as exp - 1, for one): they are tested against the eager step."""
 
     def __init__(self, net: Network):
+        with warnings.catch_warnings():  # torch's own deprecations (its pytree specs), not the user's to act on
+            warnings.simplefilter("ignore", FutureWarning)
+            self._build(net)
+
+    def _build(self, net: Network):
         folder = _cache_dir()
         key = _key(net)
         paths = [folder / f"step-{key}-{i}.pt2" for i in range(len(net.segments))]
