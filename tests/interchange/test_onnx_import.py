@@ -117,8 +117,9 @@ def test_imported_stack_runs_spiking_on_cpu_torch_and_loihi(tmp_path, net_fn, sh
     curve: for the small net 5% of its largest output; for the rover net 0.04 in its output units, where
     (x, y) / pi spans about +-1. Over the 0.3 s averaged, each neuron's rate is known to one spike,
     3.3 Hz, 0.008 after the scale of 400; through the readout's 100 weights (|w| < 0.3) that is
-    ~0.014 (measured 0.016): 0.04 is about 3 sigma. cpu, torch (float64) and loihi give the same spikes
-    (loihi runs the stack's layers on its host side today: layer stacks go on chip with issue #15)."""
+    ~0.014 (measured 0.016): 0.04 is about 3 sigma. cpu and torch (float64) give the same spikes; loihi
+    runs the stack's layers after the first on the chip, in fixed point, so its spikes differ and only
+    the bound holds for it."""
     net = net_fn()
     export(net, shape, tmp_path / "m.onnx")
     assert main(["import", str(tmp_path / "m.onnx"), "-o", str(tmp_path / "m.yaml"),
@@ -131,7 +132,7 @@ def test_imported_stack_runs_spiking_on_cpu_torch_and_loihi(tmp_path, net_fn, sh
         err = np.abs(y[100:].mean(0) - want).max()
         assert err < bound, (t, y[100:].mean(0), want)
     np.testing.assert_allclose(outs["torch"], outs["cpu"], atol=1e-9)
-    np.testing.assert_allclose(outs["loihi"], outs["cpu"], atol=1e-9)
+    assert np.abs(outs["loihi"] - outs["cpu"]).max() > 0  # on the chip, not the cpu's stack on the host
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
