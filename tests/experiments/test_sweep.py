@@ -94,7 +94,8 @@ def _wait_for(predicate, timeout: float) -> bool:
 
 
 def test_ctrl_c_on_the_command_line_then_rerun(experiment, tmp_path):
-    exp = experiment(duration=0.3, seeds="{count: 6}", neurons="[50, 100]")
+    # trials of 1 s simulated: the ten left when the second row appears outlast the signal on a loaded machine
+    exp = experiment(duration=1.0, seeds="{count: 6}", neurons="[50, 100]")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "nspec.cli", "sweep", str(exp), "-o", str(out), "--workers", "2", "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
