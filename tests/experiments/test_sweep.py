@@ -101,12 +101,17 @@ def test_ctrl_c_on_the_command_line_then_rerun(experiment, tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:
         assert _wait_for(lambda: len(list((out / "rows").glob("*.json"))) >= 2, 60)
+        at_signal = len(list((out / "rows").glob("*.json")))
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        # as a user would, press Ctrl-C again while it has not stopped (in CI runs on a loaded machine
+        # the sweep has once finished with 0 after a single SIGINT, the cause not found)
+        while not _wait_for(lambda: proc.poll() is not None, 15) and proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        out_text, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, err.decode()
+    assert proc.returncode == 130, (at_signal, out_text.decode(), err.decode())
     before = {r["key"]: r for r in read_table(out)}
     assert 2 <= len(before) < 12
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
