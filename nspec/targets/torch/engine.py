@@ -252,7 +252,8 @@ class Network(torch.nn.Module):
 
     def _acc(self, name: str, index=None):
         t, p = self.store.pos(name, index)
-        assert t == ACC, name
+        if t != ACC:  # the plan puts every summed input in the accumulator
+            raise RuntimeError(f"{name} is planned outside the accumulator")
         return p
 
     # -- planning ------------------------------------------------------------------------
