@@ -94,24 +94,21 @@ def _wait_for(predicate, timeout: float) -> bool:
 
 
 def test_ctrl_c_on_the_command_line_then_rerun(experiment, tmp_path):
-    # trials of 1 s simulated: the ten left when the second row appears outlast the signal on a loaded machine
-    exp = experiment(duration=1.0, seeds="{count: 6}", neurons="[50, 100]")
+    exp = experiment(duration=0.3, seeds="{count: 6}", neurons="[50, 100]")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "nspec.cli", "sweep", str(exp), "-o", str(out), "--workers", "2", "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    # Ctrl-C as at a terminal: a test run started in the background of a shell inherits SIGINT ignored,
+    # and Python keeps an ignored SIGINT ignored
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         assert _wait_for(lambda: len(list((out / "rows").glob("*.json"))) >= 2, 60)
-        at_signal = len(list((out / "rows").glob("*.json")))
         proc.send_signal(signal.SIGINT)
-        # as a user would, press Ctrl-C again while it has not stopped (in CI runs on a loaded machine
-        # the sweep has once finished with 0 after a single SIGINT, the cause not found)
-        while not _wait_for(lambda: proc.poll() is not None, 15) and proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
         out_text, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, (at_signal, out_text.decode(), err.decode())
+    assert proc.returncode == 130, (out_text.decode(), err.decode())
     before = {r["key"]: r for r in read_table(out)}
     assert 2 <= len(before) < 12
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
