@@ -33,7 +33,7 @@ from ..diagnostics import Diagnostic, NSpecError, Severity
 from ..outputs import write_file
 from .solvers import SolveInfo, solve_lstsq
 
-SOLVER_VERSION = "nspec-nef-solver-4"  # bump when decoder numerics change (tests/nef/test_solver_version.py catches it)
+SOLVER_VERSION = "nspec-nef-solver-5"  # bump when decoder numerics change (tests/nef/test_solver_version.py catches it)
 # 3: the float32 Gram matrix (refined in float64) from 512 unknowns instead of 1024
 # 4: method "auto" (pcg from 1000 unknowns), the LIF period through log instead of log1p
 ENTRY_RE = re.compile(r"[0-9a-f]{64}\.npz")

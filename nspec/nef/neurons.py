@@ -64,7 +64,10 @@ def tuning_currents(gain, bias, encoders, x, radius: float = 1.0, out=None) -> n
     e = e[:, None] if e.ndim == 1 else e
     x = np.asarray(x, float)
     x = x.reshape(-1, e.shape[1]) if x.ndim < 2 else x
-    J = np.matmul(x, np.ascontiguousarray(e.T), out=out)  # (with e.T itself and out, numpy leaves BLAS: 30x)
+    if e.shape[1] == 1:  # an outer product: the same numbers, a third of matmul's time with k = 1
+        J = np.multiply(x, e.T, out=out)
+    else:
+        J = np.matmul(x, np.ascontiguousarray(e.T), out=out)  # (with e.T itself and out, numpy leaves BLAS: 30x)
     J *= np.asarray(gain) / radius
     J += np.asarray(bias)
     return J

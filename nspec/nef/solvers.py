@@ -22,18 +22,21 @@ the Gram matrix's top eigenspace (Frangella, Tropp & Udell, "Randomized Nystrom
 preconditioning", SIAM J. Matrix Anal. Appl. 44, 2023). The rates of a
 low-dimensional ensemble have few singular values above the regulariser (for
 the rover's 2-D and 3-D 4096-neuron ensembles 83 and 138 with s^2 > m sigma^2),
-so a rank-64 sketch (two float32 passes over A) leaves a system that CG solves
-in 10-35 iterations of two float32 passes over A each, with float64 iterates and
-residuals (see _pcg). Single-threaded, n = 4096, m = 8192: 0.85-1.1 s against
-2.6-3.4 s for the mixed cholesky, the same decoders to 1e-8; n = 1000, m = 2000:
-0.048 s against 0.072 s. A 13-D ensemble of 1000 neurons with 6 right-hand sides
-takes 36 iterations (0.86 s against 0.30 s), so ``auto`` (the default) uses pcg
-from PCG_MIN unknowns with at most PCG_MAX_RHS right-hand sides, cholesky
-otherwise, and cholesky after a pcg that does not converge within its budget.
+so a sketch of rank n/32 within [16, 64] (two float32 passes over A) leaves a
+system that CG solves in 7-35 iterations of two float32 passes over A each, with
+float64 iterates and residuals (see _pcg). Single-threaded, n = 4096, m = 8192:
+0.63-0.77 s against 2.6-3.4 s for the mixed cholesky, the same decoders to 3e-8;
+n = 1000, m = 2000 (1-D): 0.026 s against 0.072 s. (A rank-16 sketch there takes
+0.024 s, rank 64 0.044 s; on the 4096-neuron ensembles rank 64 is the fastest.)
+A 13-D ensemble of 1000 neurons with 6 right-hand sides takes 36 iterations
+(0.86 s against 0.30 s), so ``auto`` (the default) uses pcg from PCG_MIN
+unknowns with at most PCG_MAX_RHS right-hand sides, cholesky otherwise, and
+cholesky after a pcg that does not converge within its budget.
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -137,10 +140,20 @@ def _cholesky(A: np.ndarray, Y: np.ndarray, damp2: float) -> tuple[np.ndarray, s
 
 PCG_MIN = 1000  # "auto" uses pcg from this many unknowns (below, forming the Gram matrix is cheap)
 PCG_MAX_RHS = 4  # ... and up to this many right-hand sides (each costs its own matvecs)
-PCG_RANK = 64  # rank of the Nystrom sketch
+PCG_RANK = (16, 64)  # rank of the Nystrom sketch: n // 32 unknowns, within these bounds
 PCG_TOL = 1e-11  # pcg stops when each column's residual is below this fraction of its right-hand side
-PCG_RELIABLE = 1e-2  # ... recomputing it in float64 whenever it has fallen by this factor
+PCG_RELIABLE = 1e-4  # ... recomputing it in float64 whenever it has fallen by this factor
 PCG_MAX_ITER = 300  # a pcg solve that needs more iterations (n // 10 below 3000 unknowns) falls back
+
+
+@functools.lru_cache(maxsize=4)
+def _sketch_basis(n: int, rank: int) -> tuple[np.ndarray, np.ndarray]:
+    """The fixed orthonormal Gaussian test matrix (n, rank) of every sketch this size, float64 and float32."""
+    Q = np.linalg.qr(np.random.default_rng(0).standard_normal((n, rank)))[0]
+    Q.flags.writeable = False
+    Q32 = Q.astype(np.float32)
+    Q32.flags.writeable = False
+    return Q, Q32
 
 
 def _nystrom(B32: np.ndarray, rank: int) -> tuple[np.ndarray, np.ndarray]:
@@ -152,9 +165,9 @@ def _nystrom(B32: np.ndarray, rank: int) -> tuple[np.ndarray, np.ndarray]:
     import scipy.linalg
 
     n = B32.shape[1]
-    Q = np.linalg.qr(np.random.default_rng(0).standard_normal((n, rank)))[0]
-    S = (B32.T @ (B32 @ Q.astype(np.float32))).astype(np.float64)
-    nu = np.sqrt(n) * np.finfo(np.float32).eps * np.linalg.norm(S, 2)
+    Q, Q32 = _sketch_basis(n, rank)
+    S = (B32.T @ (B32 @ Q32)).astype(np.float64)
+    nu = np.sqrt(n) * np.finfo(np.float32).eps * np.linalg.norm(S)  # Frobenius: >= |S|_2, a cheap bound
     S += nu * Q
     core = Q.T @ S
     C = np.linalg.cholesky((core + core.T) / 2)
@@ -174,7 +187,8 @@ def _pcg(A: np.ndarray, Y: np.ndarray, damp2: float, dual: bool, max_iter: int) 
     stops when its exact residual is below PCG_TOL of b's."""
     B = A.T if dual else A
     B32 = B.astype(np.float32)
-    U, lam = _nystrom(B32, min(PCG_RANK, B.shape[1]))
+    n = B.shape[1]
+    U, lam = _nystrom(B32, min(n, max(PCG_RANK[0], min(PCG_RANK[1], n // 32))))
     scale = ((lam[-1] + damp2) / (lam + damp2) - 1.0)[:, None]
 
     def precondition(R):  # P^-1 = (lam_r + damp2) U (Lam + damp2)^-1 U^T + (I - U U^T)
