@@ -149,13 +149,15 @@ def count_step(sv, acc, u, v, plan, fplan, work, epoch, n, m, c):
     step = work[5 * c:10 * c].reshape((c, 5))
     scalars = work[10 * c:]
     step[:, :] = 0
-    for i in range(n):
-        if acc[i] != 0 or u[i] != 0 or v[i] != 0:
-            step[comp_core[i], 1] += 1
-    longest = 0.0
+    for i in range(n):  # (branch-free, as the spike list below: who is active or spikes is unpredictable)
+        step[comp_core[i], 1] += (acc[i] != 0) | (u[i] != 0) | (v[i] != 0)
+    spiking = np.empty(s + 1, np.int64)
+    k = 0
     for j in range(s):
-        if sv[j] == 0:
-            continue
+        spiking[k] = j
+        k += sv[j] != 0
+    longest = 0.0
+    for j in spiking[:k]:
         c0 = src_core[j]
         for k in range(ptr[j], ptr[j + 1]):
             step[core[k], 0] += synops[k]
