@@ -15,12 +15,12 @@ loihi_spiking_relu  exact 1 / (dt ceil(1 / (J dt))); gradient of J / (1 + J dt /
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable
 
 from ...kinds import Table
 from ...nef import neurons as nef_neurons
+from ..cpu.neurons import lif_constants
 
 
 
@@ -109,17 +109,19 @@ def _relu_rate_curve(J, p, dt, surrogate):
     return torch.relu(J)
 
 
-def _lif_step(J, v, ref, s2, c, dt):
-    """(r - dt) is -(dt - r) and (1 - x) is -(x - 1) exactly: the cpu kernel's values, in fewer ops."""
-    p1, p2, p3 = c
-    r = ref - dt
-    g = torch.where(r <= 0.0, p1, torch.where(r >= dt, 0.0, -torch.expm1((r - dt) / p2)))
+def _lif_step(J, v, clock, s2, c, dt):
+    """The cpu kernel's lif step (nspec/targets/cpu/kernels.py), vectorised: ``clock`` holds
+    exp((r - dt) / tau_rc) for the refractory time r (0 once it has run out), so a step needs no
+    exponential or logarithm; c = (1 - exp(-dt/tau_rc), exp(-dt/tau_rc), exp(tau_ref/tau_rc))."""
+    full, k, ref_clock = c
+    clock = clock * k
+    g = torch.where(clock <= k, full, torch.where(clock < 1.0, 1.0 - clock, 0.0))  # full, part of the step, none
     x = v + (J - v) * g
     spk = x > 1.0
-    r = torch.where(spk, (p3 + dt) + p2 * torch.log1p((1.0 - x) / torch.where(spk, J - 1.0, 1.0)), r)
+    clock = torch.where(spk, ref_clock * (J - x) / (J - 1.0), torch.where(clock >= 1.0, clock, 0.0))
     out = spk.to(J.dtype) * (1.0 / dt)
-    x = torch.where(spk, 0.0, torch.clamp(x, min=0.0))
-    return out, x, r, s2
+    x = torch.where(spk | (x < 0.0), 0.0, x)
+    return out, x, clock, s2
 
 
 def _spiking_relu_step(J, v, s1, s2, c, dt):
@@ -149,7 +151,7 @@ def _loihi_relu_step(J, v, s1, s2, c, dt):
 
 NEURON_KERNELS: Table[TorchNeuron] = Table("neuron kind", "torch")
 NEURON_KERNELS.register("lif", TorchNeuron(
-    lambda p, dt: (-math.expm1(-dt / p["tau_rc"]), p["tau_rc"], p["tau_ref"]), _lif_step, _lif_rate_curve))
+    lambda p, dt: lif_constants(p["tau_rc"], p["tau_ref"], dt), _lif_step, _lif_rate_curve))
 NEURON_KERNELS.register("lif_rate", TorchNeuron(
     lambda p, dt: (p["tau_rc"], p["tau_ref"]),
     lambda J, v, s1, s2, c, dt: (_lif_rate(J, *c), v, s1, s2), _lif_rate_curve))
@@ -173,7 +175,7 @@ def _adaptive_lif_rate_step(J, v, n, s2, c, dt):
 
 
 NEURON_KERNELS.register("adaptive_lif", TorchNeuron(
-    lambda p, dt: (-math.expm1(-dt / p["tau_rc"]), p["tau_rc"], p["tau_ref"], dt / p["tau_n"], p["inc_n"]),
+    lambda p, dt: (*lif_constants(p["tau_rc"], p["tau_ref"], dt), dt / p["tau_n"], p["inc_n"]),
     _adaptive_lif_step, _lif_rate_curve))
 NEURON_KERNELS.register("adaptive_lif_rate", TorchNeuron(
     lambda p, dt: (p["tau_rc"], p["tau_ref"], dt / p["tau_n"], p["inc_n"]), _adaptive_lif_rate_step, _lif_rate_curve))
