@@ -7,6 +7,7 @@ Exit codes: 0 ok, 1 findings (errors in a spec, a failed run), 2 usage error,
 from __future__ import annotations
 
 import argparse
+import gc
 import glob
 import importlib
 import json
@@ -622,5 +623,17 @@ def _internal_error(e: Exception) -> int:
     return EXIT_INTERNAL
 
 
+def program() -> None:
+    """The ``nspec`` command: :func:`main`, then an exit that skips Python's last garbage collection.
+
+    Everything a command writes is written and closed when main returns; what is left is the
+    interpreter's teardown, whose collection walks every object numba's typing registries and
+    pydantic's models made (0.3-0.4 s after a simulator ran, on this project's machines). Frozen
+    objects are left to the operating system; atexit handlers still run."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    program()
