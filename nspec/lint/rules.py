@@ -521,7 +521,9 @@ def chip_cost(ctx: Context):
         return
     d = ctx.warn("W113", f"predicted on {cost['profile']}: {cost['dynamic_energy_per_step_nJ']:.4g} nJ a step "
                  f"dynamic ({cost['dynamic_power_mW']:.4g} mW at real time; {cost['mean_power_mW']:.4g} mW with "
-                 f"static power), chip time {cost['chip_time_per_step_us']:.4g} us a step on {cost['cores']} core(s)",
+                 f"static power), chip time {cost['chip_time_per_step_us']:.4g} us a step on {cost['cores']} core(s)"
+                 + (f", without the spikes of {'; '.join(cost['not_predicted'])}: their rates depend on the images "
+                    "the stack sees" if cost.get("not_predicted") else ""),
                  _targets_path(ctx), "nspec run --target loihi counts the events and writes cost.json")
     yield dataclasses.replace(d, severity=Severity.NOTE)
 

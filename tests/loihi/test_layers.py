@@ -248,3 +248,21 @@ def test_a_stack_connection_with_another_synapse_goes_through_relay_neurons(tmp_
             rows.append(sim.probes()["e"])
         out[target] = np.mean(rows[300:], axis=0)
     assert np.abs(out["loihi"] - out["cpu"]).max() / max(np.abs(out["cpu"]).max(), 0.1) < 0.1, out
+
+
+def test_the_predicted_cost_names_the_layer_stack_it_cannot_predict(tmp_path):
+    """A compile has no images, so the stack's spikes are left out of the prediction: said, not silent."""
+    from nspec.targets.loihi import energy
+    from nspec.targets.loihi.board import predicted_cost
+
+    art = nspec.compile(small_stack(tmp_path), "loihi")
+    chip = chips.get(art.graph)
+    layer_n = sum(g.n for g in chip.groups if g.kind == "layer")
+    cost = predicted_cost(art.graph)
+    assert cost["not_predicted"] == [f"layer stack vision ({layer_n:,} chip compartments and "
+                                     f"{12 * 24 * 3:,} host spike inputs)"]
+    assert "not included: the spikes of layer stack vision" in energy.text(cost)
+    plain = nspec.compile(nspec.loads("nspec: 1\nname: e\ninputs: {u: {function: sin(t)}}\n"
+                                      "ensembles: {a: {n_neurons: 50, dimensions: 1}}\n"
+                                      "connections: [{from: u, to: a}]\n", path="e.yaml"), "loihi")
+    assert "not_predicted" not in predicted_cost(plain.graph)

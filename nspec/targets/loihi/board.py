@@ -109,7 +109,9 @@ def predicted_cost(graph) -> dict:
 
     chip = _chip(graph)
     prof = chips.profile_of(chip)
-    return energy.estimate(chip, prof, energy.predict(chip, prof, energy.predicted_rates(graph, chip)))
+    cost = energy.estimate(chip, prof, energy.predict(chip, prof, energy.predicted_rates(graph, chip)))
+    missing = energy.unpredicted(graph, chip)
+    return {**cost, "not_predicted": missing} if missing else cost
 
 
 def predicted_cost_text(graph) -> str:

@@ -140,6 +140,28 @@ def predicted_rates(graph, chip: chips.Chip, points: int = 1000) -> np.ndarray:
     return out
 
 
+def unpredicted(graph, chip: chips.Chip) -> list[str]:
+    """What :func:`predicted_rates` leaves at no spikes, one phrase per layer stack: the chip compartments
+    of its layers and the host spikes it sends the chip (their rates depend on the images it sees)."""
+    ops = graph.by_name()
+    comps: dict[str, int] = {}
+    host: dict[str, int] = {}
+    for g in chip.groups:
+        if g.kind == "layer":
+            stack = getattr(ops.get(g.source), "stack", "") or g.source
+            comps[stack] = comps.get(stack, 0) + g.n
+    for i in chip.inputs:
+        if i.spikes:
+            stack = i.conn.split(".")[0]
+            host[stack] = host.get(stack, 0) + i.n
+    out = []
+    for stack in sorted(comps.keys() | host.keys()):
+        parts = ([f"{comps[stack]:,} chip compartments"] if stack in comps else []) + (
+            [f"{host[stack]:,} host spike inputs"] if stack in host else [])
+        out.append(f"layer stack {stack} ({' and '.join(parts)})")
+    return out
+
+
 def predict(chip: chips.Chip, prof, rates: np.ndarray, steps: int = 1000) -> dict:
     """Expected counts over ``steps`` steps when source j fires at ``rates[j]`` Hz (compartments, then
     host generators; readouts 0). Compartments with a bias or an input table are taken as active every
@@ -246,6 +268,9 @@ def text(cost: dict) -> str:
              f"{io['time_per_step_us']:.4g} us a step; "
              + ("keeps real time" if cost["real_time"] else f"slower than real time (dt {cost['dt'] * 1e6:g} us)"),
              "  per step: " + ", ".join(f"{k} {v:.4g}" for k, v in cost["per_step"].items())]
+    if cost.get("not_predicted"):
+        lines.append("  not included: the spikes of " + "; ".join(cost["not_predicted"]) + ": their rates depend on "
+                     "the images the stack sees, which a compile does not have; a run counts them")
     return "\n".join(lines) + "\n"
 
 
