@@ -153,3 +153,52 @@ def test_pes_learns_a_linear_map():
     data = nspec.compile(nspec.loads(PES, path="pes.yaml")).simulator().run(10.0)
     early, late = pes_error(data)
     assert late * 10 <= early, (early, late)
+
+
+def _reference_step(kind, J, v, ref, p, dt):
+    """The documented update of a spiking kind, in numpy: (activities, spiking indices); v, ref in place."""
+    if kind == "spiking_relu":
+        x = v + np.where(J > 0, J, 0.0) * dt  # (the kernel's J > 0 test reads a NaN as 0)
+        k = np.floor(x)
+        v[:] = x - k
+        out = k / dt
+        return out, np.flatnonzero(k > 0)
+    if kind == "loihi_lif":
+        keep, steps = p[:2]
+        hold = ref > 0
+        x = v * keep + J * (1 - keep)
+        fire = (x > 1) & ~hold
+        out = np.where(fire, 1 / dt, 0.0)
+        ref[:] = np.where(hold, ref - 1, np.where(fire, steps, ref))
+        v[:] = np.where(hold | fire, 0.0, x)
+        return out, np.flatnonzero(fire)
+    x = v + J * dt  # loihi_spiking_relu
+    x = np.where(x < 0, 0.0, x)
+    fire = x >= 1
+    v[:] = np.where(fire, 0.0, x)
+    return np.where(fire, 1 / dt, 0.0), np.flatnonzero(fire)
+
+
+@pytest.mark.parametrize("kind", ["spiking_relu", "loihi_lif", "loihi_spiking_relu"])
+def test_branch_free_spiking_kernels_equal_their_documented_updates(kind):
+    """The kernels compute every neuron's outcome without branching on who spikes and list the spikes
+    after; they must give the spikes, states and spike list of the plain update, NaN and inf included."""
+    dt = 0.001
+    rng = np.random.default_rng(5)
+    n = 500
+    p = CN.constants(kind, {"tau_rc": 0.02, "tau_ref": 0.002} if "lif" in kind else {}, dt)
+    v, ref, out = np.zeros(n), np.zeros(n), np.zeros(n)
+    vr, refr = np.zeros(n), np.zeros(n)
+    listed, count = np.zeros(n + 1, np.int64), np.zeros(1, np.int64)
+    for _ in range(400):
+        J = rng.uniform(-1, 4, n) if kind == "loihi_lif" else rng.uniform(-200, 2500, n)
+        J[:4] = [np.nan, np.inf, -np.inf, 0.0]
+        count[0] = 0
+        CN.step_neurons(CN.NEURON_KERNELS[kind].id, J.copy(), out, 7, v, ref, ref[:0], *np.asarray(p, float), dt,
+                        listed, count)
+        with np.errstate(invalid="ignore"):  # inf - inf in both
+            want, fired = _reference_step(kind, J, vr, refr, p, dt)
+        np.testing.assert_array_equal(out, want)
+        np.testing.assert_array_equal(v, vr)
+        np.testing.assert_array_equal(ref, refr)
+        np.testing.assert_array_equal(listed[:count[0]], fired + 7)

@@ -112,7 +112,7 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p0, p1, p2, p3, p4, dt, spikes, n
     elif kind == SPIKING_RELU:  # (these passes are branch-free too, spikes listed after: 3-4x faster)
         for i in range(n):
             x = v[i] + (J[i] if J[i] > 0.0 else 0.0) * dt
-            k = math.floor(x)
+            k = np.floor(x)  # a float: math.floor would make an int64 of an inf
             v[i] = x - k
             out[i] = k * inv
         for i in range(n):
