@@ -36,6 +36,7 @@ from .solvers import SolveInfo, solve_lstsq
 SOLVER_VERSION = "nspec-nef-solver-5"  # bump when decoder numerics change (tests/nef/test_solver_version.py catches it)
 # 3: the float32 Gram matrix (refined in float64) from 512 unknowns instead of 1024
 # 4: method "auto" (pcg from 1000 unknowns), the LIF period through log instead of log1p
+# 5: pcg's sketch of rank n/32 in [16, 64], its float64 residual after each 1e-4 fall; 1-D tuning as an outer product
 ENTRY_RE = re.compile(r"[0-9a-f]{64}\.npz")
 
 

@@ -152,12 +152,12 @@ def count_step(sv, acc, u, v, plan, fplan, work, epoch, n, m, c):
     for i in range(n):  # (branch-free, as the spike list below: who is active or spikes is unpredictable)
         step[comp_core[i], 1] += (acc[i] != 0) | (u[i] != 0) | (v[i] != 0)
     spiking = np.empty(s + 1, np.int64)
-    k = 0
+    n_spiking = 0
     for j in range(s):
-        spiking[k] = j
-        k += sv[j] != 0
+        spiking[n_spiking] = j
+        n_spiking += sv[j] != 0
     longest = 0.0
-    for j in spiking[:k]:
+    for j in spiking[:n_spiking]:
         c0 = src_core[j]
         for k in range(ptr[j], ptr[j + 1]):
             step[core[k], 0] += synops[k]
