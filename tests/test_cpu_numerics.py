@@ -182,7 +182,8 @@ def _reference_step(kind, J, v, ref, p, dt):
 @pytest.mark.parametrize("kind", ["spiking_relu", "loihi_lif", "loihi_spiking_relu"])
 def test_branch_free_spiking_kernels_equal_their_documented_updates(kind):
     """The kernels compute every neuron's outcome without branching on who spikes and list the spikes
-    after; they must give the spikes, states and spike list of the plain update, NaN and inf included."""
+    after; they must give the spikes and spike list of the plain update, NaN and inf included, and its
+    states to 1e-12 (numba may contract a multiply-add into one rounding: a step can differ in the last bit)."""
     dt = 0.001
     rng = np.random.default_rng(5)
     n = 500
@@ -199,6 +200,7 @@ def test_branch_free_spiking_kernels_equal_their_documented_updates(kind):
         with np.errstate(invalid="ignore"):  # inf - inf in both
             want, fired = _reference_step(kind, J, vr, refr, p, dt)
         np.testing.assert_array_equal(out, want)
-        np.testing.assert_array_equal(v, vr)
+        np.testing.assert_allclose(v, vr, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(ref, refr)
         np.testing.assert_array_equal(listed[:count[0]], fired + 7)
+        vr[:] = v  # the next step from the kernel's own state
