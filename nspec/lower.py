@@ -232,6 +232,9 @@ class Lowering:
             kw = self.where(("probes", name))
             tau = self.tau(p.synapse)
             every = sample_steps(p.sample_every, self.spec.dt)
+            if m.layer_of(p.of) is not None:
+                self.ops.append(self.layer_probe(name, p, tau, every, kw))
+                continue
             if m.is_neurons(p.of):  # Nengo's Probe(ens.neurons[...]): activities (output, spikes) or voltages
                 signal = f"{target}.state" if p.kind == "voltage" else f"{target}.act"
                 size = self.signals[signal].size
@@ -263,6 +266,18 @@ class Lowering:
             self.ops.append(ir.Probe(name=f"probe:{name}", target=signal, size=size, index=idx, synapse=tau, what=p.kind,
                                      sample_every=every, **kw))
 
+    def layer_probe(self, name: str, p: m.Probe, tau: float | None, every: int | None, kw: dict) -> ir.Probe:
+        """A probe of layer i of a stack: its output (as the next layer reads it), its input (the weighted sum
+        before its neuron) or its spikes (Hz, the output times the layer's scale)."""
+        target, _ = m.parse_ref(p.of)
+        i, stack = m.layer_of(p.of), self.spec.layers[target]
+        out = target if i == len(stack.stack) - 1 else f"{target}.layer{i}"
+        neuron = next((o for o in self.ops if isinstance(o, ir_layers.LayerNeuron) and o.output == out), None)
+        signal = neuron.input if p.kind == "input" and neuron is not None else out
+        size = self.signals[signal].size
+        return ir.Probe(name=f"probe:{name}", target=signal, size=size, index=self.index(p.of, size), synapse=tau,
+                        what=p.kind, sample_every=every, gain=neuron.scale if p.kind == "spikes" else 1.0, **kw)
+
     # -- layer stacks ------------------------------------------------------------
     def layers(self) -> None:
         """One op per layer (see nspec/ir/layers.py); weights in the internal layout (see load_stack_weights)."""
@@ -293,9 +308,31 @@ class Lowering:
                                                   **self.where(path + ("input",))))
                 self.signal(out, int(np.prod(shapes[0])), tuple(shapes[0]))
                 signal = out
-            last = len(stack.stack) - 1
+            last, start = len(stack.stack) - 1, len(self.ops)
             for i, layer in enumerate(stack.stack):
                 signal = self.layer(name, stack, i, layer, signal, shapes, kernels, i == last)
+            self.ops[start:] = self.scaled(name, stack, self.ops[start:])
+
+    def scaled(self, name: str, stack: m.LayerStack, ops: list) -> list:
+        """The stack's ops with each neuron layer's scale: the stack's one number, its list (one per neuron
+        layer, in order) or the scales calibrated from its data (nspec/calibration.py)."""
+        from .calibration import calibrated_scales, stack_ops
+
+        sfr = stack.scale_firing_rates
+        neurons = [o.name for o in ops if isinstance(o, ir_layers.LayerNeuron)]
+        if isinstance(sfr, (int, float)):
+            scales = dict.fromkeys(neurons, float(sfr))
+        elif isinstance(sfr, list):
+            scales = dict(zip(neurons, map(float, sfr)))
+        else:
+            c = sfr.calibrate
+            samples = stack_samples(c, self.base, self.ls.root, self.facts.layer_shapes[name][0])
+            try:
+                scales = calibrated_scales(stack_ops(ops, name), samples, c.percentile, c.rate)
+            except ValueError as e:
+                raise NSpecError([Diagnostic("NS304", f"layers.{name}: cannot calibrate from '{c.file}': {e}",
+                                             self.ls.loc(("layers", name, "scale_firing_rates"), key=True))]) from None
+        return [replace(o, scale=scales[o.name]) if o.name in scales else o for o in ops]
 
     def _stack_order(self) -> list[str]:
         """Stacks after the stacks they read (the checks ruled out same-step loops)."""
@@ -325,7 +362,7 @@ class Lowering:
         if neuron is not None:
             self.ops.append(ir_layers.LayerNeuron(
                 name=f"{op_name}:neuron", input=pre, output=out, size=size, neuron=ir_neuron(neuron),
-                scale=float(stack.scale_firing_rates), seed=derive(self.spec.seed, f"{op_name}:neuron"), **kw))
+                scale=1.0, seed=derive(self.spec.seed, f"{op_name}:neuron"), **kw))
             self.signal(out, size, out_shape if len(out_shape) > 1 else ())
         return out
 
@@ -460,3 +497,14 @@ def load_stack_weights(base: Path, stack: m.LayerStack, shapes: list, seed: int,
         return glorot_kernels(stack, shapes, seed, name)
     arrays = read_file(files.read_npz, stack.weights, base, root, "NS304")
     return kernels_from_file(stack, shapes, from_file(stack, arrays))
+
+
+def stack_samples(data: m.SampleData, base: Path, root: Path | None, shape: tuple) -> np.ndarray:
+    """A stack's input samples from ``data`` (file relative to the spec), flat: (n, prod(shape))."""
+    a = read_file(lambda f: files.read_array(f, data.key), data.file, base, root, "NS304")
+    size = int(np.prod(shape))
+    if a.ndim < 2 or a[0].size != size or (a.ndim > 2 and tuple(a.shape[1:]) != tuple(shape)):
+        raise NSpecError([Diagnostic("NS304", f"'{data.key}' in '{data.file}' has shape {list(a.shape)}; "
+                                     f"samples of the stack's input are (n, {', '.join(map(str, shape))}) "
+                                     f"or (n, {size})")])
+    return np.asarray(a, float).reshape(len(a), size)

@@ -29,6 +29,13 @@ def cmd_import(args: argparse.Namespace) -> int:
         raise UsageError("give either -o SPEC (a new spec) or --into SPEC (add the stack to a spec)")
     neuron = {"type": args.neuron}
     imp = read_stack(args.model)
+    scale = args.scale_firing_rates
+    if args.calibrate is not None:
+        if scale is not None:
+            raise UsageError("give either --scale-firing-rates S or --calibrate DATA.npz, not both")
+        scale, imp.scale_firing_rates = calibrate_form(args), None
+    elif scale is None:
+        scale = 1.0
     if args.dt is not None:
         imp.dt = args.dt
     if imp.warnings:
@@ -38,13 +45,25 @@ def cmd_import(args: argparse.Namespace) -> int:
 
         print(render_text(imp.warnings, {}, color=sys.stderr.isatty()), file=sys.stderr)
     if args.into:
-        spec, weights = add_to_spec(imp, args.into, args.layers, neuron, args.scale_firing_rates,
+        spec, weights = add_to_spec(imp, args.into, args.layers, neuron, scale,
                                     input_ref=args.input, weights=args.weights, root=args.root)
     else:
-        spec, weights = write_spec(imp, args.output, args.layers, neuron, args.scale_firing_rates,
+        spec, weights = write_spec(imp, args.output, args.layers, neuron, scale,
                                    weights=args.weights)
     print(f"wrote {spec} (layers.{args.layers}: {len(imp.layers)} layers) and {weights}")
     return 0
+
+
+def calibrate_form(args: argparse.Namespace) -> dict:
+    """``{calibrate: {file, key}}`` for the new spec: the data file named relative to the spec's folder."""
+    import os
+
+    spec = Path(args.output or args.into).resolve()
+    rel = Path(os.path.relpath(Path(args.calibrate).resolve(), spec.parent)).as_posix()
+    c = {"file": rel, "key": args.calibrate_key}
+    if args.calibrate_rate is not None:
+        c["rate"] = args.calibrate_rate
+    return {"calibrate": c}
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -74,8 +93,14 @@ def register(subparsers) -> None:
                                                          "(default: NAME.npz, or SPEC_NAME.npz with -o)")
     i.add_argument("--neuron", default="relu", help="the stack's neuron for the model's ReLUs (default relu, "
                                                     "rate; spiking_relu or loihi_spiking_relu to run spiking)")
-    i.add_argument("--scale-firing-rates", type=number(), default=1.0, metavar="S",
+    i.add_argument("--scale-firing-rates", type=number(), default=None, metavar="S",
                    help="the stack's scale_firing_rates (default 1)")
+    i.add_argument("--calibrate", metavar="DATA.npz", help="choose each layer's scale_firing_rates from these "
+                   "samples of the model's input (written as scale_firing_rates: {calibrate: ...}, resolved at "
+                   "compile time; docs/calibration.md)")
+    i.add_argument("--calibrate-key", default="x", metavar="KEY", help="the samples' array in DATA.npz (default x)")
+    i.add_argument("--calibrate-rate", type=number(), metavar="HZ",
+                   help="the rate the 99.9th percentile activation of each layer fires at (default 100)")
     i.add_argument("--dt", type=number(), metavar="SECONDS", help="the new spec's dt (-o; default: the one an nspec "
                                                                 "NIR file records, else 0.001)")
     add_root(i)

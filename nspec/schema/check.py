@@ -22,7 +22,8 @@ from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
 from ..kinds.layers import LAYERS, ShapeError
-from .layers import expected_weights, file_key, from_file
+from .stack_data import check_stack_data
+from .layers import expected_weights, file_key, from_file, layer_neuron
 from .loader import Loaded
 
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
@@ -39,6 +40,7 @@ class Facts:
     in_sizes: dict[str, int] = field(default_factory=dict)  # input size of every sink
     shapes: dict[str, tuple[int, ...]] = field(default_factory=dict)  # image-like sources, layer outputs
     layer_shapes: dict[str, list[tuple[int, ...]]] = field(default_factory=dict)  # after each layer
+    samples: dict[str, int] = field(default_factory=dict)  # stack -> samples its scales are calibrated from
 
 
 def index_length(index: Any, size: int) -> Sequence[int] | None:
@@ -277,7 +279,8 @@ class Checker:
                 self.check_finite_at(fn, "t", t, self.facts.sizes[path[1]], path + ("function",))
 
     # -- references ----------------------------------------------------------
-    def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str, neurons_ok: bool = False):
+    def resolve(self, text: str, path: tuple, allowed: tuple[str, ...], role: str, neurons_ok: bool = False,
+                layers_ok: bool = False):
         """(name, selected positions) of a reference, or None after reporting why.
 
         ``name.neurons[index]`` selects neurons of an ensemble (where ``neurons_ok``): positions
@@ -288,6 +291,8 @@ class Checker:
             valid = [n for n, k in self.facts.kinds.items() if k in allowed]
             self.err("NS201", f"'{name}' is not defined", path, did_you_mean(name, valid), one_of(valid))
             return None
+        if m.layer_of(text) is not None:
+            return self.resolve_layer(text, name, path, layers_ok)
         neurons = m.is_neurons(text)
         if neurons and (kind != "ensembles" or not neurons_ok):
             self.err("NS245", f"'{name}.neurons' cannot be {role} here" if kind == "ensembles" else
@@ -308,6 +313,28 @@ class Checker:
         picked = index_length(index, size)
         if picked is None:
             self.err("NS203", f"index [{text.split('[', 1)[1]} is out of range for '{name}' of size {size}", path)
+            return None
+        return name, picked
+
+    def resolve_layer(self, text: str, name: str, path: tuple, layers_ok: bool):
+        """(stack, selected positions) of ``stack.layerN[index]``, the output of layer N (probes only)."""
+        i, stack = m.layer_of(text), self.spec.layers.get(name)
+        if stack is None or not layers_ok:
+            self.err("NS245", f"'{text}' cannot be used here" if stack is not None else
+                     f"'{name}' is not a layer stack, so it has no '.layer{i}'", path,
+                     "'stack.layerN' names the output of layer N of a stack in a probe's 'of'")
+            return None
+        if name not in self.facts.layer_shapes:
+            return None  # its own definition already failed
+        if i >= len(stack.stack):
+            self.err("NS203", f"'{name}' has layers 0 to {len(stack.stack) - 1}, not layer {i}", path)
+            return None
+        size = math.prod(self.facts.layer_shapes[name][i + 1])
+        _, index = m.parse_ref(text)
+        picked = index_length(index, size)
+        if picked is None:
+            self.err("NS203", f"index [{text.split('[', 1)[1]} is out of range for '{name}.layer{i}' of size {size}",
+                     path)
             return None
         return name, picked
 
@@ -340,6 +367,7 @@ class Checker:
             elif stack.weights_map:
                 self.err("NS212", "weights_map names arrays of a weights file, and the stack has none",
                          path + ("weights_map",), "add 'weights: FILE.npz' to the stack", key=True)
+            check_stack_data(self, name, stack, shapes, path)
 
     def layer_shapes(self, stack: m.LayerStack, shape: tuple, path: tuple) -> list[tuple] | None:
         """The input shape of every layer and the stack's output shape, inferred by each layer's kind."""
@@ -603,14 +631,27 @@ class Checker:
             target, _ = m.parse_ref(probe.of)
             kind = self.facts.kinds.get(target)
             role = "a source" if kind in SOURCES else "a destination"
-            hit = self.resolve(probe.of, path, everything, role, neurons_ok=True)
-            if hit and m.is_neurons(probe.of) and probe.kind == "input":
+            hit = self.resolve(probe.of, path, everything, role, neurons_ok=True, layers_ok=True)
+            if hit and m.layer_of(probe.of) is not None:
+                self.check_layer_probe(name, probe)
+            elif hit and m.is_neurons(probe.of) and probe.kind == "input":
                 self.err("NS249", "'input' probes read an ensemble's decoded input, not its neurons",
                          ("probes", name, "kind"), "valid for '.neurons': output (the activities), spikes, "
                          f"voltage; or probe 'of: {target}' with kind input")
             elif hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
                 self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
                          ("probes", name, "kind"))
+
+    def check_layer_probe(self, name: str, probe: m.Probe) -> None:
+        """A hidden layer's probe: output, input (before its neuron), spikes of a spiking layer; no voltage."""
+        target, _ = m.parse_ref(probe.of)
+        stack = self.spec.layers[target]
+        neuron = layer_neuron(stack, stack.stack[m.layer_of(probe.of)])
+        spiking = neuron is not None and NEURONS[neuron.type].spiking
+        if probe.kind == "voltage" or (probe.kind == "spikes" and not spiking):
+            self.err("NS209", f"'{probe.kind}' probes of a layer need a spiking neuron layer; '{probe.of}' has "
+                     + (f"{neuron.type} neurons" if neuron is not None else "no neuron"), ("probes", name, "kind"),
+                     "valid for a layer: output, input" + (", spikes" if spiking else ""))
 
     def check_synapses(self) -> None:
         """A connection's synapse has a finite discretisation at dt; probes and PES pre-synapses

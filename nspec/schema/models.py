@@ -37,7 +37,7 @@ from ..kinds.neurons import NEURONS
 from ..kinds.synapses import SYNAPSES
 
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # used with fullmatch ($ would allow a trailing newline)
-REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)(\.neurons)?\s*(?:\[(.*)\])?\s*$")
+REF_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)(\.neurons|\.layer[0-9]+)?\s*(?:\[(.*)\])?\s*$")
 
 # Bounds that stop absurd sizes before anything is allocated.
 MAX_NEURONS = 10_000_000
@@ -141,7 +141,8 @@ def parse_ref(text: str) -> tuple[str, Any]:
     slice or a list of ints. :func:`is_neurons` tells the two forms apart."""
     m = REF_RE.match(text)
     if not m:
-        raise ValueError(f"'{text}' is not a name, name[index], name.neurons or name.neurons[index]")
+        raise ValueError(f"'{text}' is not a name, name[index], name.neurons, name.neurons[index] or "
+                         "stack.layerN[index]")
     name, inner = m.group(1), m.group(3)
     if inner is None:
         return name, None
@@ -164,7 +165,14 @@ def is_neurons(text: str) -> bool:
     """Whether a reference names an ensemble's neurons (``a.neurons``, ``a.neurons[0:10]``), as Nengo's
     ``ens.neurons``: its activities as a source, its neurons' input currents as a destination."""
     m = REF_RE.match(text)
-    return bool(m and m.group(2))
+    return bool(m and m.group(2) == ".neurons")
+
+
+def layer_of(text: str) -> int | None:
+    """The layer index of a reference to a hidden layer of a stack (``net.layer1``, ``net.layer1[0:4]``): the
+    layer's output, as a probe reads it; None for any other reference."""
+    m = REF_RE.match(text)
+    return int(m.group(2)[len(".layer"):]) if m and m.group(2) and m.group(2).startswith(".layer") else None
 
 
 def _check_ref(value: Any) -> Any:
@@ -521,6 +529,37 @@ from ..kinds.layers.base import load_kinds  # noqa: E402  (after LayerBase, whic
 Layer = Annotated[Union[tuple(k.model for k in load_kinds().values())], Field(discriminator="type")]
 
 
+class SampleData(Base):
+    """Samples of a stack's input: array ``key`` of a .npz file (path relative to the spec), shaped
+    (n, *input_shape) or (n, input size)."""
+
+    file: str
+    key: str = "x"
+
+
+class Calibration(SampleData):
+    """Per-layer scale_firing_rates from data (docs/calibration.md): each neuron layer's scale puts the
+    ``percentile`` of its active units' activations on the data at ``rate`` Hz."""
+
+    percentile: Annotated[float, BeforeValidator(_number), Field(gt=0, le=100),
+                          _schema("number", exclusiveMinimum=0, maximum=100)] = 99.9
+    rate: Positive = 100.0
+
+
+class Calibrate(Base):
+    calibrate: Calibration
+
+
+class LayerLint(Base):
+    """Per-stack settings for ``nspec lint``: samples of the stack's input for rules that need data (W115)."""
+
+    data: SampleData | None = None
+
+
+# A number (every neuron layer), one number per neuron layer in stack order, or calibrated from data.
+ScaleFiringRates = Union[Positive, Annotated[list[Positive], Field(min_length=1)], Calibrate]
+
+
 class LayerStack(Base):
     """A Keras-like stack of layers fed by one source."""
 
@@ -530,9 +569,10 @@ class LayerStack(Base):
     weights_map: dict[str, str] | None = None  # the stack's array name (layer{i}.kernel) -> the file's name for it
     layout: Literal["channels_last", "channels_first"] = "channels_last"
     neuron: Neuron = NEURON_MODELS["relu"](type="relu")
-    scale_firing_rates: Positive = 1.0
+    scale_firing_rates: ScaleFiringRates = 1.0
     bias: bool = True
     stack: Annotated[list[Layer], Field(min_length=1)]
+    lint: LayerLint | None = None
 
 
 # --------------------------------------------------------------------------- robot

@@ -476,15 +476,17 @@ class Plan:
                 self.neuron_layers.append(step)
 
     def _plan_probes(self) -> None:
-        pos, decay = [], []
+        pos, decay, gain = [], [], []
         self.probe_slices: dict[str, slice] = {}
         for p in self.graph.of_type(Probe):
             at = self.layout.pos(p.target, p.index)
             self.probe_slices[p.name.removeprefix("probe:")] = slice(len(pos), len(pos) + len(at))
             pos.extend(at)
             decay.extend([math.exp(-self.dt / p.synapse) if p.synapse else 0.0] * len(at))
+            gain.extend([p.gain] * len(at))
         self.probe_pos = np.asarray(pos, INT)
         self.probe_decay = np.asarray(decay, self.dtype)
+        self.probe_gain = np.asarray(gain, self.dtype)
         self.outputs = {o.name: self.layout.slice(f"{o.name}.in") for o in self.graph.of_type(Sink)
                         if o.sink in ("output", "actuator")}
 
@@ -558,7 +560,8 @@ class Plan:
         if self.probe_pos.size:
             n = len(self.probe_pos)
             self.probe_state = np.zeros(n, self.dtype)
-            code.append(_row(K.PROBE, n, P.i(self.probe_pos), P.f(self.probe_decay), keep(self, "probe_state")))
+            code.append(_row(K.PROBE, n, P.i(self.probe_pos), P.f(self.probe_decay), P.f(self.probe_gain),
+                             keep(self, "probe_state")))
         schedule.append((lo, len(code)))
         self.schedule = [s for s in schedule if not (isinstance(s, tuple) and s[0] == s[1])]
         self.code = np.asarray(code, INT).reshape(-1, K.WIDTH)

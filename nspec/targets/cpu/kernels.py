@@ -300,10 +300,10 @@ def pes(buf, D, trace, pre_lo, err, decay, scale):
 
 
 @njit(cache=True, nogil=True)
-def probe(buf, pos, decay, state, row):
-    """state <- decay state + (1 - decay) buf[pos]; row <- state."""
+def probe(buf, pos, decay, gain, state, row):
+    """state <- decay state + (1 - decay) gain buf[pos]; row <- state."""
     for k in range(pos.shape[0]):
-        x = decay[k] * state[k] + (1.0 - decay[k]) * buf[pos[k]]
+        x = decay[k] * state[k] + (1.0 - decay[k]) * (gain[k] * buf[pos[k]])
         state[k] = x if abs(x) > TINY else 0.0
         row[k] = state[k]
 
@@ -352,9 +352,9 @@ def run(code, I, F, buf, lo, hi, dt, sp, n_sp, ns, k, rec, i):
             pos = I[c[3]:c[3] + n]
             for j in range(n):
                 buf[pos[j]] = row[j]
-        elif op == PROBE:  # n, positions, decay, state
+        elif op == PROBE:  # n, positions, decay, gain, state
             n = c[1]
-            probe(buf, I[c[2]:c[2] + n], F[c[3]:c[3] + n], F[c[4]:c[4] + n], rec[i])
+            probe(buf, I[c[2]:c[2] + n], F[c[3]:c[3] + n], F[c[4]:c[4] + n], F[c[5]:c[5] + n], rec[i])
         elif op == DELIVER:  # acc_lo, acc_hi, y, n, y_pos
             deliver(buf, c[1], c[2], F[c[3]:c[3] + c[4]], I[c[5]:c[5] + c[4]], n_spikes)
         elif op == PROJECT:  # src, dst, d, means, scales

@@ -137,8 +137,9 @@ def pes(s: "Simulator", r: PES) -> None:
 
 
 def probe(s: "Simulator", p: Probe) -> None:
-    """y <- c y + (1 - c) x[index], or y = x[index] with no synapse."""
+    """y <- c y + (1 - c) g x[index], or y = g x[index] with no synapse."""
     x = s.sig[p.target] if p.index is None else s.sig[p.target][list(p.index)]
+    x = x * p.gain if p.gain != 1.0 else x
     s.probed[p.name] = lowpass(s.probed[p.name], x, p.synapse, s.dt) if p.synapse else x.copy()
 
 

@@ -463,12 +463,13 @@ class Network(torch.nn.Module):
     def _plan_probes(self) -> None:
         """Filtered probes first, then the unfiltered ones (copied each step); columns gathered by tensor."""
         probes = sorted(self.graph.of_type(Probe), key=lambda p: not p.synapse)
-        at, decay = [], []
+        at, decay, gain = [], [], []
         self.probe_slices: dict[str, slice] = {}
         for p in probes:
             t, pos = self.store.pos(p.target, p.index)
             self.probe_slices[p.name.removeprefix("probe:")] = slice(len(at), len(at) + len(pos))
             at.extend((t, q) for q in pos)
+            gain.extend([p.gain] * len(pos))
             if p.synapse:
                 decay.extend([math.exp(-self.dt / p.synapse)] * len(pos))
         self.n_probe = len(at)
@@ -484,6 +485,7 @@ class Network(torch.nn.Module):
             i = j
         self.probe_decay = self.T(decay)
         self.probe_keep = self.T(1.0 - np.asarray(decay, float))
+        self.probe_gain = self.T(gain) if any(g != 1.0 for g in gain) else None  # a spiking layer's spikes in Hz
         self.probes = self.graph.of_type(Probe)
 
     # -- state -------------------------------------------------------------------------
@@ -635,6 +637,8 @@ class Network(torch.nn.Module):
             return P.clone()
         parts = [_take(S[t], cols) for t, cols in self.probe_parts]
         x = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+        if self.probe_gain is not None:
+            x = x * self.probe_gain
         f = self.n_filtered
         if f == self.n_probe:
             P.mul_(self.probe_decay).add_(x * self.probe_keep)
