@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from ... import seeds
 from ...ir import Connection, Graph, Probe, Sink, Source, frozen_array
-from ...ir.layers import Reshape
+from ...ir.layers import LayerNeuron, Reshape
 from ...kinds.layers.dense import Dense
 from ...ir.verify import verify
 from ...nef.projection import project
@@ -305,16 +305,19 @@ class Emulator(SimulatorBase):
 
     def _plan_probes(self, split: chips.Partition) -> None:
         ops = self.graph.by_name()
+        layers = {ops[n].output: ops[n] for n in split.layers if isinstance(ops[n], LayerNeuron)}
         self.chip_probes = []
         for name in split.chip_probes:
             p: Probe = ops[name]
-            ens, what = p.target.split(".")[0], p.what
-            g = self.groups[ens]
+            if p.target in layers:  # a chip layer's spikes: Hz times the probe's gain, over the layer's scale
+                g, what, gain = self.groups[layers[p.target].name], "spikes", p.gain / layers[p.target].scale
+            else:
+                g, what, gain = self.groups[p.target.split(".")[0]], p.what, 1.0
             idx = np.arange(g.offset, g.offset + g.n, dtype=INT)
             if p.index is not None:
                 idx = idx[list(p.index)]
             decay = math.exp(-self.dt / p.synapse) if p.synapse else 0.0
-            self.chip_probes.append((name.removeprefix("probe:"), what, idx, decay, np.zeros(idx.size)))
+            self.chip_probes.append((name.removeprefix("probe:"), what, idx, decay, np.zeros(idx.size), gain))
         self.probe_names = list(self.host.probe_names) + [p[0] for p in self.chip_probes]
 
     @property
@@ -328,7 +331,7 @@ class Emulator(SimulatorBase):
         for t in self.learned_tables.values():
             t["w"][:] = t["w0"]
         self._plan_learning(self._seed if seed is None else seed)
-        for *_, state in self.chip_probes:
+        for *_, state, _ in self.chip_probes:
             state[:] = 0.0
         self.fromchip = {name: np.zeros(d) for name, d in self.io["fromchip"]}
         self.host.reset(seed)
@@ -391,13 +394,13 @@ class Emulator(SimulatorBase):
     def probes(self) -> dict[str, np.ndarray]:
         """Every probe's value after the last step(), host and chip ones alike."""
         self._check_open()
-        chip = {name: state.copy() for name, _, _, _, state in self.chip_probes}
+        chip = {name: state.copy() for name, _, _, _, state, _ in self.chip_probes}
         return {**self.host.probes(), **chip}
 
     def _chip_probe_row(self) -> list[np.ndarray]:
         rows = []
-        for _, what, idx, decay, state in self.chip_probes:
-            x = self.sv[idx] / self.dt if what == "spikes" else self.v[idx] / self.vth_of[idx]
+        for _, what, idx, decay, state, gain in self.chip_probes:
+            x = self.sv[idx] * (gain / self.dt) if what == "spikes" else self.v[idx] / self.vth_of[idx]
             state *= decay
             state += (1 - decay) * x
             rows.append(state)

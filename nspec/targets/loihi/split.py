@@ -145,6 +145,7 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
         forced = {i for i in by_layer if f"{stack}.layer{i}" in on_host}
         refused = {i: r for i, ops in by_layer.items() for r in [next((x for x in map(chip_refusal, ops) if x), None)]
                    if r}
+        refused = {**probed_off_chip(graph, stack, by_layer), **refused}
         spiking = [i for i in sorted(by_layer) if any(isinstance(o, LayerNeuron) and o.neuron.spiking
                                                       for o in by_layer[i])]
         last = max(forced | set(refused) | set(spiking[:1]), default=-1)
@@ -191,6 +192,19 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
             o = by_layer[i][0]
             moved.append(OnHost(name=name, path=(o.path or name), what="layer", reason=reason, forced=i in forced))
     return chip_ops, moved
+
+
+def probed_off_chip(graph: Graph, stack: str, by_layer: dict[int, list[LayerOp]]) -> dict[int, str]:
+    """Layer -> why it runs on the host, for each layer with a probed signal the chip does not hold: on the
+    chip a layer is its neurons' spikes; its weighted sum and a layer without neurons live in synapse tables."""
+    probed = {p.target for p in graph.of_type(Probe)} - {stack}  # the stack's output: a readout
+    out = {}
+    for i, ops in by_layer.items():
+        hidden = next((o.output for o in ops if o.output in probed and not isinstance(o, LayerNeuron)), None)
+        if hidden is not None:
+            out[i] = (f"probe of '{hidden}': on the chip a layer holds only its neurons' spikes (its weighted sum, "
+                      "and a layer without neurons, live in synapse tables)")
+    return out
 
 
 def chip_stacks(graph: Graph, layers: tuple[str, ...] | list[str]) -> set[str]:
@@ -281,6 +295,8 @@ def partition(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int | Non
     on_chip_layers, stacks_on_chip = set(layers), chip_stacks(graph, layers)
     s = {k: [] for k in ("host", "host_to_chip", "chip_to_host", "chip_to_chip", "chip_probes", "learning")}
     learned_on_chip = {c.name for c in graph.of_type(Connection) if c.learned and c.from_ensemble and c.pre in chip}
+    ops = graph.by_name()
+    chip_layer_out = {ops[n].output for n in layers if isinstance(ops[n], LayerNeuron)}  # spikes, probed on chip
     for o in graph.ops:
         if (isinstance(o, Ensemble) and o.name in chip) or o.name in on_chip_layers:
             continue
@@ -297,6 +313,8 @@ def partition(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int | Non
             else:
                 s["host"].append(o.name)
         elif isinstance(o, Probe) and o.target.split(".")[0] in chip and o.target.endswith((".act", ".state", ".in")):
+            s["chip_probes"].append(o.name)
+        elif isinstance(o, Probe) and o.target in chip_layer_out:
             s["chip_probes"].append(o.name)
         elif isinstance(o, PES) and o.connection in learned_on_chip:
             s["learning"].append(o.name)
