@@ -201,6 +201,10 @@ def estimate_spec(ls, target: str | None = None) -> Estimate:
             est.peak(cells * F8, ("nodes", name, "function"), f"evaluating nodes.{name}.function")
     for name, stack in spec.layers.items():
         _layers(est, name, stack, facts.layer_shapes.get(name))
+        if name in facts.samples:  # the calibration keeps every layer's activations on its samples
+            values = facts.samples[name] * sum(math.prod(s) for s in facts.layer_shapes[name])
+            est.peak(2 * values * F8, ("layers", name, "scale_firing_rates"),
+                     f"calibrating layers.{name} on {facts.samples[name]} samples")
     batch = spec.targets.torch.batch if target == "torch" else 1
     if batch > 1:  # each copy has its own neuron, synapse and layer state
         units = sum(e.n_neurons * 4 for e in spec.ensembles.values()) + sum(

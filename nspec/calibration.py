@@ -28,6 +28,7 @@ from .ir import layers as L
 from .kinds.layers import forward
 from .kinds.neurons import NEURONS
 
+DEFAULT_RATE_DT = 0.4  # the percentile's rate times dt: 400 Hz at dt = 1 ms (docs/calibration.md)
 Curve = Callable[[L.LayerNeuron, np.ndarray], np.ndarray]  # (neuron op, u) -> the layer's output y
 
 
@@ -51,8 +52,9 @@ def scale_free(o: L.LayerNeuron) -> bool:
 
 
 def ideal(o: L.LayerNeuron, u: np.ndarray) -> np.ndarray:
-    """The model's output of a scale-free layer, G(u)."""
-    return model_curve(o)(u)
+    """The model's output of the layer, G(s u) / s with G its kind's curve before any chip snapping (for a
+    scale-free kind, G(u))."""
+    return model_curve(o)(o.scale * np.asarray(u, float)) / o.scale
 
 
 def chip_curve(dt: float, kind: str | None = None) -> Curve:
@@ -83,6 +85,10 @@ def calibrated_scales(ops: Sequence, samples: np.ndarray, percentile: float, rat
     """Neuron op name -> s = rate / (the percentile of the layer's positive activations on ``samples``).
 
     A layer silent on every sample gives a ValueError naming it (its scale cannot be read from the data)."""
+    for o in ops:
+        if isinstance(o, L.LayerNeuron) and not scale_free(o):
+            raise ValueError(f"layer {o.layer} has {o.neuron.kind} neurons, whose output depends on the scale; "
+                             "calibration is for relu-like neurons (relu, spiking_relu, loihi_spiking_relu)")
     _, currents = run_stack(ops, samples, ideal)
     scales = {}
     for o in ops:
@@ -96,4 +102,4 @@ def calibrated_scales(ops: Sequence, samples: np.ndarray, percentile: float, rat
     return scales
 
 
-__all__ = ["calibrated_scales", "chip_curve", "ideal", "model_curve", "run_stack", "scale_free", "stack_ops"]
+__all__ = ["DEFAULT_RATE_DT", "calibrated_scales", "chip_curve", "ideal", "model_curve", "run_stack", "scale_free", "stack_ops"]

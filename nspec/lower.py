@@ -316,7 +316,7 @@ class Lowering:
     def scaled(self, name: str, stack: m.LayerStack, ops: list) -> list:
         """The stack's ops with each neuron layer's scale: the stack's one number, its list (one per neuron
         layer, in order) or the scales calibrated from its data (nspec/calibration.py)."""
-        from .calibration import calibrated_scales, stack_ops
+        from .calibration import DEFAULT_RATE_DT, calibrated_scales, stack_ops
 
         sfr = stack.scale_firing_rates
         neurons = [o.name for o in ops if isinstance(o, ir_layers.LayerNeuron)]
@@ -328,7 +328,8 @@ class Lowering:
             c = sfr.calibrate
             samples = stack_samples(c, self.base, self.ls.root, self.facts.layer_shapes[name][0])
             try:
-                scales = calibrated_scales(stack_ops(ops, name), samples, c.percentile, c.rate)
+                rate = c.rate if c.rate is not None else DEFAULT_RATE_DT / self.spec.dt
+                scales = calibrated_scales(stack_ops(ops, name), samples, c.percentile, rate)
             except ValueError as e:
                 raise NSpecError([Diagnostic("NS304", f"layers.{name}: cannot calibrate from '{c.file}': {e}",
                                              self.ls.loc(("layers", name, "scale_firing_rates"), key=True))]) from None

@@ -100,7 +100,7 @@ def register(subparsers) -> None:
                    "compile time; docs/calibration.md)")
     i.add_argument("--calibrate-key", default="x", metavar="KEY", help="the samples' array in DATA.npz (default x)")
     i.add_argument("--calibrate-rate", type=number(), metavar="HZ",
-                   help="the rate the 99.9th percentile activation of each layer fires at (default 100)")
+                   help="the rate the 99.9th percentile activation of each layer fires at (default 0.4 / dt)")
     i.add_argument("--dt", type=number(), metavar="SECONDS", help="the new spec's dt (-o; default: the one an nspec "
                                                                 "NIR file records, else 0.001)")
     add_root(i)

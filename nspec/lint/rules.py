@@ -537,3 +537,4 @@ def chip_real_time(ctx: Context):
                    f"{cost['chip_time_per_step_us']:.4g} us, host I/O {cost['host_io']['time_per_step_us']:.4g} us), "
                    f"longer than dt = {cost['dt'] * 1e6:g} us", _targets_path(ctx),
                    "spread the work over more cores (smaller blocks), or run with a larger dt")
+from . import layer_rules  # noqa: E402,F401  (W115, the layer stacks' rules)

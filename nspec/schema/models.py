@@ -539,11 +539,11 @@ class SampleData(Base):
 
 class Calibration(SampleData):
     """Per-layer scale_firing_rates from data (docs/calibration.md): each neuron layer's scale puts the
-    ``percentile`` of its active units' activations on the data at ``rate`` Hz."""
+    ``percentile`` of its active units' activations on the data at ``rate`` Hz (default 0.4 / dt)."""
 
     percentile: Annotated[float, BeforeValidator(_number), Field(gt=0, le=100),
                           _schema("number", exclusiveMinimum=0, maximum=100)] = 99.9
-    rate: Positive = 100.0
+    rate: Positive | None = None  # Hz; None: 0.4 / dt (400 Hz at dt = 1 ms)
 
 
 class Calibrate(Base):
@@ -551,9 +551,11 @@ class Calibrate(Base):
 
 
 class LayerLint(Base):
-    """Per-stack settings for ``nspec lint``: samples of the stack's input for rules that need data (W115)."""
+    """Per-stack settings for ``nspec lint``: samples of the stack's input for rules that need data (W115),
+    else the calibration's; ``labels``: the key of their class labels in the same file (n integers)."""
 
     data: SampleData | None = None
+    labels: str | None = None
 
 
 # A number (every neuron layer), one number per neuron layer in stack order, or calibrated from data.

@@ -22,6 +22,11 @@ def check_stack_data(checker, name: str, stack: m.LayerStack, shapes: list[tuple
                     "with a neuron", path + ("scale_firing_rates",),
                     "one positive number per layer with a neuron, in stack order; or one number for all")
     if isinstance(sfr, m.Calibrate):
+        rate = sfr.calibrate.rate
+        if rate is not None and rate * checker.spec.dt >= 1.0:
+            checker.err("NS207", f"calibrate.rate {rate:g} Hz reaches 1/dt = {1 / checker.spec.dt:g} Hz, where the "
+                        "chip's spiking ReLU saturates", path + ("scale_firing_rates", "calibrate", "rate"),
+                        f"valid: below {1 / checker.spec.dt:g} Hz; the default is {0.4 / checker.spec.dt:g} Hz (0.4 / dt)")
         n = samples(checker, sfr.calibrate, shapes[0], path + ("scale_firing_rates", "calibrate"))
         if n is not None:
             checker.facts.samples[name] = n
