@@ -105,6 +105,11 @@ connections:
 probes:
   net: {of: net}
   e: {of: e, synapse: 0.02}
+  h0: {of: net.layer0}                                # hidden layers: a rate layer's output,
+  h1: {of: "net.layer1[0:6]", synapse: 0.01}          # a pool's (no neuron), filtered,
+  h2in: {of: net.layer2, kind: input}                 # a layer's weighted sum before its neuron,
+  h2: {of: net.layer2, kind: spikes, synapse: 0.005}  # a spiking layer's spikes (Hz)
+  h4: {of: net.layer4}
 """
 
 # A conv1d stack over a host sequence (length 12, 2 channels).
