@@ -202,8 +202,10 @@ def probed_off_chip(graph: Graph, stack: str, by_layer: dict[int, list[LayerOp]]
     for i, ops in by_layer.items():
         hidden = next((o.output for o in ops if o.output in probed and not isinstance(o, LayerNeuron)), None)
         if hidden is not None:
-            out[i] = (f"probe of '{hidden}': on the chip a layer holds only its neurons' spikes (its weighted sum, "
-                      "and a layer without neurons, live in synapse tables)")
+            what = ("the weighted sum before its neurons (kind: input)" if any(
+                isinstance(o, LayerNeuron) and o.input == hidden for o in ops) else "a layer without neurons")
+            out[i] = (f"a probe of {stack}.layer{i} reads {what}; on the chip a layer holds only its neurons' "
+                      "spikes, the rest lives in synapse tables")
     return out
 
 
