@@ -276,7 +276,7 @@ class Lowering:
         signal = neuron.input if p.kind == "input" and neuron is not None else out
         size = self.signals[signal].size
         return ir.Probe(name=f"probe:{name}", target=signal, size=size, index=self.index(p.of, size), synapse=tau,
-                        what=p.kind, sample_every=every, gain=neuron.scale if p.kind == "spikes" else 1.0, **kw)
+                        what=p.kind, sample_every=every, gain=neuron.scale if p.kind == "spikes" else None, **kw)
 
     # -- layer stacks ------------------------------------------------------------
     def layers(self) -> None:

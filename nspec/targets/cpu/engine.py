@@ -483,7 +483,7 @@ class Plan:
             self.probe_slices[p.name.removeprefix("probe:")] = slice(len(pos), len(pos) + len(at))
             pos.extend(at)
             decay.extend([math.exp(-self.dt / p.synapse) if p.synapse else 0.0] * len(at))
-            gain.extend([p.gain] * len(at))
+            gain.extend([1.0 if p.gain is None else p.gain] * len(at))
         self.probe_pos = np.asarray(pos, INT)
         self.probe_decay = np.asarray(decay, self.dtype)
         self.probe_gain = np.asarray(gain, self.dtype)

@@ -310,7 +310,8 @@ class Emulator(SimulatorBase):
         for name in split.chip_probes:
             p: Probe = ops[name]
             if p.target in layers:  # a chip layer's spikes: Hz times the probe's gain, over the layer's scale
-                g, what, gain = self.groups[layers[p.target].name], "spikes", p.gain / layers[p.target].scale
+                g, what = self.groups[layers[p.target].name], "spikes"
+                gain = (1.0 if p.gain is None else p.gain) / layers[p.target].scale
             else:
                 g, what, gain = self.groups[p.target.split(".")[0]], p.what, 1.0
             idx = np.arange(g.offset, g.offset + g.n, dtype=INT)

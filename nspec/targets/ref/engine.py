@@ -139,7 +139,7 @@ def pes(s: "Simulator", r: PES) -> None:
 def probe(s: "Simulator", p: Probe) -> None:
     """y <- c y + (1 - c) g x[index], or y = g x[index] with no synapse."""
     x = s.sig[p.target] if p.index is None else s.sig[p.target][list(p.index)]
-    x = x * p.gain if p.gain != 1.0 else x
+    x = x * p.gain if p.gain is not None else x
     s.probed[p.name] = lowpass(s.probed[p.name], x, p.synapse, s.dt) if p.synapse else x.copy()
 
 

@@ -469,7 +469,7 @@ class Network(torch.nn.Module):
             t, pos = self.store.pos(p.target, p.index)
             self.probe_slices[p.name.removeprefix("probe:")] = slice(len(at), len(at) + len(pos))
             at.extend((t, q) for q in pos)
-            gain.extend([p.gain] * len(pos))
+            gain.extend([1.0 if p.gain is None else p.gain] * len(pos))
             if p.synapse:
                 decay.extend([math.exp(-self.dt / p.synapse)] * len(pos))
         self.n_probe = len(at)
