@@ -22,8 +22,8 @@ from ..diagnostics import Collector, did_you_mean, one_of
 from . import models as m
 from .errors import dotted
 from ..kinds.layers import LAYERS, ShapeError
-from .stack_data import check_stack_data
-from .layers import expected_weights, file_key, from_file, layer_neuron
+from .stack_data import check_layer_probe, check_stack_data, resolve_layer
+from .layers import expected_weights, file_key, from_file
 from .loader import Loaded
 
 SOURCES = ("inputs", "sensors", "ensembles", "nodes", "layers")
@@ -292,7 +292,7 @@ class Checker:
             self.err("NS201", f"'{name}' is not defined", path, did_you_mean(name, valid), one_of(valid))
             return None
         if m.layer_of(text) is not None:
-            return self.resolve_layer(text, name, path, layers_ok)
+            return resolve_layer(self, text, name, path, layers_ok)
         neurons = m.is_neurons(text)
         if neurons and (kind != "ensembles" or not neurons_ok):
             self.err("NS245", f"'{name}.neurons' cannot be {role} here" if kind == "ensembles" else
@@ -313,28 +313,6 @@ class Checker:
         picked = index_length(index, size)
         if picked is None:
             self.err("NS203", f"index [{text.split('[', 1)[1]} is out of range for '{name}' of size {size}", path)
-            return None
-        return name, picked
-
-    def resolve_layer(self, text: str, name: str, path: tuple, layers_ok: bool):
-        """(stack, selected positions) of ``stack.layerN[index]``, the output of layer N (probes only)."""
-        i, stack = m.layer_of(text), self.spec.layers.get(name)
-        if stack is None or not layers_ok:
-            self.err("NS245", f"'{text}' cannot be used here" if stack is not None else
-                     f"'{name}' is not a layer stack, so it has no '.layer{i}'", path,
-                     "'stack.layerN' names the output of layer N of a stack in a probe's 'of'")
-            return None
-        if name not in self.facts.layer_shapes:
-            return None  # its own definition already failed
-        if i >= len(stack.stack):
-            self.err("NS203", f"'{name}' has layers 0 to {len(stack.stack) - 1}, not layer {i}", path)
-            return None
-        size = math.prod(self.facts.layer_shapes[name][i + 1])
-        _, index = m.parse_ref(text)
-        picked = index_length(index, size)
-        if picked is None:
-            self.err("NS203", f"index [{text.split('[', 1)[1]} is out of range for '{name}.layer{i}' of size {size}",
-                     path)
             return None
         return name, picked
 
@@ -633,7 +611,7 @@ class Checker:
             role = "a source" if kind in SOURCES else "a destination"
             hit = self.resolve(probe.of, path, everything, role, neurons_ok=True, layers_ok=True)
             if hit and m.layer_of(probe.of) is not None:
-                self.check_layer_probe(name, probe)
+                check_layer_probe(self, name, probe)
             elif hit and m.is_neurons(probe.of) and probe.kind == "input":
                 self.err("NS249", "'input' probes read an ensemble's decoded input, not its neurons",
                          ("probes", name, "kind"), "valid for '.neurons': output (the activities), spikes, "
@@ -641,17 +619,6 @@ class Checker:
             elif hit and probe.kind in ("spikes", "voltage") and kind != "ensembles":
                 self.err("NS209", f"'{probe.kind}' probes need an ensemble, '{target}' is in {kind}",
                          ("probes", name, "kind"))
-
-    def check_layer_probe(self, name: str, probe: m.Probe) -> None:
-        """A hidden layer's probe: output, input (before its neuron), spikes of a spiking layer; no voltage."""
-        target, _ = m.parse_ref(probe.of)
-        stack = self.spec.layers[target]
-        neuron = layer_neuron(stack, stack.stack[m.layer_of(probe.of)])
-        spiking = neuron is not None and NEURONS[neuron.type].spiking
-        if probe.kind == "voltage" or (probe.kind == "spikes" and not spiking):
-            self.err("NS209", f"'{probe.kind}' probes of a layer need a spiking neuron layer; '{probe.of}' has "
-                     + (f"{neuron.type} neurons" if neuron is not None else "no neuron"), ("probes", name, "kind"),
-                     "valid for a layer: output, input" + (", spikes" if spiking else ""))
 
     def check_synapses(self) -> None:
         """A connection's synapse has a finite discretisation at dt; probes and PES pre-synapses

@@ -1,6 +1,6 @@
 """Checks of what a layer stack reads besides its weights: the samples its scale is calibrated from
-(``scale_firing_rates: {calibrate: ...}``) or its lint rules read (``lint: {data: ...}``), and a per-layer
-list of scales. Each problem is a diagnostic at the spec line; the samples are read here once (within the
+(``scale_firing_rates: {calibrate: ...}``) or its lint rules read (``lint: {data: ...}``), a per-layer
+list of scales; and references to its hidden layers (``net.layer1``, in probes). Each problem is a diagnostic at the spec line; the samples are read here once (within the
 files' size limit) and their count is kept for the memory budget (nspec/budget.py)."""
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import files
 from . import models as m
+from ..kinds.neurons import NEURONS
 from .layers import layer_neuron
 
 
@@ -49,3 +50,40 @@ def samples(checker, data: m.SampleData, shape: tuple, path: tuple) -> int | Non
         checker.err("NS218", f"'{data.key}' in '{data.file}' holds NaN or inf", path + ("key",))
         return None
     return int(len(a))
+
+
+def resolve_layer(checker, text: str, name: str, path: tuple, layers_ok: bool):
+    """(stack, selected positions) of ``stack.layerN[index]``, the output of layer N (probes only)."""
+    from .check import index_length
+
+    i, stack = m.layer_of(text), checker.spec.layers.get(name)
+    if stack is None or not layers_ok:
+        checker.err("NS245", f"'{text}' cannot be used here" if stack is not None else
+                    f"'{name}' is not a layer stack, so it has no '.layer{i}'", path,
+                    "'stack.layerN' names the output of layer N of a stack in a probe's 'of'")
+        return None
+    if name not in checker.facts.layer_shapes:
+        return None  # its own definition already failed
+    if i >= len(stack.stack):
+        checker.err("NS203", f"'{name}' has layers 0 to {len(stack.stack) - 1}, not layer {i}", path)
+        return None
+    size = math.prod(checker.facts.layer_shapes[name][i + 1])
+    _, index = m.parse_ref(text)
+    picked = index_length(index, size)
+    if picked is None:
+        checker.err("NS203", f"index [{text.split('[', 1)[1]} is out of range for '{name}.layer{i}' of size {size}",
+                    path)
+        return None
+    return name, picked
+
+
+def check_layer_probe(checker, name: str, probe: m.Probe) -> None:
+    """A hidden layer's probe: output, input (before its neuron), spikes of a spiking layer; no voltage."""
+    target, _ = m.parse_ref(probe.of)
+    stack = checker.spec.layers[target]
+    neuron = layer_neuron(stack, stack.stack[m.layer_of(probe.of)])
+    spiking = neuron is not None and NEURONS[neuron.type].spiking
+    if probe.kind == "voltage" or (probe.kind == "spikes" and not spiking):
+        checker.err("NS209", f"'{probe.kind}' probes of a layer need a spiking neuron layer; '{probe.of}' has "
+                    + (f"{neuron.type} neurons" if neuron is not None else "no neuron"), ("probes", name, "kind"),
+                    "valid for a layer: output, input" + (", spikes" if spiking else ""))
