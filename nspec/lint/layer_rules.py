@@ -49,9 +49,7 @@ def _samples(ctx: Context, name: str, data, labels):
     y = None
     if labels is not None:
         y = read_file(lambda f: files.read_array(f, labels), data.file, ctx.ls.base_dir, ctx.ls.root, "NS304")
-        y = np.asarray(y).reshape(-1)
-        if len(y) != len(x):
-            y = None  # reported in the finding's notes
+        y = np.asarray(y).reshape(-1)  # its length the checks confirmed
     return x, y
 
 

@@ -31,8 +31,19 @@ def check_stack_data(checker, name: str, stack: m.LayerStack, shapes: list[tuple
         n = samples(checker, sfr.calibrate, shapes[0], path + ("scale_firing_rates", "calibrate"))
         if n is not None:
             checker.facts.samples[name] = n
-    if stack.lint is not None and stack.lint.data is not None:
-        samples(checker, stack.lint.data, shapes[0], path + ("lint", "data"))
+    lint = stack.lint
+    n = samples(checker, lint.data, shapes[0], path + ("lint", "data")) if lint and lint.data else \
+        checker.facts.samples.get(name)
+    if lint is not None and lint.labels is not None:
+        data = lint.data or (sfr.calibrate if isinstance(sfr, m.Calibrate) else None)
+        if data is None:
+            checker.err("NS212", "lint.labels names labels of samples, and the stack names none",
+                        path + ("lint", "labels"), "add lint: {data: {file: DATA.npz, key: x}}, or calibrate")
+        elif n is not None:
+            y = checker.read(lambda f: files.read_array(f, lint.labels), data.file, path + ("lint", "labels"))
+            if y is not None and (y.ndim != 1 or len(y) != n):
+                checker.err("NS210", f"'{lint.labels}' in '{data.file}' has shape {list(y.shape)}; the labels of "
+                            f"{n} samples are ({n},)", path + ("lint", "labels"))
 
 
 def samples(checker, data: m.SampleData, shape: tuple, path: tuple) -> int | None:

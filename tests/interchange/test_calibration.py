@@ -128,7 +128,8 @@ def test_w115_predicts_the_loss_of_a_uniform_scale_within_25_percent(tmp_path, d
 
 def test_w115_is_quiet_on_the_calibrated_stack(tmp_path, digits):
     spec = imported(tmp_path, "--neuron", "loihi_spiking_relu", "--calibrate", str(tmp_path / "digits.npz"))
-    spec.write_text(spec.read_text().replace("    stack:\n", "    lint: {labels: test_y}\n    stack:\n"))
+    spec.write_text(spec.read_text().replace("    stack:\n", "    lint: {data: {file: digits.npz, key: test_x}, "
+                                             "labels: test_y}\n    stack:\n"))
     assert [d.code for d in lint_spec(nspec.load(spec), Settings())] == []
 
 
@@ -183,6 +184,16 @@ def test_calibration_problems_are_located(tmp_path, digits):
     with pytest.raises(NSpecError) as e:
         nspec.load(spec)
     assert e.value.codes == ["NS125"]
+
+
+def test_lint_labels_must_fit_the_samples(tmp_path):
+    spec = _lint_spec(tmp_path, "400")
+    text = spec.read_text()
+    for bad in (text.replace("labels: test_y", "labels: x"), text.replace("key: test_x", "key: x")):
+        spec.write_text(bad)  # labels of another shape; 397 labels for 500 samples
+        with pytest.raises(NSpecError) as e:
+            nspec.load(spec)
+        assert e.value.codes == ["NS210"]
 
 
 def test_calibration_refuses_neurons_whose_output_depends_on_the_scale(tmp_path):
