@@ -93,3 +93,16 @@ def test_a_hidden_layer_is_no_connection_end(tmp_path):
     with pytest.raises(NSpecError) as e:
         nspec.loads(text, path=str(tmp_path / "s.yaml"))
     assert e.value.codes == ["NS245"]
+
+
+@pytest.mark.parametrize("target", ["cpu", "loihi"])
+def test_a_saved_artifact_reruns_its_hidden_probes_bit_identically(tmp_path, target):
+    from nspec.artifact import open_artifact
+
+    art = nspec.compile(nspec.loads(SPEC, path=str(tmp_path / "s.yaml")), target)
+    first = art.simulator().run(0.2, {"frame": FRAME})
+    art.save(tmp_path / "art")
+    again = open_artifact(tmp_path / "art").simulator().run(0.2, {"frame": FRAME})
+    assert first["h2"].max() > 0
+    for k in first:
+        np.testing.assert_array_equal(again[k], first[k])
