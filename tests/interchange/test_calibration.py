@@ -196,6 +196,18 @@ def test_lint_labels_must_fit_the_samples(tmp_path):
         assert e.value.codes == ["NS210"]
 
 
+def test_the_calibration_counts_in_the_memory_budget(tmp_path):
+    from nspec import budget
+
+    spec = imported(tmp_path, "--neuron", "loihi_spiking_relu", "--calibrate", str(tmp_path / "digits.npz"))
+    ls = nspec.load(spec)
+    est = budget.estimate_spec(ls)
+    part = next(b for b, path, _ in est.transient if path == ("layers", "net", "scale_firing_rates"))
+    assert part == 2 * 500 * (64 + 512 + 128 + 256 + 256 + 64 + 10) * 8  # samples x every layer's values, twice
+    (found,) = budget.check_spec(ls, budget.Budget(memory=budget.BASE_BYTES + part // 2))
+    assert found.code == "NS405" and found.path == "layers.net.scale_firing_rates"
+
+
 def test_calibration_refuses_neurons_whose_output_depends_on_the_scale(tmp_path):
     spec = imported(tmp_path, "--neuron", "lif", "--calibrate", str(tmp_path / "digits.npz"))
     with pytest.raises(NSpecError) as e:
