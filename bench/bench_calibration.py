@@ -40,8 +40,7 @@ def main() -> int:
     flat = x.reshape(len(x), -1).astype(float)
     print(f"PyTorch: {d['torch_accuracy']:.3f} on {len(x)} test images")
     print(f"{'setting':<22} {'saturated at 1/dt':<22} curve  torch50 torch100 torch200 loihi100")
-    settings = [("uniform 100", ["--scale-firing-rates", "100"]), ("uniform 400", ["--scale-firing-rates", "400"]),
-                ("uniform 1000", ["--scale-firing-rates", "1000"])]
+    settings = [(f"uniform {s}", ["--scale-firing-rates", str(s)]) for s in (100, 200, 400, 1000)]
     settings += [(f"calibrated {r}", ["--calibrate", "CAL", "--calibrate-rate", str(r)]) for r in (100, 200, 400, 600)]
     with tempfile.TemporaryDirectory() as tmp:
         for label, extra in settings:
