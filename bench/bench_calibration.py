@@ -1,8 +1,8 @@
 """The digits CNN of tests/data (a plain-ReLU PyTorch net, ONNX) at uniform scales and calibrated, on Loihi's
 spiking ReLU: why accuracy drops, and what calibration gives (the numbers of docs/calibration.md).
 
-    PYTHONPATH=. python bench/bench_calibration.py            # about 3 minutes on 2 cores
-    PYTHONPATH=. python bench/bench_calibration.py --quick    # torch target only, about 40 s
+    PYTHONPATH=. python bench/bench_calibration.py            # about 8 minutes on 2 shared cores
+    PYTHONPATH=. python bench/bench_calibration.py --quick    # torch target only
 
 Per setting: the share of each neuron layer's active units (the model's activations on the test images)
 that saturate at 1/dt; the accuracy through the chip's rate curve (no spikes: the long-presentation
