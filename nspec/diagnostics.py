@@ -149,6 +149,7 @@ CODES: dict[str, str] = {
     "NS464": "import destination conflict",
     "NS465": "part of the spec cannot be expressed in NIR",
     "NS466": "NIR mapping approximates the spec",
+    "NS467": "NIR dialect assumed on import (note)",
     "NS485": "compiled torch step cache cannot be used",
     # NS5xx: robots
     "NS500": "MJCF problem",

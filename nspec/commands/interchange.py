@@ -8,17 +8,22 @@ from pathlib import Path
 from ..cli import add_root, number
 from ..diagnostics import UsageError
 
+DIALECT_NAMES = ("nspec", "nir", "snntorch", "norse")  # nspec.interchange.nir_dialects.DIALECTS, kept light here
 IMPORTERS = {".onnx": "onnx", ".keras": "keras", ".nir": "nir", ".h5": "nir", ".hdf5": "nir"}
 
 
-def read_stack(path: str):
-    """The ImportedStack of a model file, by its suffix."""
+def read_stack(path: str, dialect: str | None = None, dt: float | None = None):
+    """The ImportedStack of a model file, by its suffix (NIR: in ``dialect``, for a spec of step ``dt``)."""
     import importlib
 
     kind = IMPORTERS.get(Path(path).suffix.lower())
     if kind is None:
         raise UsageError(f"{path}: nspec imports {', '.join(sorted(IMPORTERS))} files")
+    if dialect is not None and kind != "nir":
+        raise UsageError(f"{path}: --dialect is for NIR files")
     module = importlib.import_module(f"nspec.interchange.{kind}_import")
+    if kind == "nir":
+        return module.import_nir(path, dialect=dialect, run_dt=dt)
     return getattr(module, f"import_{kind}")(path)
 
 
@@ -28,7 +33,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     if (args.output is None) == (args.into is None):
         raise UsageError("give either -o SPEC (a new spec) or --into SPEC (add the stack to a spec)")
     neuron = {"type": args.neuron}
-    imp = read_stack(args.model)
+    imp = read_stack(args.model, args.dialect, args.dt)
     if args.dt is not None:
         imp.dt = args.dt
     if imp.warnings:
@@ -52,7 +57,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from ..interchange.nir_export import export_nir
     import sys
 
-    out, warnings = export_nir(args.spec, args.output, root=args.root)
+    out, warnings = export_nir(args.spec, args.output, root=args.root, reader=args.reader)
     if warnings:
         print(render_text(warnings, {}, color=sys.stderr.isatty()), file=sys.stderr)
     print(f"wrote {out}")
@@ -78,6 +83,8 @@ def register(subparsers) -> None:
                    help="the stack's scale_firing_rates (default 1)")
     i.add_argument("--dt", type=number(), metavar="SECONDS", help="the new spec's dt (-o; default: the one an nspec "
                                                                 "NIR file records, else 0.001)")
+    i.add_argument("--dialect", choices=DIALECT_NAMES, help="read a NIR file in this writer's conventions (default: "
+                                                            "recognised from the file, and said in a note)")
     add_root(i)
     i.set_defaults(func=cmd_import)
 
@@ -88,5 +95,8 @@ def register(subparsers) -> None:
     e.add_argument("spec", metavar="SPEC")
     e.add_argument("--format", choices=("nir",), default="nir")
     e.add_argument("-o", "--output", required=True, metavar="FILE.nir")
+    e.add_argument("--for", dest="reader", choices=DIALECT_NAMES[1:], default="nir",
+                   help="write what this reader reads (default nir: NIR as specified; snntorch, norse: their "
+                        "conventions, NS465 for what they cannot read)")
     add_root(e)
     e.set_defaults(func=cmd_export)

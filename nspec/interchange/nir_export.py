@@ -301,13 +301,14 @@ class Exporter:
         self.leaving.append((signal, name))
 
 
-def build_graph(ls):
-    """(NIR graph, warnings) for a loaded spec, from the cpu pipeline's built IR."""
+def build_graph(ls, reader: str = "nir"):
+    """(NIR graph, warnings) for a loaded spec, from the cpu pipeline's built IR, as ``reader`` reads NIR."""
     from ..artifact import compile_spec
+    from .nir_readers import for_reader
 
     ex = Exporter(compile_spec(ls, "cpu").graph)
-    graph = ex.build()
-    return _drop_aliases(ex.nir, graph), ex.warnings
+    graph = _drop_aliases(ex.nir, ex.build())
+    return for_reader(ex.nir, graph, reader, ex.warnings), ex.warnings
 
 
 def _drop_aliases(nir, graph):
@@ -321,13 +322,14 @@ def _drop_aliases(nir, graph):
     return nir.NIRGraph(nodes=graph.nodes, edges=edges, metadata=graph.metadata)
 
 
-def export_nir(spec: str, output: str, root=None) -> tuple[Path, list[Diagnostic]]:
-    """Write ``spec``'s network to ``output`` as NIR (HDF5, the nir package's writer); (path, warnings)."""
+def export_nir(spec: str, output: str, root=None, reader: str = "nir") -> tuple[Path, list[Diagnostic]]:
+    """Write ``spec``'s network to ``output`` as NIR (HDF5, the nir package's writer) for ``reader``
+    (nir_readers); (path, warnings)."""
     from ..schema import load
 
     nir = need("nir")
     ls = load(spec, root=root)
-    graph, warnings = build_graph(ls)
+    graph, warnings = build_graph(ls, reader)
     outputs.refuse_inputs(output, [spec])
     buf = io.BytesIO()
     nir.write(buf, graph)

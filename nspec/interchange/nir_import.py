@@ -35,13 +35,12 @@ from collections import Counter
 import numpy as np
 
 from .. import files
-from ..diagnostics import Diagnostic, Severity
-from ..ir.layers import conv_pads
 from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
+from .nir_dialects import detect, note
+from .nir_nodes import CONVERTERS, NO_PLACE, Walk
 from .stack import ImportedStack
 
 MAX_OBJECTS = 100_000
-NEURON_NODES = ("IF", "LIF")
 
 
 def _check_hdf5(data: bytes, path: str) -> None:
@@ -137,156 +136,42 @@ def chain(graph, path: str) -> list[tuple[str, object]]:
     return order
 
 
-def _uniform(a, what: str, name: str, path: str) -> float:
-    a = np.asarray(a, dtype=float).reshape(-1)
-    if a.size == 0 or not np.allclose(a, a[0], rtol=1e-9, atol=0) or not np.all(np.isfinite(a)):
-        raise problem("NS462", f"node '{name}' of '{path}' has {what} that differ between neurons; an nspec "
-                      "layer's neurons share their parameters")
-    return float(a[0])
-
-
-def _pads(name, node, shape, k, s, path) -> str:
-    p = node.padding
-    if isinstance(p, (str, bytes)):
-        p = p.decode() if isinstance(p, bytes) else p
-        if p in ("valid", "same"):
-            return p
-    pads = [int(x) for x in np.atleast_1d(p)]
-    if not any(pads):
-        return "valid"
-    same = [conv_pads(shape[1 + d], k[d], s[d], "same") for d in range(len(k))]
-    if all(b == a == pads[d] for d, (_, b, a) in enumerate(same)):
-        return "same"
-    raise problem("NS462", f"node '{name}' of '{path}' pads by {pads}; nspec pads none (valid) or as "
-                  f"TensorFlow's same rule ({[b for _, b, _ in same]} before, {[a for _, _, a in same]} after)")
-
-
-def import_nir(path: str) -> ImportedStack:
-    nir = need("nir")
+def import_nir(path: str, dialect: str | None = None, run_dt: float | None = None) -> ImportedStack:
+    """The chain of a NIR file as a layer stack; ``dialect`` forces the file's conventions (nir_dialects),
+    ``run_dt`` is the spec's dt when the command gives one (else the file's)."""
     graph = read_graph(path)
     order = chain(graph, path)
-    gm = _meta(graph)
+    d, dt, why = detect(graph, _meta(graph), dialect)
     shape = tuple(int(x) for x in np.asarray(order[0][1].input_type["input"]).reshape(-1))
     if not 1 <= len(shape) <= 3 or min(shape) < 1:
         raise problem("NS463", f"the Input of '{path}' has shape {list(shape)}; nspec needs (C, H, W), (C, L) or (N,)")
     imp = ImportedStack(source=str(path), input_shape=(*shape[1:], shape[0]) if len(shape) > 1 else shape,
-                        layout="channels_first", dt=float(gm["nspec_dt"]) if "nspec_dt" in gm else None)
-    factor = 1.0  # folded into the next weighted layer: the scale of the spiking layer before it, Scale, SumPool
-    last = None  # the weighted layer a neuron node may follow
-    neurons, scales, warnings = [], [], []
-    prev = None
+                        layout="channels_first", dt=run_dt or dt)
+    w = Walk(imp=imp, path=str(path), dialect=d, dt=dt, shape=shape)
     for name, node in order[1:-1]:
         kind = type(node).__name__
-        if isinstance(node, (nir.Affine, nir.Linear)):
-            w = np.asarray(node.weight, float) * factor
-            if w.ndim != 2 or len(shape) != 1 or w.shape[1] != shape[0]:
-                raise problem("NS462", f"node '{name}' of '{path}' ({kind}, weight {list(w.shape)}) does not take "
-                              f"its input of shape {list(shape)}", "a dense layer takes a flat input: Flatten first")
-            bias = np.asarray(node.bias, float) if isinstance(node, nir.Affine) else None
-            last = imp.add({"type": "dense", "units": int(w.shape[0]), "neuron": None}, w, bias)
-            shape, factor = (w.shape[0],), 1.0
-        elif isinstance(node, (nir.Conv2d, nir.Conv1d)):
-            w = np.asarray(node.weight, float) * factor
-            nd = w.ndim - 2
-            if len(shape) != nd + 1 or w.shape[1] != shape[0]:
-                raise problem("NS462", f"node '{name}' of '{path}' ({kind}, weight {list(w.shape)}) does not take "
-                              f"its input of shape {list(shape)}")
-            if np.any(np.asarray(node.dilation) != 1) or int(node.groups) != 1:
-                raise problem("NS462", f"node '{name}' of '{path}' is dilated or grouped; nspec's convolutions "
-                              "are neither")
-            k = list(w.shape[2:])
-            s = [int(x) for x in np.broadcast_to(np.asarray(node.stride), (nd,))]
-            padding = _pads(name, node, shape, k, s, path)
-            entry = {"type": "conv2d" if nd == 2 else "conv1d", "filters": int(w.shape[0]),
-                     "kernel": (k[0] if len(set(k)) == 1 else k) if nd == 2 else k[0]}
-            if any(x != 1 for x in s):
-                entry["strides"] = (s[0] if len(set(s)) == 1 else s) if nd == 2 else s[0]
-            if padding == "same":
-                entry["padding"] = "same"
-            entry["neuron"] = None
-            bias = np.asarray(node.bias, float).reshape(-1)
-            if _meta(node).get("nspec_bias") == 0 and not np.any(bias):
-                bias = None
-            last = imp.add(entry, w, bias)
-            out = [conv_pads(shape[1 + d], k[d], s[d], padding)[0] for d in range(nd)]
-            shape, factor = (int(w.shape[0]), *out), 1.0
-        elif isinstance(node, (nir.AvgPool2d, nir.SumPool2d)):
-            k = [int(x) for x in np.broadcast_to(np.asarray(node.kernel_size), (2,))]
-            s = [int(x) for x in np.broadcast_to(np.asarray(node.stride), (2,))]
-            if np.any(np.asarray(node.padding) != 0) or len(shape) != 3:
-                raise problem("NS462", f"node '{name}' of '{path}' pads, or pools what is not an image; "
-                              "nspec's avg_pool2d pools (C, H, W) images without padding")
-            imp.add({"type": "avg_pool2d", "pool": k[0] if k[0] == k[1] else k,
-                     "strides": s[0] if s[0] == s[1] else s})
-            if isinstance(node, nir.SumPool2d):
-                factor *= k[0] * k[1]
-            shape, last = (shape[0], (shape[1] - k[0]) // s[0] + 1, (shape[2] - k[1]) // s[1] + 1), None
-        elif isinstance(node, nir.Flatten):
-            imp.add({"type": "flatten"})
-            shape, last = (math.prod(shape),), None
-        elif isinstance(node, nir.Scale):
-            k = _uniform(node.scale, "scale factors", name, path)
-            after_neuron = prev is not None and type(prev).__name__ in NEURON_NODES
-            # right after a neuron of scale s, Scale(1 / s) is nspec's own output convention: y = spikes / s
-            factor = 1.0 if after_neuron and math.isclose(k * factor, 1.0, rel_tol=1e-12) else factor * k
-        elif kind in NEURON_NODES:
-            if last is None or imp.layers[last].get("neuron", 0) is not None:
-                raise problem("NS462", f"node '{name}' of '{path}' ({kind}) does not follow a layer with weights; "
-                              "nspec puts a layer's neurons right after its weights")
-            neuron, s = _neuron(node, name, path, warnings)
-            neurons.append((last, neuron))
-            scales.append(s)
-            imp.layers[last]["neuron"] = neuron
-            factor, last = s, None
-        else:
+        if kind not in CONVERTERS:
             raise problem("NS461", f"node '{name}' of '{path}' is a {kind}, which nspec does not import into a "
-                          "layer stack", "supported: Affine, Linear, Conv1d, Conv2d, AvgPool2d, SumPool2d, Flatten, "
-                          "Scale, IF, LIF (a layer stack has no synapses: LI, CubaLIF and Delay have no place in it)")
-        prev = node
-    if factor != 1.0:
-        raise problem("NS462", f"'{path}' ends in a spiking layer or a scale; an nspec stack ends with a "
-                      "layer's output", "end the graph with an Affine or Linear readout")
-    if len(set(scales)) > 1:
-        raise problem("NS462", f"the spiking layers of '{path}' have different scales r / v_threshold "
-                      f"({', '.join(f'{x:g}' for x in sorted(set(scales)))}); an nspec stack has one "
-                      "scale_firing_rates")
-    if not imp.layers:
-        raise problem("NS463", f"'{path}' has no layers")
-    if neurons:
-        common = Counter(repr(n) for _, n in neurons).most_common(1)[0][0]
-        imp.neuron = next(n for _, n in neurons if repr(n) == common)
-        for i, n in neurons:
-            if repr(n) == common:
-                del imp.layers[i]["neuron"]
-        imp.scale_firing_rates = scales[0]
-    imp.warnings = warnings
+                          f"layer stack: {NO_PLACE.get(kind, 'nspec has no such node')}",
+                          "supported: " + ", ".join(CONVERTERS))
+        CONVERTERS[kind](w, name, node)
+    _finish(w)
+    imp.warnings = [note(path, d, dt, why, run_dt, w.spike_weights > 0), *w.warnings]
     return imp
 
 
-def _neuron(node, name: str, path: str, warnings: list) -> tuple[dict, float]:
-    """(the spec's neuron, its scale s) for an IF or LIF node."""
-    kind = type(node).__name__
-    meta = _meta(node)
-    vth = _uniform(node.v_threshold, "thresholds", name, path)
-    r = _uniform(node.r, "resistances r", name, path)
-    if vth <= 0 or r <= 0 or np.any(np.asarray(node.v_reset) != 0):
-        raise problem("NS462", f"node '{name}' of '{path}' ({kind}) has threshold {vth:g}, r {r:g} and a reset "
-                      "other than 0; nspec's neurons need positive ones and reset to 0")
-    if kind == "LIF" and np.any(np.asarray(node.v_leak) != 0):
-        raise problem("NS462", f"node '{name}' of '{path}' leaks toward v_leak != 0; nspec's lif leaks toward 0",
-                      "fold v_leak into the bias of the layer before it")
-    s = r / vth
-    if "nspec_neuron" in meta:
-        neuron = {"type": str(meta["nspec_neuron"])}
-        neuron.update({k[len("nspec_"):]: float(v) for k, v in meta.items()
-                       if k.startswith("nspec_") and k not in ("nspec_neuron", "nspec_stack", "nspec_layer",
-                                                               "nspec_scale", "nspec_bias", "nspec_ensemble")})
-        return neuron, float(meta.get("nspec_scale", s))
-    if kind == "IF":
-        warnings.append(Diagnostic("NS466", f"IF node '{name}' becomes loihi_spiking_relu neurons: reset to 0 as "
-                                   "NIR's IF, but the voltage held at 0 or above", severity=Severity.WARNING))
-        return {"type": "loihi_spiking_relu"}, s
-    tau = _uniform(node.tau, "time constants", name, path)
-    warnings.append(Diagnostic("NS466", f"LIF node '{name}' becomes lif neurons with tau_ref 0 (NIR has no "
-                               "refractory period), integrated exactly over each step", severity=Severity.WARNING))
-    return {"type": "lif", "tau_rc": tau, "tau_ref": 0.0}, s
+def _finish(w: Walk) -> None:
+    """The stack's neuron (its layers' most common) and scale (its first spiking layer's)."""
+    imp, path = w.imp, w.path
+    if w.factor != 1.0 or w.spikes:
+        raise problem("NS462", f"'{path}' ends in a spiking layer or a scale; an nspec stack ends with a "
+                      "layer's output", "end the graph with an Affine or Linear readout")
+    if not imp.layers:
+        raise problem("NS463", f"'{path}' has no layers")
+    if w.neurons:
+        common = Counter(repr(n) for _, n in w.neurons).most_common(1)[0][0]
+        imp.neuron = next(n for _, n in w.neurons if repr(n) == common)
+        for i, n in w.neurons:
+            if repr(n) == common:
+                del imp.layers[i]["neuron"]
+        imp.scale_firing_rates = w.scales[0]
