@@ -42,13 +42,19 @@ def cmd_import(args: argparse.Namespace) -> int:
         from ..diagnostics import render_text
 
         print(render_text(imp.warnings, {}, color=sys.stderr.isatty()), file=sys.stderr)
-    if args.into:
+    if hasattr(imp, "low"):  # a whole graph (NIR): a spec of its own
+        if args.into:
+            raise UsageError(f"{args.model} is a graph, not one chain of layers: import it with -o SPEC")
+        spec, weights = imp.write(args.output, neuron)
+    elif args.into:
         spec, weights = add_to_spec(imp, args.into, args.layers, neuron, args.scale_firing_rates,
                                     input_ref=args.input, weights=args.weights, root=args.root)
     else:
         spec, weights = write_spec(imp, args.output, args.layers, neuron, args.scale_firing_rates,
                                    weights=args.weights)
-    print(f"wrote {spec} (layers.{args.layers}: {len(imp.layers)} layers) and {weights}")
+    what = (f"{len(imp.low.stacks)} layer stacks" if hasattr(imp, "low")
+            else f"layers.{args.layers}: {len(imp.layers)} layers")
+    print(f"wrote {spec} ({what}) and {weights}")
     return 0
 
 

@@ -18,8 +18,10 @@ LIF             lif with tau_rc = tau, s = r / v_threshold, v_leak 0, reset 0,
 ==============  ===================================================================
 
 A node nspec wrote carries ``nspec_neuron`` (and its parameters) in its metadata, which
-is taken over; the graph's ``nspec_dt`` sets the spec's dt (else 1 ms). Any other node
-type, or a graph that is not one chain, is an error naming the node (NS461, NS463).
+is taken over. The file's writer (its dialect: nir_dialects) gives dt and the factor of
+the weights after spiking nodes, said in one note (NS467). A graph that is not one chain
+of these nodes (branches, sums, recurrence, LI and CubaLIF synapses) is a whole spec
+(nir_graph); a node nspec cannot run is an error naming it and why (NS461).
 
 The file is HDF5, read from bytes under a size cap; before the nir package parses it,
 every object is walked: external links, external or virtual storage, non-numeric data
@@ -30,14 +32,13 @@ from __future__ import annotations
 
 import io
 import math
-from collections import Counter
 
 import numpy as np
 
 from .. import files
 from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
 from .nir_dialects import detect, note
-from .nir_nodes import CONVERTERS, NO_PLACE, Walk
+from .nir_nodes import CONVERTERS, Walk, settle
 from .stack import ImportedStack
 
 MAX_OBJECTS = 100_000
@@ -100,8 +101,8 @@ def _meta(node) -> dict:
     return out
 
 
-def chain(graph, path: str) -> list[tuple[str, object]]:
-    """The nodes from the Input to the Output, in order (NS463 unless the graph is one chain)."""
+def chain(graph, path: str) -> list[tuple[str, object]] | None:
+    """The nodes from the Input to the Output, in order; None unless the graph is one such chain."""
     nir = need("nir")
     nodes = graph.nodes
     outs, ins = {}, {}
@@ -113,65 +114,43 @@ def chain(graph, path: str) -> list[tuple[str, object]]:
         ins.setdefault(b, []).append(a)
     inputs = [k for k, n in nodes.items() if isinstance(n, nir.Input)]
     if len(inputs) != 1 or sum(isinstance(n, nir.Output) for n in nodes.values()) != 1:
-        raise problem("NS463", f"'{path}' has {len(inputs)} Input and "
-                      f"{sum(isinstance(n, nir.Output) for n in nodes.values())} Output nodes; a layer stack "
-                      "has one of each")
+        return None
     order, at = [], inputs[0]
-    while True:
+    while not isinstance(nodes[at], nir.Output):
         order.append((at, nodes[at]))
-        if isinstance(nodes[at], nir.Output):
-            break
         nxt = outs.get(at, [])
-        if len(nxt) != 1 or len(ins.get(nxt[0], [])) != 1:
-            raise problem("NS463", f"node '{at}' of '{path}' feeds {len(nxt)} nodes"
-                          + (f" and '{nxt[0]}' takes {len(ins.get(nxt[0], []))}" if len(nxt) == 1 else "")
-                          + "; nspec imports a single chain of layers as a layer stack")
+        if len(nxt) != 1 or len(ins.get(nxt[0], [])) != 1 or len(order) > len(nodes):
+            return None
         at = nxt[0]
-        if len(order) > len(nodes):
-            raise problem("NS463", f"'{path}' loops back to '{at}'; a layer stack has no recurrence")
-    if len(order) != len(nodes):
-        left = sorted(set(nodes) - {k for k, _ in order})
-        raise problem("NS463", f"nodes {', '.join(left[:5])} of '{path}' are not on the chain from its Input "
-                      "to its Output")
-    return order
+    order.append((at, nodes[at]))
+    return order if len(order) == len(nodes) else None
 
 
-def import_nir(path: str, dialect: str | None = None, run_dt: float | None = None) -> ImportedStack:
-    """The chain of a NIR file as a layer stack; ``dialect`` forces the file's conventions (nir_dialects),
+def import_nir(path: str, dialect: str | None = None, run_dt: float | None = None):
+    """A NIR file as a layer stack (a chain of layers: :class:`ImportedStack`) or as a whole spec (any other
+    graph: nir_graph's ``ImportedGraph``); ``dialect`` forces the file's conventions (nir_dialects),
     ``run_dt`` is the spec's dt when the command gives one (else the file's)."""
     graph = read_graph(path)
-    order = chain(graph, path)
     d, dt, why = detect(graph, _meta(graph), dialect)
+    order = chain(graph, path)
+    w = Walk(imp=None, path=str(path), dialect=d, dt=dt, shape=())
+    if order is None or any(type(n).__name__ not in CONVERTERS for _, n in order[1:-1]):
+        from .nir_graph import ImportedGraph, lower_graph
+
+        low = lower_graph(graph, str(path), w, run_dt or dt)
+        return ImportedGraph(str(path), run_dt or dt, low,
+                             [note(path, d, dt, why, run_dt, w.spike_weights > 0), *w.warnings])
     shape = tuple(int(x) for x in np.asarray(order[0][1].input_type["input"]).reshape(-1))
     if not 1 <= len(shape) <= 3 or min(shape) < 1:
         raise problem("NS463", f"the Input of '{path}' has shape {list(shape)}; nspec needs (C, H, W), (C, L) or (N,)")
-    imp = ImportedStack(source=str(path), input_shape=(*shape[1:], shape[0]) if len(shape) > 1 else shape,
-                        layout="channels_first", dt=run_dt or dt)
-    w = Walk(imp=imp, path=str(path), dialect=d, dt=dt, shape=shape)
+    w.imp = ImportedStack(source=str(path), input_shape=(*shape[1:], shape[0]) if len(shape) > 1 else shape,
+                          layout="channels_first", dt=run_dt or dt)
+    w.shape = shape
     for name, node in order[1:-1]:
-        kind = type(node).__name__
-        if kind not in CONVERTERS:
-            raise problem("NS461", f"node '{name}' of '{path}' is a {kind}, which nspec does not import into a "
-                          f"layer stack: {NO_PLACE.get(kind, 'nspec has no such node')}",
-                          "supported: " + ", ".join(CONVERTERS))
-        CONVERTERS[kind](w, name, node)
-    _finish(w)
-    imp.warnings = [note(path, d, dt, why, run_dt, w.spike_weights > 0), *w.warnings]
-    return imp
-
-
-def _finish(w: Walk) -> None:
-    """The stack's neuron (its layers' most common) and scale (its first spiking layer's)."""
-    imp, path = w.imp, w.path
+        CONVERTERS[type(node).__name__](w, name, node)
     if w.factor != 1.0 or w.spikes:
         raise problem("NS462", f"'{path}' ends in a spiking layer or a scale; an nspec stack ends with a "
                       "layer's output", "end the graph with an Affine or Linear readout")
-    if not imp.layers:
-        raise problem("NS463", f"'{path}' has no layers")
-    if w.neurons:
-        common = Counter(repr(n) for _, n in w.neurons).most_common(1)[0][0]
-        imp.neuron = next(n for _, n in w.neurons if repr(n) == common)
-        for i, n in w.neurons:
-            if repr(n) == common:
-                del imp.layers[i]["neuron"]
-        imp.scale_firing_rates = w.scales[0]
+    settle(w)
+    w.imp.warnings = [note(path, d, dt, why, run_dt, w.spike_weights > 0), *w.warnings]
+    return w.imp

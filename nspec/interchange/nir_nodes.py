@@ -233,3 +233,20 @@ NO_PLACE = {  # node types a layer stack cannot hold, and why
     "Delay": "nspec has no delay line",
     "NIRGraph": "a subgraph is read only as snnTorch's RLeaky / RSynaptic",
 }
+
+
+def settle(w: Walk) -> None:
+    """The stack's neuron (its layers' most common; the others keep theirs) and scale (its first spiking
+    layer's)."""
+    from collections import Counter
+
+    imp = w.imp
+    if not imp.layers:
+        raise problem("NS463", f"a chain of '{w.path}' has no layers (only scales): nspec has no layer for it")
+    if w.neurons:
+        common = Counter(repr(n) for _, n in w.neurons).most_common(1)[0][0]
+        imp.neuron = next(n for _, n in w.neurons if repr(n) == common)
+        for i, n in w.neurons:
+            if repr(n) == common:
+                del imp.layers[i]["neuron"]
+        imp.scale_firing_rates = w.scales[0]

@@ -189,26 +189,37 @@ def _indent(block: str, indent: str) -> str:
     return "".join(indent + ln if ln.strip() else ln for ln in block.splitlines(keepends=True))
 
 
-def _write(imp: ImportedStack, spec_path: Path, text: str, weights: str, replaces, check) -> tuple[Path, Path]:
+def _write(imp, spec_path: Path, text: str, weights: str, replaces, check) -> tuple[Path, Path]:
     """Write the weights beside the spec, check the new spec text, then write it; undo the weights on failure."""
-    weights_path = spec_path.parent / weights
-    outputs.refuse_inputs(weights_path, [imp.source, spec_path])
-    outputs.refuse_inputs(spec_path, [imp.source])
+    write_all(imp.source, spec_path, text, [(weights, imp.npz())], replaces, check)
+    return spec_path, spec_path.parent / weights
+
+
+def write_all(source: str, spec_path: Path, text: str, arrays: list[tuple[str, bytes]], replaces, check) -> None:
+    """Write weights files (name beside the spec, .npz bytes), check the spec text, then write it; on a failed
+    check every weights file is put back as it was."""
+    paths = [spec_path.parent / name for name, _ in arrays]
+    for p in paths:
+        outputs.refuse_inputs(p, [source, spec_path])
+    outputs.refuse_inputs(spec_path, [source])
     if replaces is not None and spec_path.is_file() and not replaces(outputs._head(spec_path)):
         raise problem("NS120", f"will not replace {spec_path}: it is not a spec nspec import wrote",
                       "give a new file name, or remove the file first")
-    old = weights_path.read_bytes() if weights_path.is_file() and not weights_path.is_symlink() else None
-    if weights_path.exists() and old is not None and not outputs.NPZ(old[:8]):
-        raise problem("NS120", f"will not replace {weights_path}: it is not an .npz file",
-                      "give another name with --weights")
-    outputs.write_file(weights_path, imp.npz(), replaces=outputs.NPZ)
+    olds = []
+    for p in paths:
+        old = p.read_bytes() if p.is_file() and not p.is_symlink() else None
+        if p.exists() and old is not None and not outputs.NPZ(old[:8]):
+            raise problem("NS120", f"will not replace {p}: it is not an .npz file", "give another name with --weights")
+        olds.append(old)
+    for p, (_, data) in zip(paths, arrays):
+        outputs.write_file(p, data, replaces=outputs.NPZ)
     try:
         check(text, str(spec_path))
     except NSpecError:
-        if old is None:
-            weights_path.unlink(missing_ok=True)
-        else:
-            outputs.write_file(weights_path, old)
+        for p, old in zip(paths, olds):
+            if old is None:
+                p.unlink(missing_ok=True)
+            else:
+                outputs.write_file(p, old)
         raise
     outputs.write_file(spec_path, text, replaces=replaces)
-    return spec_path, weights_path
