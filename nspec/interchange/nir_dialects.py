@@ -11,6 +11,11 @@ snnTorch 1.0, Norse 1.1, nirtorch 2.6):
   is ``v <- beta v + I``), which gives a file's dt back; Norse's default is 1e-3 s and
   its LIFs have r = 1; nspec records its dt in the graph's metadata (``nspec_dt``); a
   generic NIR graph (nirtorch's) says nothing.
+- **time constants.** snnTorch and Norse step a time constant with Euler,
+  ``v <- (1 - dt / tau) v``; nspec integrates exactly, ``v <- exp(-dt / tau) v``. The time
+  constant with the same decay per step is ``-dt / ln(1 - dt / tau)`` (0.5% below tau at
+  tau = 100 dt, 5% at 10 dt); with it, and r unchanged, the two updates below threshold
+  are the same.
 - **reset and floor.** All four reset to v_reset (nspec's neurons to 0); none but nspec's
   ``lif`` holds the voltage at 0 or above.
 - **readers' quirks** (for ``nspec export --for``): snnTorch's and Norse's readers build
@@ -45,6 +50,15 @@ class Dialect:
     reads_if: bool = True  # its reader runs NIR's IF as an integrate-and-fire neuron
     lif_r: bool = True  # its reader takes a LIF's r (else r must be 1: folded into the weights before)
     reads_avgpool: bool = True  # its reader takes AvgPool2d (else SumPool2d, the weights after it / window)
+    euler: bool = False  # it steps a time constant tau as v <- (1 - dt / tau) v (nspec: exp(-dt / tau))
+
+    def tau_in(self, tau: float, dt: float) -> float:
+        """The nspec time constant whose exact decay over dt is this dialect's decay of ``tau``."""
+        return -dt / math.log1p(-dt / tau) if self.euler and tau > dt else tau
+
+    def tau_out(self, tau: float, dt: float) -> float:
+        """The time constant this dialect steps as nspec's exact decay of ``tau`` over dt (inverse of tau_in)."""
+        return dt / -math.expm1(-dt / tau) if self.euler else tau
 
     def spike_weight(self, dt: float) -> float:
         """The factor from this dialect's weight after a spiking node to NIR's (a delta of area 1)."""
@@ -55,9 +69,9 @@ DIALECTS = {
     "nspec": Dialect("nspec", "nspec", unit_spikes=False, dt=None, floor=0.0),
     "nir": Dialect("nir", "NIR itself (nirtorch's generic graphs)", unit_spikes=False, dt=None, floor=None),
     "snntorch": Dialect("snntorch", "snnTorch 1.0", unit_spikes=True, dt=1e-4, floor=None, flatten_batch=True,
-                        reads_scale=False, reads_li=False, reads_if=False),
+                        reads_scale=False, reads_li=False, reads_if=False, euler=True),
     "norse": Dialect("norse", "Norse 1.1", unit_spikes=True, dt=1e-3, floor=None, flatten_batch=True,
-                     reads_scale=False, reads_li=False, lif_r=False, reads_avgpool=False),
+                     reads_scale=False, reads_li=False, lif_r=False, reads_avgpool=False, euler=True),
 }
 DEFAULT_DT = 1e-3
 
@@ -114,6 +128,9 @@ def note(path: str, d: Dialect, dt: float, why: str, run_dt: float | None, has_s
         parts.append(f"dt {dt:g} s assumed (NIR has none; give --dt)")
     else:
         parts.append(f"dt {dt:g} s")
+    if d.euler:
+        parts.append(f"time constants tau as -dt / ln(1 - dt / tau) (the same decay per step as {d.writer}'s Euler "
+                     "step)")
     if d.unit_spikes and has_spike_weights:
         parts.append(f"weights after spiking nodes times dt = {dt:g} ({d.writer} applies a weight to a spike of "
                      "value 1, nspec and NIR to a delta of area 1)")

@@ -196,6 +196,8 @@ class Exporter:
             self.warn("NS465", o, f"'{o.name}' is {what}: what drives it becomes the graph's Output "
                                   f"'{node_name(o.name)}'")
             self.leaving.append((o.reads[0], o.name))
+        elif isinstance(o, ir.Node) and o.node == "passthrough" and o.function is None:
+            self.alias(f"{o.name}.in", o.name)  # NIR sums the edges into a node: the node is its input
         elif isinstance(o, ir.PES):
             self.warn("NS465", o, f"NIR has no learning rules: '{o.name}' is left out, and the connection it "
                                   "trains is exported with the decoders the NEF build gave it")

@@ -74,6 +74,10 @@ def synapses(nir, nodes: dict, pairs: list, w: Walk) -> tuple[dict, list[Edge]]:
             for attr in ("tau_syn", "tau_mem", "r", "w_in", "v_threshold", "v_leak", "v_reset"):
                 array(w, name, node, attr)
             gain, tau = _gain(w, name, node, "w_in"), uniform(w, name, node, "tau_syn", "synapse time constants")
+            if tau <= 0:
+                raise problem("NS462", f"CubaLIF node '{name}' of '{w.path}': field 'tau_syn' is {tau:g}; a time "
+                              "constant is positive")
+            tau = w.dialect.tau_in(tau, w.dt)
             nodes[name] = nir.LIF(tau=np.asarray(node.tau_mem), r=np.asarray(node.r), v_leak=np.asarray(node.v_leak),
                                   v_threshold=np.asarray(node.v_threshold), v_reset=np.asarray(node.v_reset))
             for e in edges:
@@ -88,6 +92,7 @@ def synapses(nir, nodes: dict, pairs: list, w: Walk) -> tuple[dict, list[Edge]]:
         if tau <= 0:
             raise problem("NS462", f"LI node '{name}' of '{w.path}': field 'tau' is {tau:g}; a time constant is "
                           "positive")
+        tau = w.dialect.tau_in(tau, w.dt)
         ins = [e for e in edges if e.dst == name]
         outs = [e for e in edges if e.src == name]
         edges = [e for e in edges if name not in (e.src, e.dst)]

@@ -214,6 +214,7 @@ def neuron_entry(w: Walk, name: str, node) -> tuple[dict, float]:
     tau = uniform(w, name, node, "tau", "time constants")
     if tau <= 0:
         raise problem("NS462", f"node '{name}' of '{w.path}': field 'tau' is {tau:g}; a time constant is positive")
+    tau = w.dialect.tau_in(tau, w.dt)
     w.warnings.append(Diagnostic("NS466", f"LIF node '{name}' becomes lif neurons with tau_ref 0 (NIR has no "
                                  "refractory period), integrated exactly over each step", severity=Severity.WARNING))
     return {"type": "lif", "tau_rc": tau, "tau_ref": 0.0, **floor_params(w.dialect)}, s

@@ -144,6 +144,14 @@ def _avg_as_sum(rw: Rewrite) -> None:
         rw.scale_weights(targets, 1.0 / float(np.prod(k)))
 
 
+def _euler_taus(rw: Rewrite) -> None:
+    """A LIF's tau as the reader's Euler step gives nspec's exact decay at the reader's dt."""
+    for node in rw.nodes.values():
+        if kind(node) == "LIF":
+            tau = np.asarray(node.tau, float)
+            node.tau = np.vectorize(lambda t: rw.d.tau_out(t, rw.d.dt) if t < IF_TAU else t)(tau)
+
+
 def _cut_li(rw: Rewrite) -> None:
     for name in [n for n, v in rw.nodes.items() if kind(v) in ("LI", "CubaLI")]:
         rw.cut(name, f"{rw.d.writer} reads no {kind(rw.nodes[name])} node (a lowpass synapse)")
@@ -181,6 +189,8 @@ def for_reader(nir, graph, reader: str, warnings: list) -> object:
         _unit_spikes(rw, d.dt)
     if not d.reads_if:
         _if_as_lif(rw)
+    if d.euler:
+        _euler_taus(rw)
     if not d.reads_li:
         _cut_li(rw)
     if d.flatten_batch:

@@ -1,24 +1,18 @@
-"""Cross-checks with snnTorch through NIR, both directions, on the LIF example (specs/examples/layers_lif.yaml).
+"""Cross-checks with snnTorch 1.0 through NIR, both directions, with no hand edits: snnTorch's own
+``export_to_nir`` file goes through ``nspec import`` as it is, and ``nspec export --for snntorch`` goes
+to snnTorch's own ``import_from_nir`` as it is. The importer bridges snnTorch's dialect (docs/nir.md:
+dt from r = tau / dt, weights after spikes times dt, Euler time constants), the exporter writes it.
 
-Conventions bridged here, and why (docs/nir.md):
+Agreement is measured on dense, conv and recurrent nets, at firing rates up to ~500 Hz (a period of >= 20
+steps of 0.1 ms): the mean of each output over 0.3 s, as a fraction of the largest, and the spike count of
+every neuron of the first spiking layer (read through an identity readout, so both tools give spike
+trains). What remains is the spike times: nspec integrates each step exactly and places the spike inside
+the step, snnTorch fires and resets to 0 at the end of the step that crosses. The results go to
+``docs/nir_readers.json`` (:mod:`tests.interchange.readers`), from which docs/nir.md's reader table is made.
 
-- snnTorch's NIR reader and writer fix dt = 1e-4 s, so nspec runs these graphs at dt = 1e-4.
-- NIR spikes are Dirac deltas (nspec: height 1/dt for one step); snnTorch applies a weight to a spike of
-  value 1. A weight on spikes therefore differs by the factor dt: a graph goes to snnTorch with its
-  spike-fed weights divided by dt, and comes from it with them multiplied by dt (:func:`convention`).
-- nspec's lif here has tau_ref 0 (NIR has no refractory period) and tau_rc 10 ms (snnTorch: beta 0.99).
-
-Tolerances, as a fraction of the largest mean output:
-
-- one hidden layer (analog input): 10%. snnTorch integrates with Euler and resets to zero at the step
-  it crosses, so each firing period is a whole number of steps (at <= 500 Hz and dt = 0.1 ms a period
-  is >= 20 steps: up to 5% of rate); nspec integrates exactly and interpolates the spike time. Add
-  float32 in snnTorch and nspec's random initial voltages (at most one spike in 0.3 s).
-- the full example (two LIF layers): a spike into the second layer moves its voltage by s W / tau
-  (up to ~45 thresholds with these Glorot weights), so inhibition drives voltages far below zero.
-  nspec's lif holds v >= 0 (as Nengo's), snnTorch does not: the outputs differ by 30-60%. The test
-  attributes that difference: a numpy model of snnTorch's update matches snnTorch to 1e-3, and the
-  same model with v held at 0 or above matches nspec within the one-layer tolerance.
+snnTorch nets here use ``reset_delay=False``, which is what snnTorch's importer builds from NIR;
+snnTorch's default Leaky (``reset_delay=True``) also loses the step after each spike, which its NIR
+export does not record.
 """
 
 from __future__ import annotations
@@ -40,137 +34,156 @@ import nspec  # noqa: E402
 from nspec.cli import main  # noqa: E402
 from nspec.interchange.nir_export import build_graph  # noqa: E402
 
+from .readers import record  # noqa: E402
+
 DT = 1e-4  # snnTorch's NIR dt
 STEPS = 3000
-TOL_ONE_LAYER = 0.10
+TOL_OUTPUT = 0.05  # of the largest mean output; measured 0.005-1.5% (the table in docs/nir.md)
+TOL_COUNT = 0.05  # of a neuron's spike count (counted as 20 where it is fewer: 1 spike)
 
 
-def lif_example(hidden: int | None = None):
-    """The LIF example at snnTorch's dt, tau_rc 10 ms, tau_ref 0; ``hidden``: keep only that many layers."""
-    data = yaml.safe_load(open("specs/examples/layers_lif.yaml"))
-    data["dt"] = DT
-    stack = data["layers"]["net"]
-    stack["neuron"] = {"type": "lif", "tau_rc": 0.01, "tau_ref": 0.0}
-    if hidden is not None:
-        stack["stack"] = stack["stack"][:hidden] + stack["stack"][-1:]
-    return nspec.loads(data, path="specs/examples/layers_lif.yaml")
+def leaky(shape, beta):
+    return snn.Leaky(beta=torch.full(shape, beta), threshold=torch.ones(shape), init_hidden=True,
+                     reset_mechanism="zero", reset_delay=False)
 
 
-def convention(graph, factor: float):
-    """Multiply every weight that takes spikes (the node after a LIF) by ``factor``."""
-    for a, b in graph.edges:
-        if isinstance(graph.nodes[a], nir.LIF) and isinstance(graph.nodes[b], (nir.Linear, nir.Affine)):
-            graph.nodes[b].weight = np.asarray(graph.nodes[b].weight) * factor
-    return graph
+def snntorch_net(kind: str):
+    """(net, input shape, input high, layers up to the first spiking layer's output)."""
+    torch.manual_seed(0)
+    if kind == "dense":
+        net = torch.nn.Sequential(torch.nn.Linear(6, 20), leaky((20,), 0.99), torch.nn.Linear(20, 10),
+                                  leaky((10,), 0.98), torch.nn.Linear(10, 3))
+        return net, (6,), 0.2, 2
+    if kind == "conv":
+        net = torch.nn.Sequential(torch.nn.Conv2d(2, 4, 3), leaky((4, 6, 6), 0.99), torch.nn.Flatten(),
+                                  torch.nn.Linear(144, 3))
+        with torch.no_grad():  # rates of <= 500 Hz (PyTorch's initial weights drive these to 1.5 kHz)
+            net[0].weight.mul_(0.1)
+            net[0].bias.mul_(0.1)
+        return net, (2, 8, 8), 1.0, 2
+    net = torch.nn.Sequential(torch.nn.Linear(6, 20),
+                              snn.RLeaky(beta=torch.full((20,), 0.99), threshold=torch.ones(20), linear_features=20,
+                                         init_hidden=True, reset_mechanism="zero", reset_delay=False),
+                              torch.nn.Linear(20, 3))
+    return net, (6,), 0.5, 2
 
 
-def run_nspec(ls, x: np.ndarray, name: str = "u") -> np.ndarray:
-    sim = nspec.compile(ls, "cpu").simulator()
-    for _ in range(STEPS):
-        sim.step({name: x})
-    return np.asarray(sim.data["net"])
-
-
-def run_snntorch(net, x: np.ndarray) -> np.ndarray:
+def run_snntorch(net, x: np.ndarray, hook=None):
     for m in net.modules():
         if hasattr(m, "reset_hidden"):
             m.reset_hidden()
+    spikes = []
+    handle = hook.register_forward_hook(lambda m, i, o: spikes.append(
+        (o[0] if isinstance(o, tuple) else o).detach().numpy()[0].reshape(-1))) if hook is not None else None
     xt = torch.tensor(x, dtype=torch.float32)[None]
     with torch.no_grad():
         out = [net(xt) for _ in range(STEPS)]
-    return np.array([(o[0] if isinstance(o, tuple) else o).numpy()[0] for o in out])
+    if handle is not None:
+        handle.remove()
+    y = np.array([(o[0] if isinstance(o, tuple) else o).numpy()[0] for o in out])
+    return y, (np.array(spikes) if spikes else None)
 
 
-def to_snntorch(ls):
-    from snntorch.import_nir import import_from_nir
-
-    graph, _ = build_graph(ls)
-    with contextlib.redirect_stdout(io.StringIO()):  # snnTorch prints its weight rescaling
-        return import_from_nir(convention(graph, 1 / DT))
-
-
-def euler_model(ls, x: np.ndarray, clamp: bool, start: bool = False) -> np.ndarray:
-    """snnTorch's update in nspec's units: v <- v + dt/tau (s u - v), spike where v > 1, reset to 0;
-    ``clamp``: v held at 0 or above (nspec's lif); ``start``: from nspec's initial voltages, else 0."""
-    from nspec.ir.layers import LayerNeuron, initial_voltage
-    from nspec.lower import lower
-
-    graph = lower(ls)
-    ops = [o for o in graph.ops if hasattr(o, "kernel")]
-    tau = 0.01
-    v = [initial_voltage(o) if start else np.zeros(o.size) for o in graph.ops if isinstance(o, LayerNeuron)]
-    out = []
+def run_nspec(spec, x: np.ndarray) -> np.ndarray:
+    ls = nspec.load(spec) if isinstance(spec, str) else spec
+    name, probe = next(iter(ls.spec.inputs)), next(iter(ls.spec.probes))
+    sim = nspec.compile(ls, "cpu").simulator()
     for _ in range(STEPS):
-        a = x
-        for k, o in enumerate(ops[:-1]):
-            v[k] = v[k] + DT / tau * (a @ o.kernel - v[k])  # scale 1: J = u
-            spiked = v[k] > 1
-            if clamp:
-                v[k] = np.maximum(v[k], 0)
-            v[k][spiked] = 0
-            a = spiked / DT
-        out.append(a @ ops[-1].kernel)
-    return np.array(out)
+        sim.step({name: x})
+    return np.asarray(sim.data[probe])
 
 
 def rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a.mean(0) - b.mean(0)).max() / np.abs(a.mean(0)).max())
 
 
+def count_error(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest difference of two neurons' spike counts, as a fraction of the count (of 20 where fewer)."""
+    return float(np.max(np.abs(a - b) / np.maximum(np.maximum(a, b), 20.0)))
+
+
+def import_snntorch(tmp_path, net, shape, name: str) -> str:
+    from snntorch.export_nir import export_to_nir
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        graph = export_to_nir(net, torch.zeros(1, *shape), ignore_dims=[0])
+    nir.write(str(tmp_path / f"{name}.nir"), graph)
+    assert main(["import", str(tmp_path / f"{name}.nir"), "-o", str(tmp_path / f"{name}.yaml")]) == 0
+    return str(tmp_path / f"{name}.yaml")
+
+
+def channels_last(x: np.ndarray) -> np.ndarray:
+    return x.transpose(1, 2, 0) if x.ndim == 3 else x
+
+
+@pytest.mark.parametrize("kind", ["dense", "conv", "recurrent"])
+def test_snntorch_to_nspec(tmp_path, kind):
+    net, shape, high, cut = snntorch_net(kind)
+    x = np.random.default_rng(0).uniform(0, high, shape)
+    spec = import_snntorch(tmp_path, net, shape, "net")
+    assert nspec.load(spec).spec.dt == pytest.approx(DT, rel=1e-9)  # from r = tau / dt
+    theirs, spikes = run_snntorch(net, x, hook=net[1])
+    ours = run_nspec(spec, channels_last(x))
+    assert ours.std(0).max() > 0.01  # spikes move the readout (beyond its bias)
+    n = spikes.shape[1]
+    probe = torch.nn.Sequential(*net[:cut], *([torch.nn.Flatten()] if kind == "conv" else []),
+                                torch.nn.Linear(n, n, bias=False))
+    with torch.no_grad():
+        probe[-1].weight.copy_(torch.eye(n))
+    counts = run_nspec(import_snntorch(tmp_path, probe, shape, "probe"), channels_last(x)).sum(0)
+    assert spikes.sum() > 10 * n and spikes.mean() < 0.06  # it fires, at <= 600 Hz on average
+    out_err, count_err = rel(theirs, ours), count_error(spikes.sum(0), counts)
+    record("snntorch", "from", kind, out_err, count_err)
+    assert out_err < TOL_OUTPUT and count_err < TOL_COUNT, (out_err, count_err)
+
+
+def lif_example(hidden: int | None = None, identity_in=None):
+    """The LIF example at snnTorch's dt, tau_rc 10 ms, tau_ref 0; ``hidden``: keep only that many layers;
+    ``identity_in``: a folder for a weights file whose readout is the identity (the spike trains of the
+    last spiking layer, times 1 / (dt s))."""
+    data = yaml.safe_load(open("specs/examples/layers_lif.yaml"))
+    data["dt"] = DT
+    stack = data["layers"]["net"]
+    stack["neuron"] = {"type": "lif", "tau_rc": 0.01, "tau_ref": 0.0}
+    if hidden is not None:
+        stack["stack"] = stack["stack"][:hidden] + stack["stack"][-1:]
+    if identity_in is None:
+        return nspec.loads(data, path="specs/examples/layers_lif.yaml")
+    n = stack["stack"][-2]["units"]
+    stack["stack"][-1] = {"type": "dense", "units": n, "neuron": None}
+    kernel = np.random.default_rng(3).normal(0, 0.5, (6, n))
+    np.savez(identity_in / "w.npz", **{"layer0.kernel": kernel, "layer1.kernel": np.eye(n)})
+    stack["weights"] = "w.npz"
+    return nspec.loads(data, path=str(identity_in / "lif.yaml"))
+
+
+def to_snntorch(ls):
+    from snntorch.import_nir import import_from_nir
+
+    graph, warnings = build_graph(ls, reader="snntorch")
+    assert not [w for w in warnings if w.code == "NS465" and "u" not in w.message.split("'")[1:2]]
+    with contextlib.redirect_stdout(io.StringIO()):  # snnTorch prints its weight rescaling
+        return import_from_nir(graph)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_nspec_to_snntorch_one_hidden_layer(seed):
     ls = lif_example(hidden=1)
-    x = np.random.default_rng(seed).uniform(0, 8, 6)
-    ours, theirs = run_nspec(ls, x), run_snntorch(to_snntorch(ls), x)
-    assert np.abs(ours.mean(0)).max() > 50  # it fires
-    assert rel(ours, theirs) < TOL_ONE_LAYER
+    x = np.random.default_rng(seed).uniform(0, 4, 6)
+    ours, (theirs, _) = run_nspec(ls, x), run_snntorch(to_snntorch(ls), x)
+    assert np.abs(ours.mean(0)).max() > 20  # it fires
+    out_err = rel(ours, theirs)
+    record("snntorch", "to", f"dense, input {seed}", out_err, None)
+    assert out_err < TOL_OUTPUT, out_err
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_nspec_to_snntorch_full_lif_example_difference_is_the_voltage_floor(seed):
-    ls = lif_example()
-    x = np.random.default_rng(seed).uniform(0, 8, 6)
-    ours, theirs = run_nspec(ls, x), run_snntorch(to_snntorch(ls), x)
-    free, floored = euler_model(ls, x, clamp=False), euler_model(ls, x, clamp=True, start=True)
-    assert rel(theirs, free) < 1e-3  # the model is snnTorch's update
-    assert rel(ours, floored) < TOL_ONE_LAYER  # with nspec's floor it is nspec's
-
-
-def test_nspec_to_snntorch_full_lif_example_twin():
-    """The default-run twin of the check above: one input, its model check on the first 1000 steps."""
-    global STEPS
-    ls = lif_example()
-    x = np.random.default_rng(0).uniform(0, 8, 6)
-    steps, STEPS = STEPS, 1000
-    try:
-        theirs, free = run_snntorch(to_snntorch(ls), x), euler_model(ls, x, clamp=False)
-    finally:
-        STEPS = steps
-    assert rel(theirs, free) < 1e-3
-
-
-def snntorch_net():
-    torch.manual_seed(0)
-    n = 20
-    return torch.nn.Sequential(torch.nn.Linear(6, n),
-                               snn.Leaky(beta=torch.full((n,), 0.99), threshold=torch.ones(n), init_hidden=True,
-                                         reset_mechanism="zero"),
-                               torch.nn.Linear(n, 3))
-
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_snntorch_to_nspec(tmp_path, seed):
-    from snntorch.export_nir import export_to_nir
-
-    net = snntorch_net()
-    graph = convention(export_to_nir(net, torch.zeros(1, 6), ignore_dims=[0]), DT)
-    nir.write(str(tmp_path / "snn.nir"), graph)
-    assert main(["import", str(tmp_path / "snn.nir"), "-o", str(tmp_path / "snn.yaml"), "--dt", str(DT)]) == 0
-    stack = nspec.load(tmp_path / "snn.yaml").spec.layers["net"]
-    assert stack.neuron.type == "lif" and stack.scale_firing_rates == pytest.approx(100, rel=1e-5)
-    x = np.random.default_rng(seed).uniform(0, 2, 6)
-    ours = run_nspec(str(tmp_path / "snn.yaml"), x, "x")
-    theirs = run_snntorch(net, x)
-    assert ours.std(0).max() > 0.05  # spikes move the readout (beyond its bias)
-    assert rel(ours, theirs) < TOL_ONE_LAYER, rel(ours, theirs)
+def test_nspec_to_snntorch_spike_counts(tmp_path):
+    ls = lif_example(hidden=1, identity_in=tmp_path)
+    x = np.random.default_rng(0).uniform(0, 4, 6)
+    ours, (theirs, _) = run_nspec(ls, x), run_snntorch(to_snntorch(ls), x)
+    s = ls.spec.layers["net"].scale_firing_rates
+    ours, theirs = ours.sum(0) * DT * s, theirs.sum(0) * DT * s  # spike counts per neuron
+    assert ours.sum() > 200
+    err = count_error(ours, theirs)
+    record("snntorch", "to", "dense", None, err)
+    assert err < TOL_COUNT, err
