@@ -16,6 +16,9 @@ snnTorch 1.0, Norse 1.1, nirtorch 2.6):
   constant with the same decay per step is ``-dt / ln(1 - dt / tau)`` (0.5% below tau at
   tau = 100 dt, 5% at 10 dt); with it, and r unchanged, the two updates below threshold
   are the same.
+- **Norse's tau.** Norse 1.1's exporter writes ``dt / tau_mem_inv``, which is dt times
+  the time constant (2e-5 for 20 ms at its dt of 1 ms), for tau: nspec reads it as
+  tau / dt. Norse's reader takes tau in seconds, as nspec writes it.
 - **reset and floor.** All four reset to v_reset (nspec's neurons to 0); none but nspec's
   ``lif`` holds the voltage at 0 or above.
 - **readers' quirks** (for ``nspec export --for``): snnTorch's and Norse's readers build
@@ -29,6 +32,7 @@ snnTorch 1.0, Norse 1.1, nirtorch 2.6):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -51,9 +55,16 @@ class Dialect:
     lif_r: bool = True  # its reader takes a LIF's r (else r must be 1: folded into the weights before)
     reads_avgpool: bool = True  # its reader takes AvgPool2d (else SumPool2d, the weights after it / window)
     euler: bool = False  # it steps a time constant tau as v <- (1 - dt / tau) v (nspec: exp(-dt / tau))
+    tau_times_dt: bool = False  # its writer stores dt * tau for tau (Norse 1.1's to_nir: dt / tau_mem_inv)
+    input_batch: bool = False  # its writer keeps the sample's batch axis in an Input's shape (Norse: [1, n])
+
+    def input_shape(self, value) -> tuple[int, ...]:
+        shape = tuple(int(x) for x in np.asarray(value).reshape(-1))
+        return shape[1:] if self.input_batch and len(shape) > 1 and shape[0] == 1 else shape
 
     def tau_in(self, tau: float, dt: float) -> float:
-        """The nspec time constant whose exact decay over dt is this dialect's decay of ``tau``."""
+        """The nspec time constant whose exact decay over dt is this dialect's decay of ``tau`` (as written)."""
+        tau = tau / dt if self.tau_times_dt else tau
         return -dt / math.log1p(-dt / tau) if self.euler and tau > dt else tau
 
     def tau_out(self, tau: float, dt: float) -> float:
@@ -71,7 +82,8 @@ DIALECTS = {
     "snntorch": Dialect("snntorch", "snnTorch 1.0", unit_spikes=True, dt=1e-4, floor=None, flatten_batch=True,
                         reads_scale=False, reads_li=False, reads_if=False, euler=True),
     "norse": Dialect("norse", "Norse 1.1", unit_spikes=True, dt=1e-3, floor=None, flatten_batch=True,
-                     reads_scale=False, reads_li=False, lif_r=False, reads_avgpool=False, euler=True),
+                     reads_scale=False, reads_li=False, lif_r=False, reads_avgpool=False, euler=True, tau_times_dt=True,
+                     input_batch=True),
 }
 DEFAULT_DT = 1e-3
 
@@ -110,14 +122,18 @@ def detect(graph, meta: dict, forced: str | None = None) -> tuple[Dialect, float
         d = DIALECTS[forced]
         dt = float(meta["nspec_dt"]) if forced == "nspec" and "nspec_dt" in meta else (_r_dt(graph) or d.dt)
         return d, dt or DEFAULT_DT, f"--dialect {forced}"
-    if meta.get("nspec_for") in DIALECTS:  # nspec wrote it for another reader
-        d = DIALECTS[str(meta["nspec_for"])]
+    if meta.get("nspec_for") in DIALECTS:  # nspec wrote it for another reader (its time constants in seconds)
+        d = dataclasses.replace(DIALECTS[str(meta["nspec_for"])], tau_times_dt=False, input_batch=False)
         return d, d.dt or float(meta.get("nspec_dt", DEFAULT_DT)), f"nspec export --for {d.name}"
     if "nspec_dt" in meta:
         return DIALECTS["nspec"], float(meta["nspec_dt"]), "the graph's metadata (nspec_dt)"
     dt = _r_dt(graph)
     if dt is not None:
         return DIALECTS["snntorch"], dt, f"every LIF has r = tau / dt with dt = {dt:g} s (snnTorch's exporter)"
+    pairs = _taus_and_r(graph)
+    if pairs and all(r == 1 for _, r in pairs) and max(t for t, _ in pairs) < 1e-4:
+        return DIALECTS["norse"], DIALECTS["norse"].dt, ("every LIF has r = 1 and tau below 0.1 ms: Norse's exporter, "
+                                                         "which writes dt * tau for tau")
     return DIALECTS["nir"], DEFAULT_DT, "no metadata and no r = tau / dt: a generic NIR graph"
 
 
@@ -128,6 +144,8 @@ def note(path: str, d: Dialect, dt: float, why: str, run_dt: float | None, has_s
         parts.append(f"dt {dt:g} s assumed (NIR has none; give --dt)")
     else:
         parts.append(f"dt {dt:g} s")
+    if d.tau_times_dt:
+        parts.append(f"tau as written divided by dt ({d.writer}'s exporter writes dt * tau)")
     if d.euler:
         parts.append(f"time constants tau as -dt / ln(1 - dt / tau) (the same decay per step as {d.writer}'s Euler "
                      "step)")

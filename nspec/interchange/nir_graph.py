@@ -188,7 +188,7 @@ class Lowering:
     def shape_of(self, src: str) -> tuple[int, ...] | None:
         node = self.nodes[src]
         if type(node).__name__ == "Input":
-            return tuple(int(x) for x in np.asarray(node.input_type["input"]).reshape(-1))
+            return self.base.dialect.input_shape(node.input_type["input"])
         stack = self.names.get(src)
         return self.walks[stack].shape if stack in self.walks else None
 

@@ -89,8 +89,12 @@ def read_graph(path: str):
     try:
         return nir.read(io.BytesIO(data))
     except Exception as e:  # noqa: BLE001 - the nir package's errors for a malformed graph
-        raise problem("NS460", f"'{path}' is not a NIR graph nspec can read ({type(e).__name__}: "
-                      f"{' '.join(str(e).split())[:120]})") from None
+        first = e
+    try:  # types that do not line up (Norse writes its Input with the batch axis): nspec checks shapes itself
+        return nir.read(io.BytesIO(data), type_check=False)
+    except Exception:  # noqa: BLE001
+        raise problem("NS460", f"'{path}' is not a NIR graph nspec can read ({type(first).__name__}: "
+                      f"{' '.join(str(first).split())[:120]})") from None
 
 
 def _meta(node) -> dict:
@@ -140,7 +144,7 @@ def import_nir(path: str, dialect: str | None = None, run_dt: float | None = Non
         low = lower_graph(graph, str(path), w, run_dt or dt)
         return ImportedGraph(str(path), run_dt or dt, low,
                              [note(path, d, dt, why, run_dt, w.spike_weights > 0), *w.warnings])
-    shape = tuple(int(x) for x in np.asarray(order[0][1].input_type["input"]).reshape(-1))
+    shape = d.input_shape(order[0][1].input_type["input"])
     if not 1 <= len(shape) <= 3 or min(shape) < 1:
         raise problem("NS463", f"the Input of '{path}' has shape {list(shape)}; nspec needs (C, H, W), (C, L) or (N,)")
     w.imp = ImportedStack(source=str(path), input_shape=(*shape[1:], shape[0]) if len(shape) > 1 else shape,

@@ -161,7 +161,7 @@ def to_snntorch(ls):
     from snntorch.import_nir import import_from_nir
 
     graph, warnings = build_graph(ls, reader="snntorch")
-    assert not [w for w in warnings if w.code == "NS465" and "u" not in w.message.split("'")[1:2]]
+    assert not [w for w in warnings if w.code == "NS465" and "host input" not in w.message]  # nothing cut
     with contextlib.redirect_stdout(io.StringIO()):  # snnTorch prints its weight rescaling
         return import_from_nir(graph)
 
@@ -187,3 +187,22 @@ def test_nspec_to_snntorch_spike_counts(tmp_path):
     err = count_error(ours, theirs)
     record("snntorch", "to", "dense", None, err)
     assert err < TOL_COUNT, err
+
+
+@pytest.mark.slow
+def test_nspec_to_snntorch_conv():
+    """A conv stack (same padding, pool, flatten, dense) at snnTorch's dt: snnTorch runs the IF as a LIF of
+    tau 1e6 s and resets it to 0, as loihi_spiking_relu does. Slow: snnTorch's graph executor takes ~40 ms a
+    step for it, and 3000 steps make nspec's random initial voltages (one spike at most) small."""
+    data = yaml.safe_load(open("specs/examples/layers.yaml"))
+    data["dt"] = DT
+    stack = data["layers"]["net"]
+    stack["neuron"], stack["scale_firing_rates"] = {"type": "loihi_spiking_relu"}, 400
+    stack["stack"] = stack["stack"][:2] + [{"type": "flatten"}, stack["stack"][-1]]
+    ls = nspec.loads(data, path="specs/examples/layers.yaml")
+    x = np.random.default_rng(0).uniform(0, 1, (8, 8, 3))
+    ours, (theirs, _) = run_nspec(ls, x), run_snntorch(to_snntorch(ls), x.transpose(2, 0, 1))
+    assert np.abs(ours.mean(0)).max() > 0.1
+    out_err = rel(ours, theirs)
+    record("snntorch", "to", "conv", out_err, None)
+    assert out_err < TOL_OUTPUT, out_err
