@@ -15,7 +15,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "nir_readers.json"
-DOC = ROOT / "docs" / "nir.md"
+DOC, README = ROOT / "docs" / "nir.md", ROOT / "README.md"
 BEGIN, END = "<!-- readers: begin -->", "<!-- readers: end -->"
 TOOLS = {"snntorch": "snnTorch 1.0", "norse": "Norse 1.1"}
 
@@ -57,12 +57,25 @@ def render(data: dict | None = None) -> str:
     return "\n".join(lines)
 
 
-def doc_with_table(text: str, table: str) -> str:
+def sentence(data: dict | None = None) -> str:
+    """The README's list of the tools whose NIR nspec is checked against, and in which directions."""
+    data = _load() if data is None else data
+    ways: dict[str, set] = {}
+    for key in data:
+        tool, direction, _ = key.split("|")
+        ways.setdefault(tool, set()).add(direction)
+    parts = [f"{TOOLS[t]} ({'both ways' if len(w) == 2 else ('its files in' if 'from' in w else 'reads ours')})"
+             for t, w in sorted(ways.items())]
+    return "Checked against " + ", ".join(parts) + " by running both tools on the same nets (docs/nir.md)."
+
+
+def with_block(text: str, block: str) -> str:
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    return f"{head}{BEGIN}\n{table}\n{END}{tail}"
+    return f"{head}{BEGIN}\n{block}\n{END}{tail}"
 
 
 if __name__ == "__main__":
-    DOC.write_text(doc_with_table(DOC.read_text(), render()))
-    sys.stdout.write(render() + "\n")
+    DOC.write_text(with_block(DOC.read_text(), render()))
+    README.write_text(with_block(README.read_text(), sentence()))
+    sys.stdout.write(render() + "\n" + sentence() + "\n")

@@ -279,3 +279,10 @@ def test_cli_export_reports_what_nir_cannot_say_and_succeeds(tmp_path, capsys):
     assert e.value.code == 2
     assert main(["import", str(tmp_path / "pes.nir"), "-o", str(tmp_path / "x.yaml")]) == 0  # a whole graph
     assert nspec.load(tmp_path / "x.yaml").spec.connections  # its synapses are connections
+
+
+def test_cli_dialect_names_are_the_dialects():
+    from nspec.commands.interchange import DIALECT_NAMES
+    from nspec.interchange.nir_dialects import DIALECTS
+
+    assert DIALECT_NAMES == tuple(DIALECTS)
