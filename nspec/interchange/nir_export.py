@@ -122,7 +122,7 @@ class Exporter:
             if signal in self.writers:
                 out = self.add(name, self.nir.Output(output_type={"output": self.shape(signal)}))
                 self.edges.extend((w, out) for w in self.writers[signal])
-        return self.nir.NIRGraph(nodes=self.nodes, edges=self.edges,
+        return self.nir.NIRGraph(nodes=self.nodes, edges=self.edges, type_check=False,  # checked without aliases
                                  metadata={"nspec_dt": float(self.g.dt), "nspec_name": self.g.name})
 
     # -- ops -------------------------------------------------------------------------------------

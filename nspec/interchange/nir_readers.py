@@ -45,7 +45,8 @@ class Rewrite:
         return [a for a, b in self.edges if b == name]
 
     def graph(self):
-        return self.nir.NIRGraph(nodes=self.nodes, edges=self.edges, metadata=self.meta)
+        first = sorted(self.nodes, key=lambda k: kind(self.nodes[k]) != "Input")  # readers start at an Input
+        return self.nir.NIRGraph(nodes={k: self.nodes[k] for k in first}, edges=self.edges, metadata=self.meta)
 
     def cut(self, name: str, why: str) -> None:
         """Leave node ``name`` out: what feeds it goes to an Output, what it fed takes an Input."""
@@ -152,6 +153,54 @@ def _euler_taus(rw: Rewrite) -> None:
             node.tau = np.vectorize(lambda t: rw.d.tau_out(t, rw.d.dt) if t < IF_TAU else t)(tau)
 
 
+def _join(rw: Rewrite, name: str) -> None:
+    ins, outs = rw.before(name), rw.after(name)
+    rw.edges = [e for e in rw.edges if name not in e] + [(a, b) for a in ins for b in outs]
+    del rw.nodes[name]
+
+
+def _steps_not_synapses(rw: Rewrite) -> None:
+    """For snnTorch's RLeaky / RSynaptic pattern (LIF <-> one weight node): an LI of tau <= dt / 100 on a
+    cycle is nspec's one step of delay, which snnTorch's recurrent neurons have; identity weights into a
+    spiking node (nspec's layer before an imported neuron, a connection without a transform) are left out."""
+    for name in [n for n, v in rw.nodes.items() if kind(v) == "LI"]:
+        tau = np.asarray(rw.nodes[name].tau, float).reshape(-1)
+        if tau.size and np.all(tau <= rw.d.dt / 100) and np.allclose(rw.nodes[name].r, 1) and _on_cycle(rw, name):
+            _join(rw, name)
+    changed = True
+    while changed:
+        changed = False
+        for name, node in list(rw.nodes.items()):
+            w = np.asarray(getattr(node, "weight", np.zeros((0, 1))), float)
+            if (kind(node) == "Linear" and w.ndim == 2 and w.shape[0] == w.shape[1] and np.array_equal(w, np.eye(len(w)))
+                    and rw.after(name) and all(kind(rw.nodes[b]) in SPIKING for b in rw.after(name))):
+                _join(rw, name)
+                changed = True
+
+
+def _rnn_names(rw: Rewrite) -> None:
+    """snnTorch's importer nests a LIF <-> weight cycle as the subgraph named by the LIF's name up to its first
+    dot (as its exporter names an RLeaky's nodes, ``1.lif`` and ``1.w_rec``): the pair is named so."""
+    for a, b in list(rw.edges):
+        if (a in rw.nodes and b in rw.nodes and kind(rw.nodes[a]) in ("LIF", "CubaLIF")
+                and kind(rw.nodes[b]) in ("Linear", "Affine") and (b, a) in rw.edges and "." not in a):
+            names = {a: f"{a}.lif", b: f"{a}.w_rec"}
+            rw.nodes = {names.get(k, k): v for k, v in rw.nodes.items()}
+            rw.edges = [(names.get(x, x), names.get(y, y)) for x, y in rw.edges]
+
+
+def _on_cycle(rw: Rewrite, name: str) -> bool:
+    seen, todo = set(), list(rw.after(name))
+    while todo:
+        b = todo.pop()
+        if b == name:
+            return True
+        if b not in seen:
+            seen.add(b)
+            todo += rw.after(b)
+    return False
+
+
 def _cut_li(rw: Rewrite) -> None:
     for name in [n for n, v in rw.nodes.items() if kind(v) in ("LI", "CubaLI")]:
         rw.cut(name, f"{rw.d.writer} reads no {kind(rw.nodes[name])} node (a lowpass synapse)")
@@ -192,7 +241,10 @@ def for_reader(nir, graph, reader: str, warnings: list) -> object:
     if d.euler:
         _euler_taus(rw)
     if not d.reads_li:
+        _steps_not_synapses(rw)
         _cut_li(rw)
+    if not d.reads_if:  # snnTorch
+        _rnn_names(rw)
     if d.flatten_batch:
         _flatten_past_batch(rw)
     rw.meta["nspec_for"] = reader

@@ -206,3 +206,26 @@ def test_nspec_to_snntorch_conv():
     out_err = rel(ours, theirs)
     record("snntorch", "to", "conv", out_err, None)
     assert out_err < TOL_OUTPUT, out_err
+
+
+def test_recurrent_nspec_to_snntorch(tmp_path):
+    """snnTorch's RLeaky net through nspec (a spec of stacks, a summing node and a delayed connection) and
+    ``export --for snntorch`` back: snnTorch's importer finds its LIF <-> weight pattern again and builds the
+    recurrent subgraph it builds from its own RLeaky export. snnTorch 1.0 does not run that subgraph as the
+    RLeaky it came from (its own export and import differ from the net by ~46%), so the check is that nspec's
+    file reads in snnTorch as snnTorch's own file does."""
+    from snntorch.export_nir import export_to_nir
+    from snntorch.import_nir import import_from_nir
+
+    net, shape, high, _ = snntorch_net("recurrent")
+    spec = import_snntorch(tmp_path, net, shape, "net")
+    ls = nspec.load(spec)
+    assert ls.spec.connections and ls.spec.nodes  # recurrence: a node and connections
+    back = to_snntorch(ls)
+    assert [type(m).__name__ for m in back.modules()].count("GraphModule") == 2  # the recurrent subgraph
+    with contextlib.redirect_stdout(io.StringIO()):
+        own = import_from_nir(export_to_nir(net, torch.zeros(1, *shape), ignore_dims=[0]))
+    x = np.random.default_rng(0).uniform(0, high, shape)
+    (original, _), (theirs, _), (ours_back, _) = (run_snntorch(m, x) for m in (net, own, back))
+    assert rel(original, theirs) > 0.2  # snnTorch 1.0's reading of its own RLeaky (when fixed: compare with nspec)
+    assert rel(theirs, ours_back) < TOL_OUTPUT, rel(theirs, ours_back)
