@@ -172,8 +172,9 @@ def _steps_not_synapses(rw: Rewrite) -> None:
         changed = False
         for name, node in list(rw.nodes.items()):
             w = np.asarray(getattr(node, "weight", np.zeros((0, 1))), float)
-            if (kind(node) == "Linear" and w.ndim == 2 and w.shape[0] == w.shape[1] and np.array_equal(w, np.eye(len(w)))
-                    and rw.after(name) and all(kind(rw.nodes[b]) in SPIKING for b in rw.after(name))):
+            square = w.ndim == 2 and w.shape[0] == w.shape[1]
+            if (kind(node) == "Linear" and square and np.array_equal(w, np.eye(len(w))) and rw.after(name)
+                    and all(kind(rw.nodes[b]) in SPIKING for b in rw.after(name))):
                 _join(rw, name)
                 changed = True
 

@@ -95,7 +95,8 @@ def test_norse_to_nspec(tmp_path):
     nir.write(str(tmp_path / "norse.nir"), nt.to_nir(net, torch.zeros(1, 6)))
     assert main(["import", str(tmp_path / "norse.nir"), "-o", str(tmp_path / "n.yaml")]) == 0
     ls = nspec.load(tmp_path / "n.yaml")
-    assert ls.spec.dt == DT and ls.spec.layers["net"].neuron.tau_rc == pytest.approx(-DT / np.log(1 - DT / 0.02), rel=1e-6)
+    tau = ls.spec.layers["net"].neuron.tau_rc
+    assert ls.spec.dt == DT and tau == pytest.approx(-DT / np.log(1 - DT / 0.02), rel=1e-6)  # Euler's decay
     x = np.random.default_rng(0).uniform(0, 1, 6)
     ours, theirs = run_nspec(ls, x), run_norse(net, x)
     assert ours.std(0).max() > 0.01
