@@ -116,8 +116,9 @@ def channels_last(x: np.ndarray) -> np.ndarray:
     return x.transpose(1, 2, 0) if x.ndim == 3 else x
 
 
-@pytest.mark.parametrize("kind", ["dense", "conv", "recurrent"])
+@pytest.mark.parametrize("kind", ["dense", pytest.param("conv", marks=pytest.mark.slow), "recurrent"])
 def test_snntorch_to_nspec(tmp_path, kind):
+    """(conv is slow: ~1 min, nspec's conv at 0.1 ms steps for 0.3 s, twice.)"""
     net, shape, high, cut = snntorch_net(kind)
     x = np.random.default_rng(0).uniform(0, high, shape)
     spec = import_snntorch(tmp_path, net, shape, "net")
@@ -226,6 +227,11 @@ def test_recurrent_nspec_to_snntorch(tmp_path):
     with contextlib.redirect_stdout(io.StringIO()):
         own = import_from_nir(export_to_nir(net, torch.zeros(1, *shape), ignore_dims=[0]))
     x = np.random.default_rng(0).uniform(0, high, shape)
-    (original, _), (theirs, _), (ours_back, _) = (run_snntorch(m, x) for m in (net, own, back))
+    global STEPS
+    steps, STEPS = STEPS, 1000
+    try:
+        (original, _), (theirs, _), (ours_back, _) = (run_snntorch(m, x) for m in (net, own, back))
+    finally:
+        STEPS = steps
     assert rel(original, theirs) > 0.2  # snnTorch 1.0's reading of its own RLeaky (when fixed: compare with nspec)
     assert rel(theirs, ours_back) < TOL_OUTPUT, rel(theirs, ours_back)
