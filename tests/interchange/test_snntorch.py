@@ -61,6 +61,16 @@ def snntorch_net(kind: str):
             net[0].weight.mul_(0.1)
             net[0].bias.mul_(0.1)
         return net, (2, 8, 8), 1.0, 2
+    if kind == "synaptic":  # snnTorch's Synaptic is NIR's CubaLIF: nspec's lowpass (tau_syn, gain w_in) into a lif
+        net = torch.nn.Sequential(torch.nn.Linear(6, 20),
+                                  snn.Synaptic(alpha=torch.full((20,), 0.9), beta=torch.full((20,), 0.99),
+                                               threshold=torch.ones(20), init_hidden=True, reset_mechanism="zero",
+                                               reset_delay=False),
+                                  torch.nn.Linear(20, 3))
+        with torch.no_grad():  # its synapse's gain is 1 / (1 - alpha) = 10: rates of <= 500 Hz
+            net[0].weight.mul_(0.1)
+            net[0].bias.mul_(0.1)
+        return net, (6,), 0.2, 2
     net = torch.nn.Sequential(torch.nn.Linear(6, 20),
                               snn.RLeaky(beta=torch.full((20,), 0.99), threshold=torch.ones(20), linear_features=20,
                                          init_hidden=True, reset_mechanism="zero", reset_delay=False),
@@ -116,7 +126,7 @@ def channels_last(x: np.ndarray) -> np.ndarray:
     return x.transpose(1, 2, 0) if x.ndim == 3 else x
 
 
-@pytest.mark.parametrize("kind", ["dense", pytest.param("conv", marks=pytest.mark.slow), "recurrent"])
+@pytest.mark.parametrize("kind", ["dense", pytest.param("conv", marks=pytest.mark.slow), "recurrent", "synaptic"])
 def test_snntorch_to_nspec(tmp_path, kind):
     """(conv is slow: ~1 min, nspec's conv at 0.1 ms steps for 0.3 s, twice.)"""
     net, shape, high, cut = snntorch_net(kind)
