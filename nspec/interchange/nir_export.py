@@ -27,7 +27,9 @@ kind, refractoriness); the graph's metadata holds ``nspec_dt``. What NIR cannot 
 (PES learning, host nodes and functions, robot sensors and actuators, noise and
 function inputs, adaptive neurons, input projections, voltage probes) is a warning
 (NS465) and a boundary: the signals it makes are Input nodes, the ones it takes are
-Output nodes, so the rest still travels.
+Output nodes, so the rest still travels. A passthrough node is the sum of what enters it
+(NIR sums the edges into a node). ``nspec export --for snntorch|norse`` then rewrites the
+graph into what that reader reads (nir_readers).
 """
 
 from __future__ import annotations
