@@ -286,3 +286,15 @@ def test_cli_dialect_names_are_the_dialects():
     from nspec.interchange.nir_dialects import DIALECTS
 
     assert DIALECT_NAMES == tuple(DIALECTS)
+
+
+@pytest.mark.parametrize("reader", ["snntorch", "norse"])
+def test_a_file_written_for_a_reader_imports_back_exactly(tmp_path, reader):
+    """nspec reads what it wrote for snnTorch or Norse in that reader's conventions (the graph says which)."""
+    src = EXAMPLES / "layers_lif.yaml"
+    assert main(["export", str(src), "--for", reader, "-o", str(tmp_path / "m.nir")]) == 0
+    assert main(["import", str(tmp_path / "m.nir"), "-o", str(tmp_path / "back.yaml"), "--dt", "0.001"]) == 0
+    values = np.random.default_rng(1).uniform(0, 8, (300, 6))
+    want, got = drive(src, "u", values), drive(tmp_path / "back.yaml", "x", values)
+    assert np.abs(want).max() > 0
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())

@@ -4,7 +4,7 @@ applies a weight to a spike of value 1 and writes dt * tau for tau; docs/nir.md 
 
 Norse 1.1 installs beside torch 2.13 without its dependencies (``pip install --no-deps norse==1.1.0``:
 its metadata asks for torchvision, whose newest release wants a newer torch; Norse's NIR code does not
-import torchvision). Tolerances as test_snntorch.py's.
+import torchvision). Outputs agree to 1e-4 (the same Euler step on both sides), spike counts within 5%.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ from nspec.cli import main  # noqa: E402
 from nspec.interchange.nir_export import build_graph  # noqa: E402
 
 from .readers import record  # noqa: E402
-from .test_snntorch import TOL_COUNT, TOL_OUTPUT, count_error, rel  # noqa: E402
+from .test_snntorch import TOL_COUNT, count_error, rel  # noqa: E402
 
 DT = 1e-3  # Norse's default
+TOL_NORSE = 1e-4  # of the largest mean output: the same Euler step on both sides, measured <= 6e-6
 STEPS = 3000
 
 
@@ -70,7 +71,7 @@ def test_nspec_to_norse(seed):
     assert np.abs(ours.mean(0)).max() > 5
     err = rel(ours, theirs)
     record("norse", "to", "dense", err, None)
-    assert err < TOL_OUTPUT, err
+    assert err < TOL_NORSE, err
 
 
 def test_nspec_to_norse_spike_counts(tmp_path):
@@ -102,4 +103,4 @@ def test_norse_to_nspec(tmp_path):
     assert ours.std(0).max() > 0.01
     err = rel(theirs, ours)
     record("norse", "from", "dense", err, None)
-    assert err < TOL_OUTPUT, err
+    assert err < TOL_NORSE, err
