@@ -8,17 +8,22 @@ from pathlib import Path
 from ..cli import add_root, number
 from ..diagnostics import UsageError
 
+DIALECT_NAMES = ("nspec", "nir", "snntorch", "norse")  # nspec.interchange.nir_dialects.DIALECTS, kept light here
 IMPORTERS = {".onnx": "onnx", ".keras": "keras", ".nir": "nir", ".h5": "nir", ".hdf5": "nir"}
 
 
-def read_stack(path: str):
-    """The ImportedStack of a model file, by its suffix."""
+def read_stack(path: str, dialect: str | None = None, dt: float | None = None):
+    """The ImportedStack of a model file, by its suffix (NIR: in ``dialect``, for a spec of step ``dt``)."""
     import importlib
 
     kind = IMPORTERS.get(Path(path).suffix.lower())
     if kind is None:
         raise UsageError(f"{path}: nspec imports {', '.join(sorted(IMPORTERS))} files")
+    if dialect is not None and kind != "nir":
+        raise UsageError(f"{path}: --dialect is for NIR files")
     module = importlib.import_module(f"nspec.interchange.{kind}_import")
+    if kind == "nir":
+        return module.import_nir(path, dialect=dialect, run_dt=dt)
     return getattr(module, f"import_{kind}")(path)
 
 
@@ -28,7 +33,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     if (args.output is None) == (args.into is None):
         raise UsageError("give either -o SPEC (a new spec) or --into SPEC (add the stack to a spec)")
     neuron = {"type": args.neuron}
-    imp = read_stack(args.model)
+    imp = read_stack(args.model, args.dialect, args.dt)
     scale = args.scale_firing_rates
     if args.calibrate is not None:
         if scale is not None:
@@ -44,13 +49,21 @@ def cmd_import(args: argparse.Namespace) -> int:
         from ..diagnostics import render_text
 
         print(render_text(imp.warnings, {}, color=sys.stderr.isatty()), file=sys.stderr)
-    if args.into:
+    if hasattr(imp, "low"):  # a whole graph (NIR): a spec of its own
+        if args.into:
+            raise UsageError(f"{args.model} is a graph, not one chain of layers: import it with -o SPEC")
+        if args.calibrate is not None:
+            raise UsageError(f"{args.model} is a graph, not one chain of layers: --calibrate calibrates one stack")
+        spec, weights = imp.write(args.output, neuron)
+    elif args.into:
         spec, weights = add_to_spec(imp, args.into, args.layers, neuron, scale,
                                     input_ref=args.input, weights=args.weights, root=args.root)
     else:
         spec, weights = write_spec(imp, args.output, args.layers, neuron, scale,
                                    weights=args.weights)
-    print(f"wrote {spec} (layers.{args.layers}: {len(imp.layers)} layers) and {weights}")
+    what = (f"{len(imp.low.stacks)} layer stacks" if hasattr(imp, "low")
+            else f"layers.{args.layers}: {len(imp.layers)} layers")
+    print(f"wrote {spec} ({what}) and {weights}")
     return 0
 
 
@@ -71,7 +84,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from ..interchange.nir_export import export_nir
     import sys
 
-    out, warnings = export_nir(args.spec, args.output, root=args.root)
+    out, warnings = export_nir(args.spec, args.output, root=args.root, reader=args.reader)
     if warnings:
         print(render_text(warnings, {}, color=sys.stderr.isatty()), file=sys.stderr)
     print(f"wrote {out}")
@@ -103,6 +116,8 @@ def register(subparsers) -> None:
                    help="the rate the 99.9th percentile activation of each layer fires at (default 0.4 / dt)")
     i.add_argument("--dt", type=number(), metavar="SECONDS", help="the new spec's dt (-o; default: the one an nspec "
                                                                 "NIR file records, else 0.001)")
+    i.add_argument("--dialect", choices=DIALECT_NAMES, help="read a NIR file in this writer's conventions (default: "
+                                                            "recognised from the file, and said in a note)")
     add_root(i)
     i.set_defaults(func=cmd_import)
 
@@ -113,5 +128,8 @@ def register(subparsers) -> None:
     e.add_argument("spec", metavar="SPEC")
     e.add_argument("--format", choices=("nir",), default="nir")
     e.add_argument("-o", "--output", required=True, metavar="FILE.nir")
+    e.add_argument("--for", dest="reader", choices=DIALECT_NAMES[1:], default="nir",
+                   help="write what this reader reads (default nir: NIR as specified; snntorch, norse: their "
+                        "conventions, NS465 for what they cannot read)")
     add_root(e)
     e.set_defaults(func=cmd_export)

@@ -27,7 +27,9 @@ kind, refractoriness); the graph's metadata holds ``nspec_dt``. What NIR cannot 
 (PES learning, host nodes and functions, robot sensors and actuators, noise and
 function inputs, adaptive neurons, input projections, voltage probes) is a warning
 (NS465) and a boundary: the signals it makes are Input nodes, the ones it takes are
-Output nodes, so the rest still travels.
+Output nodes, so the rest still travels. A passthrough node is the sum of what enters it
+(NIR sums the edges into a node). ``nspec export --for snntorch|norse`` then rewrites the
+graph into what that reader reads (nir_readers).
 """
 
 from __future__ import annotations
@@ -122,7 +124,7 @@ class Exporter:
             if signal in self.writers:
                 out = self.add(name, self.nir.Output(output_type={"output": self.shape(signal)}))
                 self.edges.extend((w, out) for w in self.writers[signal])
-        return self.nir.NIRGraph(nodes=self.nodes, edges=self.edges,
+        return self.nir.NIRGraph(nodes=self.nodes, edges=self.edges, type_check=False,  # checked without aliases
                                  metadata={"nspec_dt": float(self.g.dt), "nspec_name": self.g.name})
 
     # -- ops -------------------------------------------------------------------------------------
@@ -196,6 +198,8 @@ class Exporter:
             self.warn("NS465", o, f"'{o.name}' is {what}: what drives it becomes the graph's Output "
                                   f"'{node_name(o.name)}'")
             self.leaving.append((o.reads[0], o.name))
+        elif isinstance(o, ir.Node) and o.node == "passthrough" and o.function is None:
+            self.alias(f"{o.name}.in", o.name)  # NIR sums the edges into a node: the node is its input
         elif isinstance(o, ir.PES):
             self.warn("NS465", o, f"NIR has no learning rules: '{o.name}' is left out, and the connection it "
                                   "trains is exported with the decoders the NEF build gave it")
@@ -301,13 +305,14 @@ class Exporter:
         self.leaving.append((signal, name))
 
 
-def build_graph(ls):
-    """(NIR graph, warnings) for a loaded spec, from the cpu pipeline's built IR."""
+def build_graph(ls, reader: str = "nir"):
+    """(NIR graph, warnings) for a loaded spec, from the cpu pipeline's built IR, as ``reader`` reads NIR."""
     from ..artifact import compile_spec
+    from .nir_readers import for_reader
 
     ex = Exporter(compile_spec(ls, "cpu").graph)
-    graph = ex.build()
-    return _drop_aliases(ex.nir, graph), ex.warnings
+    graph = _drop_aliases(ex.nir, ex.build())
+    return for_reader(ex.nir, graph, reader, ex.warnings), ex.warnings
 
 
 def _drop_aliases(nir, graph):
@@ -321,13 +326,14 @@ def _drop_aliases(nir, graph):
     return nir.NIRGraph(nodes=graph.nodes, edges=edges, metadata=graph.metadata)
 
 
-def export_nir(spec: str, output: str, root=None) -> tuple[Path, list[Diagnostic]]:
-    """Write ``spec``'s network to ``output`` as NIR (HDF5, the nir package's writer); (path, warnings)."""
+def export_nir(spec: str, output: str, root=None, reader: str = "nir") -> tuple[Path, list[Diagnostic]]:
+    """Write ``spec``'s network to ``output`` as NIR (HDF5, the nir package's writer) for ``reader``
+    (nir_readers); (path, warnings)."""
     from ..schema import load
 
     nir = need("nir")
     ls = load(spec, root=root)
-    graph, warnings = build_graph(ls)
+    graph, warnings = build_graph(ls, reader)
     outputs.refuse_inputs(output, [spec])
     buf = io.BytesIO()
     nir.write(buf, graph)
