@@ -24,25 +24,31 @@ import json
 import math
 import os
 import re
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+import freshness  # noqa: E402
+import reproduce_files  # noqa: E402
+
 RESULTS = ROOT / "results"
 PY = sys.executable
 NSPEC = [str(Path(PY).with_name("nspec"))]  # the console script next to this interpreter
 NENGO_LOIHI = "/tmp/nlvenv/bin/python"
 
-# The code a section's results depend on: while these are as they were at the commit a result was
-# recorded at (docs, figures and READMEs excepted), the result is fresh.
+# The code a section's results depend on (git pathspecs): while these are as they were at the commit a
+# result was recorded at (docs, figures and READMEs excepted), the result is fresh. CODE, all of nspec/
+# and specs/, is the safe default; the sections below name what their commands import (bench/freshness.py).
 CODE = ("nspec", "specs", "pyproject.toml")
-NOT_CODE = ("*.md", "*.png")
+NOT_CODE = freshness.NOT_CODE
+ROVER_CODE = freshness.code(("cpu", "loihi"), "specs/rover")
+ARM_CODE = freshness.code(("cpu", "loihi", "torch"), "specs/arm", "specs/experiments/arm_adapt.yaml",
+                          "specs/experiments/arm_adapt_torch64.yaml", "specs/experiments/arm_adapt_loihi.yaml")
 
 
 @dataclass(frozen=True)
@@ -89,16 +95,17 @@ SECTIONS = {s.name: s for s in [
                 _rover("rover_nef", "cpu", estimate=15),
                 _rover("rover_nef", "loihi", estimate=25),
                 _rover("rover_full", "cpu", estimate=200),
-                _rover("rover_full", "loihi", estimate=170))),
+                _rover("rover_full", "loihi", estimate=170)), ROVER_CODE),
     Section("rover_torch", "rover_nef and rover_full on torch, 60 s, float32 and float64", (
         _rover("rover_nef", "torch", "float32", estimate=700),
         _rover("rover_nef", "torch", "float64", estimate=700),
         _rover("rover_full", "torch", "float32", estimate=240),
-        _rover("rover_full", "torch", "float64", estimate=300))),
+        _rover("rover_full", "torch", "float64", estimate=300)), freshness.code(("torch",), "specs/rover")),
     Section("rover_seeds", "rover_ideal and rover_nef (cpu, loihi), 60 s, task seeds 1-3", tuple(
         _rover(spec, target, seed=seed, estimate=est)
         for seed in (1, 2, 3)
-        for spec, target, est in (("rover_ideal", "cpu", 10), ("rover_nef", "cpu", 15), ("rover_nef", "loihi", 25)))),
+        for spec, target, est in (("rover_ideal", "cpu", 10), ("rover_nef", "cpu", 15), ("rover_nef", "loihi", 25))),
+        ROVER_CODE),
     Section("arm", "the adaptive arm, 50 reaches x 5 seeds: PD, PID, adaptive on cpu and torch (float32), "
             "adaptive on torch float64 and on loihi; then the learning-curve figure", (
                 _sweep("arm_adapt", 1500),
@@ -106,19 +113,24 @@ SECTIONS = {s.name: s for s in [
                 _sweep("arm_adapt_loihi", 400),
                 Job("learning_curve", (PY, "-m", "nspec.experiments.arm_curve", "results/arm/arm_adapt",
                                        "results/arm/arm_adapt_torch64", "results/arm/arm_adapt_loihi", "{out}"),
-                    10, "learning_curve.png"))),
+                    10, "learning_curve.png")), ARM_CODE),
     Section("arm_bench", "the arm network's step() latency on each target against Nengo 4.1.0 "
             "(bench/bench_arm.py)", (
                 Job("bench_arm", (PY, "bench/bench_arm.py", "--json", "{out}"), 90, "bench_arm.json", (0, 1)),),
-            (*CODE, "bench/bench_arm.py")),
+            freshness.code(("cpu", "loihi", "torch"), "specs/arm", "bench/bench_arm.py")),
     Section("nef", "the cpu target against Nengo 4.1.0 on the NEF models (a)-(e) (bench/bench_nef.py)", (
         Job("bench_nef", (PY, "bench/bench_nef.py", "--json", "{out}"), 300, "bench_nef.json", (0, 1)),),
-        (*CODE, "bench/bench_nef.py", "bench/models.py")),
+        freshness.code(("cpu",), "bench/bench_nef.py", "bench/models.py")),
     Section("loihi", "the loihi emulator against NengoLoihi 1.1.0's (bench/bench_loihi.py; the peer runs in "
             f"{NENGO_LOIHI} when it exists)", (
                 Job("bench_loihi", (PY, "bench/bench_loihi.py", "--nengo-loihi", NENGO_LOIHI, "--json", "{out}"),
                     120, "bench_loihi.json", (0, 1)),),
-            (*CODE, "bench/bench_loihi.py", "bench/models.py")),
+            freshness.code(("loihi",), "bench/bench_loihi.py", "bench/models.py")),
+    Section("cost", "the loihi cost model against published measurements: host I/O fitted on Blouw et al.'s keyword "
+            "spotter, tested on the founding paper's arm; rover_full's cores and real time (bench/bench_cost.py)", (
+                Job("bench_cost", (PY, "bench/bench_cost.py", "--json", "{out}", "--figure",
+                                   "results/cost/cost_comparison.png"), 180, "bench_cost.json", (0, 1)),),
+            freshness.code(("loihi",), "specs/arm", "specs/rover", "bench/bench_cost.py", "bench/bench_arm.py")),
 ]}
 
 
@@ -131,7 +143,7 @@ def _git(*args: str) -> str:
 
 
 def _code_paths(code: tuple[str, ...]) -> list[str]:
-    return [*code, *(f":(exclude,glob)**/{p}" for p in NOT_CODE)]
+    return freshness.pathspecs(tuple(code))
 
 
 def code_state(code: tuple[str, ...]) -> dict:
@@ -141,14 +153,13 @@ def code_state(code: tuple[str, ...]) -> dict:
     return {"commit": commit, "dirty": bool(dirty), "code": list(code)}
 
 
-def same_code(record: dict) -> bool:
-    """True if the code now is what the record ran (its commit, clean), whatever commits came since."""
+def same_code(record: dict, code: tuple[str, ...] | None = None) -> bool:
+    """True if the code now is what the record ran (its commit, clean), whatever commits came since; ``code``
+    (the section's paths now) defaults to the paths recorded with it."""
     commit = record.get("commit")
     if not commit or record.get("dirty", True):
         return False
-    p = subprocess.run(["git", "diff", "--quiet", commit, "--", *_code_paths(tuple(record["code"]))], cwd=ROOT,
-                       env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"}, capture_output=True, timeout=60)
-    return p.returncode == 0
+    return freshness.changed_files(commit, tuple(code or record["code"])) == ()
 
 
 def _load() -> list[float]:
@@ -164,56 +175,16 @@ def read_section(name: str) -> dict:
     return json.loads(p.read_text()) if p.is_file() else {"section": name, "jobs": {}}
 
 
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(json.dumps(data, indent=1) + "\n")
-    os.chmod(tmp, 0o644)  # mkstemp's 0600 would keep the record from other users
-    os.replace(tmp, path)
-
-
 def job_fresh(job: Job, section: str, record: dict | None) -> bool:
     if not record or record.get("returncode") not in job.ok_codes:
         return False
     out = RESULTS / section / job.output
     argv = job.command(Path("results") / section / job.output)
-    return record.get("argv") == argv[1:] and out.exists() and same_code(record)
-
-
-def _clear_stale(out: Path) -> None:
-    """Remove a stale output of an nspec command (a run's folder, a sweep's results), never anything else."""
-    if out.is_file():
-        out.unlink()
-    elif out.is_dir() and any((out / m).exists() for m in (".nspec-run.json", "sweep.json", "rows")):
-        shutil.rmtree(out)
-
-
-def _lock(section: str) -> Path | None:
-    """results/SECTION/.lock holding this process's id, or None if a live process holds it."""
-    path = RESULTS / section / ".lock"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                pid = int(path.read_text().strip() or 0)
-                os.kill(pid, 0)
-                return None  # alive
-            except (ValueError, ProcessLookupError, FileNotFoundError):
-                path.unlink(missing_ok=True)  # left by a process that is gone
-                continue
-            except PermissionError:
-                return None
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        return path
-    return None
+    return record.get("argv") == argv[1:] and out.exists() and same_code(record, SECTIONS[section].code)
 
 
 def run_section(section: Section, force: bool) -> bool:
-    lock = _lock(section.name)
+    lock = reproduce_files.lock(RESULTS / section.name / ".lock")
     if lock is None:
         print(f"[{section.name}] another bench/reproduce.py is running this section "
               f"({RESULTS / section.name / '.lock'} names it); skipped")
@@ -240,27 +211,28 @@ def _run_section(section: Section, force: bool) -> bool:
         out = ROOT / rel
         argv = job.command(rel)
         old = state["jobs"].get(job.name)
-        if force or not (old and old.get("returncode") is None and same_code(old) and old.get("argv") == argv[1:]):
-            _clear_stale(out)  # else: an interrupted run of the same code, which resumes (sweeps do)
+        if force or not (old and old.get("returncode") is None and same_code(old, section.code)
+                         and old.get("argv") == argv[1:]):
+            reproduce_files.clear_stale(out)  # else: an interrupted run of the same code, which resumes (sweeps do)
         out.parent.mkdir(parents=True, exist_ok=True)
         shown = " ".join(["nspec" if argv[0] == NSPEC[0] else "python", *argv[1:]])
         print(f"[{section.name} {i}/{len(todo)}] {shown}  (about {_human(job.estimate_s)})", flush=True)
         rec = {**code_state(section.code), "argv": argv[1:], "started": _now(), "cpu_count": os.cpu_count(),
                "load_average_start": _load(), "returncode": None}
         state["jobs"][job.name] = rec
-        _write_json(_section_file(section.name), state)
+        reproduce_files.write_json(_section_file(section.name), state)
         t0 = time.perf_counter()
         rc = subprocess.run(argv, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}).returncode
         rec.update(returncode=rc, wall_s=round(time.perf_counter() - t0, 1), finished=_now(),
                    load_average_end=_load())
-        _write_json(_section_file(section.name), state)
+        reproduce_files.write_json(_section_file(section.name), state)
         status = "ok" if rc in job.ok_codes else f"FAILED (exit {rc})"
         print(f"[{section.name} {i}/{len(todo)}] {status} in {_human(rec['wall_s'])}", flush=True)
         ok &= rc in job.ok_codes
     state.update(finished=_now(), wall_s=round(sum(r.get("wall_s") or 0 for r in state["jobs"].values()), 1))
     print(f"[{section.name}] {_human(time.perf_counter() - t_section)} now; its results took "
           f"{_human(state['wall_s'])} in all", flush=True)
-    _write_json(_section_file(section.name), state)
+    reproduce_files.write_json(_section_file(section.name), state)
     return ok
 
 
@@ -519,17 +491,36 @@ def _provenance(sections: list[str]) -> str:
         commits = sorted({r["commit"][:7] + ("+dirty" if r.get("dirty") else "") for r in recs})
         loads = [x for r in recs for x in (r["load_average_start"][0], r["load_average_end"][0])]
         days = sorted({r["started"][:10] for r in recs})
+        note = freshness.section_note(recs, SECTIONS[s].code)
         parts.append(f"`{s}` at {', '.join(commits)}, {', '.join(days)}, {recs[0]['cpu_count']} CPUs, "
-                     f"load average {min(loads):.1f}-{max(loads):.1f}, {sum(r['wall_s'] for r in recs) / 60:.0f} min")
+                     f"load average {min(loads):.1f}-{max(loads):.1f}, {sum(r['wall_s'] for r in recs) / 60:.0f} min"
+                     + (f", **{note}**" if note else ""))
     return ("Results: " + "; ".join(parts) + " (`python bench/reproduce.py --only " + ",".join(sections)
             + "`; results/).")
+
+
+def _cost_result() -> dict | None:
+    p = RESULTS / "cost" / "bench_cost.json"
+    return json.loads(p.read_text()) if _record("cost", "bench_cost") and p.is_file() else None
+
+
+def _cost_block(render: str) -> str:
+    """docs/cost.md: a table of bench_cost.py, from results/cost/bench_cost.json."""
+    d = _cost_result()
+    if d is None:
+        return f"{NOT_RUN}: `python bench/reproduce.py --only cost`"
+    import bench_cost
+
+    return getattr(bench_cost, render)(d) + "\n\n" + _provenance(["cost"])
 
 
 BLOCKS = {"rover-targets": rover_targets, "rover-wall": rover_wall, "rover-seeds": rover_seeds,
           "rover-vision": rover_vision, "arm-summary": arm_summary, "arm-table": arm_table,
           "arm-latency": arm_latency, "arm-curve": arm_curve, "arm-control-step": arm_control_step, "nef-table": nef_table,
-          "nef-headline": nef_headline, "loihi-table": loihi_table}
-DOCS = ["README.md", "specs/rover/README.md", "specs/arm/README.md", "bench/README.md"]
+          "nef-headline": nef_headline, "loihi-table": loihi_table,
+          "cost-check": lambda: _cost_block("markdown"), "cost-power": lambda: _cost_block("power_markdown"),
+          "cost-arm": lambda: _cost_block("arm_markdown"), "cost-rover-cores": lambda: _cost_block("rover_cores")}
+DOCS = ["README.md", "specs/rover/README.md", "specs/arm/README.md", "bench/README.md", "docs/cost.md"]
 MARKER = re.compile(r"(<!-- reproduce:([a-z-]+) -->\n)(.*?)(<!-- /reproduce -->)", re.S)
 
 
@@ -569,10 +560,12 @@ def main(argv=None) -> int:
             s = SECTIONS[n]
             st = read_section(n)
             fresh = all(job_fresh(j, n, st["jobs"].get(j.name)) for j in s.jobs)
+            recs = [r for r in st["jobs"].values() if r.get("returncode") is not None]
+            why = freshness.section_note(recs, s.code) if recs else "not run"
             walls = [r["wall_s"] for r in st["jobs"].values() if r.get("wall_s") is not None]
             last = f" (recorded: {_human(sum(walls))} for {len(walls)} of {len(s.jobs)})" if walls else ""
             print(f"{n:12s} about {_human(sum(j.estimate_s for j in s.jobs)):>7s}  "
-                  f"{'fresh' if fresh else 'to run'}  {s.what}{last}")
+                  f"{'fresh' if fresh else 'to run'}  {s.what}{last}" + ("" if fresh else f"\n{'':14s}{why}"))
         return 0
     if args.check_docs:
         stale = [doc for doc, (old, new) in render_docs().items() if old != new]

@@ -69,3 +69,5 @@ cost:
   static_power: {value: 29.0, source: "Blouw et al. 2019, arXiv:1812.01739, Table 1: Loihi idle power 0.029 W (the chip that ran the keyword spotter)"}
   io_message_energy: {value: 0.0, source: "not published; assumed 0 on chip (the host's own energy is not charged)"}
   io_message_time: {value: 20.0, source: "not published; assumed 20 ns a message through the chip's embedded x86 I/O"}
+  io_spike_energy: {value: 0.0, source: "not published; assumed 0 on chip (the host's own energy is not charged)"}
+  io_spike_time: {value: 20.0, source: "not published; assumed 20 ns a message through the chip's embedded x86 I/O"}

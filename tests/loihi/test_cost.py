@@ -121,13 +121,44 @@ def test_the_estimate_weighs_the_counts_with_the_profile_table():
     dyn = (pc["synops"] * c("synop_energy") + pc["updates_active"] * c("update_active_energy")
            + pc["updates_idle"] * c("update_idle_energy") + pc["learning_updates"] * c("learn_energy")
            + (counts["messages"] * c("spike_energy") + counts["hops_x"] * c("hop_x_energy")
-              + counts["hops_y"] * c("hop_y_energy")) / 200 + c("barrier_energy"))
+              + counts["hops_y"] * c("hop_y_energy")) / 200 + c("barrier_energy")
+           + (counts["host_to_chip_messages"] * c("io_spike_energy")
+              + (counts["host_to_chip_errors"] + counts["chip_to_host_values"]) * c("io_message_energy")) / 200)
     assert cost["dynamic_energy_per_step_nJ"] == pytest.approx(dyn / 1e3, rel=1e-12)
     static = c("static_power") * 1e-3 * 0.001 * 1e9  # mW -> W, x dt, J -> nJ
     assert cost["static_energy_per_step_nJ"] == pytest.approx(static, rel=1e-12)
     assert cost["mean_power_mW"] == pytest.approx((dyn / 1e3 + static) * 1e-9 / 0.001 * 1e3, rel=1e-12)
     assert cost["chip_time_per_step_us"] > c("barrier_time_one_tile") / 1e3 and cost["real_time"]
     assert cost["cost_table"]["synop_energy"]["source"].startswith("Davies")
+    io_us = (counts["host_to_chip_messages"] * c("io_spike_time")
+             + (counts["host_to_chip_errors"] + counts["chip_to_host_values"]) * c("io_message_time")) / 200 / 1e3
+    assert cost["host_io"]["time_per_step_us"] == pytest.approx(io_us, rel=1e-12)
+    assert cost["step_time_us"] == pytest.approx(cost["chip_time_per_step_us"] + io_us, rel=1e-12)
+    # at the chip's own rate the steps run back to back: the same dynamic energy over the step time
+    assert cost["own_rate"]["steps_per_s"] == pytest.approx(1e6 / cost["step_time_us"], rel=1e-12)
+    assert cost["own_rate"]["dynamic_power_mW"] == pytest.approx(dyn / cost["step_time_us"] / 1e3, rel=1e-12)
+    assert cost["static_power_mW"] == c("static_power")
+
+
+def test_the_real_time_verdict_counts_host_io():
+    """A chip step well inside dt, with host I/O that is not: the step does not keep real time."""
+    data = profiles.load("loihi1").data
+    slow_io = {**data, "cost": {**data["cost"], "io_spike_time": {"value": 2e6, "source": "a test's"}}}
+    art = nspec.compile(nspec.loads(channel(0), path="c.yaml"), "loihi")
+    sim = art.simulator()
+    sim.run(0.1)
+    fast = sim.cost()
+    slow = energy.estimate(sim.chip, profiles.from_data(slow_io), sim.counter.counts())
+    assert fast["real_time"] and slow["chip_time_per_step_us"] == fast["chip_time_per_step_us"] < 1e3
+    assert not slow["real_time"] and slow["step_time_us"] > 1e3 and "slower than real time" in energy.text(slow)
+
+
+def test_loihi2_borrows_each_cost_from_loihi1_and_says_so():
+    one, two = profiles.load("loihi1")["cost"], profiles.load("loihi2")["cost"]
+    assert one.keys() == two.keys()
+    for key in one:
+        assert two[key]["value"] == one[key]["value"], key
+        assert two[key]["source"].startswith("assumed equal to Loihi 1's"), key
 
 
 def test_estimates_are_deterministic():

@@ -6,13 +6,16 @@ with the profile's ``cost`` table (pJ, ns, mW; every value with its source):
 
   core energy   synops E_syn + active updates E_act + idle updates E_idle + learning updates E_learn
   mesh energy   messages E_spike + east-west hops E_hop_x + north-south hops E_hop_y
-  step energy   the sum over cores, the mesh, the barrier, host I/O messages, and, at real time,
-                static power x chips x dt
+  host I/O      injected spikes (host -> chip, one a spike and table) E_io_spike + values (chip -> host
+                readouts, host -> chip errors) E_io_msg; time likewise with t_io_spike and t_io_msg
+  step energy   the sum over cores, the mesh, the barrier and host I/O (dynamic); static power x chips x
+                the step's duration apart
   core time     synops t_syn + active t_act + idle t_idle + spikes sent t_spike + learning t_learn
   chip time     the slowest core + the longest message (t_spike + hops t_hop) + the barrier
                 (t_one_tile .. t_all_tiles, linear in the tiles used)
-  host I/O      (host -> chip messages + chip -> host values) t_io a step, beside the chip time
-  mean power    step energy / dt: what the chip draws running at real time
+  step time     chip time + host I/O time; the step keeps real time when it is at most dt
+  power         at real time: dynamic energy / dt, static apart; at the chip's own rate (steps back to
+                back, one every step time): dynamic energy / step time, static apart
 
 What it leaves out (docs/cost.md): congestion on the mesh, the host computer's
 own energy, and the chip's embedded processors beyond the per-message I/O cost.
@@ -215,15 +218,18 @@ def estimate(chip: chips.Chip, prof, counts: dict) -> dict:
               "learning": pc["learning_updates"] * c("learn_energy")}
     mesh = (counts["messages"] * c("spike_energy") + counts["hops_x"] * c("hop_x_energy")
             + counts["hops_y"] * c("hop_y_energy")) / n
-    io_n = (counts["host_to_chip_messages"] + counts["host_to_chip_errors"] + counts["chip_to_host_values"]) / n
+    spikes_n = counts["host_to_chip_messages"] / n  # injected spikes, one a spike and table
+    values_n = (counts["host_to_chip_errors"] + counts["chip_to_host_values"]) / n
     n_chips = chip.placement.n_chips
     parts = {k: float(v.sum()) for k, v in core_e.items()}
-    parts.update(mesh=mesh, barrier=c("barrier_energy"), host_io=io_n * c("io_message_energy"),
+    parts.update(mesh=mesh, barrier=c("barrier_energy"),
+                 host_io=spikes_n * c("io_spike_energy") + values_n * c("io_message_energy"),
                  static=c("static_power") * 1e9 * n_chips * dt)  # mW x s -> pJ: 1e9
     dynamic = sum(v for k, v in parts.items() if k != "static")
     total = dynamic + parts["static"]
     chip_us = counts["chip_time_sum_ns"] / n / 1e3
-    io_us = io_n * c("io_message_time") / 1e3
+    io_us = (spikes_n * c("io_spike_time") + values_n * c("io_message_time")) / 1e3
+    step_us = chip_us + io_us
     w = _core_time_weights(prof)
     per_core = []
     for i, core in enumerate(chip.placement.cores):
@@ -238,10 +244,12 @@ def estimate(chip: chips.Chip, prof, counts: dict) -> dict:
         "energy_per_step_nJ": total / 1e3, "dynamic_energy_per_step_nJ": dynamic / 1e3,
         "static_energy_per_step_nJ": parts["static"] / 1e3,
         "mean_power_mW": total / dt / 1e9, "dynamic_power_mW": dynamic / dt / 1e9,
+        "static_power_mW": c("static_power") * n_chips,
         "chip_time_per_step_us": chip_us, "chip_time_max_us": counts["chip_time_max_ns"] / 1e3,
-        "host_io": {"values_per_step": io_n, "time_per_step_us": io_us,
+        "host_io": {"spikes_per_step": spikes_n, "values_per_step": values_n, "time_per_step_us": io_us,
                     "energy_per_step_nJ": parts["host_io"] / 1e3},
-        "step_time_us": chip_us + io_us, "real_time": bool((chip_us + io_us) * 1e-6 <= dt),
+        "step_time_us": step_us, "real_time": bool(step_us * 1e-6 <= dt),
+        "own_rate": _own_rate(dynamic, step_us),
         "energy_nJ": {k: v / 1e3 for k, v in parts.items()},
         "per_step": {"synops": float(pc["synops"].sum()), "updates_active": float(pc["updates_active"].sum()),
                      "updates_idle": float(pc["updates_idle"].sum()), "spikes_out": float(pc["spikes_out"].sum()),
@@ -252,6 +260,13 @@ def estimate(chip: chips.Chip, prof, counts: dict) -> dict:
     }
 
 
+def _own_rate(dynamic_pJ: float, step_us: float) -> dict:
+    """The chip stepping back to back, as fast as its chip time and host I/O allow (not at real time)."""
+    if step_us <= 0:
+        return {"steps_per_s": None, "dynamic_power_mW": None}
+    return {"steps_per_s": 1e6 / step_us, "dynamic_power_mW": dynamic_pJ / step_us / 1e3}  # pJ / us = uW
+
+
 def text(cost: dict) -> str:
     """The estimate as the report prints it."""
     e = cost["energy_nJ"]
@@ -259,19 +274,30 @@ def text(cost: dict) -> str:
     how = f"counted over {cost['steps']} steps" if cost["counts"] == "counted" else cost["counts"]
     lines = [f"cost on {cost['profile']} ({how}, dt {cost['dt'] * 1e3:g} ms, "
              f"{cost['cores']} core(s) on {cost['chips']} chip(s)):",
-             f"  energy per step {cost['energy_per_step_nJ']:.4g} nJ (dynamic {cost['dynamic_energy_per_step_nJ']:.4g},"
-             f" static {cost['static_energy_per_step_nJ']:.4g}); mean power at real time {cost['mean_power_mW']:.4g} mW"
-             f" (dynamic {cost['dynamic_power_mW']:.4g} mW)",
+             f"  energy per step {cost['dynamic_energy_per_step_nJ']:.4g} nJ dynamic + "
+             f"{cost['static_energy_per_step_nJ']:.4g} nJ static = {cost['energy_per_step_nJ']:.4g} nJ; dynamic power "
+             f"{cost['dynamic_power_mW']:.4g} mW at real time" + _own_rate_text(cost) + "; static power "
+             f"{cost.get('static_power_mW', cost['static_energy_per_step_nJ'] / cost['dt'] / 1e6):.4g} mW apart",
              "  dynamic energy per step (nJ): " + ", ".join(f"{k} {v:.3g}" for k, v in e.items() if k != "static"),
              f"  chip time per step {cost['chip_time_per_step_us']:.4g} us (slowest core + mesh + barrier; "
-             f"max {cost['chip_time_max_us']:.4g} us); host I/O {io['values_per_step']:.4g} values, "
-             f"{io['time_per_step_us']:.4g} us a step; "
-             + ("keeps real time" if cost["real_time"] else f"slower than real time (dt {cost['dt'] * 1e6:g} us)"),
+             f"max {cost['chip_time_max_us']:.4g} us); host I/O {io.get('spikes_per_step', 0):.4g} spikes and "
+             f"{io['values_per_step']:.4g} values, {io['time_per_step_us']:.4g} us a step; step "
+             f"{cost['step_time_us']:.4g} us: "
+             + ("keeps real time" if cost["real_time"] else f"slower than real time (dt {cost['dt'] * 1e6:g} us)")
+             + (" without the spikes below" if cost.get("not_predicted") else ""),
              "  per step: " + ", ".join(f"{k} {v:.4g}" for k, v in cost["per_step"].items())]
     if cost.get("not_predicted"):
         lines.append("  not included: the spikes of " + "; ".join(cost["not_predicted"]) + ": their rates depend on "
                      "the images the stack sees, which a compile does not have; a run counts them")
     return "\n".join(lines) + "\n"
+
+
+def _own_rate_text(cost: dict) -> str:
+    own = cost.get("own_rate") or {}
+    if not own.get("steps_per_s"):
+        return ""
+    return (f", {own['dynamic_power_mW']:.4g} mW at the chip's own rate ({own['steps_per_s']:.4g} steps/s, "
+            "back to back)")
 
 
 def figure(cost: dict):

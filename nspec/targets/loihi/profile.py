@@ -45,7 +45,8 @@ SCHEMA: dict[str, dict[str, type]] = {
 COST_KEYS = ("synop_energy", "synop_time", "update_active_energy", "update_idle_energy", "update_active_time",
              "update_idle_time", "spike_energy", "spike_time", "hop_x_energy", "hop_y_energy", "hop_x_time",
              "hop_y_time", "learn_energy", "learn_time", "barrier_time_one_tile", "barrier_time_all_tiles",
-             "barrier_energy", "static_power", "io_message_energy", "io_message_time")
+             "barrier_energy", "static_power", "io_message_energy", "io_message_time", "io_spike_energy",
+             "io_spike_time")
 
 # per-core resources the allocator packs (name -> core key); all additive per block
 RESOURCES = ("compartments", "input_axons", "output_axons", "synapse_words", "compartment_configs",

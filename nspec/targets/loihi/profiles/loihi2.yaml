@@ -51,23 +51,25 @@ mesh:
 # for Loihi 2; each value below says what it assumes. "Davies Table 2": Davies et al. 2018, IEEE Micro
 # 38(1), Table 2 (Loihi 1, 14 nm).
 cost:
-  synop_energy: {value: 23.6, source: "not published for Loihi 2; assumed Loihi 1's (Davies Table 2), an upper bound: Intel 4 is a smaller process"}
-  synop_time: {value: 3.5, source: "not published; assumed Loihi 1's (Davies Table 2); the Loihi 2 brief claims up to 10x faster spike processing"}
-  update_active_energy: {value: 81.0, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  update_idle_energy: {value: 52.0, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  update_active_time: {value: 8.4, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  update_idle_time: {value: 5.3, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  spike_energy: {value: 1.7, source: "not published; assumed Loihi 1's within-tile spike energy (Davies Table 2)"}
-  spike_time: {value: 2.1, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  hop_x_energy: {value: 3.0, source: "not published; assumed Loihi 1's east-west hop (Davies Table 2)"}
-  hop_y_energy: {value: 4.0, source: "not published; assumed Loihi 1's north-south hop (Davies Table 2)"}
-  hop_x_time: {value: 4.1, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  hop_y_time: {value: 6.5, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  learn_energy: {value: 120.0, source: "not published; assumed Loihi 1's synaptic update (Davies Table 2)"}
-  learn_time: {value: 6.1, source: "not published; assumed Loihi 1's (Davies Table 2)"}
-  barrier_time_one_tile: {value: 113.0, source: "not published; assumed Loihi 1's one-tile barrier (Davies Table 2)"}
-  barrier_time_all_tiles: {value: 465.0, source: "not published; assumed Loihi 1's whole-chip barrier (Davies Table 2)"}
-  barrier_energy: {value: 0.0, source: "not published; assumed 0 (in the static power)"}
-  static_power: {value: 29.0, source: "not published per chip; assumed Loihi 1's idle power (Blouw et al. 2019, Table 1: 0.029 W)"}
-  io_message_energy: {value: 0.0, source: "not published; assumed 0 on chip (the host's own energy is not charged)"}
-  io_message_time: {value: 20.0, source: "not published; assumed 20 ns a message through the chip's embedded x86 I/O"}
+  synop_energy: {value: 23.6, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2), an upper bound: Intel 4 is a smaller process"}
+  synop_time: {value: 3.5, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2); the Loihi 2 brief claims up to 10x faster spike processing"}
+  update_active_energy: {value: 81.0, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  update_idle_energy: {value: 52.0, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  update_active_time: {value: 8.4, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  update_idle_time: {value: 5.3, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  spike_energy: {value: 1.7, source: "assumed equal to Loihi 1's within-tile spike energy (Davies Table 2; not published for Loihi 2)"}
+  spike_time: {value: 2.1, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  hop_x_energy: {value: 3.0, source: "assumed equal to Loihi 1's east-west hop (Davies Table 2; not published for Loihi 2)"}
+  hop_y_energy: {value: 4.0, source: "assumed equal to Loihi 1's north-south hop (Davies Table 2; not published for Loihi 2)"}
+  hop_x_time: {value: 4.1, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  hop_y_time: {value: 6.5, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  learn_energy: {value: 120.0, source: "assumed equal to Loihi 1's synaptic update (Davies Table 2; not published for Loihi 2)"}
+  learn_time: {value: 6.1, source: "assumed equal to Loihi 1's (Davies Table 2; not published for Loihi 2)"}
+  barrier_time_one_tile: {value: 113.0, source: "assumed equal to Loihi 1's one-tile barrier (Davies Table 2; not published for Loihi 2)"}
+  barrier_time_all_tiles: {value: 465.0, source: "assumed equal to Loihi 1's whole-chip barrier (Davies Table 2; not published for Loihi 2)"}
+  barrier_energy: {value: 0.0, source: "assumed equal to Loihi 1's: 0 (not published; in the static power)"}
+  static_power: {value: 29.0, source: "assumed equal to Loihi 1's idle power (Blouw et al. 2019, Table 1: 0.029 W; not published per Loihi 2 chip)"}
+  io_message_energy: {value: 399000.0, source: "assumed equal to Loihi 1's, which is fitted in bench/bench_cost.py on the keyword spotter of Blouw et al. 2019, arXiv:1812.01739, Table 1: 0.27 mJ (dynamic) an inference at 10 steps each (27 uJ a step), less the chip's counted dynamic energy a step, over its host items a step (injected spikes and readout values, charged alike: one measurement cannot separate them); tested out of sample on the founding paper's arm (docs/cost.md)"}
+  io_message_time: {value: 4360.0, source: "assumed equal to Loihi 1's, which is fitted in bench/bench_cost.py on the keyword spotter of Blouw et al. 2019, arXiv:1812.01739, Table 1: 296 inferences/s at 10 steps each (337.8 us a step), less the chip's counted time a step, over its host items a step (injected spikes and readout values, charged alike: one measurement cannot separate them); tested out of sample on the founding paper's arm (docs/cost.md)"}
+  io_spike_energy: {value: 399000.0, source: "assumed equal to Loihi 1's, which is fitted in bench/bench_cost.py on the keyword spotter of Blouw et al. 2019, arXiv:1812.01739, Table 1: 0.27 mJ (dynamic) an inference at 10 steps each (27 uJ a step), less the chip's counted dynamic energy a step, over its host items a step (injected spikes and readout values, charged alike: one measurement cannot separate them); tested out of sample on the founding paper's arm (docs/cost.md)"}
+  io_spike_time: {value: 4360.0, source: "assumed equal to Loihi 1's, which is fitted in bench/bench_cost.py on the keyword spotter of Blouw et al. 2019, arXiv:1812.01739, Table 1: 296 inferences/s at 10 steps each (337.8 us a step), less the chip's counted time a step, over its host items a step (injected spikes and readout values, charged alike: one measurement cannot separate them); tested out of sample on the founding paper's arm (docs/cost.md)"}
