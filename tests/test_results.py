@@ -70,3 +70,85 @@ def test_a_table_says_what_was_not_run(reproduce, monkeypatch, tmp_path):
     text = reproduce.rover_targets()
     assert text.count(f"| {reproduce.NOT_RUN}") == 9 and "`rover`: not run" in text
     assert reproduce.NOT_RUN in reproduce.arm_table() and reproduce.NOT_RUN in reproduce.loihi_table()
+
+
+PHRASE = re.compile(r"`([a-z_]+)` at ([0-9a-f]{7}[^,]*), [^;(]*?(?=; `|\s\(`python bench/reproduce.py)")
+
+
+def test_no_table_presents_a_stale_result_as_current(reproduce):
+    """Each doc table's provenance names its sections; a section whose code changed since its results must say
+    'stale' there (checked against git here, not against the renderer)."""
+    if not reproduce.freshness.has_git():
+        pytest.skip("no git repository: freshness unknown")
+    seen = 0
+    for doc in reproduce.DOCS:
+        for m in reproduce.MARKER.finditer((ROOT / doc).read_text()):
+            for p in PHRASE.finditer(m.group(3)):
+                name, phrase = p.group(1), p.group(0)
+                recs = [r for r in reproduce.read_section(name)["jobs"].values() if r.get("returncode") is not None]
+                stale = reproduce.freshness.section_note(recs, reproduce.SECTIONS[name].code)
+                assert ("stale" in phrase) == bool(stale), (doc, m.group(2), phrase, stale)
+                seen += 1
+    assert seen >= len(reproduce.SECTIONS)
+
+
+def test_a_table_says_since_when_and_why_its_result_is_stale(reproduce, monkeypatch, tmp_path):
+    first = reproduce._git("rev-list", "--max-parents=0", "HEAD").split()[0]
+    rec = {"commit": first, "dirty": False, "code": ["nspec"], "argv": [], "started": "2026-01-01T00:00:00+00:00",
+           "cpu_count": 2, "load_average_start": [0, 0, 0], "load_average_end": [0, 0, 0], "wall_s": 1.0,
+           "returncode": 0}
+    (tmp_path / "nef").mkdir()
+    (tmp_path / "nef" / "section.json").write_text(json.dumps({"section": "nef", "jobs": {"bench_nef": rec}}))
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    text = reproduce._provenance(["nef"])
+    assert f"**stale since {first[:7]}: bench/bench_nef.py, " in text and "more**" in text
+    rec["dirty"] = True
+    (tmp_path / "nef" / "section.json").write_text(json.dumps({"section": "nef", "jobs": {"bench_nef": rec}}))
+    assert "with uncommitted changes**" in reproduce._provenance(["nef"])
+
+
+TRACE = """
+import sys, nspec
+art = nspec.compile(nspec.loads(sys.argv[1], path="t.yaml"), sys.argv[2])
+art.simulator().run(0.01)
+print("\\n".join(sorted({m.__file__ for m in list(sys.modules.values()) if getattr(m, "__file__", None)})))
+"""
+
+
+@pytest.mark.parametrize("target, section", [("cpu", "nef"), ("loihi", "loihi")])
+def test_a_sections_code_holds_every_nspec_module_its_runs_import(reproduce, target, section):
+    """What a section's freshness watches (its pathspecs) covers the nspec modules a run on its target loads."""
+    import subprocess
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from helpers import channel
+
+    p = subprocess.run([sys.executable, "-c", TRACE, channel(0), target], capture_output=True, text=True,
+                       cwd=ROOT, timeout=300, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    assert p.returncode == 0, p.stderr[-2000:]
+    loaded = {str(Path(f).resolve().relative_to(ROOT)) for f in p.stdout.split()
+              if Path(f).resolve().is_relative_to(ROOT / "nspec")}
+    watched = set(reproduce._git("ls-files", "--", *reproduce.freshness.pathspecs(reproduce.SECTIONS[section].code))
+                  .split())
+    assert loaded and loaded <= watched, sorted(loaded - watched)
+
+
+def test_cost_ratios_hold_the_bands_the_docs_state(reproduce):
+    """results/cost: each published measurement against the model within its band (docs/cost.md renders both);
+    the profile's host I/O is the fit the result made, and still the profile's now."""
+    d = reproduce._cost_result()
+    assert d is not None, "python bench/reproduce.py --only cost"
+    for c in d["checks"]:
+        lo, hi = c["band"]
+        assert lo <= c["ratio"] <= hi, c
+    assert {c["sample"] for c in d["checks"]} == {"in", "out"}
+    from nspec.targets.loihi import profile as profiles
+
+    cost = profiles.load("loihi1")["cost"]
+    for key, entry in d["profile_io"].items():
+        assert cost[key] == entry, key
+        fitted = d["fit"]["io_time_ns"] if key.endswith("time") else d["fit"]["io_energy_pJ"]
+        assert entry["value"] == pytest.approx(fitted, rel=0.005), key
+    text = (ROOT / "docs" / "cost.md").read_text()
+    for c in d["checks"]:
+        assert f"| {c['band'][0]:.2f}-{c['band'][1]:.2f} |" in text

@@ -159,8 +159,9 @@ probes:
 @pytest.mark.parametrize("syn", ["0.005", "0.05"])
 def test_a_relayed_synapse_costs_little_accuracy_and_some_lag(syn):
     """b's block filters with 5 ms; w's connection at 50 ms goes through relay compartments that filter with
-    50 ms (then the block's 5 ms). Against the cpu over 0.2-2 s, best lag: RMSE < 0.045 on each dimension
-    (measured 0.027-0.029 relayed or not, seeds 0-1), the relayed one lagging at most 12 steps (measured 6-8)."""
+    50 ms (then the block's 5 ms). Against the cpu over 0.2-2 s, best lag: RMSE < 0.036 on each dimension
+    (measured 0.027-0.029 relayed or not, seeds 0-1; 25% over the worst), the relayed one lagging at most 12
+    steps (measured 6-8)."""
     from helpers import delayed_rmse
 
     text = MIXED.replace("SYN", syn)
@@ -171,4 +172,4 @@ def test_a_relayed_synapse_costs_little_accuracy_and_some_lag(syn):
     mask = cpu["t"] > 0.2
     for k in (0, 1):
         rmse = [delayed_rmse(loihi["b"][:, k], cpu["b"][:, k], mask, lag) for lag in range(13)]
-        assert min(rmse) < 0.045, (k, rmse)
+        assert min(rmse) < 0.036, (k, rmse)

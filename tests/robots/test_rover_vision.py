@@ -3,10 +3,11 @@
 Two measurements on the same 120 frames (seed 7, used neither for training nor for
 the held-out set), RMSE in units of (x, y)/pi:
 
-- rate mode, the issue's bar (<= 0.10): the stack's exact rate curves (Loihi's
-  spiking-ReLU curve at scale_firing_rates 400), as ``nspec train`` evaluates it,
-  through the torch target's LayerStack (the cpu target has no rate mode for
-  loihi_spiking_relu; substituting ``relu`` is not the same curve). Measured 0.046.
+- rate mode: the stack's exact rate curves (Loihi's spiking-ReLU curve at
+  scale_firing_rates 400), as ``nspec train`` evaluates it, through the torch
+  target's LayerStack (the cpu target has no rate mode for loihi_spiking_relu;
+  substituting ``relu`` is not the same curve). Measured 0.046; asserted <= 0.058
+  (25% over it; the issue's bar was 0.10).
 - spiking mode on the cpu target, as rover_full runs: each frame held for HOLD
   steps, the stack's output (a linear readout of spikes) averaged over the last
   AVERAGE. Measured 0.115: spiking costs accuracy (layer rates are low, 8-37 Hz
@@ -85,7 +86,7 @@ def test_trained_vision_net_rate_mode_rmse_on_fresh_frames(fresh_frames):
     with torch.no_grad():
         pred = model(torch.as_tensor(x.reshape(len(x), -1))).numpy()
     rmse = float(np.sqrt(np.mean((pred - y) ** 2)))
-    assert rmse <= 0.10, f"rate-mode vision RMSE {rmse:.4f} in units of (x, y)/pi"
+    assert rmse <= 0.058, f"rate-mode vision RMSE {rmse:.4f} in units of (x, y)/pi (measured 0.046)"
 
 
 def spiking_rmse(tmp_path, x, y) -> float:
