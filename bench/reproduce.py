@@ -27,14 +27,14 @@ import re
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 import freshness  # noqa: E402
-import reproduce_files  # noqa: E402
+import reproduce_lib  # noqa: E402
+from reproduce_lib import CODE, Job, Section  # noqa: E402
 
 RESULTS = ROOT / "results"
 PY = sys.executable
@@ -44,31 +44,10 @@ NENGO_LOIHI = "/tmp/nlvenv/bin/python"
 # The code a section's results depend on (git pathspecs): while these are as they were at the commit a
 # result was recorded at (docs, figures and READMEs excepted), the result is fresh. CODE, all of nspec/
 # and specs/, is the safe default; the sections below name what their commands import (bench/freshness.py).
-CODE = ("nspec", "specs", "pyproject.toml")
 NOT_CODE = freshness.NOT_CODE
 ROVER_CODE = freshness.code(("cpu", "loihi"), "specs/rover")
 ARM_CODE = freshness.code(("cpu", "loihi", "torch"), "specs/arm", "specs/experiments/arm_adapt.yaml",
                           "specs/experiments/arm_adapt_torch64.yaml", "specs/experiments/arm_adapt_loihi.yaml")
-
-
-@dataclass(frozen=True)
-class Job:
-    name: str
-    argv: tuple[str, ...]  # run from the repository root; "{out}" is this job's output path
-    estimate_s: float      # wall time on the idle 2-core machine
-    output: str            # path under results/SECTION/: a folder (nspec run, sweep) or a file
-    ok_codes: tuple[int, ...] = (0,)  # a bench exits 1 when a goal is missed: its numbers still stand
-
-    def command(self, out: Path) -> list[str]:
-        return [a.replace("{out}", str(out)) for a in self.argv]
-
-
-@dataclass(frozen=True)
-class Section:
-    name: str
-    what: str
-    jobs: tuple[Job, ...] = field(default_factory=tuple)
-    code: tuple[str, ...] = CODE
 
 
 def _rover(spec: str, target: str, dtype: str | None = None, seed: int | None = None,
@@ -184,7 +163,7 @@ def job_fresh(job: Job, section: str, record: dict | None) -> bool:
 
 
 def run_section(section: Section, force: bool) -> bool:
-    lock = reproduce_files.lock(RESULTS / section.name / ".lock")
+    lock = reproduce_lib.lock(RESULTS / section.name / ".lock")
     if lock is None:
         print(f"[{section.name}] another bench/reproduce.py is running this section "
               f"({RESULTS / section.name / '.lock'} names it); skipped")
@@ -213,26 +192,26 @@ def _run_section(section: Section, force: bool) -> bool:
         old = state["jobs"].get(job.name)
         if force or not (old and old.get("returncode") is None and same_code(old, section.code)
                          and old.get("argv") == argv[1:]):
-            reproduce_files.clear_stale(out)  # else: an interrupted run of the same code, which resumes (sweeps do)
+            reproduce_lib.clear_stale(out)  # else: an interrupted run of the same code, which resumes (sweeps do)
         out.parent.mkdir(parents=True, exist_ok=True)
         shown = " ".join(["nspec" if argv[0] == NSPEC[0] else "python", *argv[1:]])
         print(f"[{section.name} {i}/{len(todo)}] {shown}  (about {_human(job.estimate_s)})", flush=True)
         rec = {**code_state(section.code), "argv": argv[1:], "started": _now(), "cpu_count": os.cpu_count(),
                "load_average_start": _load(), "returncode": None}
         state["jobs"][job.name] = rec
-        reproduce_files.write_json(_section_file(section.name), state)
+        reproduce_lib.write_json(_section_file(section.name), state)
         t0 = time.perf_counter()
         rc = subprocess.run(argv, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}).returncode
         rec.update(returncode=rc, wall_s=round(time.perf_counter() - t0, 1), finished=_now(),
                    load_average_end=_load())
-        reproduce_files.write_json(_section_file(section.name), state)
+        reproduce_lib.write_json(_section_file(section.name), state)
         status = "ok" if rc in job.ok_codes else f"FAILED (exit {rc})"
         print(f"[{section.name} {i}/{len(todo)}] {status} in {_human(rec['wall_s'])}", flush=True)
         ok &= rc in job.ok_codes
     state.update(finished=_now(), wall_s=round(sum(r.get("wall_s") or 0 for r in state["jobs"].values()), 1))
     print(f"[{section.name}] {_human(time.perf_counter() - t_section)} now; its results took "
           f"{_human(state['wall_s'])} in all", flush=True)
-    reproduce_files.write_json(_section_file(section.name), state)
+    reproduce_lib.write_json(_section_file(section.name), state)
     return ok
 
 
@@ -270,19 +249,49 @@ def _targets_cell(job: str, ideal: int | None, section: str = "rover") -> str:
     return f"{n} ({100 * n / ideal:.0f}%)" if ideal else f"{n}"
 
 
+SEED_JOB = re.compile(r"(.+)_seed(\d+)")
+MIN_SEEDS = 5  # a headline is the mean and range over at least this many task seeds, once they are recorded
+
+
+def _seed_targets(job: str, section: str) -> dict[int, tuple[int, str]]:
+    """Task seed -> (targets reached, section) for one spec x target: ``job`` (seed 0, in ``section``) and
+    every ``JOB_seedN`` of any section."""
+    found = {0: (_metrics(job, section), section)}
+    for name in SECTIONS:
+        for j in read_section(name)["jobs"]:
+            m = SEED_JOB.fullmatch(j)
+            if m and m.group(1) == job:
+                found[int(m.group(2))] = (_metrics(j, name), name)
+    return {k: (v["targets_reached"], s) for k, (v, s) in found.items() if v is not None}
+
+
+def _seeds_cell(job: str, section: str, ideal: float | None) -> tuple[str, float | None, set[str]]:
+    """mean [min, max] (n seeds) once MIN_SEEDS seeds are recorded, else seed 0; the mean; sections used."""
+    runs = _seed_targets(job, section)
+    if len(runs) < MIN_SEEDS:
+        return _targets_cell(job, ideal, section) + (" (seed 0)" if 0 in runs else ""), None, {section}
+    n = [t for t, _ in runs.values()]
+    mean = sum(n) / len(n)
+    share = f", {100 * mean / ideal:.0f}%" if ideal else ""
+    return f"{mean:.1f} [{min(n)}, {max(n)}] ({len(n)} seeds{share})", mean, {s for _, s in runs.values()}
+
+
 def rover_targets() -> str:
-    """README: targets reached per spec and target."""
-    ideal = (_metrics("rover_ideal_cpu") or {}).get("targets_reached")
-    rows = ["| spec | cpu | torch float32 | torch float64 | loihi |", "|---|---|---|---|---|"]
-    rows.append(f"| `rover_ideal` (the control law, host) | {_targets_cell('rover_ideal_cpu', None)} | | | |")
+    """README: targets reached per spec and target, over the task seeds recorded (seed 0 alone until 5 are)."""
+    ideal_cell, ideal_mean, used = _seeds_cell("rover_ideal_cpu", "rover", None)
+    ideal = ideal_mean if ideal_mean is not None else (_metrics("rover_ideal_cpu") or {}).get("targets_reached")
+    rows = ["| spec | cpu | torch float32 | torch float64 | loihi |", "|---|---|---|---|---|",
+            f"| `rover_ideal` (the control law, host) | {ideal_cell} | | | |"]
     for spec, what in (("rover_nef", "NEF ensembles from ground truth"),
                        ("rover_full", "spiking vision into the ensembles")):
-        cells = [_targets_cell(f"{spec}_cpu", ideal),
-                 _targets_cell(f"{spec}_torch_float32", ideal, "rover_torch"),
-                 _targets_cell(f"{spec}_torch_float64", ideal, "rover_torch"),
-                 _targets_cell(f"{spec}_loihi", ideal)]
+        cells = []
+        for job, section in ((f"{spec}_cpu", "rover"), (f"{spec}_torch_float32", "rover_torch"),
+                             (f"{spec}_torch_float64", "rover_torch"), (f"{spec}_loihi", "rover")):
+            cell, _, secs = _seeds_cell(job, section, ideal)
+            cells.append(cell)
+            used |= secs
         rows.append(f"| `{spec}` ({what}) | " + " | ".join(cells) + " |")
-    return "\n".join(rows) + "\n\n" + _provenance(["rover", "rover_torch"])
+    return "\n".join(rows) + "\n\n" + _provenance([s for s in SECTIONS if s in used | {"rover", "rover_torch"}])
 
 
 def rover_wall() -> str:

@@ -152,3 +152,28 @@ def test_cost_ratios_hold_the_bands_the_docs_state(reproduce):
     text = (ROOT / "docs" / "cost.md").read_text()
     for c in d["checks"]:
         assert f"| {c['band'][0]:.2f}-{c['band'][1]:.2f} |" in text
+
+
+def test_a_rover_headline_is_mean_and_range_once_five_seeds_are_recorded(reproduce, monkeypatch, tmp_path):
+    """Until 5 task seeds of a spec x target are recorded its cell is seed 0's, and says so; then mean [min, max]."""
+    head = reproduce._git("rev-parse", "HEAD")
+    rec = {"commit": head, "dirty": False, "code": ["nspec"], "argv": [], "started": "2026-01-01T00:00:00+00:00",
+           "cpu_count": 2, "load_average_start": [0, 0, 0], "load_average_end": [0, 0, 0], "wall_s": 1.0,
+           "returncode": 0}
+
+    def record(section, job, targets):
+        (tmp_path / section / job).mkdir(parents=True)
+        (tmp_path / section / job / "metrics.json").write_text(json.dumps({"targets_reached": targets}))
+        f = tmp_path / section / "section.json"
+        st = json.loads(f.read_text()) if f.is_file() else {"section": section, "jobs": {}}
+        st["jobs"][job] = rec
+        f.write_text(json.dumps(st))
+
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    record("rover", "rover_ideal_cpu", 30)
+    record("rover", "rover_full_loihi", 29)
+    assert "| 29 (97%) (seed 0) |" in reproduce.rover_targets()
+    for seed, n in zip((1, 2, 3, 4), (26, 18, 10, 21)):
+        record("rover_seeds", f"rover_full_loihi_seed{seed}", n)
+    text = reproduce.rover_targets()
+    assert "| 20.8 [10, 29] (5 seeds, 69%) |" in text and "`rover_seeds` at" in text

@@ -1,4 +1,5 @@
-"""bench/reproduce.py's files: section records written whole, a section's lock, clearing a stale output."""
+"""bench/reproduce.py's parts: its jobs and sections, records written whole, a section's lock, clearing a stale
+output."""
 
 from __future__ import annotations
 
@@ -6,7 +7,31 @@ import json
 import os
 import shutil
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
+
+# what a section's results depend on unless it names its own code (bench/freshness.py): all of nspec/ and specs/
+CODE = ("nspec", "specs", "pyproject.toml")
+
+
+@dataclass(frozen=True)
+class Job:
+    name: str
+    argv: tuple[str, ...]  # run from the repository root; "{out}" is this job's output path
+    estimate_s: float      # wall time on the idle 2-core machine
+    output: str            # path under results/SECTION/: a folder (nspec run, sweep) or a file
+    ok_codes: tuple[int, ...] = (0,)  # a bench exits 1 when a goal is missed: its numbers still stand
+
+    def command(self, out: Path) -> list[str]:
+        return [a.replace("{out}", str(out)) for a in self.argv]
+
+
+@dataclass(frozen=True)
+class Section:
+    name: str
+    what: str
+    jobs: tuple[Job, ...] = field(default_factory=tuple)
+    code: tuple[str, ...] = CODE
 
 
 def write_json(path: Path, data: dict) -> None:
