@@ -103,7 +103,7 @@ SECTIONS = {s.name: s for s in [
     Section("loihi", "the loihi emulator against NengoLoihi 1.1.0's (bench/bench_loihi.py; the peer runs in "
             f"{NENGO_LOIHI} when it exists)", (
                 Job("bench_loihi", (PY, "bench/bench_loihi.py", "--nengo-loihi", NENGO_LOIHI, "--json", "{out}"),
-                    120, "bench_loihi.json", (0, 1)),),
+                    900, "bench_loihi.json", (0, 1)),),
             freshness.code(("loihi",), "bench/bench_loihi.py", "bench/models.py")),
     Section("cost", "the loihi cost model against published measurements: host I/O fitted on Blouw et al.'s keyword "
             "spotter, tested on the founding paper's arm; rover_full's cores and real time (bench/bench_cost.py)", (
