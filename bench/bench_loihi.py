@@ -175,7 +175,7 @@ def _subprocess_json(argv: list[str], env: dict, what: str) -> dict | None:
 
 
 def nspec_numbers(model: str, mode: str, threads: str) -> dict | None:
-    env = {**os.environ, "PYTHONPATH": str(HERE.parent)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(x for x in (str(HERE.parent), os.environ.get("PYTHONPATH")) if x)}
     return _subprocess_json([sys.executable, str(Path(__file__).resolve()), "--worker", model, mode, "--threads",
                              threads], env, f"nspec ({model}, {mode})")
 

@@ -15,16 +15,23 @@ alternate between the peers, so that both see similar machine load):
   and at least 2 s of wall time have passed;
 - (c) only: ``step()`` latency, 3,000 single steps from a Python loop (median and p99).
 
+The same build is also timed as each peer's first build in a fresh process (this script with
+``--fresh-build``; the peer's package and target imported untimed), ``reps`` times alternating.
 For (d) also a warm nspec build: compile twice with ``cache=True`` (NSPEC_CACHE_DIR is a fresh
 temporary directory for the run) and time the second compile + simulator construction.
-For (a)/(b) the accuracy: RMSE over t = 0.1-5.1 s of B's probe against u through the same three
-lowpass filters (5, 5 and 10 ms) at the best whole-step lag in 0-30.
+Medians are the headline figures, means over the repetitions beside them. Each peer's accuracy,
+over t = 0.1-5.1 s of its first repetition, at the best whole-step lag: (a)/(b) B's probe against
+u through the same three lowpass filters (5, 5 and 10 ms); (d) the speed output against
+min(|s[0:2]|, 1) through the model's filters; (e) the last ensemble against u through the
+chain's 50 filters and the probe's; (c) the learned output's RMS, and the RMS of the two peers'
+difference.
 
 Inputs: both peers read precomputed input arrays (nspec its function inputs evaluated ahead
 in blocks; Nengo ``PresentInput`` arrays made before its build, see bench/models.py).
-Warm-up: both peers first build and run the same two small networks (model (a) with 10
-neurons per ensemble, model (c) with 20), so one-time process costs (imports, loading numba's
-compiled kernels, first calls) are not counted in any model's build time.
+Warm-up: both peers first build and run the same networks (copies of (a) with 10 neurons per
+ensemble, (c) with 20 and with 600, (b) with 1200: every solver path the models take, the
+large solves' included), so one-time process costs (imports, loading numba's compiled kernels,
+first calls) are not counted in the in-process build times; the fresh-process builds count them.
 Threads: ``--blas-threads N`` sets OPENBLAS/OMP/MKL_NUM_THREADS before numpy loads; nspec's
 build takes its thread count from the same setting (nspec/nef/threads.py), so N = 1 makes both
 peers single-threaded. The threads of each side are printed beside the ratios.
@@ -68,7 +75,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(1, str(HERE.parent))
 
-from models import DT, MODELS, TITLES, channel_rmse, nengo_model, spec_text  # noqa: E402
+from models import DT, MODELS, TITLES, chain_rmse, channel_rmse, nengo_model, spec_text, speed_rmse  # noqa: E402
+from nef_report import fmt, goals, markdown, print_model, ratio  # noqa: E402, F401  (reproduce.py reads markdown here)
 
 WARMUP_S = 0.1
 MIN_SIM_S = 5.0
@@ -175,12 +183,15 @@ def source_fingerprint():
     return f"git {head}" + (" + uncommitted changes under nspec/" if dirty else "") + "; " + ", ".join(sums)
 
 
-WARM_UP = (("a", 100, 10), ("c", 1000, 20))  # (model, its ensembles' size, the warm-up copy's size)
+# (model, its ensembles' size, the warm-up copy's size): small solves, a 600-neuron 13-D one (nspec: the
+# float32 Gram matrix, from 512 unknowns) and a 1200-neuron 1-D one (nspec: conjugate gradients, from 1000), so
+# the warm-up reaches every solver path the models take
+WARM_UP = (("a", 100, 10), ("c", 1000, 20), ("c", 1000, 600), ("b", 1000, 1200))
 
 
 def warm_up_process(peer):
-    """Build and run the same small networks in both peers, so later builds do not pay one-time
-    process costs: model (a) with 10 neurons per ensemble and (c) (13-D, PES) with 20."""
+    """Build and run the same networks in both peers, so later builds do not pay one-time process costs:
+    copies of (a), (c) and (b) with the sizes of WARM_UP, which take each solver path of the models."""
     for model, n, small in WARM_UP:
         if peer.name == "nspec":
             text = spec_text(model).replace(f"n_neurons: {n}", f"n_neurons: {small}")
@@ -225,7 +236,7 @@ def timed_run(peer, sim, min_sim_s, min_wall_s, keep_s=0.0):
 
 
 def step_latency(peer, sim, n):
-    """Median and p99 (us) of n single step() calls from a Python loop."""
+    """Median, p99 and mean (us) of n single step() calls from a Python loop."""
     step = peer.step
     times = np.empty(n)
     clock = time.perf_counter_ns
@@ -233,7 +244,7 @@ def step_latency(peer, sim, n):
         t0 = clock()
         step(sim)
         times[i] = clock() - t0
-    return float(np.median(times) / 1e3), float(np.percentile(times, 99) / 1e3)
+    return float(np.median(times) / 1e3), float(np.percentile(times, 99) / 1e3), float(np.mean(times) / 1e3)
 
 
 def measure_rep(peer, model, rep, quick):
@@ -244,27 +255,46 @@ def measure_rep(peer, model, rep, quick):
     gc.collect()
     sim, build_s = peer.build(model)
     out = {"build_s": build_s}
-    keep = 5.2 if (model in ("a", "b") and rep == 0) else 0.0
+    keep = 5.2 if rep == 0 else 0.0
     if keep:
         # the warm-up (0.1 s) and the first 5.1 s are kept for the accuracy window 0.1-5.1 s
         us, steps, data = timed_run(peer, sim, max(min_sim, 5.1), min_wall, keep_s=keep)
-        out["rmse"] = channel_rmse(data["t"], data["b"])
+        out.update(accuracy(model, data))
         del data
     else:
         peer.run(sim, WARMUP_S, collect=False)
         us, steps, _ = timed_run(peer, sim, min_sim, min_wall)
     out["us_per_step"] = us
     if model == "c":
-        out["step_median_us"], out["step_p99_us"] = step_latency(peer, sim, n_lat)
+        out["step_median_us"], out["step_p99_us"], out["step_mean_us"] = step_latency(peer, sim, n_lat)
     peer.close(sim)
     del sim
     gc.collect()
     print(f"    {peer.name} rep {rep + 1}: build {build_s:.3f} s, {us:.1f} us/step ({steps} steps)"
           + (f", step() median {out['step_median_us']:.1f} us p99 {out['step_p99_us']:.1f} us"
              if model == "c" else "")
-          + (f", RMSE {out['rmse'][0]:.4f} at lag {out['rmse'][1]}" if keep else "")
+          + (f", RMSE {out['rmse'][0]:.4f} at lag {out['rmse'][1]}" if "rmse" in out else "")
           + f"  [load {os.getloadavg()[0]:.1f}]", flush=True)
     return out
+
+
+def accuracy(model, data):
+    """Each peer's accuracy on its own run: (a), (b) the channel's RMSE, (d) the speed output's, (e) the chain's
+    last ensemble's (each with its best lag); (c) its learned output, kept for the comparison between peers."""
+    t = data["t"]
+    if model in ("a", "b"):
+        return {"rmse": channel_rmse(t, data["b"])}
+    if model == "d":
+        return {"rmse": speed_rmse(t, data["speed"][:, 0])}
+    if model == "e":
+        return {"rmse": chain_rmse(t, data["last"][:, 0])}
+    keep = (t >= 0.1 - 1e-9) & (t <= 5.1 + 1e-9)
+    out = np.asarray(data["out"])[keep]
+    return {"out_rms": float(np.sqrt(np.mean(out ** 2))), "out_trace": out[::10]}
+
+
+def _mean_beside(res, rs, key, name):
+    res[name] = statistics.fmean(r[key] for r in rs)
 
 
 def measure(peers, model, reps, quick):
@@ -278,14 +308,22 @@ def measure(peers, model, reps, quick):
         res = {"build_s": statistics.median(r["build_s"] for r in rs),
                "us_per_step": statistics.median(r["us_per_step"] for r in rs),
                "builds": [r["build_s"] for r in rs], "speeds": [r["us_per_step"] for r in rs]}
+        _mean_beside(res, rs, "build_s", "build_mean_s")
+        _mean_beside(res, rs, "us_per_step", "us_per_step_mean")
         if model == "c":
             res["step_median_us"] = statistics.median(r["step_median_us"] for r in rs)
             res["step_p99_us"] = statistics.median(r["step_p99_us"] for r in rs)
+            res["step_mean_us"] = statistics.median(r["step_mean_us"] for r in rs)
             res["step_medians"] = [r["step_median_us"] for r in rs]
             res["step_p99s"] = [r["step_p99_us"] for r in rs]
         if "rmse" in rs[0]:
             res["rmse"], res["rmse_lag"] = rs[0]["rmse"]
+        if "out_rms" in rs[0]:
+            res["out_rms"] = rs[0]["out_rms"]
         results[name] = res
+    if model == "c" and "nspec" in runs and "nengo" in runs:
+        a, b = runs["nspec"][0]["out_trace"], runs["nengo"][0]["out_trace"]
+        results["out_difference_rms"] = float(np.sqrt(np.mean((a - b) ** 2))) if a.shape == b.shape else None
     if "nspec" in runs and "nengo" in runs:
         paired = {}
         for key in ("build_s", "us_per_step", "step_median_us", "step_p99_us"):
@@ -293,6 +331,35 @@ def measure(peers, model, reps, quick):
                 paired[key] = statistics.median(g[key] / n[key] for n, g in zip(runs["nspec"], runs["nengo"]))
         results["paired"] = paired
     return results
+
+
+def fresh_build(name, model):
+    """The first build in this process, after importing the peer's package and target (untimed)."""
+    if name == "nspec":
+        peer = NspecPeer()
+        import nspec.targets.cpu.engine  # noqa: F401
+    else:
+        peer = NengoPeer()
+        import nengo.builder  # noqa: F401
+    return peer.build(model)[1]
+
+
+def fresh_builds(peers, model, reps, blas_threads):
+    """Each peer's first build in a fresh process, ``reps`` times, alternating: {peer: [seconds]}."""
+    argv = [sys.executable, str(Path(__file__).resolve()), "--fresh-build"]
+    extra = ["--blas-threads", str(blas_threads)] if blas_threads else []
+    out = {p.name: [] for p in peers}
+    for _ in range(reps):
+        for p in peers:
+            r = subprocess.run([*argv, p.name, model, *extra], capture_output=True, text=True, timeout=1800,
+                               env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                                   x for x in (str(HERE.parent), os.environ.get("PYTHONPATH")) if x)})
+            if r.returncode != 0:
+                raise SystemExit(f"{p.name}'s fresh build of ({model}) failed:\n{r.stderr[-2000:]}")
+            out[p.name].append(float(r.stdout.split()[-1]))
+    print("    first builds in fresh processes: " + "; ".join(
+        f"{k} {', '.join(f'{v:.3f}' for v in vs)} s" for k, vs in out.items()), flush=True)
+    return out
 
 
 def warm_build(peer, model, reps):
@@ -306,100 +373,6 @@ def warm_build(peer, model, reps):
         times.append(t)
         del sim
     return statistics.median(times), times
-
-
-# --------------------------------------------------------------------------- report
-
-def ratio(nengo_value, nspec_value):
-    if nengo_value is None or nspec_value is None or nspec_value <= 0:
-        return None
-    return nengo_value / nspec_value
-
-
-def fmt(v, spec="{:.3f}"):
-    return "-" if v is None else spec.format(v)
-
-
-def print_model(model, res, threads=""):
-    ns, ng = res.get("nspec"), res.get("nengo")
-    print(f"\n{TITLES[model]}" + (f"  [threads: {threads}]" if threads else ""))
-    rows = [("build (s)", "build_s", "{:.3f}"), ("run (us/step)", "us_per_step", "{:.1f}")]
-    if model == "c":
-        rows += [("step() median (us)", "step_median_us", "{:.1f}"), ("step() p99 (us)", "step_p99_us", "{:.1f}")]
-    if model in ("a", "b"):
-        rows += [("RMSE", "rmse", "{:.4f}")]
-    paired = res.get("paired", {})
-    print(f"  {'':22s} {'nspec':>10s} {'nengo':>10s} {'nengo/nspec':>12s} {'paired':>8s}")
-    for label, key, spec in rows:
-        a = ns.get(key) if ns else None
-        b = ng.get(key) if ng else None
-        r = None if key == "rmse" else ratio(b, a)
-        rp = paired.get(key)
-        print(f"  {label:22s} {fmt(a, spec):>10s} {fmt(b, spec):>10s} {fmt(r, '{:.2f}x'):>12s} "
-              f"{fmt(rp, '{:.2f}x'):>8s}")
-    if ns and "warm_build_s" in ns:
-        print(f"  {'warm build (s)':22s} {ns['warm_build_s']:>10.3f}")
-
-
-def goals(results):
-    """[(description, value text, PASS/FAIL or None when not measured)].
-
-    A speed-up goal passes only if both the ratio of the medians and the median of the
-    paired (same repetition) ratios meet it: on a shared machine the two can differ a lot.
-    """
-    out = []
-
-    def get(model, peer, key):
-        return results.get(model, {}).get(peer, {}).get(key)
-
-    def speedup(model, key, threshold, desc):
-        r = ratio(get(model, "nengo", key), get(model, "nspec", key))
-        rp = results.get(model, {}).get("paired", {}).get(key)
-        text = f"{fmt(r, '{:.2f}x')} (paired {fmt(rp, '{:.2f}x')})"
-        out.append((desc, text, None if r is None or rp is None else min(r, rp) >= threshold))
-
-    speedup("c", "step_median_us", 8, "(c) step() median >= 8x faster than Nengo")
-    speedup("e", "us_per_step", 8, "(e) >= 8x faster per step than Nengo")
-    for m in ("a", "b", "c"):
-        speedup(m, "build_s", 1, f"({m}) cold build no slower than Nengo")
-    speedup("d", "build_s", 5, "(d) cold build >= 5x faster than Nengo")
-    speedup("e", "build_s", 5, "(e) cold build >= 5x faster than Nengo")
-    w = get("d", "nspec", "warm_build_s")
-    out.append(("(d) warm (cached) nspec build < 0.3 s", fmt(w, "{:.3f} s"), None if w is None else w < 0.3))
-    return out
-
-
-def markdown(results, goal_rows, threads=""):
-    lines = ([f"Threads: {threads}.", ""] if threads else []) + ["| model | nspec build (s) | nengo build (s) | build ratio (paired) | nspec µs/step | nengo µs/step "
-             "| step ratio (paired) | other |", "|---|---|---|---|---|---|---|---|"]
-    for m, res in results.items():
-        ns, ng = res.get("nspec", {}), res.get("nengo", {})
-        pr = res.get("paired", {})
-
-        def both(key):
-            return (f"{fmt(ratio(ng.get(key), ns.get(key)), '{:.2f}x')} "
-                    f"({fmt(pr.get(key), '{:.2f}x')})")
-        other = []
-        if m == "c":
-            other.append(f"step() nspec / nengo: median {fmt(ns.get('step_median_us'), '{:.1f}')} / "
-                         f"{fmt(ng.get('step_median_us'), '{:.1f}')} µs "
-                         f"= {both('step_median_us')}; "
-                         f"p99 {fmt(ns.get('step_p99_us'), '{:.1f}')} / {fmt(ng.get('step_p99_us'), '{:.1f}')} µs "
-                         f"= {both('step_p99_us')}")
-        if m in ("a", "b"):
-            other.append(f"RMSE nspec / nengo: {fmt(ns.get('rmse'), '{:.4f}')} (lag {ns.get('rmse_lag', '-')}) / "
-                         f"{fmt(ng.get('rmse'), '{:.4f}')} (lag {ng.get('rmse_lag', '-')})")
-        if "warm_build_s" in ns:
-            other.append(f"nspec warm build {ns['warm_build_s']:.3f} s")
-        lines.append(f"| {TITLES[m]} | {fmt(ns.get('build_s'))} | {fmt(ng.get('build_s'))} | "
-                     f"{both('build_s')} | "
-                     f"{fmt(ns.get('us_per_step'), '{:.1f}')} | {fmt(ng.get('us_per_step'), '{:.1f}')} | "
-                     f"{both('us_per_step')} | "
-                     f"{'; '.join(other)} |")
-    lines += ["", "| goal | measured | result |", "|---|---|---|"]
-    for desc, val, ok in goal_rows:
-        lines.append(f"| {desc} | {val} | {'not measured' if ok is None else ('PASS' if ok else 'FAIL')} |")
-    return "\n".join(lines)
 
 
 def busy_core():
@@ -441,9 +414,13 @@ def main(argv=None):
     ap.add_argument("--blas-threads", type=int, default=None,
                     help="set OPENBLAS/OMP/MKL_NUM_THREADS for both peers; nspec's build threads follow it "
                          "(default: the libraries' own, the core count)")
+    ap.add_argument("--fresh-build", nargs=2, metavar=("PEER", "MODEL"), help=argparse.SUPPRESS)
     ap.add_argument("--stability", action="store_true",
                     help="only nspec's cold builds, as is and beside a second process busy on one core")
     args = ap.parse_args(argv)
+    if args.fresh_build:
+        print(f"{fresh_build(*args.fresh_build):.6f}")
+        return 0
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     bad = [m for m in models if m not in MODELS]
     if bad:
@@ -482,8 +459,8 @@ def main(argv=None):
           + (" (quick)" if args.quick else ""), flush=True)
     threads = f"nspec {peers[0].threads} (decoder solves side by side, 1 BLAS thread each)" + (
         f", Nengo {peers[1].threads} (BLAS)" if len(peers) > 1 else "")
-    print(f"threads: {threads}; inputs: precomputed arrays on both sides; warm-up: the same small (a) and (c) "
-          "networks in both peers", flush=True)
+    print(f"threads: {threads}; inputs: precomputed arrays on both sides; warm-up: the same networks in both "
+          "peers (" + ", ".join(f"({m}) with {k} neurons per ensemble" for m, _, k in WARM_UP) + ")", flush=True)
     fingerprint = source_fingerprint()
     print(f"nspec sources: {fingerprint}")
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -497,6 +474,9 @@ def main(argv=None):
     for m in models:
         print(f"\n== {TITLES[m]}", flush=True)
         results[m] = measure(peers, m, reps, args.quick)
+        for name, bs in fresh_builds(peers, m, reps, args.blas_threads).items():
+            results[m][name].update(fresh_build_s=statistics.median(bs), fresh_build_mean_s=statistics.fmean(bs),
+                                    fresh_builds=bs)
         if m == "d":
             w, ws = warm_build(peers[0], m, reps)
             results[m]["nspec"]["warm_build_s"] = w

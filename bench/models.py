@@ -214,6 +214,23 @@ def lowpass(x: np.ndarray, tau: float, dt: float = DT) -> np.ndarray:
     return y
 
 
+def lagged_rmse(t: np.ndarray, y: np.ndarray, ref: np.ndarray, max_lag: int = 30,
+                window: tuple[float, float] = (0.1, 5.1)) -> tuple[float, int]:
+    """(RMSE, lag in whole steps) of ``y`` against ``ref`` (both at the step times ``t``) over ``window``,
+    at the lag in 0..max_lag that minimises it."""
+    t = np.asarray(t, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    idx = np.flatnonzero((t >= window[0] - 1e-9) & (t <= window[1] + 1e-9))
+    if idx.size == 0 or idx[0] < max_lag:
+        raise ValueError("the run is too short for the accuracy window")
+    best = (np.inf, 0)
+    for lag in range(max_lag + 1):
+        e = float(np.sqrt(np.mean((y[idx] - ref[idx - lag]) ** 2)))
+        if e < best[0]:
+            best = (e, lag)
+    return best
+
+
 def channel_rmse(t: np.ndarray, b: np.ndarray, max_lag: int = 30,
                  window: tuple[float, float] = (0.1, 5.1)) -> tuple[float, int]:
     """RMSE of B's probe against sin(2 pi t) through 5, 5 and 10 ms lowpass filters, best lag.
@@ -222,14 +239,25 @@ def channel_rmse(t: np.ndarray, b: np.ndarray, max_lag: int = 30,
     Returns (rmse, lag in whole steps) minimising the RMSE over lags 0..max_lag.
     """
     t = np.asarray(t, dtype=np.float64).ravel()
-    b = np.asarray(b, dtype=np.float64).ravel()
     ref = lowpass(lowpass(lowpass(np.sin(2 * np.pi * t), 0.005), 0.005), 0.01)
-    idx = np.flatnonzero((t >= window[0] - 1e-9) & (t <= window[1] + 1e-9))
-    if idx.size == 0 or idx[0] < max_lag:
-        raise ValueError("the run is too short for the accuracy window")
-    best = (np.inf, 0)
-    for lag in range(max_lag + 1):
-        e = float(np.sqrt(np.mean((b[idx] - ref[idx - lag]) ** 2)))
-        if e < best[0]:
-            best = (e, lag)
-    return best
+    return lagged_rmse(t, b, ref, max_lag, window)
+
+
+def speed_rmse(t: np.ndarray, speed: np.ndarray) -> tuple[float, int]:
+    """(d): the speed output against min(|s[0:2]|, 1) of the input through the model's filters (5 ms into the
+    ensemble, 5 ms out of it, 10 ms on the probe), best lag."""
+    t = np.asarray(t, dtype=np.float64).ravel()
+    r, th = 0.6 + 0.2 * np.sin(2 * np.pi * 0.3 * t), 2 * np.pi * 0.5 * t
+    x = np.hypot(lowpass(r * np.cos(th), 0.005), lowpass(r * np.sin(th), 0.005))
+    ref = lowpass(lowpass(np.minimum(x, 1.0), 0.005), 0.01)
+    return lagged_rmse(t, speed, ref)
+
+
+def chain_rmse(t: np.ndarray, last: np.ndarray) -> tuple[float, int]:
+    """(e): the last ensemble against sin(2 pi t) through the chain's E_LENGTH 5 ms filters and the 10 ms
+    probe, best lag in 0..60 (each ensemble adds its representation's delay)."""
+    t = np.asarray(t, dtype=np.float64).ravel()
+    ref = np.sin(2 * np.pi * t)
+    for _ in range(E_LENGTH):
+        ref = lowpass(ref, 0.005)
+    return lagged_rmse(t, last, lowpass(ref, 0.01), max_lag=60)

@@ -98,8 +98,8 @@ SECTIONS = {s.name: s for s in [
                 Job("bench_arm", (PY, "bench/bench_arm.py", "--json", "{out}"), 90, "bench_arm.json", (0, 1)),),
             freshness.code(("cpu", "loihi", "torch"), "specs/arm", "bench/bench_arm.py")),
     Section("nef", "the cpu target against Nengo 4.1.0 on the NEF models (a)-(e) (bench/bench_nef.py)", (
-        Job("bench_nef", (PY, "bench/bench_nef.py", "--json", "{out}"), 300, "bench_nef.json", (0, 1)),),
-        freshness.code(("cpu",), "bench/bench_nef.py", "bench/models.py")),
+        Job("bench_nef", (PY, "bench/bench_nef.py", "--json", "{out}"), 420, "bench_nef.json", (0, 1)),),
+        freshness.code(("cpu",), "bench/bench_nef.py", "bench/nef_report.py", "bench/models.py")),
     Section("loihi", "the loihi emulator against NengoLoihi 1.1.0's (bench/bench_loihi.py; the peer runs in "
             f"{NENGO_LOIHI} when it exists)", (
                 Job("bench_loihi", (PY, "bench/bench_loihi.py", "--nengo-loihi", NENGO_LOIHI, "--json", "{out}"),
