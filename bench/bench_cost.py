@@ -248,7 +248,12 @@ def markdown(d: dict) -> str:
         f"Fitted on the arm instead: {rev['io_time_ns'] / 1e3:.2f} us an item.")
 
 
-def power_markdown(d: dict) -> str:
+def rover_markdown(d: dict) -> str:
+    """specs/rover/README: rover_full's rows of the power table."""
+    return power_markdown(d, ("rover_full",)) if d.get("rover") else rover_cores(d)
+
+
+def power_markdown(d: dict, only: tuple[str, ...] | None = None) -> str:
     """docs/cost.md: power at real time and at the chip's own rate, the static term apart."""
     rows = ["| model | profile | cores | chip time a step | host I/O a step | step | real time (dt 1 ms) | "
             "dynamic power at real time | at its own rate (steps/s) | static (apart) |",
@@ -256,6 +261,8 @@ def power_markdown(d: dict) -> str:
     models = [("keyword spotter", d["kws"]), ("adaptive arm", d["arm"])] + (
         [("rover_full", d["rover"])] if d.get("rover") else [])
     for name, by_prof in models:
+        if only and name not in only:
+            continue
         for prof in ("loihi1", "loihi2"):
             r = by_prof.get(prof)
             if r is None:

@@ -528,7 +528,8 @@ BLOCKS = {"rover-targets": rover_targets, "rover-wall": rover_wall, "rover-seeds
           "arm-latency": arm_latency, "arm-curve": arm_curve, "arm-control-step": arm_control_step, "nef-table": nef_table,
           "nef-headline": nef_headline, "loihi-table": loihi_table,
           "cost-check": lambda: _cost_block("markdown"), "cost-power": lambda: _cost_block("power_markdown"),
-          "cost-arm": lambda: _cost_block("arm_markdown"), "cost-rover-cores": lambda: _cost_block("rover_cores")}
+          "cost-arm": lambda: _cost_block("arm_markdown"), "cost-rover-cores": lambda: _cost_block("rover_cores"),
+          "cost-rover": lambda: _cost_block("rover_markdown")}
 DOCS = ["README.md", "specs/rover/README.md", "specs/arm/README.md", "bench/README.md", "docs/cost.md"]
 MARKER = re.compile(r"(<!-- reproduce:([a-z-]+) -->\n)(.*?)(<!-- /reproduce -->)", re.S)
 

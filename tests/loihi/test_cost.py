@@ -305,3 +305,21 @@ def test_w114_when_the_chip_cannot_keep_real_time():
 
 def text_line(text: str, line: str) -> int:
     return text.splitlines().index(line) + 1
+
+
+@pytest.mark.mujoco
+def test_host_io_fitted_on_the_keyword_spotter_holds_out_of_sample_on_the_arm():
+    """bench/bench_cost.py's fit and checks, rerun with a shorter arm run (1,000 steps): the profile's host I/O is
+    the keyword spotter's fit (0.5%), which gives back its published figures (in sample, 0.98-1.02) and lands the
+    arm's 170 us and the reverse fit within 1.5x (out of sample), as docs/cost.md states."""
+    pytest.importorskip("mujoco")  # the arm's recorded reach
+    sys.path.insert(0, str(HERE.parent.parent / "bench"))
+    import bench_cost
+
+    d = bench_cost.measure(100, 1000, None)  # the fit's 100 inferences, as bench_cost.py runs them
+    for c in d["checks"]:
+        lo, hi = bench_cost.BANDS[c["sample"]]
+        assert lo <= c["ratio"] <= hi, c
+    for key, entry in d["profile_io"].items():
+        fitted = d["fit"]["io_time_ns"] if key.endswith("time") else d["fit"]["io_energy_pJ"]
+        assert entry["value"] == pytest.approx(fitted, rel=0.005), key
