@@ -302,7 +302,8 @@ def rover_cores(d: dict) -> str:
     if not r:
         return "rover_full: not run (`python bench/bench_cost.py` without --no-rover)"
     return (f"`specs/rover/rover_full.yaml` takes {r['loihi1']['cores']} cores on loihi1 and "
-            f"{r['loihi2']['cores']} on loihi2")
+            f"{r['loihi2']['cores']} on loihi2 (the placement of a {d['meta']['rover_seconds']:g} s closed-loop run "
+            "on each).")
 
 
 def figure(d: dict, path: Path) -> None:

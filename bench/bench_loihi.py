@@ -175,7 +175,8 @@ def _subprocess_json(argv: list[str], env: dict, what: str) -> dict | None:
 
 
 def nspec_numbers(model: str, mode: str, threads: str) -> dict | None:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(x for x in (str(HERE.parent), os.environ.get("PYTHONPATH")) if x)}
+    path = os.pathsep.join(x for x in (str(HERE.parent), os.environ.get("PYTHONPATH")) if x)
+    env = {**os.environ, "PYTHONPATH": path}
     return _subprocess_json([sys.executable, str(Path(__file__).resolve()), "--worker", model, mode, "--threads",
                              threads], env, f"nspec ({model}, {mode})")
 
@@ -205,7 +206,8 @@ def _ratio(p: float, o: float) -> str:
     return f"{r:.1f}x" if r >= 1 else f"{r:.2g}x"
 
 
-MEASURES = (("build incl. simulator (s)", "build_s", "{:.2f}"), ("`run`, µs/step (a mean over steps)", "run_us", "{:.1f}"),
+MEASURES = (("build incl. simulator (s)", "build_s", "{:.2f}"),
+            ("`run`, µs/step (a mean over steps)", "run_us", "{:.1f}"),
             ("`step()`, µs", "step_median_us", "{:.1f}"))
 
 
@@ -218,7 +220,8 @@ def _cells(o: dict, p: dict | None, key: str, fmt: str, peer: bool) -> list[str]
         return [mine]
     if not p:
         return [mine, "failed", ""]
-    return [mine, f"{fmt.format(p[key])} ({fmt.format(p[mean])})", f"{_ratio(p[key], o[key])} ({_ratio(p[mean], o[mean])})"]
+    return [mine, f"{fmt.format(p[key])} ({fmt.format(p[mean])})",
+            f"{_ratio(p[key], o[key])} ({_ratio(p[mean], o[mean])})"]
 
 
 def _accuracy(m: str, res: dict) -> str:

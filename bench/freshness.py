@@ -51,6 +51,12 @@ def has_git() -> bool:
 
 
 @lru_cache(maxsize=None)
+def known(commit: str) -> bool:
+    """Whether ``commit`` is in this repository (a shallow clone may lack the commits results were made at)."""
+    return _git("cat-file", "-e", f"{commit}^{{commit}}").returncode == 0
+
+
+@lru_cache(maxsize=None)
 def changed_files(commit: str, code: tuple[str, ...]) -> tuple[str, ...] | None:
     """The files under ``code`` that differ between ``commit`` and the working tree; None: unknown commit."""
     p = _git("diff", "--name-only", commit, "--", *pathspecs(code))

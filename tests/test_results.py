@@ -23,7 +23,19 @@ def reproduce():
     return mod
 
 
+def _freshness_known(reproduce) -> None:
+    """The tables say which results are stale, which needs git and the commits the results were made at."""
+    if not reproduce.freshness.has_git():
+        pytest.skip("no git repository: freshness unknown")
+    commits = {r["commit"] for f in (ROOT / "results").glob("*/section.json")
+               for r in json.loads(f.read_text())["jobs"].values()}
+    missing = sorted(c[:7] for c in commits if not reproduce.freshness.known(c))
+    if missing:
+        pytest.skip(f"results made at commits this clone lacks (a shallow clone?): {', '.join(missing)}")
+
+
 def test_docs_quote_the_committed_results(reproduce):
+    _freshness_known(reproduce)
     stale = [doc for doc, (old, new) in reproduce.render_docs().items() if old != new]
     assert not stale, f"{stale}: rerun python bench/reproduce.py --write-docs"
 
@@ -78,8 +90,7 @@ PHRASE = re.compile(r"`([a-z_]+)` at ([0-9a-f]{7}[^,]*), [^;(]*?(?=; `|\s\(`pyth
 def test_no_table_presents_a_stale_result_as_current(reproduce):
     """Each doc table's provenance names its sections; a section whose code changed since its results must say
     'stale' there (checked against git here, not against the renderer)."""
-    if not reproduce.freshness.has_git():
-        pytest.skip("no git repository: freshness unknown")
+    _freshness_known(reproduce)
     seen = 0
     for doc in reproduce.DOCS:
         for m in reproduce.MARKER.finditer((ROOT / doc).read_text()):
