@@ -536,4 +536,6 @@ def chip_real_time(ctx: Context):
     yield ctx.warn("W114", f"on {cost['profile']} a step is predicted to take {cost['step_time_us']:.4g} us (chip "
                    f"{cost['chip_time_per_step_us']:.4g} us, host I/O {cost['host_io']['time_per_step_us']:.4g} us), "
                    f"longer than dt = {cost['dt'] * 1e6:g} us", _targets_path(ctx),
+                   "send fewer values and spikes between host and chip (host I/O takes most of the step), or run "
+                   "with a larger dt" if cost["host_io"]["time_per_step_us"] > cost["chip_time_per_step_us"] else
                    "spread the work over more cores (smaller blocks), or run with a larger dt")
