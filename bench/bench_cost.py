@@ -172,6 +172,42 @@ def rover_run(profile: str, seconds: float) -> dict:
         return _summary(json.loads((Path(d) / "run" / "cost.json").read_text()))
 
 
+EXAMPLES = ("channel", "functions", "pes", "rover_sketch")  # the examples that compile for loihi
+
+
+def predicted_rows(seconds: float = 0.3) -> dict:
+    """Each example's dynamic energy a step, predicted from firing rates (the compile report, W113) and counted by
+    the emulator over ``seconds`` (tests/loihi/test_cost.py holds them within 25%), and the chip time alike."""
+    import nspec
+    from nspec.targets.loihi.board import predicted_cost
+
+    rows = {}
+    for name in EXAMPLES:
+        art = nspec.compile(str(ROOT / "specs" / "examples" / f"{name}.yaml"), "loihi")
+        pred = predicted_cost(art.graph)
+        sim = art.simulator()
+        sim.run(seconds)
+        got = sim.cost()
+        rows[name] = {"predicted_nJ": pred["dynamic_energy_per_step_nJ"],
+                      "counted_nJ": got["dynamic_energy_per_step_nJ"],
+                      "predicted_step_us": pred["step_time_us"], "counted_step_us": got["step_time_us"],
+                      "not_predicted": pred.get("not_predicted") or []}
+    return rows
+
+
+def predicted_markdown(d: dict) -> str:
+    """docs/cost.md: predicted against counted on the examples."""
+    rows = ["| example (loihi1) | dynamic energy a step, predicted / counted | ratio | "
+            "step time, predicted / counted |",
+            "|---|---|---|---|"]
+    for name, r in d["predicted"].items():
+        note = " (without its layer stack's spikes)" if r["not_predicted"] else ""
+        rows.append(f"| `{name}`{note} | {r['predicted_nJ']:.4g} / {r['counted_nJ']:.4g} nJ | "
+                    f"{r['predicted_nJ'] / r['counted_nJ']:.2f} | {r['predicted_step_us']:.4g} / "
+                    f"{r['counted_step_us']:.4g} us |")
+    return "\n".join(rows)
+
+
 def fit(kws: dict) -> dict:
     """Host I/O per item (an injected spike or a value) from the keyword spotter's published figures."""
     pub = PUBLISHED["kws"]
@@ -340,7 +376,7 @@ def measure(inferences: int, arm_steps: int, rover_s: float | None) -> dict:
     rev = reverse_fit(kws["loihi1"], arm["loihi1"])
     d = {"published": PUBLISHED, "steps_per_inference": STEPS_PER_INFERENCE, "kws": kws, "arm": arm,
          "fit": fit(kws["loihi1"]), "reverse": rev, "profile_io": profile_io(),
-         "checks": checks(kws["loihi1"], arm["loihi1"], rev)}
+         "checks": checks(kws["loihi1"], arm["loihi1"], rev), "predicted": predicted_rows()}
     if rover_s:
         d["rover"] = {p: rover_run(p, rover_s) for p in ("loihi1", "loihi2")}
     return d

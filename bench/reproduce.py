@@ -529,7 +529,8 @@ BLOCKS = {"rover-targets": rover_targets, "rover-wall": rover_wall, "rover-seeds
           "nef-headline": nef_headline, "loihi-table": loihi_table,
           "cost-check": lambda: _cost_block("markdown"), "cost-power": lambda: _cost_block("power_markdown"),
           "cost-arm": lambda: _cost_block("arm_markdown"), "cost-rover-cores": lambda: _cost_block("rover_cores"),
-          "cost-rover": lambda: _cost_block("rover_markdown")}
+          "cost-rover": lambda: _cost_block("rover_markdown"),
+          "cost-predicted": lambda: _cost_block("predicted_markdown")}
 DOCS = ["README.md", "specs/rover/README.md", "specs/arm/README.md", "bench/README.md", "docs/cost.md"]
 MARKER = re.compile(r"(<!-- reproduce:([a-z-]+) -->\n)(.*?)(<!-- /reproduce -->)", re.S)
 
