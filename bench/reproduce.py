@@ -20,6 +20,7 @@ With no section named, every section runs (``--list`` gives their estimated time
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -44,7 +45,6 @@ NENGO_LOIHI = "/tmp/nlvenv/bin/python"
 # The code a section's results depend on (git pathspecs): while these are as they were at the commit a
 # result was recorded at (docs, figures and READMEs excepted), the result is fresh. CODE, all of nspec/
 # and specs/, is the safe default; the sections below name what their commands import (bench/freshness.py).
-NOT_CODE = freshness.NOT_CODE
 ROVER_CODE = freshness.code(("cpu", "loihi"), "specs/rover")
 ARM_CODE = freshness.code(("cpu", "loihi", "torch"), "specs/arm", "specs/experiments/arm_adapt.yaml",
                           "specs/experiments/arm_adapt_torch64.yaml", "specs/experiments/arm_adapt_loihi.yaml")
@@ -121,14 +121,10 @@ def _git(*args: str) -> str:
     return p.stdout.strip() if p.returncode == 0 else ""
 
 
-def _code_paths(code: tuple[str, ...]) -> list[str]:
-    return freshness.pathspecs(tuple(code))
-
-
 def code_state(code: tuple[str, ...]) -> dict:
     """The commit, and whether the section's code differs from it in the working tree."""
     commit = _git("rev-parse", "HEAD")
-    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", *_code_paths(code))
+    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", *freshness.pathspecs(tuple(code)))
     return {"commit": commit, "dirty": bool(dirty), "code": list(code)}
 
 
@@ -525,12 +521,11 @@ def _cost_block(render: str) -> str:
 
 BLOCKS = {"rover-targets": rover_targets, "rover-wall": rover_wall, "rover-seeds": rover_seeds,
           "rover-vision": rover_vision, "arm-summary": arm_summary, "arm-table": arm_table,
-          "arm-latency": arm_latency, "arm-curve": arm_curve, "arm-control-step": arm_control_step, "nef-table": nef_table,
-          "nef-headline": nef_headline, "loihi-table": loihi_table,
-          "cost-check": lambda: _cost_block("markdown"), "cost-power": lambda: _cost_block("power_markdown"),
-          "cost-arm": lambda: _cost_block("arm_markdown"), "cost-rover-cores": lambda: _cost_block("rover_cores"),
-          "cost-rover": lambda: _cost_block("rover_markdown"),
-          "cost-predicted": lambda: _cost_block("predicted_markdown")}
+          "arm-latency": arm_latency, "arm-curve": arm_curve, "arm-control-step": arm_control_step,
+          "nef-table": nef_table, "nef-headline": nef_headline, "loihi-table": loihi_table,
+          **{f"cost-{name}": functools.partial(_cost_block, render) for name, render in (
+              ("check", "markdown"), ("power", "power_markdown"), ("arm", "arm_markdown"),
+              ("rover-cores", "rover_cores"), ("rover", "rover_markdown"), ("predicted", "predicted_markdown"))}}
 DOCS = ["README.md", "specs/rover/README.md", "specs/arm/README.md", "bench/README.md", "docs/cost.md"]
 MARKER = re.compile(r"(<!-- reproduce:([a-z-]+) -->\n)(.*?)(<!-- /reproduce -->)", re.S)
 
