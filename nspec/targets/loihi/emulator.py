@@ -282,10 +282,13 @@ class Emulator(SimulatorBase):
         self.gen_v = np.zeros(len(dim))
         self.gen_offset = self.N
         self.readouts = []
-        for r in self.chip.readouts:
+        for r in self.chip.readouts:  # y = u / S, S the scale of the block holding each compartment
             g = self.groups[r.group]
-            b = next(b for b in self.chip.blocks if b.group == r.group)
-            self.readouts.append((r.source, slice(g.offset, g.offset + g.n), 1.0 / b.scale))
+            scale = np.ones(g.n)
+            for b in self.chip.blocks:
+                if b.group == r.group:
+                    scale[b.lo:b.hi] = b.scale
+            self.readouts.append((r.source, slice(g.offset, g.offset + g.n), scale))
         self.fromchip = {name: np.zeros(d) for name, d in self.io["fromchip"]}
 
     def _plan_learning(self, seed: int) -> None:
@@ -371,8 +374,8 @@ class Emulator(SimulatorBase):
                     L["err_row"], L["F"], L["trace"], L["count"], L["a2"], L["imp"], float(lf["trace_max"]),
                     int(lf["trace_every"]), int(lf["weight_every"]), L["error_scale"],
                     float(lf["error_clip"]), int(self.prof["formats"]["weight_mantissa"]), L["rng"])
-        for name, s, inv in self.readouts:
-            self.fromchip[name] = self.u[s] * inv
+        for name, s, scale in self.readouts:
+            self.fromchip[name] = self.u[s] / scale
         return outs
 
     def cost(self) -> dict:
