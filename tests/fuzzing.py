@@ -173,10 +173,10 @@ def _distribution(d: Draw, which: str, dims: int, n: int):
     return d.choice([{"ball": "scattered"}, {"ball": "random"}, {"uniform": [-1, 1]}])
 
 
-def _ensemble(d: Draw, dims: int) -> tuple[dict, str]:
+def _ensemble(d: Draw, dims: int, conform: bool = False) -> tuple[dict, str]:
     n = d.integers(4, 40)
     e: dict = {"n_neurons": n, "dimensions": dims}
-    neuron = d.choice(NEURONS)
+    neuron = d.choice(registered("neurons") if conform else NEURONS)
     if d.coin(0.6):
         e["neuron"] = neuron if d.coin() or "relu" in neuron else {"type": neuron, "tau_rc": 0.02, "tau_ref": 0.002}
     else:
@@ -190,6 +190,11 @@ def _ensemble(d: Draw, dims: int) -> tuple[dict, str]:
         e["n_eval_points"] = d.integers(50, 300)
     if d.coin(0.2):
         e["seed"] = d.integers(0, 2**31 - 1)
+    if conform and d.coin(0.15):
+        e["input_projection"] = d.choice([{"type": "hypersphere"}, {"type": "hypersphere", "means": 0.1,
+                                                                     "scales": 1.5}])
+        if isinstance(e.get("encoders"), list):  # on the sphere of dimensions + 1
+            e["encoders"] = [row + [0] for row in e["encoders"]]
     return e, neuron
 
 
@@ -226,8 +231,67 @@ def _connect(d: Draw, pre: _Obj, post: _Obj) -> dict:
     return c
 
 
-def gen_valid(d: Draw) -> dict:
-    """A valid spec, small enough to compile and run 50 ms in well under a second."""
+def registered(what: str) -> tuple[str, ...]:
+    """The kinds nspec registers ("neurons", "synapses", "layers"), from its registries."""
+    from nspec.kinds.layers import LAYERS
+    from nspec.kinds.neurons import NEURONS as KINDS
+    from nspec.kinds.synapses import SYNAPSES
+
+    return {"neurons": KINDS, "synapses": SYNAPSES, "layers": LAYERS}[what].names()
+
+
+def _conform_stack(d: Draw, inputs: dict) -> dict:
+    """A layer stack over every layer kind, with any registered neuron kind (conformance mode)."""
+    units = d.integers(2, 5)
+    shape = d.choice(["flat", "sequence", "image", "pooled"])
+    if shape == "flat":
+        inputs["img"] = {"host": 6}
+        stack = [{"type": "dense", "units": d.integers(3, 6)}, {"type": "dense", "units": units}]
+    elif shape == "sequence":
+        inputs["img"] = {"host": [8, 2]}
+        stack = [{"type": "conv1d", "filters": 2, "kernel": 3, "padding": d.choice(["valid", "same"])},
+                 {"type": "flatten"}, {"type": "dense", "units": units}]
+    else:
+        inputs["img"] = {"host": [6, 6, 1]}
+        stack = [{"type": "conv2d", "filters": 2, "kernel": 3, "strides": d.choice([1, 2])}]
+        if shape == "pooled":
+            stack += [{"type": "avg_pool2d", "pool": 2}, {"type": "conv2d", "filters": 2, "kernel": 1}]
+        stack += [{"type": "flatten"}, {"type": "dense", "units": units}]
+    if d.coin(0.5):
+        stack.append({"type": "dense", "units": units, "neuron": None})
+    elif d.coin(0.3):
+        stack[-1]["neuron"] = d.choice(registered("neurons"))
+    net = {"input": "img", "stack": stack, "neuron": d.choice(registered("neurons"))}
+    if d.coin(0.5):
+        net["scale_firing_rates"] = d.choice([20, 100])
+    return net
+
+
+def _loihi_options(d: Draw, names: list[str]) -> dict:
+    """targets: loihi: every placement option (conformance mode)."""
+    opts: dict = {}
+    if d.coin(0.3):
+        opts["on_host"] = [d.choice(names)]
+    if d.coin(0.2):
+        opts["chip_connections"] = d.choice(["weights", "decode_neurons"])
+    if d.coin(0.2):
+        opts["profile"] = d.choice(["loihi1", "loihi2"])
+    if d.coin(0.1):
+        opts["allocator"] = "optimal"
+        opts["allocator_time_limit"] = 1.0
+    if d.coin(0.1):
+        opts["strict"] = True
+    if d.coin(0.1):
+        opts["emulator_seed"] = d.integers(0, 1000)
+    return opts
+
+
+def gen_valid(d: Draw, conform: bool = False) -> dict:
+    """A valid spec, small enough to compile and run 50 ms in well under a second.
+
+    ``conform``: the conformance mode (tests/conformance.py): every registered neuron, synapse and layer
+    kind, input projections, and the loihi target's placement options; no option that changes a target's
+    arithmetic (float32, batches), so every target runs the same system."""
     spec: dict = {"nspec": 1, "name": d.choice(["fuzz", "net", "system_1"])}
     if d.coin(0.3):
         spec["dt"] = d.choice([0.001, 0.0005, 0.002])
@@ -250,7 +314,11 @@ def gen_valid(d: Draw) -> dict:
         objs.append(_Obj(f"u{i}", "input", size))
     spec["inputs"] = inputs
     layers: dict = {}
-    if d.coin(0.15):
+    if conform and d.coin(0.4):
+        layers["net"] = _conform_stack(d, inputs)
+        spec["layers"] = layers
+        objs.append(_Obj("net", "layers", layers["net"]["stack"][-1]["units"]))
+    elif not conform and d.coin(0.15):
         units = d.integers(2, 6)
         shape = d.choice(["flat", "sequence", "image"])
         if shape == "flat":
@@ -271,7 +339,7 @@ def gen_valid(d: Draw) -> dict:
     ens, nodes, outputs = {}, {}, {}
     for i in range(d.integers(1, 3)):
         dims = d.integers(1, 3)
-        ens[f"e{i}"], neuron = _ensemble(d, dims)
+        ens[f"e{i}"], neuron = _ensemble(d, dims, conform)
         order.append(_Obj(f"e{i}", "ensemble", dims, neuron))
     for i in range(d.integers(0, 2)):
         dims = d.integers(1, 3)
@@ -316,7 +384,11 @@ def gen_valid(d: Draw) -> dict:
             p["synapse"] = d.choice([0.01, {"lowpass": 0.02}])
         probes[f"p{i}"] = p
     spec["probes"] = probes
-    if d.coin(0.2):
+    if conform:
+        opts = _loihi_options(d, list(ens) + list(layers) + [f"{n}.layer0" for n in layers])
+        if opts:
+            spec["targets"] = {"loihi": opts}
+    elif d.coin(0.2):
         spec["targets"] = d.choice([{"cpu": {"dtype": "float32"}}, {"torch": {"batch": 2}},
                                     {"loihi": {"allocator": "first_fit"}}])
     return spec

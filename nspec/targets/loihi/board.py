@@ -100,7 +100,9 @@ def text_report(graph) -> str:
         lines.append(f"  {c['chip']}.{c['core']:<6} {cells}  {', '.join(c['blocks'])}")
     slim = {k: v for k, v in r.items() if k not in ("per_core", "host", "chip", "placement")}
     lines.append("resources (JSON): " + json.dumps(slim, separators=(",", ":")))
-    return "\n".join(lines) + "\n" + predicted_cost_text(graph)
+    from .bounds import text as bounds_text
+
+    return "\n".join(lines) + "\n" + bounds_text(graph) + predicted_cost_text(graph)
 
 
 def predicted_cost(graph) -> dict:
