@@ -119,6 +119,11 @@ SECTIONS = {s.name: s for s in [
                 Job("bench_loihi", (PY, "bench/bench_loihi.py", "--nengo-loihi", NENGO_LOIHI, "--json", "{out}"),
                     120, "bench_loihi.json", (0, 1)),),
             (*CODE, "bench/bench_loihi.py", "bench/models.py")),
+    Section("conformance", "differential conformance: 5,000 generated specs on every target, every pair at its "
+            "tolerance (bench/conformance.py)", (
+                Job("conformance", (PY, "bench/conformance.py", "--specs", "5000", "--seed", "0", "--out", "{out}"),
+                    2400, "run", (0, 1)),),
+            (*CODE, "bench/conformance.py", "tests/conformance.py", "tests/fuzzing.py")),
 ]}
 
 

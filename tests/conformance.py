@@ -246,6 +246,7 @@ def _readout_probes(lg, chip) -> list[tuple]:
 
 def loihi_vs_cpu(arts: dict, inputs: dict) -> list[Pair]:
     """For every probe of a chip ensemble's decoded value: |mean_loihi - mean_cpu| <= Q + D_loihi + D_cpu + 4 SE."""
+    from nspec.targets.loihi import DEVIATIONS
     from nspec.targets.loihi import chip as chips
     from nspec.targets.loihi.bounds import readout_bounds
     from nspec.targets.loihi.sampling import points
@@ -273,9 +274,6 @@ def loihi_vs_cpu(arts: dict, inputs: dict) -> list[Pair]:
         name = f"loihi~cpu:{probe}"
         if why is None and cpu_kinds.get(ens) == "loihi_lif":
             why = "known:loihi_lif-floor"
-        if why is None and clip > 1.0:
-            out.append(Pair(name, "deviation:input-clip", f"a host value reached {clip:.3g} of the radius"))
-            continue
         if why is not None:
             out.append(Pair(name, f"skipped:{why if why.startswith('known') else 'scope:' + why}"))
             continue
@@ -283,12 +281,15 @@ def loihi_vs_cpu(arts: dict, inputs: dict) -> list[Pair]:
         c = lg.by_name()[r.conn]
         pts = points(lg.by_name()[ens], lg.dt)
         D = _decoding_error(lg, r.conn, ens, pts) + _decoding_error(cg, r.conn, ens, pts)
-        tau = (c.synapse if isinstance(c.synapse, float) else 0.0) + 0.02
+        p = lg.by_name().get(f"probe:{probe}")
+        tau = sum(x for x in (c.synapse, getattr(p, "synapse", None), next(
+            g.tau for g in chip.groups if g.name == ens)) if isinstance(x, float))
         se = np.sqrt(_std_error(a, tau, lg.dt) ** 2 + _std_error(b, tau, lg.dt) ** 2)
         tol = Q.get(r.source, np.zeros(a.shape[1])) + D + SIGMAS * se
         err = np.abs(a.mean(axis=0) - b.mean(axis=0))
         ok = bool(np.all(err <= tol))
-        out.append(Pair(name, "ok" if ok else "divergence",
+        status = "ok" if ok else "deviation:input-clip" if clip > 1.0 and "input-clip" in DEVIATIONS else "divergence"
+        out.append(Pair(name, status, (f"host values reached {clip:.3g} of the radius; " if clip > 1.0 else "") +
                         f"|mean diff| {np.round(err, 4).tolist()} vs tol {np.round(tol, 4).tolist()} (Q "
                         f"{np.round(Q.get(r.source, 0), 4).tolist()}, D {np.round(D, 4).tolist()}, se {np.round(se, 4).tolist()})"))
     return out

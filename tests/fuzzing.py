@@ -253,7 +253,8 @@ def _conform_stack(d: Draw, inputs: dict) -> dict:
                  {"type": "flatten"}, {"type": "dense", "units": units}]
     else:
         inputs["img"] = {"host": [6, 6, 1]}
-        stack = [{"type": "conv2d", "filters": 2, "kernel": 3, "strides": d.choice([1, 2])}]
+        stack = [{"type": "conv2d", "filters": 2, "kernel": 3, "strides": d.choice([1, 2]), "padding": "same"},
+                 {"type": "conv2d", "filters": 2, "kernel": 2}]  # a convolution between two spiking layers
         if shape == "pooled":
             stack += [{"type": "avg_pool2d", "pool": 2}, {"type": "conv2d", "filters": 2, "kernel": 1}]
         stack += [{"type": "flatten"}, {"type": "dense", "units": units}]

@@ -34,6 +34,15 @@ CAPABILITIES = Capabilities(
 )
 
 
+# Where the loihi target differs from the float targets beyond what its quantisation bound allows (the compile
+# report's "conformance" lines, :mod:`.bounds`), by design; bench/conformance.py and tests/test_conformance.py
+# count a pair outside its bound under one of these, each with its own test.
+DEVIATIONS = {
+    "input-clip": "a host value goes to the chip as on/off spike rates rho (1 +- y / radius), clipped at +-1: a "
+                  "value beyond an ensemble's radius reaches the chip as the radius, where cpu passes it on",
+}
+
+
 def pipeline(options: dict) -> list[str]:
     return [
         "seed",            # every ensemble and noise input gets its own seed, derived from its name
