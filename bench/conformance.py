@@ -5,8 +5,9 @@ S .. S + N - 1 (tests/fuzzing.py's gen_valid in its conformance mode), compiles 
 runs it and compares every pair (tests/conformance.py says which pairs and tolerances), in J worker
 processes with a progress bar. It prints a table of pairs (ok, divergences, declared deviations,
 skipped with their reason), the targets' refusals by code, and writes ``summary.json`` and
-``divergences.jsonl`` (each divergence with its spec's text) under DIR. Exit status 1 when a pair
-diverged without a declared deviation or a known reason, else 0.
+``divergences.jsonl`` (each divergence with its spec's text) under DIR. ``--max-minutes M`` stops
+after M minutes and summarises the specs done. Exit status 1 when a pair diverged without a declared
+deviation or a known reason, else 0.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def summarise(results: list[dict]) -> dict:
 
 
 def table(s: dict) -> str:
-    lines = [f"{s['specs']} specs, {s['pairs_compared']} pairs compared, {s['divergences']} unexplained divergences, "
+    lines = [f"{s['specs']} specs (seeds from {s.get('seed', 0)}), {s['pairs_compared']} pairs compared, {s['divergences']} unexplained divergences, "
              f"{s['seconds_per_spec']:.2f} s a spec in one worker", "",
              f"{'pair':<18} {'ok':>7} {'diverged':>9} {'deviation':>10} {'skipped':>8}  reasons"]
     for name, c in s["pairs"].items():
@@ -94,17 +95,36 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the first spec's seed")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="summary.json and divergences.jsonl (default: none)")
+    ap.add_argument("--max-minutes", type=float, default=None,
+                    help="stop after this long and summarise the specs done (a bounded run on a shared machine)")
     args = ap.parse_args(argv)
     from tqdm import tqdm
 
     seeds = range(args.seed, args.seed + args.specs)
     t0 = time.perf_counter()
-    results = []
-    with mp.get_context("fork").Pool(args.jobs, maxtasksperchild=200) as pool:
-        for r in tqdm(pool.imap_unordered(_one, seeds), total=len(seeds), smoothing=0.05, file=sys.stderr):
+    results, stopped = [], False
+    pool = mp.get_context("fork").Pool(args.jobs, maxtasksperchild=200)
+    try:
+        bar = tqdm(pool.imap_unordered(_one, seeds), total=len(seeds), smoothing=0.05, file=sys.stderr)
+        for r in bar:
             results.append(r)
+            bar.set_postfix(divergences=sum(s == "divergence" for x in results for _, s, _ in x["pairs"]))
+            if args.max_minutes and time.perf_counter() - t0 > 60 * args.max_minutes:
+                stopped = True
+                break
+    except KeyboardInterrupt:
+        stopped = True
+    finally:
+        pool.terminate()
+        pool.join()
     s = summarise(sorted(results, key=lambda r: r["seed"]))
-    s.update(seed=args.seed, jobs=args.jobs, wall_s=round(time.perf_counter() - t0, 1))
+    import subprocess
+
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "nspec", "tests", "bench"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip())
+    s.update(commit=commit, clean=not dirty, seed=args.seed, jobs=args.jobs, wall_s=round(time.perf_counter() - t0, 1), asked=args.specs,
+             stopped_early=stopped)
     print(table(s))
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
