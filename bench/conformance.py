@@ -89,6 +89,16 @@ def table(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _commit() -> tuple[str, bool]:
+    """(HEAD, whether nspec/, tests/ and bench/ are as committed) when the run starts."""
+    import subprocess
+
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "nspec", "tests", "bench"], cwd=ROOT,
+                           capture_output=True, text=True).stdout.strip()
+    return head, not dirty
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--specs", type=int, default=1000)
@@ -102,6 +112,8 @@ def main(argv=None) -> int:
 
     seeds = range(args.seed, args.seed + args.specs)
     t0 = time.perf_counter()
+    commit = _commit()
+    C.check_spec(args.seed + args.specs)  # warm up before forking: the workers inherit the imports and kernels
     results, stopped = [], False
     pool = mp.get_context("fork").Pool(args.jobs, maxtasksperchild=200)
     try:
@@ -118,12 +130,7 @@ def main(argv=None) -> int:
         pool.terminate()
         pool.join()
     s = summarise(sorted(results, key=lambda r: r["seed"]))
-    import subprocess
-
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "nspec", "tests", "bench"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
-    s.update(commit=commit, clean=not dirty, seed=args.seed, jobs=args.jobs, wall_s=round(time.perf_counter() - t0, 1), asked=args.specs,
+    s.update(commit=commit[0], clean=commit[1], seed=args.seed, jobs=args.jobs, wall_s=round(time.perf_counter() - t0, 1), asked=args.specs,
              stopped_early=stopped)
     print(table(s))
     if args.out:

@@ -63,7 +63,6 @@ def chip_lockstep(emu, steps: int, inputs: dict | None = None) -> str | None:
     feed = emu._inputs.check(inputs) if inputs else None
     by_conn = {i.conn: i for i in chip.inputs if not i.spikes}
     layout, buf = emu.host.plan.layout, emu.host.plan.buf
-    gens = [(i.offset, i.n) for i in chip.inputs if not i.spikes]
     for n in range(1, steps + 1):
         outs = emu._advance(feed)
         values = {by_conn[sink.removesuffix(":tochip")].name: emu.y[s].copy() for sink, s, _ in emu.y_slices}
@@ -89,7 +88,6 @@ def chip_lockstep(emu, steps: int, inputs: dict | None = None) -> str | None:
             if not np.array_equal(np.asarray(a), np.asarray(b)):
                 d = np.flatnonzero(np.asarray(a) != np.asarray(b))
                 return f"step {n}: {what} differs at {d[:5].tolist()} ({np.asarray(a)[d[:3]]} vs {np.asarray(b)[d[:3]]})"
-    del gens
     return None
 
 

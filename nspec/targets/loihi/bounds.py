@@ -82,8 +82,7 @@ def _slopes(e, dt: float) -> np.ndarray:
     p = e.neuron.params()
     J = np.abs(np.asarray(e.gain, float)) + np.asarray(e.bias, float)
     curve = kind.unsnapped or kind.rates
-    J0 = 1.0 if curve(np.array([1.0 + 1e-9]), p, dt)[0] < curve(np.array([1.5]), p, dt)[0] and \
-        curve(np.array([0.99]), p, dt)[0] == 0 else 0.0
+    J0 = 1.0 if curve(np.array([1.0]), p, dt)[0] == 0 else 0.0  # lif kinds fire above 1, relu kinds above 0
     m = curve(J, p, dt)
     return m / np.maximum(J - J0, 1e-9)
 

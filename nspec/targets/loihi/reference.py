@@ -249,7 +249,9 @@ class ChipReference:
         self.fired = np.zeros(N, np.int64)  # the compartments' spikes of the last step
         self.gen = {i.name: np.zeros(i.n) for i in chip.inputs if not i.spikes}
         self.learn = [self._rule(chip, L, seeds.rounding_state(seed, i)[0]) for i, L in enumerate(chip.learning)]
-        self.sources = np.zeros(chip.n_sources, np.int64)
+        self.sources = np.zeros(chip.n_sources, np.int64)  # every source's spikes of the last step
+        offsets = {g.name: g.offset for g in chip.groups}
+        self.readouts = [(r, slice(offsets[r.group], offsets[r.group] + r.size)) for r in chip.readouts]
 
     def _rule(self, chip: chips.Chip, L: chips.Learning, state) -> dict:
         t = next(t for t in chip.synapses if t.name == L.table)
@@ -282,7 +284,4 @@ class ChipReference:
                 pes_traces(L, self.lf, L["rng"])
             if n_step % int(self.lf["weight_every"]) == 0:
                 pes_weights(L, errors[L["pes"]], self.lf, int(self.fmt["weight_mantissa"]), L["rng"])
-        groups = {g.name: g for g in self.chip.groups}
-        return {r.source: readout(self.state["u"][groups[r.group].offset:groups[r.group].offset + r.size],
-                                  self.scale[groups[r.group].offset:groups[r.group].offset + r.size])
-                for r in self.chip.readouts}
+        return {r.source: readout(self.state["u"][s], self.scale[s]) for r, s in self.readouts}
