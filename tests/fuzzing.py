@@ -369,6 +369,10 @@ def gen_valid(d: Draw, conform: bool = False) -> dict:
             learned["transform"] = _transform(d, pre.size, post.size)
         conns.append(learned)
         conns.append({"from": post.name, "to": "err"})
+    if conform:  # full weights would skip an input projection (NS214)
+        for c in conns:
+            if "input_projection" in ens.get(c["to"].split("[")[0], {}) and c.get("solver", {}).get("weights"):
+                del c["solver"]
     for name, part in (("ensembles", ens), ("nodes", nodes), ("outputs", outputs)):
         if part:
             spec[name] = part

@@ -409,6 +409,11 @@ class Checker:
                 continue
             if conn.solver.weights and not (pre_kind == post_kind == "ensembles"):
                 self.err("NS214", "solver.weights needs an ensemble on both ends", path + ("solver", "weights"))
+            elif conn.solver.weights and self.spec.ensembles[post_name].input_projection is not None:
+                self.err("NS214", f"solver.weights into '{post_name}', which projects its input onto the "
+                         "hypersphere: full weights (encoders x decoders) would skip that nonlinear map",
+                         path + ("solver", "weights"), "leave out solver.weights: the decoded value is then "
+                         "summed with the ensemble's other inputs and projected")
             if conn.learning is not None:
                 self.check_learning(conn, pre_kind, len(post_idx), path)
 
