@@ -110,6 +110,12 @@ SECTIONS = {s.name: s for s in [
                 Job("bench_cost", (PY, "bench/bench_cost.py", "--json", "{out}", "--figure",
                                    "results/cost/cost_comparison.png"), 180, "bench_cost.json", (0, 1)),),
             freshness.code(("loihi",), "specs/arm", "specs/rover", "bench/bench_cost.py", "bench/bench_arm.py")),
+    Section("conformance", "differential conformance: 5,000 generated specs on every target, every pair at its "
+            "tolerance (bench/conformance.py)", (
+                Job("conformance", (PY, "bench/conformance.py", "--specs", "5000", "--seed", "0", "--out", "{out}"),
+                    2400, "run", (0, 1)),),
+            ("nspec", "pyproject.toml", "bench/conformance.py", "tests/conformance.py", "tests/fuzzing.py",
+             ":(exclude)nspec/interchange", ":(exclude)nspec/lint")),
 ]}
 
 
