@@ -272,12 +272,16 @@ def _artifact_or_spec(path: str, target: str, args: argparse.Namespace, duration
     return _compile(path, target, args, duration)
 
 
-def _overlays(specs: list[str], probes, params: dict) -> dict[str, str]:
+def _overlays(specs: list[str], probes, params: dict, dt: float = 1.0, duration: float = 1.0) -> dict[str, str]:
     """``--overlay PROBE=REFERENCE`` flags as {probe: reference}, checked before running: the probe exists, and
-    the reference is another probe or an expression of t (and the spec's params)."""
+    the reference is another probe or an expression of t (and the spec's params), finite and not NaN everywhere
+    over the run's times (up to 10,000 of them, evenly spread)."""
     import numpy as np
 
-    from .plots import reference_values
+    from .plots import check_reference, reference_values
+
+    steps = max(int(round(duration / dt)), 1)
+    times = np.linspace(dt, steps * dt, min(steps, 10_000))
 
     out = {}
     for text in specs or ():
@@ -292,7 +296,13 @@ def _overlays(specs: list[str], probes, params: dict) -> dict[str, str]:
             raise UsageError(f"--overlay '{text}': no probe '{probe}'" + (f"; {hint}" if hint else "")
                              + f" (probes: {', '.join(probes) or 'none'})")
         size = probes[probe]["size"]
-        width = probes[ref]["size"] if ref in probes else reference_values(ref, np.zeros(1), params).shape[1]
+        if ref in probes:
+            width = probes[ref]["size"]
+        else:
+            with np.errstate(all="ignore"):
+                values = reference_values(ref, times, params)
+            check_reference(values, ref)
+            width = values.shape[1]
         if width not in (1, size):  # NS23x above and NS420 here come before the run
             from .outputs import fail
 
@@ -325,19 +335,28 @@ def _probe_figures(art, data, kinds, overlays: dict[str, str], fmt: str, names: 
     return written
 
 
-def _learned_file(name: str | None, sim) -> str | None:
-    """The checked --save-learned file name (inside the run folder), or None; NS429 when nothing learns,
-    NS427 when the target cannot read its learned weights."""
+RUN_FILES = ("probes.npz", "cost.json")  # what every network run may write beside its figures
+
+
+def _learned_name(name: str | None) -> str | None:
+    """The checked --save-learned file name (inside the run folder), or None; NS121 for what is not a name,
+    NS120 for a file the run writes itself (probes.npz)."""
     if name is None:
         return None
-    from .outputs import file_name
+    from .outputs import fail, file_name
 
-    stem = name.removesuffix(".npz")
-    rel = file_name(stem, ".npz")
-    if not sim.learned():
+    rel = file_name(name.removesuffix(".npz"), ".npz")
+    if rel in RUN_FILES:
+        raise fail("NS120", f"--save-learned {name}: the run writes {rel} itself, and one file never replaces another",
+                   "give another name, e.g. --save-learned learned.npz")
+    return rel
+
+
+def _check_learns(rel: str | None, sim) -> None:
+    """NS429 when --save-learned is given and nothing learns (NS427 when the target cannot read its weights)."""
+    if rel is not None and not sim.learned():
         raise NSpecError([Diagnostic("NS429", "--save-learned: no connection of this network learns", notes=(
             "it saves the decoders of connections with 'learning: {rule: pes, ...}'",))])
-    return rel
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -352,13 +371,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     enforce_run(art, args.duration, budget_of(args), ls, video)
     kinds = art.io()["probes"]
     fmt = args.figure_format
-    overlays = _overlays(args.overlay, kinds, dict(art.graph.params))
+    overlays = _overlays(args.overlay, kinds, dict(art.graph.params), art.graph.dt, args.duration)
     if overlays and art.robot is not None:
         raise UsageError("--overlay draws probes of a network run; a robot run draws its own figures "
                          "(trajectory, controls, vision, rover_figure)")
     if args.save_learned and art.robot is not None:
         raise UsageError("--save-learned saves a network run's learned decoders; a robot run does not save them")
     figures = {} if args.no_plots else {name: file_name(name, f".{fmt}") for name in kinds}  # checked before running
+    learned = _learned_name(args.save_learned)
     out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
         from .commands.robot import run_robot
@@ -372,7 +392,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               "(give them from Python with sim.step({name: value}) or sim.run(duration, inputs={...}))",
               file=sys.stderr)
     sim = art.simulator()
-    learned = _learned_file(args.save_learned, sim)  # refused before running when there is nothing to save
+    _check_learns(learned, sim)  # refused before running when there is nothing to save
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))
     arrays = sim.learned() if learned else {}
@@ -392,6 +412,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("wrote " + ", ".join(str(p) for p in cost_files) + ": the chip's energy and time per step")
     if len(data) == 1:
         print("note: the spec has no probes, so nothing was recorded", file=sys.stderr)
+    for name in (n for n in kinds if n in data and not len(data[n])):
+        print(f"note: probe {name} recorded no samples: its sample_every is longer than the run of "
+              f"{args.duration:g} s (its figure says so, and probes.npz holds it empty)", file=sys.stderr)
     return EXIT_OK
 
 

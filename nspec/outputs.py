@@ -15,7 +15,11 @@ What this module guarantees to every caller:
   only when it is missing, empty or an nspec artifact (:func:`artifact_dest`);
   ``run -o DIR`` writes only into a missing or empty directory or one an
   earlier run wrote, recognised by its :data:`RUN_MARKER` (:func:`run_dir`),
-  and deletes only files that marker lists.
+  and deletes only files that marker lists; a run never writes the same file
+  twice (``--save-learned probes.npz`` cannot replace the run's probes). A file
+  is recognised as nspec's by nspec's own mark in it (:data:`NPZ`: the zip
+  comment :data:`NPZ_MARK` that :func:`npz_bytes` writes), never by its format:
+  any zip is not an nspec ``.npz``.
 - **The user's umask.** Files get ``0o666 & ~umask``, directories
   ``0o777 & ~umask``, as ``open`` and ``mkdir`` would give them (temporary
   files and directories would otherwise stay 0600/0700).
@@ -29,6 +33,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path, PurePosixPath
 from typing import BinaryIO, Callable, Iterable
@@ -76,7 +81,31 @@ def looks_like(*magics: bytes) -> Callable[[bytes], bool]:
 
 
 FIGURE = looks_like(b"\x89PNG", b"%PDF", b"<?xml", b"<svg")  # png, pdf, svg
-NPZ = looks_like(b"PK\x03\x04", b"PK\x05\x06")
+NPZ_MARK = b"written by nspec"  # the zip comment of every .npz nspec writes as a named file
+
+
+def npz_bytes(arrays: dict, compressed: bool = False) -> bytes:
+    """``arrays`` as an .npz archive carrying nspec's mark (its zip comment), which :data:`NPZ` recognises."""
+    import io
+    import zipfile
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    (np.savez_compressed if compressed else np.savez)(buf, **arrays)
+    with zipfile.ZipFile(buf, "a") as z:
+        z.comment = NPZ_MARK
+    return buf.getvalue()
+
+
+def NPZ(path: Path) -> bool:
+    """Whether ``path`` is an .npz nspec wrote: its zip's end record carries :data:`NPZ_MARK` as the comment."""
+    tail = _tail(path, 22 + len(NPZ_MARK))
+    return len(tail) == 22 + len(NPZ_MARK) and tail.startswith(b"PK\x05\x06") and tail.endswith(NPZ_MARK) \
+        and int.from_bytes(tail[20:22], "little") == len(NPZ_MARK)
+
+
+NPZ.by_path = True  # write_file hands it the path, not the first bytes
 SCHEMA = looks_like(b'{\n  "$schema": "https://json-schema.org/')
 
 
@@ -86,14 +115,15 @@ def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False,
 
     Missing parent directories are created. ``path`` itself may not be a folder or a device
     (NS120); a symlink there is replaced, not followed. ``replaces``: for a file the user named, a
-    test of an existing file's first bytes (e.g. :data:`FIGURE`); a file that fails it is not one
-    nspec wrote, and is refused (NS120), never overwritten. Raises NS123 when the file cannot be written.
+    test of an existing file's first bytes (e.g. :data:`FIGURE`), or of its path when the test has
+    ``by_path`` set (:data:`NPZ`); a file that fails it is not one nspec wrote, and is refused (NS120),
+    never overwritten. Raises NS123 when the file cannot be written.
     """
     path = Path(path)
     if path.exists() and not path.is_symlink() and not path.is_file():  # a folder, a device, a FIFO
         raise fail("NS120", f"will not write {path}: it is {'a folder' if path.is_dir() else 'not a regular file'}",
                    "give the path of a file to write")
-    if replaces is not None and path.is_file() and not path.is_symlink() and not replaces(_head(path)):
+    if replaces is not None and path.is_file() and not path.is_symlink() and not ours(path, replaces):
         raise fail("NS120", f"will not replace {path}: it is not a file of the kind nspec writes there",
                    "give a new file name, or remove the file first")
     try:
@@ -120,10 +150,29 @@ def write_file(path: str | os.PathLike, content: Content, *, sync: bool = False,
     return path
 
 
+def ours(path: Path, test: Callable) -> bool:
+    """Whether the existing file ``path`` passes ``test`` (of its first bytes, or of its path if ``by_path``)."""
+    return bool(test(path) if getattr(test, "by_path", False) else test(_head(path)))
+
+
 def _head(path: Path, n: int = 64) -> bytes:
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
         with os.fdopen(fd, "rb") as f:
+            return f.read(n)
+    except OSError:
+        return b""
+
+
+def _tail(path: Path, n: int) -> bytes:
+    """The last ``n`` bytes of a regular file (b"" for anything else)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
+        with os.fdopen(fd, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size < n or not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                return b""
+            f.seek(size - n)
             return f.read(n)
     except OSError:
         return b""
@@ -294,9 +343,19 @@ class RunDir(OutputDir):
     """The output folder of ``nspec run``; its marker lists every file written so far."""
 
     def write(self, rel: str | os.PathLike, content: Content) -> Path:
+        """Write ``rel`` once: a second file of the same name in one run (``--save-learned probes.npz``) is
+        NS120, so that no output of the run replaces another."""
+        self.refuse_taken(rel)
         p = super().write(rel, content)
         self._mark()
         return p
+
+    def refuse_taken(self, rel: str | os.PathLike, what: str = "") -> None:
+        """NS120 if this run has written ``rel`` already (or it is the run's marker)."""
+        name = PurePosixPath(os.fspath(rel)).as_posix()
+        if name in self.written or name == RUN_MARKER:
+            raise fail("NS120", f"will not write {what or name} over {self.root / name}: this run wrote it",
+                       "give another file name")
 
     def _mark(self) -> None:
         from . import __version__

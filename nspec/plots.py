@@ -52,7 +52,12 @@ def _first_copy(data: np.ndarray) -> tuple[np.ndarray, str]:
     data = np.asarray(data)
     if data.ndim == 3:
         return data[0], f" (copy 0 of {data.shape[0]})"
-    return data.reshape(len(data), -1), ""
+    return data.reshape(len(data), int(np.prod(data.shape[1:]))), ""  # (0, size) too: a probe with no samples
+
+
+def _no_samples(ax) -> None:
+    ax.text(0.5, 0.5, "no samples recorded\n(sample_every is longer than the run)", ha="center", va="center",
+            transform=ax.transAxes, fontsize=9)
 
 
 def _lines(ax, t, data, labels, **kw) -> list:
@@ -70,11 +75,13 @@ def _legend(ax, n: int) -> None:
 def probe_figure(t: np.ndarray, data: np.ndarray, probe: str, what: str = "output", *, synapse: float | None = None,
                  spec: str | None = None, target: str | None = None, labels: Sequence[str] | None = None):
     """One probe over time; spike probes become a :func:`raster_figure`."""
-    if what == "spikes":
+    if what == "spikes" and len(np.asarray(data)):
         return raster_figure(t, data, probe, spec=spec, target=target)
     data, batch = _first_copy(data)
     fig = new_figure()
     ax = fig.add_subplot()
+    if not len(data):
+        _no_samples(ax)
     shown = data[:, :MAX_LEGEND] if data.shape[1] > MAX_LEGEND else data
     _lines(ax, t, shown, dim_labels(data.shape[1], labels)[:shown.shape[1]])
     _legend(ax, shown.shape[1])
@@ -100,6 +107,20 @@ def reference_values(expression: str, t: np.ndarray, params: Mapping[str, float]
                                      notes=e.notes)]) from None
 
 
+def check_reference(ref: np.ndarray, label: str) -> None:
+    """NS420 for a reference with an infinite value, or one that is NaN everywhere (nothing to compare)."""
+    from .outputs import fail
+
+    ref = np.asarray(ref, dtype=float)
+    if np.isinf(ref).any():
+        at = int(np.argmax(np.isinf(ref).reshape(len(ref), -1).any(axis=1)))
+        raise fail("NS420", f"the reference '{label}' is infinite at step {at}",
+                   "a reference must be finite where it is defined (NaN leaves a gap)")
+    if ref.size and np.isnan(ref).all():
+        raise fail("NS420", f"the reference '{label}' is NaN everywhere: there is nothing to compare",
+                   "give a reference defined over the run")
+
+
 def overlay_figure(t: np.ndarray, data: np.ndarray, reference: str | np.ndarray, probe: str, what: str = "output", *,
                    reference_label: str | None = None, params: Mapping[str, float] | None = None,
                    synapse: float | None = None, spec: str | None = None, target: str | None = None,
@@ -121,16 +142,20 @@ def overlay_figure(t: np.ndarray, data: np.ndarray, reference: str | np.ndarray,
         raise fail("NS420", f"the reference '{reference_label}' is {ref.shape[0]} steps x {ref.shape[1]}; the probe "
                    f"{probe} is {data.shape[0]} steps x {data.shape[1]}",
                    "give a reference with one value per step, one column or one per probe dimension")
+    check_reference(ref, reference_label)
     ref = np.broadcast_to(ref, data.shape)
     fig = new_figure()
     ax = fig.add_subplot()
+    if not len(data):
+        _no_samples(ax)
     names = dim_labels(data.shape[1], labels)
     lines = _lines(ax, t, data, names)
     for k, line in enumerate(lines):
         ax.plot(t, ref[:, k], lw=1, ls="--", color=line.get_color(),
                 label=f"{reference_label}" + (f" [{k}]" if data.shape[1] > 1 else ""))
     _legend(ax, 2 * data.shape[1])
-    rmse = float(np.sqrt(np.nanmean((data - ref) ** 2)))
+    diff = (data - ref)[~np.isnan(data - ref)]
+    rmse = float(np.sqrt(np.mean(diff ** 2))) if diff.size else float("nan")
     ax.set_xlabel("time (s)")
     ax.set_ylabel(WHAT_LABEL.get(what, what))
     ax.set_title(f"{title(probe, what, synapse, spec, target)}{batch} vs {reference_label}: RMSE {rmse:.3g}",

@@ -42,7 +42,7 @@ def cmd_import(args: argparse.Namespace) -> int:
                                     input_ref=args.input, weights=args.weights, root=args.root)
     else:
         spec, weights = write_spec(imp, args.output, args.layers, neuron, args.scale_firing_rates,
-                                   weights=args.weights)
+                                   weights=args.weights, root=args.root)
     print(f"wrote {spec} (layers.{args.layers}: {len(imp.layers)} layers) and {weights}")
     return 0
 

@@ -133,7 +133,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     from ..schema import models as m
     from ..robots.artifact import from_spec
 
-    from ..outputs import NPZ, refuse_inputs, write_file
+    from ..outputs import NPZ, npz_bytes, refuse_inputs, write_file
 
     out = Path(args.output if args.output.endswith(".npz") else args.output + ".npz")
     refuse_inputs(out, [args.spec])
@@ -162,7 +162,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
                                    args.every, args.steer_noise, args.quiet)
         arrays.update({f"{k}_val": v for k, v in val.items()}, val_seed=np.array(val_seed))
         note = f"; held out: {args.val_frames} frames on seed {val_seed}, {val_reached} targets reached"
-    write_file(out, lambda f: np.savez_compressed(f, **arrays), replaces=NPZ)
+    write_file(out, npz_bytes(arrays, compressed=True), replaces=NPZ)
     print(f"wrote {out}: {args.frames} frames of {name} {arrays['x'].shape[1:]} every {args.every} step(s), "
           f"{reached} targets reached while recording (seed {seed}){note}")
     return EXIT_OK

@@ -50,7 +50,22 @@ from . import need
 
 SPIKING = {"relu": "spiking_relu", "lif_rate": "lif"}  # rate kinds NIR has no node for -> the spiking kind
 IF_KINDS, LIF_KINDS = {"spiking_relu", "loihi_spiking_relu"}, {"lif", "loihi_lif"}
-NIR_MARK = outputs.looks_like(b"\x89HDF\r\n\x1a\n")
+WRITER = "nspec export"  # the graph's nspec_writer metadata: how `export -o` knows a file it may replace
+
+
+def NIR_MARK(path: Path) -> bool:
+    """Whether ``path`` is a NIR file nspec wrote (its graph's ``nspec_writer`` says so); any other HDF5 is not."""
+    h5py = need("h5py")
+    try:
+        with h5py.File(path, "r") as f:
+            mark = f.get("node/metadata/nspec_writer")
+            value = mark[()] if isinstance(mark, h5py.Dataset) and mark.size == 1 and mark.ndim == 0 else b""
+    except Exception:  # noqa: BLE001 - h5py's errors for a file that is not HDF5: not ours
+        return False
+    return (value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)) == WRITER
+
+
+NIR_MARK.by_path = True
 
 
 def node_name(text: str) -> str:
@@ -123,7 +138,8 @@ class Exporter:
                 out = self.add(name, self.nir.Output(output_type={"output": self.shape(signal)}))
                 self.edges.extend((w, out) for w in self.writers[signal])
         return self.nir.NIRGraph(nodes=self.nodes, edges=self.edges,
-                                 metadata={"nspec_dt": float(self.g.dt), "nspec_name": self.g.name})
+                                 metadata={"nspec_dt": float(self.g.dt), "nspec_name": self.g.name,
+                                           "nspec_writer": WRITER})
 
     # -- ops -------------------------------------------------------------------------------------
     def op(self, o) -> None:

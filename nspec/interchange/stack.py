@@ -12,7 +12,7 @@ unless the edited spec then validates.
 
 from __future__ import annotations
 
-import io
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,9 +75,7 @@ class ImportedStack:
         return out
 
     def npz(self) -> bytes:
-        buf = io.BytesIO()
-        np.savez(buf, **{k: np.ascontiguousarray(v) for k, v in self.weights.items()})
-        return buf.getvalue()
+        return outputs.npz_bytes({k: np.ascontiguousarray(v) for k, v in self.weights.items()})
 
 
 def spec_text(data: dict) -> str:
@@ -114,7 +112,7 @@ def _name(text: str) -> str:
 
 
 def write_spec(imp: ImportedStack, spec_path: str, name: str, neuron: dict, scale: float,
-               weights: str | None = None) -> tuple[Path, Path]:
+               weights: str | None = None, root=None) -> tuple[Path, Path]:
     """A new spec: a host input of the model's input shape, the stack, and a probe of its output."""
     from ..schema import loads
 
@@ -125,7 +123,10 @@ def write_spec(imp: ImportedStack, spec_path: str, name: str, neuron: dict, scal
             "layers": {name: imp.block("x", weights, neuron, scale)},
             "probes": {name: {"of": name}}}
     text = f"{MARK} from {Path(imp.source).name}\n" + spec_text(data)
-    return _write(imp, spec_path, text, weights, replaces=SPEC, check=loads)
+    def check(new_text, path):
+        return loads(new_text, path=path, root=root)
+
+    return _write(imp, spec_path, text, weights, replaces=SPEC, check=check, root=root)
 
 
 def add_to_spec(imp: ImportedStack, spec_path: str, name: str, neuron: dict, scale: float,
@@ -151,7 +152,7 @@ def add_to_spec(imp: ImportedStack, spec_path: str, name: str, neuron: dict, sca
     def check(new_text, path):
         return loads(new_text, path=path, root=root)
 
-    return _write(imp, spec_path, text, weights, replaces=None, check=check)
+    return _write(imp, spec_path, text, weights, replaces=None, check=check, root=root)
 
 
 def _pick_input(ls, size: int, spec_path: Path) -> str:
@@ -189,26 +190,53 @@ def _indent(block: str, indent: str) -> str:
     return "".join(indent + ln if ln.strip() else ln for ln in block.splitlines(keepends=True))
 
 
-def _write(imp: ImportedStack, spec_path: Path, text: str, weights: str, replaces, check) -> tuple[Path, Path]:
-    """Write the weights beside the spec, check the new spec text, then write it; undo the weights on failure."""
+def _write(imp: ImportedStack, spec_path: Path, text: str, weights: str, replaces, check,
+           root=None) -> tuple[Path, Path]:
+    """Check every destination, then write the weights beside the spec, check the new spec text, and write it;
+    undo the weights on failure. Nothing is written before the checks: the weights path inside the project root
+    (NS125), neither file an input, an existing spec one nspec import wrote, existing weights an .npz nspec wrote."""
     weights_path = spec_path.parent / weights
     outputs.refuse_inputs(weights_path, [imp.source, spec_path])
     outputs.refuse_inputs(spec_path, [imp.source])
-    if replaces is not None and spec_path.is_file() and not replaces(outputs._head(spec_path)):
+    _inside_root(weights, spec_path, root)
+    if replaces is not None and spec_path.is_file() and not outputs.ours(spec_path, replaces):
         raise problem("NS120", f"will not replace {spec_path}: it is not a spec nspec import wrote",
                       "give a new file name, or remove the file first")
-    old = weights_path.read_bytes() if weights_path.is_file() and not weights_path.is_symlink() else None
-    if weights_path.exists() and old is not None and not outputs.NPZ(old[:8]):
-        raise problem("NS120", f"will not replace {weights_path}: it is not an .npz file",
-                      "give another name with --weights")
+    if os.path.lexists(weights_path) and (weights_path.is_symlink() or not outputs.NPZ(weights_path)):
+        raise problem("NS120", f"will not replace {weights_path}: it is not a weights file nspec wrote",
+                      "give another name with --weights, or remove the file first")
+    old = weights_path.read_bytes() if weights_path.is_file() else None
     outputs.write_file(weights_path, imp.npz(), replaces=outputs.NPZ)
     try:
         check(text, str(spec_path))
-    except NSpecError:
+    except NSpecError as e:
         if old is None:
             weights_path.unlink(missing_ok=True)
         else:
             outputs.write_file(weights_path, old)
-        raise
+        raise _not_written(e, imp, spec_path) from None
     outputs.write_file(spec_path, text, replaces=replaces)
     return spec_path, weights_path
+
+
+def _inside_root(weights: str, spec_path: Path, root) -> None:
+    """NS125 (before anything is written) when the weights file would lie outside the spec's project root."""
+    from .. import files
+
+    folder = spec_path.resolve().parent
+    try:
+        files.resolve(weights, folder, root or files.project_root(folder))
+    except files.FileProblem as e:
+        raise problem(e.code or "NS125", f"--weights: {e.message}", *e.notes) from None
+
+
+def _not_written(e: NSpecError, imp: ImportedStack, spec_path: Path) -> NSpecError:
+    """The check of a spec text that was never written, as NS462 naming the model file (not lines of a file
+    that does not exist, or that still holds its old text)."""
+    from ..diagnostics import Diagnostic
+
+    diags = [Diagnostic("NS462", f"the stack imported from '{imp.source}' does not make a valid spec: "
+                        f"{d.code} {d.message}" + (f" (at {d.path})" if d.path else ""),
+                        notes=(*d.notes, f"nothing was written to {spec_path}"))
+             for d in e.diagnostics if d.is_error] or list(e.diagnostics)
+    return NSpecError(diags)

@@ -61,12 +61,18 @@ def index_length(index: Any, size: int) -> Sequence[int] | None:
 MAX_PERIOD_STEPS = 10_000_000  # a band-limited signal holds one period in memory
 
 
+MAX_SAMPLE_STEPS = 2 ** 53  # steps are counted in int64 and float64 times: beyond this neither is exact
+
+
 def sample_steps(sample_every: float | None, dt: float) -> int | None:
-    """``sample_every`` in steps: a whole number >= 1 (to 1e-9 relative), else None; None for None."""
+    """``sample_every`` in steps: a whole number from 1 to :data:`MAX_SAMPLE_STEPS` (to 1e-9 relative), else
+    None; None for None."""
     if sample_every is None:
         return None
     k = sample_every / dt
-    return int(round(k)) if round(k) >= 1 and abs(k - round(k)) <= 1e-9 * max(1.0, k) else None
+    if not 1 <= round(k) <= MAX_SAMPLE_STEPS:  # NaN and inf too
+        return None
+    return int(round(k)) if abs(k - round(k)) <= 1e-9 * max(1.0, k) else None
 
 
 def _finite_discretisation(kind: str, params: dict, dt: float) -> bool:
@@ -596,9 +602,10 @@ class Checker:
         for name, probe in self.spec.probes.items():
             if probe.sample_every is not None and sample_steps(probe.sample_every, self.spec.dt) is None:
                 k = probe.sample_every / self.spec.dt
+                near = min(max(1, round(k)), MAX_SAMPLE_STEPS) if math.isfinite(k) else 1
                 self.err("NS425", f"sample_every {probe.sample_every:g} s is {k:g} steps of dt = {self.spec.dt:g} s",
-                         ("probes", name, "sample_every"), "it must be a whole number of steps, at least 1 "
-                         f"(e.g. {max(1, round(k)) * self.spec.dt:g})")
+                         ("probes", name, "sample_every"), "it must be a whole number of steps, from 1 to 2**53 "
+                         f"(e.g. {near * self.spec.dt:g})")
             path = ("probes", name, "of")
             target, _ = m.parse_ref(probe.of)
             kind = self.facts.kinds.get(target)

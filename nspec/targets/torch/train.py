@@ -200,9 +200,9 @@ def _bar(total: int, enabled: bool):
 
 
 def _save_npz(path: Path, arrays: dict) -> None:
-    from ...outputs import NPZ, write_file
+    from ...outputs import NPZ, npz_bytes, write_file
 
-    write_file(path, lambda f: np.savez(f, **arrays), replaces=NPZ)
+    write_file(path, npz_bytes(arrays), replaces=NPZ)
 
 
 def loss_figure(r: TrainResult):
