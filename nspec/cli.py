@@ -392,6 +392,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               "(give them from Python with sim.step({name: value}) or sim.run(duration, inputs={...}))",
               file=sys.stderr)
     sim = art.simulator()
+    sim.max_steps = budget_of(args).steps  # checked above: --max-steps may allow more than the default
     _check_learns(learned, sim)  # refused before running when there is nothing to save
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))

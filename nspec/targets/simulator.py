@@ -163,9 +163,14 @@ class HostInputs:
         if hasattr(value, "detach") and hasattr(value, "cpu"):  # a torch tensor, on any device
             value = value.detach().cpu().numpy()
         try:
-            a = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
+            a = np.asarray(value)
+            if a.dtype.kind not in "biufc":
+                raise TypeError(a.dtype)
+        except (TypeError, ValueError, OverflowError):
             self._fail("NS410", name, f"is not an array of numbers ({type(value).__name__})", self._expected(src))
+        if a.dtype.kind == "c":  # float() would drop the imaginary part without a word
+            self._fail("NS411", name, "holds complex values", ("host values must be real and finite",))
+        a = a.astype(float, copy=False)
         declared = tuple(src.shape) or (src.size,)
         shapes = {declared, (src.size,)} | ({()} if src.size == 1 else set())
         if a.shape in shapes:
@@ -199,6 +204,23 @@ def initial_voltages(n: int, seed: int, stream: int, k: int) -> np.ndarray:
     return rng.uniform(0.0, 1.0, size=n)
 
 
+def run_steps(duration, dt: float, budget: int | None = None) -> int:
+    """The steps of ``sim.run(duration)``: NS406 unless ``duration`` is a real number of seconds, finite, >= 0
+    and at most ``budget`` steps (default: :class:`nspec.budget.Budget`'s)."""
+    from ..budget import Budget
+
+    budget = Budget.default().steps if budget is None else budget
+    ok = isinstance(duration, (int, float, np.integer, np.floating)) and not isinstance(duration, bool)
+    steps = duration / dt if ok else math.nan
+    if ok and math.isfinite(steps) and 0 <= steps and round(steps) <= budget:
+        return int(round(steps))
+    what = f"{duration!r}" if not ok else f"{float(duration):g} s"
+    why = ("is not a finite number of seconds >= 0" if not (ok and math.isfinite(steps) and steps >= 0)
+           else f"is {steps:.3g} steps of dt = {dt:g} s; the step budget is {budget:,}")
+    raise NSpecError([Diagnostic("NS406", f"run({what}): the duration {why}", notes=(
+        "run for a finite time of at most the step budget; raise it with $NSPEC_MAX_STEPS",))])
+
+
 def check_seed(seed) -> int | None:
     if seed is None:
         return None
@@ -211,6 +233,7 @@ class SimulatorBase:
     """The API every target's simulator shares; see the module docstring."""
 
     _closed = False
+    max_steps: int | None = None  # the step budget of run(); None: $NSPEC_MAX_STEPS, else 10 million
 
     def _init_api(self, dt: float, probe_shapes: dict[str, tuple[int, ...]], host_sources,
                   batch: int | None = None, probe_ops=()) -> None:
@@ -242,14 +265,17 @@ class SimulatorBase:
         return self.data["t"]
 
     def run(self, duration: float, inputs: dict | None = None, progress: bool = False) -> dict[str, np.ndarray]:
-        """Run for ``duration`` seconds with constant host inputs; returns this run's probes and 't'."""
+        """Run for ``duration`` seconds with constant host inputs; returns this run's probes and 't' (copies:
+        ``sim.data`` keeps its own). A duration that is not a finite number of seconds >= 0, or that is more steps
+        than the step budget ($NSPEC_MAX_STEPS, else 10 million), is NS406."""
         self._check_open()
+        steps = run_steps(duration, self.dt, self.max_steps)
         if inputs:
             self._set_inputs(self._inputs.check(inputs))
         self._flush_steps()
-        out = self._data.sample(self._run_steps(int(round(duration / self.dt)), progress))
+        out = self._data.sample(self._run_steps(steps, progress))
         self._data.append(out, sampled=True)
-        return out
+        return {name: np.array(a) for name, a in out.items()}
 
     def step(self, inputs: dict | None = None) -> dict[str, np.ndarray]:
         """Advance one dt with the given host values; returns every output and actuator by name."""
