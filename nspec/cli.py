@@ -379,11 +379,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--save-learned saves a network run's learned decoders; a robot run does not save them")
     figures = {} if args.no_plots else {name: file_name(name, f".{fmt}") for name in kinds}  # checked before running
     learned = _learned_name(args.save_learned)
-    out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     if art.robot is not None:  # closed loop with MuJoCo
         from .commands.robot import run_robot
 
-        return run_robot(art, args, out)
+        return run_robot(art, args, run_dir(args.output))  # refused before running if not nspec's folder
     from .ir import Source
 
     host = [o.name for o in art.graph.of_type(Source) if o.source == "host"]
@@ -391,9 +390,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"warning: host input(s) {', '.join(host)} stay at 0: `nspec run` has no values for them "
               "(give them from Python with sim.step({name: value}) or sim.run(duration, inputs={...}))",
               file=sys.stderr)
-    sim = art.simulator()
+    sim = art.simulator()  # its options (a torch device) checked before anything is written
     sim.max_steps = budget_of(args).steps  # checked above: --max-steps may allow more than the default
     _check_learns(learned, sim)  # refused before running when there is nothing to save
+    out = run_dir(args.output)  # refused before running if it holds files nspec did not write
     data = sim.run(args.duration, progress=not args.quiet)
     out.write("probes.npz", lambda f: np.savez(f, **data))
     arrays = sim.learned() if learned else {}
@@ -435,7 +435,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         text = files.read_bytes(path, 16 << 20).decode("utf-8", errors="replace")  # never blocks on a FIFO
     except files.FileProblem as e:
         raise NSpecError([Diagnostic("NS302", e.message, notes=("compile the spec again",))]) from None
-    print(text, end="")
+    # untrusted: a control character (a terminal escape) is shown as its code, never sent to the terminal
+    print("".join(c if c.isprintable() or c in "\n\t" else f"\\x{ord(c):02x}" for c in text), end="")
     return EXIT_OK
 
 
@@ -447,11 +448,11 @@ def _report_cost(directory: Path) -> int:
 
     path = regular_file(directory, "cost.json", 16 << 20, code="NS450", note="run the spec again")
     try:
-        text = cost_report(files.read_bytes(path, 16 << 20).decode("utf-8", errors="replace"))
+        text, why = cost_report(files.read_bytes(path, 16 << 20).decode("utf-8", errors="replace"))
     except files.FileProblem as e:
         raise NSpecError([Diagnostic("NS450", e.message, notes=("run the spec again",))]) from None
     if text is None:
-        raise NSpecError([Diagnostic("NS450", f"{path} is not a cost report nspec wrote",
+        raise NSpecError([Diagnostic("NS450", f"{path} is not a cost report nspec wrote: {why}",
                                      notes=("nspec run --target loihi writes cost.json into its run folder",))])
     print(text, end="")
     return EXIT_OK

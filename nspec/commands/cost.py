@@ -23,17 +23,14 @@ def write_cost(sim, out, fmt: str | None, plots: bool) -> list:
     return written
 
 
-def cost_report(text: str) -> str | None:
-    """A run folder's cost.json as the report prints it; None when it is not one nspec wrote."""
+def cost_report(text: str) -> tuple[str | None, str]:
+    """(a run folder's cost.json as the report prints it, "") or (None, why it is not one nspec wrote): the file
+    is untrusted, so every value the text prints is checked first (energy.check)."""
     from ..targets.loihi import energy
 
     try:
         cost = json.loads(text)
     except (ValueError, RecursionError):  # not JSON, or nested past the parser's depth
-        return None
-    if not isinstance(cost, dict) or cost.get("format") != energy.FORMAT:
-        return None
-    try:
-        return energy.text(cost)
-    except (KeyError, TypeError, ValueError, AttributeError):
-        return None
+        return None, "it is not JSON"
+    why = energy.check(cost)
+    return (None, why) if why else (energy.text(cost), "")

@@ -21,6 +21,7 @@ own energy, and the chip's embedded processors beyond the per-message I/O cost.
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 
@@ -300,4 +301,55 @@ def figure(cost: dict):
 
 
 def dumps(cost: dict) -> str:
-    return json.dumps(cost, indent=1)
+    """cost.json's text; NS450 (never Infinity or NaN in the file) when the estimate is not what :func:`check`
+    accepts."""
+    why = check(cost)
+    if why:
+        from ...diagnostics import Diagnostic, NSpecError
+
+        raise NSpecError([Diagnostic("NS450", f"the cost estimate cannot be written: {why}", notes=(
+            "the profile's costs are too large for the counts; check its cost section",))])
+    return json.dumps(cost, indent=1, allow_nan=False)
+
+
+_NUMBERS = ("dt", "energy_per_step_nJ", "dynamic_energy_per_step_nJ", "static_energy_per_step_nJ", "mean_power_mW",
+            "dynamic_power_mW", "chip_time_per_step_us", "chip_time_max_us")
+_COUNTS = {"steps": 0, "cores": 1, "chips": 1}  # integers and their least values
+MAX_TEXT = 200
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+
+
+def _text(v) -> bool:
+    return isinstance(v, str) and len(v) <= MAX_TEXT and v.isprintable()
+
+
+def _table(v, keys=None) -> bool:
+    """A mapping of at most 64 short names to finite numbers >= 0 (with exactly ``keys`` when given)."""
+    return isinstance(v, dict) and len(v) <= 64 and all(_text(k) and _number(x) for k, x in v.items()) and (
+        keys is None or set(v) == set(keys))
+
+
+def check(cost) -> str | None:
+    """Why ``cost`` (cost.json's data, untrusted when read back) is not an estimate nspec writes, or None: every
+    number :func:`text` prints finite and >= 0, counts whole, texts short and printable."""
+    if not isinstance(cost, dict) or cost.get("format") != FORMAT:
+        return f"it is not a {FORMAT} report"
+    bad = [k for k in ("profile", "counts") if not _text(cost.get(k))]
+    bad += [k for k in _NUMBERS if not _number(cost.get(k))]
+    bad += [k for k, least in _COUNTS.items() if not (isinstance(cost.get(k), int) and not isinstance(cost.get(k), bool)
+                                                       and least <= cost[k] < 2 ** 63)]
+    if not (_number(cost.get("dt")) and cost["dt"] > 0):
+        bad.append("dt")
+    io = cost.get("host_io")
+    if not _table(io, ("values_per_step", "time_per_step_us", "energy_per_step_nJ")):
+        bad.append("host_io")
+    bad += [k for k in ("energy_nJ", "per_step") if not _table(cost.get(k))]
+    if not isinstance(cost.get("real_time"), bool):
+        bad.append("real_time")
+    extra = cost.get("not_predicted", [])
+    if not (isinstance(extra, list) and len(extra) <= 64 and all(_text(x) for x in extra)):
+        bad.append("not_predicted")
+    return f"{', '.join(dict.fromkeys(bad))} missing or out of range" if bad else None

@@ -47,6 +47,39 @@ COST_KEYS = ("synop_energy", "synop_time", "update_active_energy", "update_idle_
              "hop_y_time", "learn_energy", "learn_time", "barrier_time_one_tile", "barrier_time_all_tiles",
              "barrier_energy", "static_power", "io_message_energy", "io_message_time")
 
+# what the emulator represents (int64 state and accumulators, int16 weight mantissas) and what is physical:
+# the largest value of each integer key (the smallest is 1, weight_exp aside); a default for the others
+LIMITS: dict[str, int] = {"cores": 4096, "max_chips": 65536, "cores_per_tile": 4096, "tiles_x": 4096,
+                          "tiles_y": 4096, "word_bits": 1024, "decay_bits": 24, "weight_mantissa": 32767,
+                          "vth_mantissa_bits": 31, "vth_exp": 31, "bias_mantissa_bits": 31, "bias_exp_max": 31,
+                          "accumulator_bits": 48, "state_bits": 48, "refractory_max": 32767}
+MAX_COUNT = 2 ** 24  # any other integer key: per-core resources, learning epochs and scales
+MAX_BITS = 62  # a product of two formats' values must stay inside int64
+# a cost is per event (pJ, ns) or of the chip (mW): these bounds are far above any chip, and keep every
+# estimate finite (10 million steps of a full board's events stay below 1e40)
+MAX_COST = {"energy": 1e9, "time": 1e9, "power": 1e6}
+
+
+def _limit(key: str) -> int:
+    return LIMITS.get(key, MAX_COUNT)
+
+
+def _check_formats(data: dict, fail) -> None:
+    """The formats' widths together: what the emulator's int64 arithmetic holds."""
+    f = data["formats"]
+    exp = f["weight_exp"]
+    if not (len(exp) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in exp)
+            and -32 <= exp[0] <= exp[1] <= 24):
+        raise fail("formats.weight_exp must be [low, high] with -32 <= low <= high <= 24")
+    pairs = (("state_bits", f["state_bits"] + f["decay_bits"]), ("vth_exp", f["vth_mantissa_bits"] + f["vth_exp"]),
+             ("bias_exp_max", f["bias_mantissa_bits"] + f["bias_exp_max"]),
+             ("weight_exp", 7 + exp[1] + int(f["weight_mantissa"]).bit_length() + 14))
+    for key, bits in pairs:
+        if bits > MAX_BITS:
+            raise fail(f"formats.{key} with its mantissa or decay needs {bits} bits; the emulator computes in "
+                       f"{MAX_BITS + 1}-bit integers")
+
+
 # per-core resources the allocator packs (name -> core key); all additive per block
 RESOURCES = ("compartments", "input_axons", "output_axons", "synapse_words", "compartment_configs",
              "threshold_configs", "synapse_configs", "trace_configs")
@@ -98,8 +131,10 @@ def check(data: Any, where: str, loc: SourceLoc | None = None) -> dict[str, Any]
             v = sec[key]
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) if typ is float \
                 else isinstance(v, typ)
-            if typ is int and ok and v <= 0 and key not in ("weight_exp",):
-                raise fail(f"hardware profile {where}: '{section}.{key}' must be > 0 (got {v})")
+            if typ is int and ok and not 0 < v <= _limit(key):
+                raise fail(f"hardware profile {where}: '{section}.{key}' must be from 1 to {_limit(key)} (got {v})")
+            if typ is float and ok and not 0 < v <= 1e9:
+                raise fail(f"hardware profile {where}: '{section}.{key}' must be > 0 and at most 1e9 (got {v})")
             if not ok:
                 raise fail(f"hardware profile {where}: '{section}.{key}' must be {typ.__name__} (got {v!r})")
         for key in sec:
@@ -111,9 +146,7 @@ def check(data: Any, where: str, loc: SourceLoc | None = None) -> dict[str, Any]
     if mesh["cores_per_tile"] * mesh["tiles_x"] * mesh["tiles_y"] < data["chip"]["cores"]:
         raise fail(f"hardware profile {where}: the mesh (mesh.tiles_x x tiles_y tiles of cores_per_tile cores) "
                    "holds fewer cores than chip.cores")
-    exp = data["formats"]["weight_exp"]
-    if not (len(exp) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in exp) and exp[0] <= exp[1]):
-        raise fail(f"hardware profile {where}: formats.weight_exp must be [low, high]")
+    _check_formats(data, lambda msg: fail(f"hardware profile {where}: {msg}"))
     return data
 
 
@@ -126,10 +159,13 @@ def _check_cost(cost: Any, where: str, fail) -> None:
         if e is None:
             raise fail(f"hardware profile {where}: 'cost.{key}' is missing")
         v = e.get("value") if isinstance(e, dict) else None
+        kind = next(k for k in MAX_COST if f"_{k}" in f"_{key}")
+        most, unit = MAX_COST[kind], {"energy": "pJ", "time": "ns", "power": "mW"}[kind]
         if not (isinstance(e, dict) and set(e) == {"value", "source"} and isinstance(e["source"], str)
                 and e["source"].strip() and isinstance(v, (int, float)) and not isinstance(v, bool)
-                and math.isfinite(v) and v >= 0):
-            raise fail(f"hardware profile {where}: 'cost.{key}' must be {{value: number >= 0, source: text}}",
+                and math.isfinite(v) and 0 <= v <= most):
+            raise fail(f"hardware profile {where}: 'cost.{key}' must be {{value: number from 0 to {most:g} "
+                       f"{unit}, source: text}}",
                        ("the source names the publication (table, page), or says it is an assumption and why",))
     for key in cost:
         if key not in COST_KEYS:

@@ -44,11 +44,33 @@ def require_torch():
     return torch
 
 
+def check_device(name) -> str:
+    """``name`` if torch can run on it here (``cpu``, ``cuda``, ``cuda:N`` of a present GPU, ``mps`` where
+    available); else NS431 naming the devices there are, never torch's own error."""
+    torch = require_torch()
+    from ...diagnostics import Diagnostic, NSpecError
+
+    here = ["cpu"] + [f"cuda:{i}" for i in range(torch.cuda.device_count() if torch.cuda.is_available() else 0)]
+    mps = getattr(torch.backends, "mps", None)
+    if mps is not None and mps.is_available():
+        here.append("mps")
+    try:
+        dev = torch.device(name) if isinstance(name, str) else None
+    except (RuntimeError, ValueError, TypeError):
+        dev = None
+    ok = dev is not None and (dev.type == "cpu" or (dev.type == "cuda" and (
+        f"cuda:{dev.index or 0}" in here)) or (dev.type == "mps" and "mps" in here))
+    if not ok:
+        raise NSpecError([Diagnostic("NS431", f"target 'torch' option 'device' cannot be {name!r}: it is not a "
+                                              "device torch can run on here", notes=(f"valid here: {', '.join(here)}",))])
+    return name
+
+
 def simulator(graph, options: dict):
     require_torch()
     from .engine import Simulator
 
-    return Simulator(graph, batch=options.get("batch", 1), device=options.get("device", "cpu"),
+    return Simulator(graph, batch=options.get("batch", 1), device=check_device(options.get("device", "cpu")),
                      dtype=options.get("dtype", "float32"), layer_mode=options.get("layer_mode", "spiking"),
                      compile=options.get("compile", False), threads=options.get("threads", 1))
 
