@@ -5,21 +5,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cli import add_root, number
+from ..cli import add_root, budget_flags, number
 from ..diagnostics import UsageError
 
 IMPORTERS = {".onnx": "onnx", ".keras": "keras", ".nir": "nir", ".h5": "nir", ".hdf5": "nir"}
 
 
-def read_stack(path: str):
-    """The ImportedStack of a model file, by its suffix."""
+def read_stack(path: str, max_memory: str | None = None):
+    """The ImportedStack of a model file, by its suffix, within the memory budget (``max_memory``)."""
     import importlib
 
     kind = IMPORTERS.get(Path(path).suffix.lower())
     if kind is None:
         raise UsageError(f"{path}: nspec imports {', '.join(sorted(IMPORTERS))} files")
     module = importlib.import_module(f"nspec.interchange.{kind}_import")
-    return getattr(module, f"import_{kind}")(path)
+    return getattr(module, f"import_{kind}")(path, max_memory)
 
 
 def cmd_import(args: argparse.Namespace) -> int:
@@ -28,7 +28,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     if (args.output is None) == (args.into is None):
         raise UsageError("give either -o SPEC (a new spec) or --into SPEC (add the stack to a spec)")
     neuron = {"type": args.neuron}
-    imp = read_stack(args.model)
+    imp = read_stack(args.model, args.max_memory)
     if args.dt is not None:
         imp.dt = args.dt
     if imp.warnings:
@@ -79,6 +79,7 @@ def register(subparsers) -> None:
     i.add_argument("--dt", type=number(), metavar="SECONDS", help="the new spec's dt (-o; default: the one an nspec "
                                                                 "NIR file records, else 0.001)")
     add_root(i)
+    budget_flags(i)
     i.set_defaults(func=cmd_import)
 
     e = subparsers.add_parser("export", help="export a spec as a NIR graph",

@@ -34,9 +34,8 @@ import zipfile
 
 import numpy as np
 
-from .. import files
 from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
-from .nir_import import _check_hdf5
+from .reading import Holding, model_bytes, walk_hdf5
 from .stack import ImportedStack
 
 MAX_CONFIG_BYTES = 8 * 1024 * 1024
@@ -61,13 +60,12 @@ def _member(z: zipfile.ZipFile, name: str, limit: int, path: str) -> bytes:
     return data
 
 
-def read_keras(path: str) -> tuple[dict, dict[str, dict[str, np.ndarray]]]:
-    """(config, {layer name: {var index: array}}) of a .keras file, every size checked before reading."""
-    h5py = need("h5py")
-    try:
-        data = files.read_bytes(path, MAX_MODEL_BYTES)
-    except files.FileProblem as e:
-        raise problem(e.code or "NS460", e.message, *e.notes) from None
+WEIGHTED = ("Conv2D", "Conv1D", "Dense")
+
+
+def read_keras(path: str) -> tuple[dict, bytes]:
+    """(config, the bytes of model.weights.h5) of a .keras file, each member's size checked before reading."""
+    data = model_bytes(path)
     try:
         z = zipfile.ZipFile(io.BytesIO(data))
     except (zipfile.BadZipFile, ValueError, OSError):
@@ -78,16 +76,31 @@ def read_keras(path: str) -> tuple[dict, dict[str, dict[str, np.ndarray]]]:
         except (ValueError, RecursionError):
             raise problem("NS460", f"config.json in '{path}' is not JSON") from None
         weights = _member(z, "model.weights.h5", MAX_MODEL_BYTES, path)
-    _check_hdf5(weights, path)
+    return config, weights
+
+
+def read_vars(weights: bytes, path: str, wanted: list[str], max_memory=None) -> dict[str, dict[str, np.ndarray]]:
+    """{layer group: {var index: array}} of the groups ``wanted`` (the weighted layers the model calls) in
+    model.weights.h5: the file walked first, every array read declared against the memory budget before any
+    is read (:mod:`.reading`); other groups are never read."""
+    h5py = need("h5py")
+    datasets = walk_hdf5(weights, path, "a .keras file's weights")
+    holding = Holding(path, max_memory, len(weights))
+    wanted_set = set(wanted)
+
+    def used(name: str) -> bool:  # /layers/<group>/vars/<index>
+        parts = name.split("/")
+        return len(parts) == 5 and parts[1] == "layers" and parts[2] in wanted_set and parts[3] == "vars"
+
+    picked = {name: v for name, v in datasets.items() if used(name)}
+    for name, (n, size) in picked.items():
+        holding.declare(n, size, f"dataset {name}")
     out: dict[str, dict[str, np.ndarray]] = {}
     with h5py.File(io.BytesIO(weights), "r") as f:
-        layers = f.get("layers")
-        if isinstance(layers, h5py.Group):
-            for name, g in layers.items():
-                vars_ = g.get("vars") if isinstance(g, h5py.Group) else None
-                if isinstance(vars_, h5py.Group):
-                    out[name] = {k: _array(v, path) for k, v in vars_.items() if isinstance(v, h5py.Dataset)}
-    return config, out
+        for name in picked:
+            _, _, layer, _, var = name.split("/")
+            out.setdefault(layer, {})[var] = _array(f[name], path)
+    return out
 
 
 def _array(d, path: str) -> np.ndarray:
@@ -181,12 +194,14 @@ def _act(name: str, act, path: str) -> bool:
                   "neuron) and linear")
 
 
-def import_keras(path: str) -> ImportedStack:
-    config, weights = read_keras(path)
+def import_keras(path: str, max_memory: int | str | None = None) -> ImportedStack:
+    config, h5 = read_keras(path)
     layers = _layers(config, path)
+    stored = _h5_names(config, layers)
+    weights = read_vars(h5, path, [g for la, g in zip(layers, stored) if la.get("class_name") in WEIGHTED], max_memory)
     imp = ImportedStack(source=str(path), input_shape=_input_shape(layers, path), layout="channels_last")
     last = None
-    for la, stored in zip(layers, _h5_names(config, layers)):
+    for la, group in zip(layers, stored):
         kind, c = la.get("class_name"), la["config"]
         name = str(c.get("name", kind))
         if kind in SKIP:
@@ -194,10 +209,10 @@ def import_keras(path: str) -> ImportedStack:
         if c.get("data_format", "channels_last") != "channels_last":
             raise problem("NS462", f"layer '{name}' of '{path}' is channels_first; nspec reads channels_last Keras "
                           "models")
-        if kind in ("Conv2D", "Conv1D", "Dense"):
+        if kind in WEIGHTED:
             if any(d != 1 for d in np.atleast_1d(c.get("dilation_rate", 1))) or c.get("groups", 1) != 1:
                 raise problem("NS462", f"layer '{name}' of '{path}' is dilated or grouped")
-            w = weights.get(stored, {})
+            w = weights.get(group, {})
             if "0" not in w:
                 raise problem("NS460", f"'{path}' holds no weights for layer '{name}'")
             bias = w.get("1") if c.get("use_bias", True) else None

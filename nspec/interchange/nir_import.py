@@ -22,8 +22,9 @@ is taken over; the graph's ``nspec_dt`` sets the spec's dt (else 1 ms). Any othe
 type, or a graph that is not one chain, is an error naming the node (NS461, NS463).
 
 The file is HDF5, read from bytes under a size cap; before the nir package parses it,
-every object is walked: external links, external or virtual storage, non-numeric data
-and arrays over the size limit are refused (NS460).
+every object is walked (:mod:`.reading`): external links, external or virtual storage,
+non-numeric data and arrays over the size limit are refused (NS460), and every dataset's
+declared (uncompressed) size is added up against the memory budget (NS405).
 """
 
 from __future__ import annotations
@@ -34,58 +35,22 @@ from collections import Counter
 
 import numpy as np
 
-from .. import files
 from ..diagnostics import Diagnostic, Severity
 from ..ir.layers import conv_pads
-from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
+from . import need, problem
+from .reading import Holding, declare_all, model_bytes, walk_hdf5
 from .stack import ImportedStack
 
-MAX_OBJECTS = 100_000
 NEURON_NODES = ("IF", "LIF")
 
 
-def _check_hdf5(data: bytes, path: str) -> None:
-    """Walk every object of the HDF5 file before anything reads its data."""
-    h5py = need("h5py")
-    try:
-        f = h5py.File(io.BytesIO(data), "r")
-    except Exception:  # noqa: BLE001 - h5py's errors for a file that is not HDF5
-        raise problem("NS460", f"'{path}' is not a NIR file (not HDF5)") from None
-    seen, total = 0, 0
-    with f:
-        stack = [f]
-        while stack:
-            g = stack.pop()
-            for key in list(g.keys()):
-                seen += 1
-                if seen > MAX_OBJECTS:
-                    raise problem("NS460", f"'{path}' holds over {MAX_OBJECTS} objects")
-                link = g.get(key, getlink=True)
-                if not isinstance(link, h5py.HardLink):
-                    raise problem("NS460", f"'{path}' links to other files or objects ({g.name}/{key}); "
-                                  "nspec reads only the file itself")
-                obj = g[key]
-                if isinstance(obj, h5py.Group):
-                    stack.append(obj)
-                    continue
-                if obj.external or obj.is_virtual:
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' is stored outside the file")
-                text = h5py.check_string_dtype(obj.dtype) is not None
-                if not text and (obj.dtype.kind not in "biufS" or obj.dtype.hasobject):
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' holds {obj.dtype} data, not numbers")
-                n = math.prod(obj.shape or ())
-                total += n
-                if n > MAX_TENSOR_VALUES or total > 4 * MAX_TENSOR_VALUES:
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' declares {n} values, over the limit")
-
-
-def read_graph(path: str):
+def read_graph(path: str, max_memory: int | str | None = None):
+    """The nir package's graph of ``path``: its HDF5 walked first (:mod:`.reading`), every dataset declared
+    (the package reads them all) against the memory budget before it reads any."""
     nir = need("nir")
-    try:
-        data = files.read_bytes(path, MAX_MODEL_BYTES)
-    except files.FileProblem as e:
-        raise problem(e.code or "NS460", e.message, *e.notes) from None
-    _check_hdf5(data, path)
+    data = model_bytes(path)
+    holding = Holding(path, max_memory, len(data))
+    declare_all(holding, walk_hdf5(data, path))
     try:
         return nir.read(io.BytesIO(data))
     except Exception as e:  # noqa: BLE001 - the nir package's errors for a malformed graph
@@ -161,9 +126,9 @@ def _pads(name, node, shape, k, s, path) -> str:
                   f"TensorFlow's same rule ({[b for _, b, _ in same]} before, {[a for _, _, a in same]} after)")
 
 
-def import_nir(path: str) -> ImportedStack:
+def import_nir(path: str, max_memory: int | str | None = None) -> ImportedStack:
     nir = need("nir")
-    graph = read_graph(path)
+    graph = read_graph(path, max_memory)
     order = chain(graph, path)
     gm = _meta(graph)
     shape = tuple(int(x) for x in np.asarray(order[0][1].input_type["input"]).reshape(-1))

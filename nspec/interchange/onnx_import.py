@@ -40,18 +40,18 @@ import numpy as np
 from .. import files
 from ..ir.layers import conv_pads
 from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
+from .reading import Holding, model_bytes
 from .stack import ImportedStack
 
 _FLOAT_TYPES = {1: np.float32, 11: np.float64, 10: np.float16}  # TensorProto FLOAT, DOUBLE, FLOAT16
 
 
-def read_model(path: str):
-    """The parsed ModelProto of an .onnx file (NS460 for a file that is not one)."""
+def read_model(path: str, holding: Holding | None = None):
+    """The parsed ModelProto of an .onnx file (NS460 for a file that is not one); its bytes held in ``holding``."""
     onnx = need("onnx")
-    try:
-        data = files.read_bytes(path, MAX_MODEL_BYTES)
-    except files.FileProblem as e:
-        raise problem(e.code or "NS460", e.message, *e.notes) from None
+    data = model_bytes(path)
+    if holding is not None:
+        holding.hold(2 * len(data), f"the model file '{path}' as read and parsed")
     model = onnx.ModelProto()
     try:
         model.ParseFromString(data)
@@ -66,8 +66,8 @@ class ExternalData:
     """The bytes of tensors an ONNX model keeps in files beside it (``torch.onnx.export`` does for large
     models): a location must be a plain file name in the model's folder, read under the size cap."""
 
-    def __init__(self, path: str):
-        self.path, self.folder, self.files = path, Path(path).resolve().parent, {}
+    def __init__(self, path: str, holding: Holding | None = None):
+        self.path, self.folder, self.files, self.holding = path, Path(path).resolve().parent, {}, holding
 
     def read(self, t) -> bytes:
         info = {e.key: e.value for e in t.external_data}
@@ -77,7 +77,11 @@ class ExternalData:
                           "external data only from a file beside the model")
         if where not in self.files:
             try:
-                self.files[where] = files.read_bytes(files.resolve(where, self.folder, self.folder), MAX_MODEL_BYTES)
+                at = files.resolve(where, self.folder, self.folder)
+                if self.holding is not None:  # the outside file as read, once; each tensor in it is declared
+                    self.holding.hold(min(at.stat().st_size, MAX_MODEL_BYTES) if at.is_file() else 0,
+                                      f"external data '{where}'")
+                self.files[where] = files.read_bytes(at, MAX_MODEL_BYTES)
             except files.FileProblem as e:
                 raise problem(e.code or "NS460", f"tensor '{t.name}' of '{self.path}': {e.message}", *e.notes) \
                     from None
@@ -141,11 +145,28 @@ def _pair(v) -> int | list[int]:
     return v[0] if len(set(v)) == 1 else v
 
 
-def import_onnx(path: str) -> ImportedStack:
+def declare(holding: Holding, g, inits: dict) -> None:
+    """Every tensor the nodes take (initializers, once a reference, and Constant values), by declared size,
+    before any is read: an initializer no node takes is neither counted nor read."""
+    for node in g.node:
+        taken = [inits[name] for name in node.input if name in inits]
+        if node.op_type == "Constant":
+            taken += [a.t for a in node.attribute if a.name == "value" and a.HasField("t")]
+        for t in taken:
+            dims = [int(d) for d in t.dims]
+            n = math.prod(dims) if all(d >= 0 for d in dims) else -1
+            itemsize = np.dtype(_FLOAT_TYPES.get(t.data_type, np.float64)).itemsize
+            holding.declare(n, itemsize, f"tensor '{t.name or '?'}'" + (" (stored outside the model)"
+                                                                          if t.data_location == 1 else ""))
+
+
+def import_onnx(path: str, max_memory: int | str | None = None) -> ImportedStack:
     """The layer stack of an ONNX model (see the module docstring)."""
-    model = read_model(path)
+    holding = Holding(path, max_memory)
+    model = read_model(path, holding)
     g = model.graph
     inits = {t.name: t for t in g.initializer}
+    declare(holding, g, inits)
     consts: dict[str, np.ndarray] = {}
     graph_inputs = [i for i in g.input if i.name not in inits]
     if len(graph_inputs) != 1 or len(g.output) != 1:
@@ -163,7 +184,7 @@ def import_onnx(path: str) -> ImportedStack:
     current = graph_inputs[0].name
     last_weighted: int | None = None  # the stack index of the weighted layer whose output is `current`
 
-    external = ExternalData(path)
+    external = ExternalData(path, holding)
 
     def const(name: str, node, i):
         if name in inits:
