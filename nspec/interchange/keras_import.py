@@ -31,15 +31,17 @@ import json
 import math
 import re
 import zipfile
+import zlib
 
 import numpy as np
 
 from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
+from . import fields as F
 from .reading import Holding, model_bytes, walk_hdf5
 from .stack import ImportedStack
 
 MAX_CONFIG_BYTES = 8 * 1024 * 1024
-SKIP = {"InputLayer", "Dropout"}
+SKIP = ("InputLayer", "Dropout")
 
 
 def _member(z: zipfile.ZipFile, name: str, limit: int, path: str) -> bytes:
@@ -53,7 +55,7 @@ def _member(z: zipfile.ZipFile, name: str, limit: int, path: str) -> bytes:
     try:
         with z.open(info) as f:
             data = f.read(limit + 1)
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as e:
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError, zlib.error) as e:
         raise problem("NS460", f"{name} in '{path}' cannot be read ({type(e).__name__})") from None
     if len(data) > limit:
         raise problem("NS460", f"{name} in '{path}' is over {limit} bytes")
@@ -96,10 +98,14 @@ def read_vars(weights: bytes, path: str, wanted: list[str], max_memory=None) -> 
     for name, (n, size) in picked.items():
         holding.declare(n, size, f"dataset {name}")
     out: dict[str, dict[str, np.ndarray]] = {}
-    with h5py.File(io.BytesIO(weights), "r") as f:
-        for name in picked:
-            _, _, layer, _, var = name.split("/")
-            out.setdefault(layer, {})[var] = _array(f[name], path)
+    try:
+        with h5py.File(io.BytesIO(weights), "r") as f:
+            for name in picked:
+                _, _, layer, _, var = name.split("/")
+                out.setdefault(layer, {})[var] = _array(f[name], path)
+    except (OSError, KeyError, RuntimeError, ValueError) as e:  # h5py's errors for damaged data
+        raise problem("NS460", f"the weights in '{path}' cannot be read ({type(e).__name__}): the file is "
+                      "damaged") from None
     return out
 
 
@@ -152,7 +158,9 @@ def _input_shape(layers: list[dict], path: str) -> tuple[int, ...]:
         shape = c.get("batch_shape") or c.get("batch_input_shape") or \
             (la.get("build_config") or {}).get("input_shape")
         if shape:
-            dims = shape[1:]
+            dims = shape[1:] if isinstance(shape, list) else None
+            if dims is None:
+                raise problem("NS463", f"the input of '{path}' has shape {str(shape)[:60]}; a list is expected")
             if not 1 <= len(dims) <= 3 or not all(isinstance(d, int) and d > 0 for d in dims):
                 raise problem("NS463", f"the input of '{path}' has shape {shape}; nspec needs fixed sizes "
                               "after the batch axis")
@@ -194,6 +202,25 @@ def _act(name: str, act, path: str) -> bool:
                   "neuron) and linear")
 
 
+def _weighted(kind: str, c: dict, at: str) -> dict:
+    """The spec entry of a Dense, Conv1D or Conv2D config, every field checked (NS462)."""
+    nd = 2 if kind == "Conv2D" else 1
+    if kind != "Dense" and (any(d != 1 for d in F.wholes(c.get("dilation_rate", 1), at, "dilation_rate", nd))
+                            or F.whole(c.get("groups", 1), at, "groups") != 1):
+        raise problem("NS462", f"{at} is dilated or grouped")
+    if kind == "Dense":
+        return {"type": "dense", "units": F.whole(F.get(c, "units"), at, "units")}
+    k = F.wholes(F.get(c, "kernel_size"), at, "kernel_size", nd)
+    s = F.wholes(c.get("strides", 1), at, "strides", nd)
+    entry = {"type": kind.lower(), "filters": F.whole(F.get(c, "filters"), at, "filters"),
+             "kernel": (k[0] if len(set(k)) == 1 else k) if kind == "Conv2D" else k[0]}
+    if any(x != 1 for x in s):
+        entry["strides"] = s[0] if len(set(s)) == 1 else s
+    if F.choice(c.get("padding", "valid"), at, "padding", ("valid", "same")) == "same":
+        entry["padding"] = "same"
+    return entry
+
+
 def import_keras(path: str, max_memory: int | str | None = None) -> ImportedStack:
     config, h5 = read_keras(path)
     layers = _layers(config, path)
@@ -206,29 +233,16 @@ def import_keras(path: str, max_memory: int | str | None = None) -> ImportedStac
         name = str(c.get("name", kind))
         if kind in SKIP:
             continue
-        if c.get("data_format", "channels_last") != "channels_last":
+        if F.choice(c.get("data_format", "channels_last"), f"layer '{name}' of '{path}'", "data_format",
+                    ("channels_last", "channels_first")) != "channels_last":
             raise problem("NS462", f"layer '{name}' of '{path}' is channels_first; nspec reads channels_last Keras "
                           "models")
         if kind in WEIGHTED:
-            if any(d != 1 for d in np.atleast_1d(c.get("dilation_rate", 1))) or c.get("groups", 1) != 1:
-                raise problem("NS462", f"layer '{name}' of '{path}' is dilated or grouped")
+            entry = _weighted(kind, c, f"layer '{name}' of '{path}'")
             w = weights.get(group, {})
             if "0" not in w:
                 raise problem("NS460", f"'{path}' holds no weights for layer '{name}'")
-            bias = w.get("1") if c.get("use_bias", True) else None
-            if kind == "Dense":
-                entry = {"type": "dense", "units": int(c["units"])}
-            else:
-                k, s = list(c["kernel_size"]), list(np.atleast_1d(c.get("strides", 1)))
-                entry = {"type": kind.lower(), "filters": int(c["filters"]),
-                         "kernel": (k[0] if len(set(k)) == 1 else k) if kind == "Conv2D" else k[0]}
-                if any(x != 1 for x in s):
-                    entry["strides"] = int(s[0]) if len(set(s)) == 1 else [int(x) for x in s]
-                if c.get("padding", "valid") not in ("valid", "same"):
-                    raise problem("NS462", f"layer '{name}' of '{path}' pads {c['padding']!r}; nspec pads valid "
-                                  "or same")
-                if c.get("padding") == "same":
-                    entry["padding"] = "same"
+            bias = w.get("1") if F.flag(c.get("use_bias", True), f"layer '{name}' of '{path}'", "use_bias") else None
             if not _act(name, c.get("activation"), path):
                 entry["neuron"] = None
             last = imp.add(entry, w["0"], bias)
@@ -246,10 +260,11 @@ def import_keras(path: str, max_memory: int | str | None = None) -> ImportedStac
             continue
         last = None
         if kind == "AveragePooling2D":
-            if c.get("padding", "valid") != "valid":
+            at = f"layer '{name}' of '{path}'"
+            if F.choice(c.get("padding", "valid"), at, "padding", ("valid", "same")) != "valid":
                 raise problem("NS462", f"layer '{name}' of '{path}' pads; nspec's avg_pool2d is valid")
-            pool = [int(x) for x in np.atleast_1d(c.get("pool_size", 2))]
-            strides = [int(x) for x in np.atleast_1d(c.get("strides") or pool)]
+            pool = F.wholes(c.get("pool_size", 2), at, "pool_size", 2)
+            strides = F.wholes(c.get("strides") or pool, at, "strides", 2)
             imp.add({"type": "avg_pool2d", "pool": pool[0] if len(set(pool)) == 1 else pool,
                      "strides": strides[0] if len(set(strides)) == 1 else strides})
         elif kind == "Flatten":

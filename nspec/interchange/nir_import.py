@@ -37,6 +37,7 @@ import numpy as np
 
 from ..diagnostics import Diagnostic, Severity
 from ..ir.layers import conv_pads
+from . import fields as F
 from . import need, problem
 from .reading import Holding, declare_all, model_bytes, walk_hdf5
 from .stack import ImportedStack
@@ -61,7 +62,7 @@ def read_graph(path: str, max_memory: int | str | None = None):
 def _meta(node) -> dict:
     out = {}
     for k, v in (getattr(node, "metadata", None) or {}).items():
-        v = v.decode() if isinstance(v, bytes) else v
+        v = v.decode("utf-8", "replace") if isinstance(v, bytes) else v
         out[k] = v.item() if isinstance(v, np.generic) or (isinstance(v, np.ndarray) and v.ndim == 0) else v
     return out
 
@@ -103,7 +104,7 @@ def chain(graph, path: str) -> list[tuple[str, object]]:
 
 
 def _uniform(a, what: str, name: str, path: str) -> float:
-    a = np.asarray(a, dtype=float).reshape(-1)
+    a = F.array(a, f"node '{name}' of '{path}'", what).reshape(-1)
     if a.size == 0 or not np.allclose(a, a[0], rtol=1e-9, atol=0) or not np.all(np.isfinite(a)):
         raise problem("NS462", f"node '{name}' of '{path}' has {what} that differ between neurons; an nspec "
                       "layer's neurons share their parameters")
@@ -113,10 +114,10 @@ def _uniform(a, what: str, name: str, path: str) -> float:
 def _pads(name, node, shape, k, s, path) -> str:
     p = node.padding
     if isinstance(p, (str, bytes)):
-        p = p.decode() if isinstance(p, bytes) else p
+        p = p.decode("utf-8", "replace") if isinstance(p, bytes) else p
         if p in ("valid", "same"):
             return p
-    pads = [int(x) for x in np.atleast_1d(p)]
+    pads = F.wholes(p, f"node '{name}' of '{path}'", "padding", len(k), 0)
     if not any(pads):
         return "valid"
     same = [conv_pads(shape[1 + d], k[d], s[d], "same") for d in range(len(k))]
@@ -131,36 +132,42 @@ def import_nir(path: str, max_memory: int | str | None = None) -> ImportedStack:
     graph = read_graph(path, max_memory)
     order = chain(graph, path)
     gm = _meta(graph)
-    shape = tuple(int(x) for x in np.asarray(order[0][1].input_type["input"]).reshape(-1))
+    given = np.asarray(F.array(order[0][1].input_type.get("input", []), f"the Input of '{path}'", "input_type"))
+    shape = tuple(F.wholes(given.reshape(-1), f"the Input of '{path}'", "input_type", given.size))
     if not 1 <= len(shape) <= 3 or min(shape) < 1:
         raise problem("NS463", f"the Input of '{path}' has shape {list(shape)}; nspec needs (C, H, W), (C, L) or (N,)")
     imp = ImportedStack(source=str(path), input_shape=(*shape[1:], shape[0]) if len(shape) > 1 else shape,
-                        layout="channels_first", dt=float(gm["nspec_dt"]) if "nspec_dt" in gm else None)
+                        layout="channels_first", dt=F.real(gm["nspec_dt"], f"the graph of '{path}'", "nspec_dt", 0, 1,
+                                                           strict=True) if "nspec_dt" in gm else None)
     factor = 1.0  # folded into the next weighted layer: the scale of the spiking layer before it, Scale, SumPool
     last = None  # the weighted layer a neuron node may follow
     neurons, scales, warnings = [], [], []
     prev = None
     for name, node in order[1:-1]:
         kind = type(node).__name__
+        at = f"node '{name}' of '{path}'"
         if isinstance(node, (nir.Affine, nir.Linear)):
-            w = np.asarray(node.weight, float) * factor
+            w = F.array(node.weight, at, "weight") * factor
             if w.ndim != 2 or len(shape) != 1 or w.shape[1] != shape[0]:
                 raise problem("NS462", f"node '{name}' of '{path}' ({kind}, weight {list(w.shape)}) does not take "
                               f"its input of shape {list(shape)}", "a dense layer takes a flat input: Flatten first")
-            bias = np.asarray(node.bias, float) if isinstance(node, nir.Affine) else None
+            bias = F.array(node.bias, at, "bias") if isinstance(node, nir.Affine) else None
             last = imp.add({"type": "dense", "units": int(w.shape[0]), "neuron": None}, w, bias)
             shape, factor = (w.shape[0],), 1.0
         elif isinstance(node, (nir.Conv2d, nir.Conv1d)):
-            w = np.asarray(node.weight, float) * factor
+            w = F.array(node.weight, at, "weight", (3, 4)) * factor
             nd = w.ndim - 2
             if len(shape) != nd + 1 or w.shape[1] != shape[0]:
                 raise problem("NS462", f"node '{name}' of '{path}' ({kind}, weight {list(w.shape)}) does not take "
                               f"its input of shape {list(shape)}")
-            if np.any(np.asarray(node.dilation) != 1) or int(node.groups) != 1:
+            if any(x != 1 for x in F.wholes(node.dilation, at, "dilation", nd)) or F.whole(node.groups, at,
+                                                                                             "groups") != 1:
                 raise problem("NS462", f"node '{name}' of '{path}' is dilated or grouped; nspec's convolutions "
                               "are neither")
             k = list(w.shape[2:])
-            s = [int(x) for x in np.broadcast_to(np.asarray(node.stride), (nd,))]
+            s = F.wholes(node.stride, at, "stride", nd)
+            if min(k) < 1 or any(kk > n for kk, n in zip(k, shape[1:])):
+                raise problem("NS462", f"{at} has a {k} kernel for an input of {list(shape[1:])}")
             padding = _pads(name, node, shape, k, s, path)
             entry = {"type": "conv2d" if nd == 2 else "conv1d", "filters": int(w.shape[0]),
                      "kernel": (k[0] if len(set(k)) == 1 else k) if nd == 2 else k[0]}
@@ -169,16 +176,17 @@ def import_nir(path: str, max_memory: int | str | None = None) -> ImportedStack:
             if padding == "same":
                 entry["padding"] = "same"
             entry["neuron"] = None
-            bias = np.asarray(node.bias, float).reshape(-1)
-            if _meta(node).get("nspec_bias") == 0 and not np.any(bias):
+            bias = F.array(node.bias, at, "bias").reshape(-1)
+            if F.real(_meta(node).get("nspec_bias", 1), at, "nspec_bias") == 0 and not np.any(bias):
                 bias = None
             last = imp.add(entry, w, bias)
             out = [conv_pads(shape[1 + d], k[d], s[d], padding)[0] for d in range(nd)]
             shape, factor = (int(w.shape[0]), *out), 1.0
         elif isinstance(node, (nir.AvgPool2d, nir.SumPool2d)):
-            k = [int(x) for x in np.broadcast_to(np.asarray(node.kernel_size), (2,))]
-            s = [int(x) for x in np.broadcast_to(np.asarray(node.stride), (2,))]
-            if np.any(np.asarray(node.padding) != 0) or len(shape) != 3:
+            k = F.wholes(node.kernel_size, at, "kernel_size", 2)
+            s = F.wholes(node.stride, at, "stride", 2)
+            if any(F.wholes(node.padding, at, "padding", 2, 0)) or len(shape) != 3 or k[0] > shape[1] or \
+                    k[1] > shape[2]:
                 raise problem("NS462", f"node '{name}' of '{path}' pads, or pools what is not an image; "
                               "nspec's avg_pool2d pools (C, H, W) images without padding")
             imp.add({"type": "avg_pool2d", "pool": k[0] if k[0] == k[1] else k,
@@ -234,19 +242,22 @@ def _neuron(node, name: str, path: str, warnings: list) -> tuple[dict, float]:
     meta = _meta(node)
     vth = _uniform(node.v_threshold, "thresholds", name, path)
     r = _uniform(node.r, "resistances r", name, path)
-    if vth <= 0 or r <= 0 or np.any(np.asarray(node.v_reset) != 0):
+    if vth <= 0 or r <= 0 or np.any(F.array(node.v_reset, f"node '{name}' of '{path}'", "v_reset") != 0):
         raise problem("NS462", f"node '{name}' of '{path}' ({kind}) has threshold {vth:g}, r {r:g} and a reset "
                       "other than 0; nspec's neurons need positive ones and reset to 0")
-    if kind == "LIF" and np.any(np.asarray(node.v_leak) != 0):
+    if kind == "LIF" and np.any(F.array(node.v_leak, f"node '{name}' of '{path}'", "v_leak") != 0):
         raise problem("NS462", f"node '{name}' of '{path}' leaks toward v_leak != 0; nspec's lif leaks toward 0",
                       "fold v_leak into the bias of the layer before it")
     s = r / vth
     if "nspec_neuron" in meta:
-        neuron = {"type": str(meta["nspec_neuron"])}
-        neuron.update({k[len("nspec_"):]: float(v) for k, v in meta.items()
+        at = f"the metadata of node '{name}' of '{path}'"
+        if not isinstance(meta["nspec_neuron"], str) or not meta["nspec_neuron"].isidentifier():
+            raise F.bad(at, "nspec_neuron", meta["nspec_neuron"], "the name of an nspec neuron kind")
+        neuron = {"type": meta["nspec_neuron"]}
+        neuron.update({k[len("nspec_"):]: F.real(v, at, k) for k, v in meta.items()
                        if k.startswith("nspec_") and k not in ("nspec_neuron", "nspec_stack", "nspec_layer",
                                                                "nspec_scale", "nspec_bias", "nspec_ensemble")})
-        return neuron, float(meta.get("nspec_scale", s))
+        return neuron, F.real(meta.get("nspec_scale", s), at, "nspec_scale", 0, strict=True)
     if kind == "IF":
         warnings.append(Diagnostic("NS466", f"IF node '{name}' becomes loihi_spiking_relu neurons: reset to 0 as "
                                    "NIR's IF, but the voltage held at 0 or above", severity=Severity.WARNING))

@@ -40,6 +40,7 @@ import numpy as np
 from .. import files
 from ..ir.layers import conv_pads
 from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
+from . import fields as F
 from .reading import Holding, model_bytes
 from .stack import ImportedStack
 
@@ -133,7 +134,10 @@ def tensor(t, path: str, external: ExternalData | None = None) -> np.ndarray:
 
 def _attrs(node) -> dict:
     onnx = need("onnx")
-    return {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
+    try:
+        return {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
+    except Exception:  # noqa: BLE001 - onnx's errors for an attribute of no known type
+        raise problem("NS460", f"node '{node.name}' ({node.op_type}) has an attribute of no ONNX type") from None
 
 
 def _label(node, i: int) -> str:
@@ -198,7 +202,7 @@ def import_onnx(path: str, max_memory: int | str | None = None) -> ImportedStack
     for i, node in enumerate(g.node):
         op, a = node.op_type, _attrs(node)
         if op == "Constant":
-            if "value" not in a:
+            if not isinstance(a.get("value"), need("onnx").TensorProto) or len(node.output) < 1:
                 raise problem("NS461", f"{_label(node, i)} in '{path}': only tensor constants are supported")
             consts[node.output[0]] = tensor(a["value"], path) if a["value"].data_type in _FLOAT_TYPES \
                 else _int_tensor(a["value"], path)
@@ -208,22 +212,28 @@ def import_onnx(path: str, max_memory: int | str | None = None) -> ImportedStack
                           f"'{current}' as its first input", "nspec imports a single chain of layers")
         weighted_here = None
         if op == "Conv":
+            _inputs(node, i, path, 2)
             weighted_here = _conv(imp, node, i, a, const(node.input[1], node, i),
                                   const(node.input[2], node, i) if len(node.input) > 2 and node.input[2] else None,
                                   shape, path)
             shape = _conv_out(imp, weighted_here, shape)
         elif op == "Gemm":
-            if a.get("transA", 0):
+            at = f"{_label(node, i)} in '{path}'"
+            if F.flag(a.get("transA", 0), at, "transA"):
                 raise problem("NS462", f"{_label(node, i)} in '{path}' has transA 1; nspec's dense layer takes x W")
-            b = const(node.input[1], node, i) * a.get("alpha", 1.0)
-            w = b if a.get("transB", 0) else b.T
-            c = (const(node.input[2], node, i) * a.get("beta", 1.0)) if len(node.input) > 2 and node.input[2] else None
+            _inputs(node, i, path, 2)
+            b = const(node.input[1], node, i) * F.real(a.get("alpha", 1.0), at, "alpha")
+            w = b if F.flag(a.get("transB", 0), at, "transB") else b.T
+            c = (const(node.input[2], node, i) * F.real(a.get("beta", 1.0), at, "beta")) \
+                if len(node.input) > 2 and node.input[2] else None
             weighted_here = _dense(imp, node, i, w, c, shape, path)
             shape = (w.shape[0],)
         elif op == "MatMul":
+            _inputs(node, i, path, 2)
             weighted_here = _dense(imp, node, i, const(node.input[1], node, i).T, None, shape, path)
             shape = (imp.layers[weighted_here]["units"],)
         elif op == "Add":
+            _inputs(node, i, path, 2)
             b = const(node.input[1], node, i)
             if last_weighted is None or f"layer{last_weighted}.bias" in imp.weights:
                 raise problem("NS461", f"{_label(node, i)} in '{path}' adds to something other than a layer "
@@ -240,20 +250,15 @@ def import_onnx(path: str, max_memory: int | str | None = None) -> ImportedStack
                               "puts a neuron only after a layer with weights")
             del imp.layers[last_weighted]["neuron"]  # the stack's neuron
         elif op == "AveragePool":
-            if any(a.get("pads", [0])) or a.get("ceil_mode", 0) or a.get("auto_pad", b"NOTSET") not in (b"NOTSET", b"VALID"):
-                raise problem("NS462", f"{_label(node, i)} in '{path}' pads its input or rounds up; nspec's "
-                              "avg_pool2d is valid (no padding, ceil_mode 0)")
-            if len(shape) != 3:
-                raise problem("NS462", f"{_label(node, i)} in '{path}': nspec pools 2-D images only")
-            k = a["kernel_shape"]
-            s = a.get("strides", k)
+            k, s = _pool(node, i, a, shape, path)
             imp.add({"type": "avg_pool2d", "pool": _pair(k), "strides": _pair(s)})
             shape = (shape[0], (shape[1] - k[0]) // s[0] + 1, (shape[2] - k[1]) // s[1] + 1)
         elif op in ("Flatten", "Reshape"):
-            if op == "Flatten" and a.get("axis", 1) != 1:
+            if op == "Flatten" and F.whole(a.get("axis", 1), f"{_label(node, i)} in '{path}'", "axis", -8, 8) != 1:
                 raise problem("NS462", f"{_label(node, i)} in '{path}' flattens from axis {a['axis']}; "
                               "nspec flattens everything after the batch axis (axis 1)")
             if op == "Reshape":
+                _inputs(node, i, path, 2)
                 target = [int(v) for v in const(node.input[1], node, i).reshape(-1)]
                 if len(target) != 2 or target[1] not in (-1, math.prod(shape)):
                     raise problem("NS462", f"{_label(node, i)} in '{path}' reshapes to {target}; nspec takes a "
@@ -276,12 +281,47 @@ def import_onnx(path: str, max_memory: int | str | None = None) -> ImportedStack
     return imp
 
 
+_INT_TYPES = {6: np.int32, 7: np.int64}  # TensorProto INT32, INT64
+
+
 def _int_tensor(t, path: str) -> np.ndarray:
-    """An integer constant (a Reshape's shape)."""
+    """An integer constant (a Reshape's shape); any other type is NS460."""
     onnx = need("onnx")
-    if math.prod(t.dims) > 16:
-        raise problem("NS460", f"constant '{t.name}' in '{path}' is too large for a shape")
-    return onnx.numpy_helper.to_array(t).astype(np.int64)
+    dims = [int(d) for d in t.dims]
+    if t.data_type not in _INT_TYPES:
+        raise problem("NS460", f"tensor '{t.name}' in '{path}' has ONNX data type {t.data_type}; weights must be "
+                      "float16, float32 or float64, shapes int32 or int64")
+    if any(d < 0 for d in dims) or math.prod(dims) > 16:
+        raise problem("NS460", f"constant '{t.name}' in '{path}' declares shape {dims}: not a shape")
+    try:
+        return onnx.numpy_helper.to_array(t).astype(np.int64)
+    except (ValueError, TypeError):  # its values do not fill its shape
+        raise problem("NS460", f"constant '{t.name}' in '{path}' does not hold {math.prod(dims)} integers") from None
+
+
+def _inputs(node, i: int, path: str, n: int) -> None:
+    if len(node.input) < n or not node.input[1]:
+        raise problem("NS462", f"{_label(node, i)} in '{path}' has {len(node.input)} inputs; it takes its weight "
+                      "as input 2")
+
+
+def _pool(node, i: int, a: dict, shape: tuple, path: str) -> tuple[list[int], list[int]]:
+    """(kernel, strides) of an AveragePool, every attribute checked (NS462)."""
+    at = f"{_label(node, i)} in '{path}'"
+    if len(shape) != 3:
+        raise problem("NS462", f"{at}: nspec pools 2-D images only")
+    pads = F.wholes(a.get("pads", [0] * 4), at, "pads", 4, 0)
+    auto = a.get("auto_pad", b"NOTSET")
+    if any(pads) or F.flag(a.get("ceil_mode", 0), at, "ceil_mode") or auto not in (b"NOTSET", b"VALID"):
+        raise problem("NS462", f"{at} pads its input or rounds up; nspec's avg_pool2d is valid (no padding, "
+                      "ceil_mode 0)")
+    if "kernel_shape" not in a:
+        raise F.bad(at, "kernel_shape", None, "2 integers (the pool's height and width)")
+    k = F.wholes(a["kernel_shape"], at, "kernel_shape", 2)
+    s = F.wholes(a.get("strides", k), at, "strides", 2)
+    if k[0] > shape[1] or k[1] > shape[2]:
+        raise problem("NS462", f"{at} pools {k} windows of a {list(shape[1:])} image")
+    return k, s
 
 
 def _conv(imp: ImportedStack, node, i: int, a: dict, w: np.ndarray, b, shape: tuple, path: str) -> int:
@@ -292,11 +332,17 @@ def _conv(imp: ImportedStack, node, i: int, a: dict, w: np.ndarray, b, shape: tu
                       "has conv1d and conv2d")
     if w.shape[1] != shape[0]:
         raise problem("NS462", f"{label} in '{path}' takes {w.shape[1]} channels, its input has {shape[0]}")
-    if a.get("group", 1) != 1 or any(d != 1 for d in a.get("dilations", [1] * nd)):
+    at = f"{label} in '{path}'"
+    if F.whole(a.get("group", 1), at, "group") != 1 or any(
+            d != 1 for d in F.wholes(a.get("dilations", [1] * nd), at, "dilations", nd)):
         raise problem("NS462", f"{label} in '{path}' is grouped or dilated; nspec's convolutions are neither")
     k = list(w.shape[2:])
-    strides = [int(s) for s in a.get("strides", [1] * nd)]
-    pads = [int(p) for p in a.get("pads", [0] * 2 * nd)]
+    if "kernel_shape" in a and F.wholes(a["kernel_shape"], at, "kernel_shape", nd) != k:
+        raise problem("NS462", f"{at} has kernel_shape {a['kernel_shape']} and a weight of kernel {k}")
+    if any(kk > n for kk, n in zip(k, shape[1:])) or min(k, default=1) < 1:
+        raise problem("NS462", f"{at} has a {k} kernel for an input of {list(shape[1:])}")
+    strides = F.wholes(a.get("strides", [1] * nd), at, "strides", nd)
+    pads = F.wholes(a.get("pads", [0] * 2 * nd), at, "pads", 2 * nd, 0)
     auto = a.get("auto_pad", b"NOTSET")
     auto = auto.decode() if isinstance(auto, bytes) else auto
     same = [conv_pads(shape[1 + d], k[d], strides[d], "same") for d in range(nd)]

@@ -84,31 +84,39 @@ def walk_hdf5(data: bytes, path: str, what: str = "a NIR file") -> dict[str, tup
         f = h5py.File(io.BytesIO(data), "r")
     except Exception:  # noqa: BLE001 - h5py's errors for a file that is not HDF5
         raise problem("NS460", f"'{path}' is not {what} (not HDF5)") from None
+    try:
+        with f:
+            return _walk(h5py, f, path)
+    except (OSError, KeyError, RuntimeError, ValueError, TypeError) as e:  # h5py's errors for a damaged file
+        raise problem("NS460", f"'{path}' is a damaged HDF5 file ({type(e).__name__})") from None
+
+
+def _walk(h5py, f, path: str) -> dict[str, tuple[int, int]]:
     out: dict[str, tuple[int, int]] = {}
-    with f:
-        stack = [f]
-        while stack:
-            g = stack.pop()
-            for key in list(g.keys()):
-                if len(out) + len(stack) >= MAX_OBJECTS:
-                    raise problem("NS460", f"'{path}' holds over {MAX_OBJECTS} objects")
-                link = g.get(key, getlink=True)
-                if not isinstance(link, h5py.HardLink):
-                    raise problem("NS460", f"'{path}' links to other files or objects ({g.name}/{key}); "
-                                  "nspec reads only the file itself")
-                obj = g[key]
-                if isinstance(obj, h5py.Group):
-                    stack.append(obj)
-                    continue
-                if obj.external or obj.is_virtual:
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' is stored outside the file")
-                text = h5py.check_string_dtype(obj.dtype) is not None
-                if not text and (obj.dtype.kind not in "biufS" or obj.dtype.hasobject):
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' holds {obj.dtype} data, not numbers")
-                n = math.prod(obj.shape or ())  # declared: the uncompressed size, whatever the file stores
-                if n > MAX_TENSOR_VALUES:
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' declares {n} values, over the limit")
-                out[obj.name] = (n, max(int(obj.dtype.itemsize), 1) if not text else 64)
+    stack, seen = [f], 0
+    while stack:
+        g = stack.pop()
+        for key in list(g.keys()):
+            seen += 1
+            if seen > MAX_OBJECTS:
+                raise problem("NS460", f"'{path}' holds over {MAX_OBJECTS} objects")
+            link = g.get(key, getlink=True)
+            if not isinstance(link, h5py.HardLink):
+                raise problem("NS460", f"'{path}' links to other files or objects ({g.name}/{key}); "
+                              "nspec reads only the file itself")
+            obj = g[key]
+            if isinstance(obj, h5py.Group):
+                stack.append(obj)
+                continue
+            if obj.external or obj.is_virtual:
+                raise problem("NS460", f"dataset {obj.name} of '{path}' is stored outside the file")
+            text = h5py.check_string_dtype(obj.dtype) is not None
+            if not text and (obj.dtype.kind not in "biufS" or obj.dtype.hasobject):
+                raise problem("NS460", f"dataset {obj.name} of '{path}' holds {obj.dtype} data, not numbers")
+            n = math.prod(obj.shape or ())  # declared: the uncompressed size, whatever the file stores
+            if n > MAX_TENSOR_VALUES:
+                raise problem("NS460", f"dataset {obj.name} of '{path}' declares {n} values, over the limit")
+            out[obj.name] = (n, max(int(obj.dtype.itemsize), 1) if not text else 64)
     return out
 
 
