@@ -1,6 +1,10 @@
-"""Fuzz nspec with generated and mutated specs: validate many, compile and run some.
+"""Fuzz nspec with generated and mutated specs and model files: validate many, compile and run some, import models.
 
-    python bench/fuzz.py --validate 100000 --compile 1000 --seed 0 --jobs 2 --out /tmp/nspec-fuzz
+    python bench/fuzz.py --validate 100000 --compile 1000 --models 10000 --seed 0 --jobs 2 --out /tmp/nspec-fuzz
+
+``--models N`` generates N ONNX, Keras and NIR files (tests/fuzz_models.py), valid or broken at one field,
+and imports each as ``nspec import FILE -o spec.yaml`` does, then validates, compiles and runs the spec it
+wrote (stage ``import``; a valid file that does not import is ``refused-valid``).
 
 Each case is generated from (seed, stage, index) by tests/fuzzing.py, so any case can be
 regenerated alone (``--only validate:1234``). Cases run in ``--jobs`` worker processes, each
@@ -32,6 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 import fuzzing as F  # noqa: E402
+import fuzz_models as M  # noqa: E402 - registers the import stage
 
 FATAL = ("traceback", "hang", "over-budget", "crash", "escape", "disclosure")
 STATUSES = ("ok", "rejected") + tuple(F.FAILURES)
@@ -39,6 +44,8 @@ STATUSES = ("ok", "rejected") + tuple(F.FAILURES)
 
 def case_for(seed: int, stage: str, index: int) -> F.Case:
     d = F.RandomDraw(f"{seed}:{stage}:{index}")
+    if stage == "import":
+        return M.gen_model(d)
     if stage == "validate":
         return F.gen_case(d, mutated_share=0.8)
     case = F.gen_case(d, mutated_share=0.25)
@@ -48,6 +55,8 @@ def case_for(seed: int, stage: str, index: int) -> F.Case:
 
 def _key(out: F.Outcome, case: F.Case) -> str:
     """What tells findings apart: the exception and its place, or (with no place) the kind of mutation."""
+    if isinstance(case, M.ModelCase):
+        return f"{out.status} | {out.where} | {case.what.split(':')[0]} | {out.detail.split(':')[0][:60]}"
     if out.where:
         return f"{out.status} | {out.where} | {out.detail.split(':')[0][:60]}"
     what = re.sub(r"\b(connections|stack)\.\d+", r"\1.N", case.what)
@@ -59,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--validate", type=int, default=100_000, help="cases through validate")
     ap.add_argument("--compile", type=int, default=1_000, help="cases through compile, save, open and a run")
+    ap.add_argument("--models", type=int, default=10_000, help="model files (ONNX, Keras, NIR) through nspec import")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="findings and summary (default: a temporary folder)")
@@ -73,15 +83,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.only:
         stage, index = args.only.split(":")
         case = case_for(args.seed, stage, int(index))
-        print(f"# {case.what} (target {case.target}, must_reject={case.must_reject})\n{case.text}")
+        print(f"# {case.what}" + (f" (target {case.target}, must_reject={case.must_reject})\n{case.text}"
+                                  if stage != "import" else f" ({case.model}, valid={case.valid})"))
         jobs = [((args.seed, stage, int(index)), stage)]
     else:
-        jobs = [((args.seed, stage, i), stage) for stage, n in (("compile", args.compile), ("validate", args.validate))
-                for i in range(n)]
+        jobs = [((args.seed, stage, i), stage) for stage, n in (("compile", args.compile), ("import", args.models),
+                                                                ("validate", args.validate)) for i in range(n)]
 
     from tqdm import tqdm
 
-    counts = {s: collections.Counter() for s in ("validate", "compile")}
+    counts = {s: collections.Counter() for s in ("validate", "compile", "import")}
     interrupted = False
     findings: dict[str, str] = {}
     kinds: collections.Counter = collections.Counter()
@@ -104,8 +115,15 @@ def main(argv: list[str] | None = None) -> int:
             header = (f"# {out.status}: {out.detail}\n# where: {out.where}\n# mutation: {case.what}\n"
                       f"# target: {case.target}\n# regenerate: python bench/fuzz.py --seed {seed} "
                       f"--only {stage}:{index}\n")
-            text = (small or case).text
-            (out_dir / "findings" / name).write_text(header + text, encoding="utf-8", errors="replace")
+            if stage == "import":  # the model's files beside a note of what it is
+                folder = out_dir / "findings" / name.removesuffix(".yaml")
+                folder.mkdir()
+                for fname, data in case.files.items():
+                    (folder / fname).write_bytes(data)
+                (folder / "README.txt").write_text(header, encoding="utf-8", errors="replace")
+            else:
+                text = (small or case).text
+                (out_dir / "findings" / name).write_text(header + text, encoding="utf-8", errors="replace")
             if args.only:
                 print(header)
     except KeyboardInterrupt:  # stop early (Ctrl-C, timeout -s INT) and report what ran

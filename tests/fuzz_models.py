@@ -36,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fuzzing import SECRET, Draw, Outcome, _guard  # noqa: F401 - SECRET: the disclosure check's
+import fuzzing
+from fuzzing import SECRET, Draw, Outcome, _guard
 
 KINDS = ("onnx", "keras", "nir")
 HOSTILE = (0, -1, 2 ** 62, 10 ** 6, 1.5, float("nan"), float("inf"), 1e300, "abc", "", None, True, [], [0, 0],
@@ -473,3 +474,6 @@ def run_import(case: ModelCase, box, max_memory: str = "1G") -> Outcome:
     out = _guard(go)
     moved = box.escaped()
     return Outcome("escape", moved) if moved and out.status not in ("hang", "over-budget") else out
+
+
+fuzzing.STAGES["import"] = run_import

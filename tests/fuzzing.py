@@ -610,7 +610,7 @@ class Outcome:
 
 
 FAILURES = ("traceback", "hang", "over-budget", "crash", "escape", "disclosure", "unlocated", "accepted-invalid",
-            "non-finite")
+            "non-finite", "refused-valid")  # refused-valid: a generated valid model file that did not import
 
 
 class Hang(BaseException):
@@ -776,16 +776,19 @@ def run(case: Case, box: Sandbox, stage: str, limit_s: float) -> Outcome:
     signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, limit_s)
     try:
-        return (run_validate if stage == "validate" else run_compile)(case, box)
+        return STAGES[stage](case, box)
     except Hang:  # raised outside the guarded part
         return Outcome("hang", "time limit")
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
 
 
+STAGES: dict[str, Callable] = {"validate": run_validate, "compile": run_compile}  # tests/fuzz_models.py adds "import"
+
+
 def minimize(case: Case, box: Sandbox, stage: str, limit_s: float, target: Outcome, budget: int = 60) -> Case:
     """Greedily drop mapping entries and list items (outermost first) while the same failure repeats."""
-    if case.spec is None:
+    if getattr(case, "spec", None) is None:  # a text-level mutation, or a model file
         return case
 
     def same(s: dict) -> bool:

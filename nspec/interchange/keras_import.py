@@ -161,7 +161,8 @@ def _input_shape(layers: list[dict], path: str) -> tuple[int, ...]:
             dims = shape[1:] if isinstance(shape, list) else None
             if dims is None:
                 raise problem("NS463", f"the input of '{path}' has shape {str(shape)[:60]}; a list is expected")
-            if not 1 <= len(dims) <= 3 or not all(isinstance(d, int) and d > 0 for d in dims):
+            if not 1 <= len(dims) <= 3 or not all(isinstance(d, int) and 0 < d <= F.MAX_SIZE for d in dims) \
+                    or math.prod(dims) > MAX_TENSOR_VALUES:
                 raise problem("NS463", f"the input of '{path}' has shape {shape}; nspec needs fixed sizes "
                               "after the batch axis")
             return tuple(dims)

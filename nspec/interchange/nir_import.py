@@ -134,7 +134,7 @@ def import_nir(path: str, max_memory: int | str | None = None) -> ImportedStack:
     gm = _meta(graph)
     given = np.asarray(F.array(order[0][1].input_type.get("input", []), f"the Input of '{path}'", "input_type"))
     shape = tuple(F.wholes(given.reshape(-1), f"the Input of '{path}'", "input_type", given.size))
-    if not 1 <= len(shape) <= 3 or min(shape) < 1:
+    if not 1 <= len(shape) <= 3 or min(shape) < 1 or math.prod(shape) > F.MAX_SIZE * 64:
         raise problem("NS463", f"the Input of '{path}' has shape {list(shape)}; nspec needs (C, H, W), (C, L) or (N,)")
     imp = ImportedStack(source=str(path), input_shape=(*shape[1:], shape[0]) if len(shape) > 1 else shape,
                         layout="channels_first", dt=F.real(gm["nspec_dt"], f"the graph of '{path}'", "nspec_dt", 0, 1,

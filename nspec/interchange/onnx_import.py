@@ -179,7 +179,8 @@ def import_onnx(path: str, max_memory: int | str | None = None) -> ImportedStack
     dims = [d.dim_value if d.HasField("dim_value") else None
             for d in graph_inputs[0].type.tensor_type.shape.dim]
     shape = tuple(dims[1:])  # without the batch axis: (C, H, W), (C, L) or (F,)
-    if not 1 <= len(shape) <= 3 or any(d is None or d < 1 for d in shape):
+    if not 1 <= len(shape) <= 3 or any(d is None or not 1 <= d <= F.MAX_SIZE for d in shape) \
+            or math.prod(shape) > MAX_TENSOR_VALUES:
         raise problem("NS463", f"input '{graph_inputs[0].name}' of '{path}' has shape {dims}; nspec needs "
                       "(N, C, H, W), (N, C, L) or (N, F) with fixed sizes after the batch axis",
                       "export with a fixed example input (torch.onnx.export(model, (x,), ...))")

@@ -61,6 +61,7 @@ def index_length(index: Any, size: int) -> Sequence[int] | None:
 MAX_PERIOD_STEPS = 10_000_000  # a band-limited signal holds one period in memory
 
 
+MAX_HOST_VALUES = 2 ** 31  # values of one host input
 MAX_SAMPLE_STEPS = 2 ** 53  # steps are counted in int64 and float64 times: beyond this neither is exact
 
 
@@ -184,6 +185,10 @@ class Checker:
                 self.check_band(inp.band_limited, path + ("band_limited",))
             else:
                 shape = inp.host if isinstance(inp.host, list) else [inp.host]
+                if math.prod(shape) > MAX_HOST_VALUES:  # a count of values numpy and len() can hold
+                    self.err("NS221", f"host input of {math.prod(shape):.3g} values; at most {MAX_HOST_VALUES:,}",
+                             path + ("host",), "a host input is one array a step")
+                    continue
                 f.sizes[name] = math.prod(shape)
                 if len(shape) > 1:
                     f.shapes[name] = tuple(shape)
