@@ -5,15 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cli import add_root, number
+from ..cli import add_root, budget_flags, number
 from ..diagnostics import UsageError
 
 DIALECT_NAMES = ("nspec", "nir", "snntorch", "norse")  # nspec.interchange.nir_dialects.DIALECTS, kept light here
 IMPORTERS = {".onnx": "onnx", ".keras": "keras", ".nir": "nir", ".h5": "nir", ".hdf5": "nir"}
 
 
-def read_stack(path: str, dialect: str | None = None, dt: float | None = None):
-    """The ImportedStack of a model file, by its suffix (NIR: in ``dialect``, for a spec of step ``dt``)."""
+def read_stack(path: str, max_memory: str | None = None, dialect: str | None = None, dt: float | None = None):
+    """The ImportedStack of a model file, by its suffix, within the memory budget (``max_memory``); NIR: in
+    ``dialect``, for a spec of step ``dt``."""
     import importlib
 
     kind = IMPORTERS.get(Path(path).suffix.lower())
@@ -23,8 +24,8 @@ def read_stack(path: str, dialect: str | None = None, dt: float | None = None):
         raise UsageError(f"{path}: --dialect is for NIR files")
     module = importlib.import_module(f"nspec.interchange.{kind}_import")
     if kind == "nir":
-        return module.import_nir(path, dialect=dialect, run_dt=dt)
-    return getattr(module, f"import_{kind}")(path)
+        return module.import_nir(path, max_memory, dialect=dialect, run_dt=dt)
+    return getattr(module, f"import_{kind}")(path, max_memory)
 
 
 def cmd_import(args: argparse.Namespace) -> int:
@@ -33,7 +34,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     if (args.output is None) == (args.into is None):
         raise UsageError("give either -o SPEC (a new spec) or --into SPEC (add the stack to a spec)")
     neuron = {"type": args.neuron}
-    imp = read_stack(args.model, args.dialect, args.dt)
+    imp = read_stack(args.model, args.max_memory, args.dialect, args.dt)
     scale = args.scale_firing_rates
     if args.calibrate is not None:
         if scale is not None:
@@ -60,7 +61,7 @@ def cmd_import(args: argparse.Namespace) -> int:
                                     input_ref=args.input, weights=args.weights, root=args.root)
     else:
         spec, weights = write_spec(imp, args.output, args.layers, neuron, scale,
-                                   weights=args.weights)
+                                   weights=args.weights, root=args.root)
     what = (f"{len(imp.low.stacks)} layer stacks" if hasattr(imp, "low")
             else f"layers.{args.layers}: {len(imp.layers)} layers")
     print(f"wrote {spec} ({what}) and {weights}")
@@ -119,6 +120,7 @@ def register(subparsers) -> None:
     i.add_argument("--dialect", choices=DIALECT_NAMES, help="read a NIR file in this writer's conventions (default: "
                                                             "recognised from the file, and said in a note)")
     add_root(i)
+    budget_flags(i)
     i.set_defaults(func=cmd_import)
 
     e = subparsers.add_parser("export", help="export a spec as a NIR graph",

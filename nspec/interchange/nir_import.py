@@ -24,8 +24,9 @@ of these nodes (branches, sums, recurrence, LI and CubaLIF synapses) is a whole 
 (nir_graph); a node nspec cannot run is an error naming it and why (NS461).
 
 The file is HDF5, read from bytes under a size cap; before the nir package parses it,
-every object is walked: external links, external or virtual storage, non-numeric data
-and arrays over the size limit are refused (NS460).
+every object is walked (:mod:`.reading`): external links, external or virtual storage,
+non-numeric data and arrays over the size limit are refused (NS460), and every dataset's
+declared (uncompressed) size is added up against the memory budget (NS405).
 """
 
 from __future__ import annotations
@@ -35,57 +36,20 @@ import math
 
 import numpy as np
 
-from .. import files
-from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
+from . import need, problem
 from .nir_dialects import detect, note
 from .nir_nodes import CONVERTERS, Walk, settle
+from .reading import Holding, declare_all, model_bytes, walk_hdf5
 from .stack import ImportedStack
 
-MAX_OBJECTS = 100_000
 
-
-def _check_hdf5(data: bytes, path: str) -> None:
-    """Walk every object of the HDF5 file before anything reads its data."""
-    h5py = need("h5py")
-    try:
-        f = h5py.File(io.BytesIO(data), "r")
-    except Exception:  # noqa: BLE001 - h5py's errors for a file that is not HDF5
-        raise problem("NS460", f"'{path}' is not a NIR file (not HDF5)") from None
-    seen, total = 0, 0
-    with f:
-        stack = [f]
-        while stack:
-            g = stack.pop()
-            for key in list(g.keys()):
-                seen += 1
-                if seen > MAX_OBJECTS:
-                    raise problem("NS460", f"'{path}' holds over {MAX_OBJECTS} objects")
-                link = g.get(key, getlink=True)
-                if not isinstance(link, h5py.HardLink):
-                    raise problem("NS460", f"'{path}' links to other files or objects ({g.name}/{key}); "
-                                  "nspec reads only the file itself")
-                obj = g[key]
-                if isinstance(obj, h5py.Group):
-                    stack.append(obj)
-                    continue
-                if obj.external or obj.is_virtual:
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' is stored outside the file")
-                text = h5py.check_string_dtype(obj.dtype) is not None
-                if not text and (obj.dtype.kind not in "biufS" or obj.dtype.hasobject):
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' holds {obj.dtype} data, not numbers")
-                n = math.prod(obj.shape or ())
-                total += n
-                if n > MAX_TENSOR_VALUES or total > 4 * MAX_TENSOR_VALUES:
-                    raise problem("NS460", f"dataset {obj.name} of '{path}' declares {n} values, over the limit")
-
-
-def read_graph(path: str):
+def read_graph(path: str, max_memory: int | str | None = None):
+    """The nir package's graph of ``path``: its HDF5 walked first (:mod:`.reading`), every dataset declared
+    (the package reads them all) against the memory budget before it reads any."""
     nir = need("nir")
-    try:
-        data = files.read_bytes(path, MAX_MODEL_BYTES)
-    except files.FileProblem as e:
-        raise problem(e.code or "NS460", e.message, *e.notes) from None
-    _check_hdf5(data, path)
+    data = model_bytes(path)
+    holding = Holding(path, max_memory, len(data))
+    declare_all(holding, walk_hdf5(data, path))
     try:
         return nir.read(io.BytesIO(data))
     except Exception as e:  # noqa: BLE001 - the nir package's errors for a malformed graph
@@ -100,7 +64,7 @@ def read_graph(path: str):
 def _meta(node) -> dict:
     out = {}
     for k, v in (getattr(node, "metadata", None) or {}).items():
-        v = v.decode() if isinstance(v, bytes) else v
+        v = v.decode("utf-8", "replace") if isinstance(v, bytes) else v
         out[k] = v.item() if isinstance(v, np.generic) or (isinstance(v, np.ndarray) and v.ndim == 0) else v
     return out
 
@@ -130,11 +94,13 @@ def chain(graph, path: str) -> list[tuple[str, object]] | None:
     return order if len(order) == len(nodes) else None
 
 
-def import_nir(path: str, dialect: str | None = None, run_dt: float | None = None):
+def import_nir(path: str, max_memory: int | str | None = None, dialect: str | None = None,
+               run_dt: float | None = None):
     """A NIR file as a layer stack (a chain of layers: :class:`ImportedStack`) or as a whole spec (any other
     graph: nir_graph's ``ImportedGraph``); ``dialect`` forces the file's conventions (nir_dialects),
-    ``run_dt`` is the spec's dt when the command gives one (else the file's)."""
-    graph = read_graph(path)
+    ``run_dt`` is the spec's dt when the command gives one (else the file's); the file's arrays are
+    held within ``max_memory`` (nspec.budget)."""
+    graph = read_graph(path, max_memory)
     d, dt, why = detect(graph, _meta(graph), dialect)
     order = chain(graph, path)
     w = Walk(imp=None, path=str(path), dialect=d, dt=dt, shape=())

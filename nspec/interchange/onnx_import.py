@@ -40,18 +40,19 @@ import numpy as np
 from .. import files
 from ..ir.layers import conv_pads
 from . import MAX_MODEL_BYTES, MAX_TENSOR_VALUES, need, problem
+from . import fields as F
+from .reading import Holding, model_bytes
 from .stack import ImportedStack
 
 _FLOAT_TYPES = {1: np.float32, 11: np.float64, 10: np.float16}  # TensorProto FLOAT, DOUBLE, FLOAT16
 
 
-def read_model(path: str):
-    """The parsed ModelProto of an .onnx file (NS460 for a file that is not one)."""
+def read_model(path: str, holding: Holding | None = None):
+    """The parsed ModelProto of an .onnx file (NS460 for a file that is not one); its bytes held in ``holding``."""
     onnx = need("onnx")
-    try:
-        data = files.read_bytes(path, MAX_MODEL_BYTES)
-    except files.FileProblem as e:
-        raise problem(e.code or "NS460", e.message, *e.notes) from None
+    data = model_bytes(path)
+    if holding is not None:
+        holding.hold(2 * len(data), f"the model file '{path}' as read and parsed")
     model = onnx.ModelProto()
     try:
         model.ParseFromString(data)
@@ -66,8 +67,8 @@ class ExternalData:
     """The bytes of tensors an ONNX model keeps in files beside it (``torch.onnx.export`` does for large
     models): a location must be a plain file name in the model's folder, read under the size cap."""
 
-    def __init__(self, path: str):
-        self.path, self.folder, self.files = path, Path(path).resolve().parent, {}
+    def __init__(self, path: str, holding: Holding | None = None):
+        self.path, self.folder, self.files, self.holding = path, Path(path).resolve().parent, {}, holding
 
     def read(self, t) -> bytes:
         info = {e.key: e.value for e in t.external_data}
@@ -77,7 +78,11 @@ class ExternalData:
                           "external data only from a file beside the model")
         if where not in self.files:
             try:
-                self.files[where] = files.read_bytes(files.resolve(where, self.folder, self.folder), MAX_MODEL_BYTES)
+                at = files.resolve(where, self.folder, self.folder)
+                if self.holding is not None:  # the outside file as read, once; each tensor in it is declared
+                    self.holding.hold(min(at.stat().st_size, MAX_MODEL_BYTES) if at.is_file() else 0,
+                                      f"external data '{where}'")
+                self.files[where] = files.read_bytes(at, MAX_MODEL_BYTES)
             except files.FileProblem as e:
                 raise problem(e.code or "NS460", f"tensor '{t.name}' of '{self.path}': {e.message}", *e.notes) \
                     from None
@@ -129,7 +134,10 @@ def tensor(t, path: str, external: ExternalData | None = None) -> np.ndarray:
 
 def _attrs(node) -> dict:
     onnx = need("onnx")
-    return {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
+    try:
+        return {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
+    except Exception:  # noqa: BLE001 - onnx's errors for an attribute of no known type
+        raise problem("NS460", f"node '{node.name}' ({node.op_type}) has an attribute of no ONNX type") from None
 
 
 def _label(node, i: int) -> str:
@@ -141,11 +149,28 @@ def _pair(v) -> int | list[int]:
     return v[0] if len(set(v)) == 1 else v
 
 
-def import_onnx(path: str) -> ImportedStack:
+def declare(holding: Holding, g, inits: dict) -> None:
+    """Every tensor the nodes take (initializers, once a reference, and Constant values), by declared size,
+    before any is read: an initializer no node takes is neither counted nor read."""
+    for node in g.node:
+        taken = [inits[name] for name in node.input if name in inits]
+        if node.op_type == "Constant":
+            taken += [a.t for a in node.attribute if a.name == "value" and a.HasField("t")]
+        for t in taken:
+            dims = [int(d) for d in t.dims]
+            n = math.prod(dims) if all(d >= 0 for d in dims) else -1
+            itemsize = np.dtype(_FLOAT_TYPES.get(t.data_type, np.float64)).itemsize
+            holding.declare(n, itemsize, f"tensor '{t.name or '?'}'" + (" (stored outside the model)"
+                                                                          if t.data_location == 1 else ""))
+
+
+def import_onnx(path: str, max_memory: int | str | None = None) -> ImportedStack:
     """The layer stack of an ONNX model (see the module docstring)."""
-    model = read_model(path)
+    holding = Holding(path, max_memory)
+    model = read_model(path, holding)
     g = model.graph
     inits = {t.name: t for t in g.initializer}
+    declare(holding, g, inits)
     consts: dict[str, np.ndarray] = {}
     graph_inputs = [i for i in g.input if i.name not in inits]
     if len(graph_inputs) != 1 or len(g.output) != 1:
@@ -154,7 +179,8 @@ def import_onnx(path: str) -> ImportedStack:
     dims = [d.dim_value if d.HasField("dim_value") else None
             for d in graph_inputs[0].type.tensor_type.shape.dim]
     shape = tuple(dims[1:])  # without the batch axis: (C, H, W), (C, L) or (F,)
-    if not 1 <= len(shape) <= 3 or any(d is None or d < 1 for d in shape):
+    if not 1 <= len(shape) <= 3 or any(d is None or not 1 <= d <= F.MAX_SIZE for d in shape) \
+            or math.prod(shape) > MAX_TENSOR_VALUES:
         raise problem("NS463", f"input '{graph_inputs[0].name}' of '{path}' has shape {dims}; nspec needs "
                       "(N, C, H, W), (N, C, L) or (N, F) with fixed sizes after the batch axis",
                       "export with a fixed example input (torch.onnx.export(model, (x,), ...))")
@@ -163,7 +189,7 @@ def import_onnx(path: str) -> ImportedStack:
     current = graph_inputs[0].name
     last_weighted: int | None = None  # the stack index of the weighted layer whose output is `current`
 
-    external = ExternalData(path)
+    external = ExternalData(path, holding)
 
     def const(name: str, node, i):
         if name in inits:
@@ -177,7 +203,7 @@ def import_onnx(path: str) -> ImportedStack:
     for i, node in enumerate(g.node):
         op, a = node.op_type, _attrs(node)
         if op == "Constant":
-            if "value" not in a:
+            if not isinstance(a.get("value"), need("onnx").TensorProto) or len(node.output) < 1:
                 raise problem("NS461", f"{_label(node, i)} in '{path}': only tensor constants are supported")
             consts[node.output[0]] = tensor(a["value"], path) if a["value"].data_type in _FLOAT_TYPES \
                 else _int_tensor(a["value"], path)
@@ -187,22 +213,28 @@ def import_onnx(path: str) -> ImportedStack:
                           f"'{current}' as its first input", "nspec imports a single chain of layers")
         weighted_here = None
         if op == "Conv":
+            _inputs(node, i, path, 2)
             weighted_here = _conv(imp, node, i, a, const(node.input[1], node, i),
                                   const(node.input[2], node, i) if len(node.input) > 2 and node.input[2] else None,
                                   shape, path)
             shape = _conv_out(imp, weighted_here, shape)
         elif op == "Gemm":
-            if a.get("transA", 0):
+            at = f"{_label(node, i)} in '{path}'"
+            if F.flag(a.get("transA", 0), at, "transA"):
                 raise problem("NS462", f"{_label(node, i)} in '{path}' has transA 1; nspec's dense layer takes x W")
-            b = const(node.input[1], node, i) * a.get("alpha", 1.0)
-            w = b if a.get("transB", 0) else b.T
-            c = (const(node.input[2], node, i) * a.get("beta", 1.0)) if len(node.input) > 2 and node.input[2] else None
+            _inputs(node, i, path, 2)
+            b = const(node.input[1], node, i) * F.real(a.get("alpha", 1.0), at, "alpha")
+            w = b if F.flag(a.get("transB", 0), at, "transB") else b.T
+            c = (const(node.input[2], node, i) * F.real(a.get("beta", 1.0), at, "beta")) \
+                if len(node.input) > 2 and node.input[2] else None
             weighted_here = _dense(imp, node, i, w, c, shape, path)
             shape = (w.shape[0],)
         elif op == "MatMul":
+            _inputs(node, i, path, 2)
             weighted_here = _dense(imp, node, i, const(node.input[1], node, i).T, None, shape, path)
             shape = (imp.layers[weighted_here]["units"],)
         elif op == "Add":
+            _inputs(node, i, path, 2)
             b = const(node.input[1], node, i)
             if last_weighted is None or f"layer{last_weighted}.bias" in imp.weights:
                 raise problem("NS461", f"{_label(node, i)} in '{path}' adds to something other than a layer "
@@ -219,20 +251,15 @@ def import_onnx(path: str) -> ImportedStack:
                               "puts a neuron only after a layer with weights")
             del imp.layers[last_weighted]["neuron"]  # the stack's neuron
         elif op == "AveragePool":
-            if any(a.get("pads", [0])) or a.get("ceil_mode", 0) or a.get("auto_pad", b"NOTSET") not in (b"NOTSET", b"VALID"):
-                raise problem("NS462", f"{_label(node, i)} in '{path}' pads its input or rounds up; nspec's "
-                              "avg_pool2d is valid (no padding, ceil_mode 0)")
-            if len(shape) != 3:
-                raise problem("NS462", f"{_label(node, i)} in '{path}': nspec pools 2-D images only")
-            k = a["kernel_shape"]
-            s = a.get("strides", k)
+            k, s = _pool(node, i, a, shape, path)
             imp.add({"type": "avg_pool2d", "pool": _pair(k), "strides": _pair(s)})
             shape = (shape[0], (shape[1] - k[0]) // s[0] + 1, (shape[2] - k[1]) // s[1] + 1)
         elif op in ("Flatten", "Reshape"):
-            if op == "Flatten" and a.get("axis", 1) != 1:
+            if op == "Flatten" and F.whole(a.get("axis", 1), f"{_label(node, i)} in '{path}'", "axis", -8, 8) != 1:
                 raise problem("NS462", f"{_label(node, i)} in '{path}' flattens from axis {a['axis']}; "
                               "nspec flattens everything after the batch axis (axis 1)")
             if op == "Reshape":
+                _inputs(node, i, path, 2)
                 target = [int(v) for v in const(node.input[1], node, i).reshape(-1)]
                 if len(target) != 2 or target[1] not in (-1, math.prod(shape)):
                     raise problem("NS462", f"{_label(node, i)} in '{path}' reshapes to {target}; nspec takes a "
@@ -255,12 +282,47 @@ def import_onnx(path: str) -> ImportedStack:
     return imp
 
 
+_INT_TYPES = {6: np.int32, 7: np.int64}  # TensorProto INT32, INT64
+
+
 def _int_tensor(t, path: str) -> np.ndarray:
-    """An integer constant (a Reshape's shape)."""
+    """An integer constant (a Reshape's shape); any other type is NS460."""
     onnx = need("onnx")
-    if math.prod(t.dims) > 16:
-        raise problem("NS460", f"constant '{t.name}' in '{path}' is too large for a shape")
-    return onnx.numpy_helper.to_array(t).astype(np.int64)
+    dims = [int(d) for d in t.dims]
+    if t.data_type not in _INT_TYPES:
+        raise problem("NS460", f"tensor '{t.name}' in '{path}' has ONNX data type {t.data_type}; weights must be "
+                      "float16, float32 or float64, shapes int32 or int64")
+    if any(d < 0 for d in dims) or math.prod(dims) > 16:
+        raise problem("NS460", f"constant '{t.name}' in '{path}' declares shape {dims}: not a shape")
+    try:
+        return onnx.numpy_helper.to_array(t).astype(np.int64)
+    except (ValueError, TypeError):  # its values do not fill its shape
+        raise problem("NS460", f"constant '{t.name}' in '{path}' does not hold {math.prod(dims)} integers") from None
+
+
+def _inputs(node, i: int, path: str, n: int) -> None:
+    if len(node.input) < n or not node.input[1]:
+        raise problem("NS462", f"{_label(node, i)} in '{path}' has {len(node.input)} inputs; it takes its weight "
+                      "as input 2")
+
+
+def _pool(node, i: int, a: dict, shape: tuple, path: str) -> tuple[list[int], list[int]]:
+    """(kernel, strides) of an AveragePool, every attribute checked (NS462)."""
+    at = f"{_label(node, i)} in '{path}'"
+    if len(shape) != 3:
+        raise problem("NS462", f"{at}: nspec pools 2-D images only")
+    pads = F.wholes(a.get("pads", [0] * 4), at, "pads", 4, 0)
+    auto = a.get("auto_pad", b"NOTSET")
+    if any(pads) or F.flag(a.get("ceil_mode", 0), at, "ceil_mode") or auto not in (b"NOTSET", b"VALID"):
+        raise problem("NS462", f"{at} pads its input or rounds up; nspec's avg_pool2d is valid (no padding, "
+                      "ceil_mode 0)")
+    if "kernel_shape" not in a:
+        raise F.bad(at, "kernel_shape", None, "2 integers (the pool's height and width)")
+    k = F.wholes(a["kernel_shape"], at, "kernel_shape", 2)
+    s = F.wholes(a.get("strides", k), at, "strides", 2)
+    if k[0] > shape[1] or k[1] > shape[2]:
+        raise problem("NS462", f"{at} pools {k} windows of a {list(shape[1:])} image")
+    return k, s
 
 
 def _conv(imp: ImportedStack, node, i: int, a: dict, w: np.ndarray, b, shape: tuple, path: str) -> int:
@@ -271,11 +333,17 @@ def _conv(imp: ImportedStack, node, i: int, a: dict, w: np.ndarray, b, shape: tu
                       "has conv1d and conv2d")
     if w.shape[1] != shape[0]:
         raise problem("NS462", f"{label} in '{path}' takes {w.shape[1]} channels, its input has {shape[0]}")
-    if a.get("group", 1) != 1 or any(d != 1 for d in a.get("dilations", [1] * nd)):
+    at = f"{label} in '{path}'"
+    if F.whole(a.get("group", 1), at, "group") != 1 or any(
+            d != 1 for d in F.wholes(a.get("dilations", [1] * nd), at, "dilations", nd)):
         raise problem("NS462", f"{label} in '{path}' is grouped or dilated; nspec's convolutions are neither")
     k = list(w.shape[2:])
-    strides = [int(s) for s in a.get("strides", [1] * nd)]
-    pads = [int(p) for p in a.get("pads", [0] * 2 * nd)]
+    if "kernel_shape" in a and F.wholes(a["kernel_shape"], at, "kernel_shape", nd) != k:
+        raise problem("NS462", f"{at} has kernel_shape {a['kernel_shape']} and a weight of kernel {k}")
+    if any(kk > n for kk, n in zip(k, shape[1:])) or min(k, default=1) < 1:
+        raise problem("NS462", f"{at} has a {k} kernel for an input of {list(shape[1:])}")
+    strides = F.wholes(a.get("strides", [1] * nd), at, "strides", nd)
+    pads = F.wholes(a.get("pads", [0] * 2 * nd), at, "pads", 2 * nd, 0)
     auto = a.get("auto_pad", b"NOTSET")
     auto = auto.decode() if isinstance(auto, bytes) else auto
     same = [conv_pads(shape[1 + d], k[d], strides[d], "same") for d in range(nd)]
