@@ -336,7 +336,7 @@ def nir_graph(d: Draw):
             cur = (int(np.prod(cur)),)
         edges.append((prev, name))
         prev = name
-        if p.get("relu"):
+        if p.get("relu") and i < len(layers) - 1:  # a NIR chain nspec imports ends in a readout, not in spikes
             n = int(np.prod(cur))
             one = np.ones(cur) if len(cur) > 1 else np.ones(n)
             nodes[f"n{i}"] = nir.IF(r=one, v_threshold=one, v_reset=one * 0) if neuron == "IF" else nir.LIF(

@@ -17,6 +17,7 @@ import numpy as np
 from ..diagnostics import Diagnostic, Severity
 from ..ir.layers import conv_pads
 from . import MAX_TENSOR_VALUES, problem
+from . import fields as F
 from .nir_dialects import Dialect, floor_params
 from .stack import ImportedStack
 
@@ -202,11 +203,14 @@ def neuron_entry(w: Walk, name: str, node) -> tuple[dict, float]:
                       "fold v_leak into the bias of the layer before it")
     s = r / vth
     if "nspec_neuron" in meta:
-        neuron = {"type": str(meta["nspec_neuron"])}
-        neuron.update({k[len("nspec_"):]: float(v) for k, v in meta.items()
+        at = f"the metadata of node '{name}' of '{w.path}'"
+        if not isinstance(meta["nspec_neuron"], str) or not meta["nspec_neuron"].isidentifier():
+            raise F.bad(at, "nspec_neuron", meta["nspec_neuron"], "the name of an nspec neuron kind")
+        neuron = {"type": meta["nspec_neuron"]}
+        neuron.update({k[len("nspec_"):]: F.real(v, at, k) for k, v in meta.items()
                        if k.startswith("nspec_") and k not in ("nspec_neuron", "nspec_stack", "nspec_layer",
                                                                "nspec_scale", "nspec_bias", "nspec_ensemble")})
-        return neuron, float(meta.get("nspec_scale", s))
+        return neuron, F.real(meta.get("nspec_scale", s), at, "nspec_scale", 0, strict=True)
     if kind == "IF":
         w.warnings.append(Diagnostic("NS466", f"IF node '{name}' becomes loihi_spiking_relu neurons: reset to 0 "
                                      "as NIR's IF, but the voltage held at 0 or above", severity=Severity.WARNING))

@@ -278,7 +278,7 @@ def text(cost: dict) -> str:
              f"  energy per step {cost['dynamic_energy_per_step_nJ']:.4g} nJ dynamic + "
              f"{cost['static_energy_per_step_nJ']:.4g} nJ static = {cost['energy_per_step_nJ']:.4g} nJ; dynamic power "
              f"{cost['dynamic_power_mW']:.4g} mW at real time" + _own_rate_text(cost) + "; static power "
-             f"{cost.get('static_power_mW', cost['static_energy_per_step_nJ'] / cost['dt'] / 1e6):.4g} mW apart",
+             f"{cost['static_power_mW']:.4g} mW apart",
              "  dynamic energy per step (nJ): " + ", ".join(f"{k} {v:.3g}" for k, v in e.items() if k != "static"),
              f"  chip time per step {cost['chip_time_per_step_us']:.4g} us (slowest core + mesh + barrier; "
              f"max {cost['chip_time_max_us']:.4g} us); host I/O {io.get('spikes_per_step', 0):.4g} spikes and "
@@ -339,7 +339,7 @@ def dumps(cost: dict) -> str:
 
 
 _NUMBERS = ("dt", "energy_per_step_nJ", "dynamic_energy_per_step_nJ", "static_energy_per_step_nJ", "mean_power_mW",
-            "dynamic_power_mW", "chip_time_per_step_us", "chip_time_max_us")
+            "dynamic_power_mW", "static_power_mW", "chip_time_per_step_us", "chip_time_max_us", "step_time_us")
 _COUNTS = {"steps": 0, "cores": 1, "chips": 1}  # integers and their least values
 MAX_TEXT = 200
 
@@ -370,8 +370,12 @@ def check(cost) -> str | None:
     if not (_number(cost.get("dt")) and cost["dt"] > 0):
         bad.append("dt")
     io = cost.get("host_io")
-    if not _table(io, ("values_per_step", "time_per_step_us", "energy_per_step_nJ")):
+    if not _table(io, ("spikes_per_step", "values_per_step", "time_per_step_us", "energy_per_step_nJ")):
         bad.append("host_io")
+    own = cost.get("own_rate")
+    if not (isinstance(own, dict) and set(own) == {"steps_per_s", "dynamic_power_mW"}
+            and all(v is None or _number(v) for v in own.values())):
+        bad.append("own_rate")
     bad += [k for k in ("energy_nJ", "per_step") if not _table(cost.get(k))]
     if not isinstance(cost.get("real_time"), bool):
         bad.append("real_time")
