@@ -351,10 +351,10 @@ class Chip:
     partition: Partition
     groups: tuple[Group, ...] = ()
     inputs: tuple[SpikeInput, ...] = ()
-    tables: tuple[FloatTable, ...] = ()
+    tables: tuple[FloatTable | FloatConvTable, ...] = ()
     readouts: tuple[Readout, ...] = ()
     blocks: tuple[Block, ...] = ()
-    synapses: tuple[SynapseTable, ...] = ()
+    synapses: tuple[SynapseTable | ConvSynapseTable, ...] = ()
     learning: tuple[Learning, ...] = ()
     placement: Placement | None = None
 
