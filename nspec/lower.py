@@ -342,8 +342,9 @@ class Lowering:
 
 
 def ir_neuron(neuron) -> ir.Neuron:
-    """The IR form of a spec neuron model: its kind and every parameter's value."""
-    return ir.Neuron(neuron.type, tuple((k, float(v)) for k, v in neuron.model_dump(exclude={"type"}).items()))
+    """The IR form of a spec neuron model: its kind and every parameter's value (None: a floor left out, null)."""
+    return ir.Neuron(neuron.type, tuple((k, None if v is None else float(v))
+                                        for k, v in neuron.model_dump(exclude={"type"}).items()))
 
 
 def from_neurons(c: ir.Connection) -> ir.Connection:

@@ -164,9 +164,10 @@ def _reference_step(kind, J, v, ref, p, dt):
         out = k / dt
         return out, np.flatnonzero(k > 0)
     if kind == "loihi_lif":
-        keep, steps = p[:2]
+        keep, steps, floor = p[:3]
         hold = ref > 0
         x = v * keep + J * (1 - keep)
+        x = np.where(x < floor, floor, x)  # min_voltage, 0 by default (the chip's v >= 0)
         fire = (x > 1) & ~hold
         out = np.where(fire, 1 / dt, 0.0)
         ref[:] = np.where(hold, ref - 1, np.where(fire, steps, ref))

@@ -24,7 +24,7 @@ from nspec import ir
 from nspec.diagnostics import NSpecError
 from nspec.ir import layers as L
 from nspec.ir.core import OP_TYPES
-from nspec.kinds.neurons import NEURONS
+from nspec.kinds.neurons import NEURONS, retyped
 from nspec.targets import ref
 from nspec.targets.cpu import kernels as K
 from nspec.targets.cpu.engine import Simulator as CpuSimulator
@@ -147,7 +147,7 @@ def graphs():
 
 
 def rate_graph(g: ir.Graph) -> ir.Graph:
-    ops = [dataclasses.replace(o, neuron=dataclasses.replace(o.neuron, kind=RATE[o.neuron.kind]))
+    ops = [dataclasses.replace(o, neuron=retyped(o.neuron, RATE[o.neuron.kind]))
            if isinstance(o, (ir.Ensemble, L.LayerNeuron)) and o.neuron.kind in RATE else o for o in g.ops]
     return g.replace_ops(ops)
 

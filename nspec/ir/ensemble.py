@@ -23,11 +23,12 @@ class Neuron:
     """A neuron kind (its definition: ``nspec.kinds.neurons.NEURONS[kind]``) and its parameter values.
 
     ``values`` holds the parameters given; the rest take the kind's defaults. Read a
-    parameter as an attribute (``neuron.tau_rc``) or all of them with :meth:`params`.
+    parameter as an attribute (``neuron.tau_rc``) or all of them with :meth:`params`
+    (a voltage floor given as None, no floor, reads as -inf).
     """
 
     kind: str  # a name in nspec.kinds.neurons.NEURONS
-    values: tuple[tuple[str, float], ...] = ()
+    values: tuple[tuple[str, float | None], ...] = ()
 
     @property
     def definition(self):

@@ -106,6 +106,10 @@ Int = Annotated[int, BeforeValidator(_integer), _schema("integer")]
 PosInt = Annotated[int, BeforeValidator(_integer), Field(gt=0), _schema("integer", exclusiveMinimum=0)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0), _schema("number", exclusiveMinimum=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0), _schema("number", minimum=0)]
+# a neuron's voltage floor: a finite number below the threshold 1, or null (no floor)
+Floor = Annotated[Optional[Annotated[float, BeforeValidator(_number), Field(lt=1)]],
+                  WithJsonSchema({"anyOf": [{"type": "number", "exclusiveMaximum": 1}, {"type": "null"},
+                                            {"type": "string", "description": "an expression over params"}]})]
 
 
 def _rectangular(rows: list[list[float]]) -> list[list[float]]:
@@ -220,7 +224,7 @@ def _single_key(options: tuple[str, ...], scalar_tag: str | None = None, list_ta
 
 def _neuron_model(kind) -> type[Base]:
     """The spec model of a neuron kind: ``type`` and its parameters with their defaults and bounds."""
-    bound = {"positive": Positive, "nonnegative": NonNegative}
+    bound = {"positive": Positive, "nonnegative": NonNegative, "floor": Floor}
     fields = {q.name: (bound[q.low], Field(q.default, description=q.doc)) for q in kind.parameters}
     name = "".join(w.capitalize() for w in kind.name.split("_")) + "Neuron"
     return create_model(name, __base__=Base, __doc__=kind.summary, type=(Literal[kind.name], ...), **fields)

@@ -19,6 +19,7 @@ import nspec
 from nspec import ir
 from nspec.diagnostics import NSpecError
 from nspec.ir import layers as L
+from nspec.kinds.neurons import retyped
 from nspec.targets.cpu.engine import Simulator as CpuSimulator
 
 torch = pytest.importorskip("torch")
@@ -38,7 +39,7 @@ def rate_graph(g: ir.Graph) -> ir.Graph:
     ops = []
     for o in g.ops:
         if isinstance(o, (ir.Ensemble, L.LayerNeuron)) and o.neuron.kind in RATE:
-            o = dataclasses.replace(o, neuron=dataclasses.replace(o.neuron, kind=RATE[o.neuron.kind]))
+            o = dataclasses.replace(o, neuron=retyped(o.neuron, RATE[o.neuron.kind]))
         ops.append(o)
     return g.replace_ops(ops)
 

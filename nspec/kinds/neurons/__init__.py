@@ -36,14 +36,19 @@ from .. import Registry
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter: its default, the bound it must respect (``> 0`` or ``>= 0``) and what it means."""
+    """One parameter: its default, the bound it must respect and what it means.
+
+    ``low``: "positive" (> 0), "nonnegative" (>= 0) or "floor" (a voltage floor: a finite number below the
+    threshold 1, or null for none, which :meth:`NeuronKind.params` gives as -inf)."""
 
     name: str
     default: float
-    low: str = "positive"  # "positive" (> 0) or "nonnegative" (>= 0)
+    low: str = "positive"
     doc: str = ""
 
     def ok(self, value: float) -> bool:
+        if self.low == "floor":
+            return value == -np.inf or bool(np.isfinite(value)) and value < 1
         return bool(np.isfinite(value)) and (value > 0 if self.low == "positive" else value >= 0)
 
 
@@ -71,12 +76,13 @@ class NeuronKind:
     default_intercepts: tuple[float, float] = (-1.0, 0.9)     # spec leaves it out
 
     def params(self, values: Mapping[str, float] | None = None) -> dict[str, float]:
-        """Every parameter's value: the defaults, overridden by ``values`` (unknown names: KeyError)."""
+        """Every parameter's value: the defaults, overridden by ``values`` (unknown names: KeyError); a floor
+        given as None (no floor) is -inf."""
         p = {q.name: q.default for q in self.parameters}
         for k, v in (values or {}).items():
             if k not in p:
                 raise KeyError(f"{self.name} neurons have no parameter '{k}'; theirs: {', '.join(p) or 'none'}")
-            p[k] = float(v)
+            p[k] = -np.inf if v is None else float(v)
         return p
 
     def initial_state(self, n: int, rng: np.random.Generator | None) -> dict[str, np.ndarray]:
@@ -104,6 +110,15 @@ def kind(name: str) -> NeuronKind:
     return NEURONS[name]
 
 
+def retyped(neuron, name: str):
+    """An IR neuron (``nspec.ir.Neuron``) as kind ``name``, keeping the parameter values that kind has (lif ->
+    lif_rate drops min_voltage; lif -> loihi_lif keeps all three)."""
+    import dataclasses
+
+    keep = {q.name for q in NEURONS[name].parameters}
+    return dataclasses.replace(neuron, kind=name, values=tuple((k, v) for k, v in neuron.values if k in keep))
+
+
 def _register_all() -> None:
     """Import every module of this package: each registers its kinds (a new kind is a new module)."""
     import importlib
@@ -116,4 +131,4 @@ def _register_all() -> None:
 
 _register_all()
 
-__all__ = ["NEURONS", "NeuronKind", "Param", "Problem", "check_rates_intercepts", "kind"]
+__all__ = ["NEURONS", "NeuronKind", "Param", "Problem", "check_rates_intercepts", "kind", "retyped"]

@@ -9,7 +9,8 @@ Step (lif), per step of length dt:
                r <- r - dt;  d = clip(dt - r, 0, dt)  (the part of the step out of refractory)
                v <- v + (J - v)(1 - exp(-d / tau_rc))
                spike where v > 1: output 1/dt, spike time t* = dt + tau_rc log1p(-(v - 1)/(J - 1)),
-               r <- tau_ref + t*, v <- 0;  elsewhere output 0 and v <- max(v, 0).
+               r <- tau_ref + t*, v <- 0;  elsewhere output 0 and v <- max(v, min_voltage)
+               (Nengo's LIF: a floor of 0 by default; min_voltage null: no floor).
 
 The helpers here (:func:`lif_period`, :func:`lif_gain_bias`, :func:`lif_step`,
 :func:`lif_check`) are shared by every kind of the LIF family (loihi_lif,
@@ -24,6 +25,7 @@ from . import NEURONS, NeuronKind, Param, Problem, check_rates_intercepts
 
 TAU_RC = Param("tau_rc", 0.02, "positive", "membrane time constant (s)")
 TAU_REF = Param("tau_ref", 0.002, "nonnegative", "absolute refractory period (s)")
+MIN_VOLTAGE = Param("min_voltage", 0.0, "floor", "lower bound on the voltage after each step (null: none)")
 
 # (1/max_rate - tau_ref) / tau_rc; exp(-30) = 1e-13 keeps three digits of a gain
 MAX_LIF_RATIO = 30.0
@@ -99,7 +101,7 @@ def lif_check(kind: str, p, m: np.ndarray | None, dt: float, low_default: float 
     return []
 
 
-def lif_step(J, state, tau_rc: float, tau_ref: float, dt: float) -> np.ndarray:
+def lif_step(J, state, tau_rc: float, tau_ref: float, dt: float, min_voltage: float = 0.0) -> np.ndarray:
     """One lif step (module doc) on ``state`` {"voltage", "refractory_time"}; returns the activities."""
     v, r = state["voltage"], state["refractory_time"]
     r -= dt
@@ -109,7 +111,7 @@ def lif_step(J, state, tau_rc: float, tau_ref: float, dt: float) -> np.ndarray:
     out = np.where(spiked, 1.0 / dt, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         t_spike = dt + tau_rc * np.log1p(-(v - 1.0) / (J - 1.0))
-    np.maximum(v, 0.0, out=v)
+    np.maximum(v, min_voltage, out=v)
     v[spiked] = 0.0
     r[spiked] = tau_ref + t_spike[spiked]
     return out
@@ -128,9 +130,9 @@ def _check(name):
 
 
 NEURONS.register(NeuronKind(
-    name="lif", summary="Leaky integrate-and-fire, spiking.", parameters=(TAU_RC, TAU_REF),
+    name="lif", summary="Leaky integrate-and-fire, spiking.", parameters=(TAU_RC, TAU_REF, MIN_VOLTAGE),
     state=("voltage", "refractory_time"), spiking=True, rates=_rates, gain_bias=_gain_bias("lif"),
-    intercepts=lif_intercepts, step=lambda J, s, p, dt: lif_step(J, s, p["tau_rc"], p["tau_ref"], dt),
+    intercepts=lif_intercepts, step=lambda J, s, p, dt: lif_step(J, s, p["tau_rc"], p["tau_ref"], dt, p["min_voltage"]),
     check=_check("lif"), rate_kind="lif_rate", hardware={"loihi": "loihi_lif"}, rates_in_place=True))
 
 NEURONS.register(NeuronKind(

@@ -7,8 +7,9 @@ loihi_lif       dv = round(-expm1(-dt/tau_rc) 4095), tau_rc' = -dt / log1p(-dv/4
                 r = 1 / (dt ceil(period/dt)): rates snap to 1/(dt k) for integer k >= 1.
                 Gain and bias: the LIF solve with tau_rc', tau_ref'.
                 Step: while the refractory counter c > 0: c <- c - 1, v <- 0, output 0;
-                else v <- v keep + J (1 - keep), keep = 1 - dv/4095; spike where v > 1:
-                output 1/dt, v <- 0, c <- round(tau_ref/dt).
+                else v <- max(v keep + J (1 - keep), min_voltage), keep = 1 - dv/4095; spike
+                where v > 1: output 1/dt, v <- 0, c <- round(tau_ref/dt). min_voltage is 0 by
+                default, the chip's floor (its compartments hold v >= vmin = 0); null: none.
 loihi_spiking_relu  r(J) = 1 / (dt ceil(1 / (J dt))) for J > 0, else 0. Gain and bias: the ReLU solve.
                 Step: v <- max(v + J dt, 0); spike where v >= 1: output 1/dt, v <- 0.
 """
@@ -18,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import NEURONS, NeuronKind
-from .lif import TAU_RC, TAU_REF, lif_check, lif_gain_bias, lif_intercepts, lif_period, lif_rates
+from .lif import MIN_VOLTAGE, TAU_RC, TAU_REF, lif_check, lif_gain_bias, lif_intercepts, lif_period, lif_rates
 from .relu import relu_gain_bias, relu_intercepts, relu_rates
 
 LOIHI_DECAY_SCALE = 4095  # decays are 12-bit: state *= (4096 - d) / 4096
@@ -74,7 +75,7 @@ def _lif_step(J, state, p, dt):
     v, c = state["voltage"], state["refractory_steps"]
     keep = 1.0 - loihi_decay(p["tau_rc"], dt) / LOIHI_DECAY_SCALE
     hold = c > 0
-    x = v * keep + J * (1.0 - keep)
+    x = np.maximum(v * keep + J * (1.0 - keep), p["min_voltage"])
     spiked = (x > 1.0) & ~hold
     c[:] = np.where(hold, c - 1.0, np.where(spiked, float(round(p["tau_ref"] / dt)), c))
     v[:] = np.where(hold | spiked, 0.0, x)
@@ -107,7 +108,7 @@ def _relu_check(p, m, dt):
 
 NEURONS.register(NeuronKind(
     name="loihi_lif", summary="Leaky integrate-and-fire as Loihi computes it (12-bit decays, whole-step refractory).",
-    parameters=(TAU_RC, TAU_REF), state=("voltage", "refractory_steps"), spiking=True, rates=_lif_rates,
+    parameters=(TAU_RC, TAU_REF, MIN_VOLTAGE), state=("voltage", "refractory_steps"), spiking=True, rates=_lif_rates,
     gain_bias=_lif_gain_bias, intercepts=lif_intercepts, step=_lif_step,
     check=lambda p, m, dt: lif_check("loihi_lif", p, m, dt, low_default=100.0),
     unsnapped=lambda J, p, dt: lif_rates(J, *loihi_lif_constants(p["tau_rc"], p["tau_ref"], dt)), **CHIP_TUNING))

@@ -15,7 +15,8 @@ computes is its definition in ``nspec.kinds.neurons``; the kernels compute the
 same (tested against the reference steps), arranged to vectorise:
 
 lif          the refractory clock r is kept as c = exp((r - dt)/tau_rc) (see the lif branch)
-loihi_lif    counter c: while c > 0: c -= 1, v = 0; else v <- v keep + J (1 - keep);
+lif          v <- max(v, min_voltage) where it did not fire
+loihi_lif    counter c: while c > 0: c -= 1, v = 0; else v <- max(v keep + J (1 - keep), min_voltage);
              spike if v > 1: output 1/dt, v <- 0, c <- round(tau_ref/dt)
 
 Every compiled function that calls another lives in this file: numba's disk
@@ -30,6 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ...kinds.neurons import NEURONS
 from .neurons import NEURON_KERNELS, lif_constants  # noqa: F401 - the table, re-exported beside its kernels
 
 # Reassociation lets numba vectorise the sums (no NaN/inf shortcuts are taken:
@@ -43,13 +45,13 @@ TINY = 1e-30
 
 
 # --------------------------------------------------------------------------- neurons
-N_CONST = 5  # constants per ensemble (seg_p columns)
+N_CONST = 6  # constants per ensemble (seg_p columns)
 LIF, LIF_RATE, RELU, SPIKING_RELU, LOIHI_LIF, LOIHI_SPIKING_RELU, ADAPTIVE_LIF, ADAPTIVE_LIF_RATE = range(8)
 
 
 def constants(kind: str, params: dict, dt: float) -> tuple[float, ...]:
-    """The kind's kernel constants, padded with zeros to N_CONST."""
-    c = tuple(float(x) for x in NEURON_KERNELS[kind].constants(params, dt))
+    """The kind's kernel constants, padded with zeros to N_CONST (parameters left out take their defaults)."""
+    c = tuple(float(x) for x in NEURON_KERNELS[kind].constants(NEURONS[kind].params(params), dt))
     return c + (0.0,) * (N_CONST - len(c))
 
 
@@ -66,10 +68,10 @@ def _adapt(out, a, inc, adaptation):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def step_neurons(kind, J, out, pos, v, s1, s2, p0, p1, p2, p3, p4, dt, spikes, n_spikes):
+def step_neurons(kind, J, out, pos, v, s1, s2, p0, p1, p2, p3, p4, p5, dt, spikes, n_spikes):
     """One step of len(J) neurons of one kind; activities go to ``out``.
 
-    v: voltages; s1, s2: the kind's extra state rows; p0..p4: its constants (see NEURON_KERNELS;
+    v: voltages; s1, s2: the kind's extra state rows; p0..p5: its constants (see NEURON_KERNELS;
     scalars, not an array: a small ensemble's step is dominated by what a call costs).
     A spiking neuron i that fires appends pos + i (its buffer position) to ``spikes``
     (count in n_spikes[0]), which needs a slot for every spiking neuron of the step and
@@ -98,12 +100,12 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p0, p1, p2, p3, p4, dt, spikes, n
             fire = x > 1.0
             out[i] = inv if fire else 0.0
             s1[i] = p2 * (Ji - x) / (Ji - 1.0) if fire else (c if c >= 1.0 else 0.0)
-            v[i] = 0.0 if fire | (x < 0.0) else x
+            v[i] = 0.0 if fire else (p3 if x < p3 else x)  # p3: the floor min_voltage
         for i in range(n):
             spikes[ns] = pos + i  # the list keeps a spare last slot
             ns += out[i] != 0.0
         if kind == ADAPTIVE_LIF:
-            _adapt(out, p3, p4, s2)
+            _adapt(out, p4, p5, s2)
     elif kind == LIF_RATE:
         _lif_rate(J, out, p0, p1)
     elif kind == RELU:
@@ -119,10 +121,11 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p0, p1, p2, p3, p4, dt, spikes, n
             spikes[ns] = pos + i
             ns += out[i] > 0.0
     elif kind == LOIHI_LIF:  # s1: refractory steps left
-        keep, steps = p0, p1
+        keep, steps, floor = p0, p1, p2
         for i in range(n):
             ref = s1[i] > 0.0
             x = v[i] * keep + J[i] * (1.0 - keep)
+            x = floor if x < floor else x
             fire = (x > 1.0) & (not ref)
             out[i] = inv if fire else 0.0
             s1[i] = s1[i] - 1.0 if ref else (steps if fire else s1[i])
@@ -192,7 +195,7 @@ def ensembles(kind, buf, seg_in, seg_dim, seg_row, seg_direct, seg_p, enc, bias,
             Js += buf[d0:d0 + n]
         step_neurons(kind, Js, buf[act_lo + r0:act_lo + r1], act_lo + r0, v[r0:r1], state[r0:r1],
                      state[tot + r0:tot + r1], seg_p[s, 0], seg_p[s, 1], seg_p[s, 2], seg_p[s, 3],
-                     seg_p[s, 4], dt, spikes, n_spikes)
+                     seg_p[s, 4], seg_p[s, 5], dt, spikes, n_spikes)
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
@@ -405,7 +408,7 @@ def neuron_layer(kind, buf, lo_in, lo_out, scale, J, v, state, p, dt, spikes, n_
         J[i] = scale * buf[lo_in + i]
     out = buf[lo_out:lo_out + n]
     n_spikes[0] = 0
-    step_neurons(kind, J, out, 0, v, state[:n], state[n:], p[0], p[1], p[2], p[3], p[4], dt, spikes,
+    step_neurons(kind, J, out, 0, v, state[:n], state[n:], p[0], p[1], p[2], p[3], p[4], p[5], dt, spikes,
                  n_spikes)
     total = 0.0
     inv = 1.0 / scale

@@ -36,11 +36,11 @@ def lif_constants(tau_rc: float, tau_ref: float, dt: float) -> tuple[float, floa
 
 
 def _lif(p, dt):
-    return lif_constants(p["tau_rc"], p["tau_ref"], dt)
+    return (*lif_constants(p["tau_rc"], p["tau_ref"], dt), p["min_voltage"])
 
 
 def _loihi_lif(p, dt):
-    return 1.0 - loihi_decay(p["tau_rc"], dt) / 4095.0, float(round(p["tau_ref"] / dt))
+    return 1.0 - loihi_decay(p["tau_rc"], dt) / 4095.0, float(round(p["tau_ref"] / dt)), p["min_voltage"]
 
 
 def _none(p, dt):
@@ -52,7 +52,7 @@ NEURON_KERNELS.register("lif", CpuNeuron("LIF", _lif, 1))
 NEURON_KERNELS.register("lif_rate", CpuNeuron("LIF_RATE", lambda p, dt: (p["tau_rc"], p["tau_ref"])))
 NEURON_KERNELS.register("relu", CpuNeuron("RELU", _none))
 NEURON_KERNELS.register("spiking_relu", CpuNeuron("SPIKING_RELU", _none))
-NEURON_KERNELS.register("loihi_lif", CpuNeuron("LOIHI_LIF", _loihi_lif, 1))
+NEURON_KERNELS.register("loihi_lif", CpuNeuron("LOIHI_LIF", _loihi_lif, 1))  # a floor of -inf: none
 NEURON_KERNELS.register("loihi_spiking_relu", CpuNeuron("LOIHI_SPIKING_RELU", _none))
 NEURON_KERNELS.register("adaptive_lif", CpuNeuron(
     "ADAPTIVE_LIF", lambda p, dt: (*_lif(p, dt), dt / p["tau_n"], p["inc_n"]), 2))

@@ -51,12 +51,11 @@ def chip_refusal(o) -> str | None:
     """Why a core cannot run layer op ``o`` (None: it can)."""
     from .passes.loihi_neurons import NEURON_KERNELS
 
-    if isinstance(o, L.LayerNeuron):
+    if isinstance(o, L.LayerNeuron):  # a kind with a chip mapping runs as it (pass loihi_neurons), as in ensembles
         kind = o.neuron.kind
-        if kind in NEURON_KERNELS and NEURON_KERNELS[kind].chip_kind == kind:
-            return None
-        return (f"its {kind} neurons: a chip layer runs loihi_spiking_relu or loihi_lif compartments (the stack "
-                "runs as written on the host)")
+        if kind not in NEURON_KERNELS:
+            return f"its {kind} neurons: " + (NEURON_KERNELS.refusal(kind) or "the chip has no compartment for them")
+        return NEURON_KERNELS[kind].refusal(o.neuron.params())
     if isinstance(o, (Conv2D, Dense, AvgPool2D, L.Reshape)):
         return None
     return f"the chip has no mapping of {type(o).__name__} layers in this version of nspec"

@@ -222,6 +222,8 @@ def assign(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int | None =
     for name, e in ens.items():
         if e.neuron.kind not in NEURON_KERNELS:
             move(name, f"its {e.neuron.kind} neurons: " + (NEURON_KERNELS.refusal(e.neuron.kind) or ""))
+        elif NEURON_KERNELS[e.neuron.kind].refusal(e.neuron.params()):
+            move(name, NEURON_KERNELS[e.neuron.kind].refusal(e.neuron.params()))
     for p in graph.of_type(Probe):
         owner = p.target.split(".")[0]
         if owner in ens and p.target.endswith(".in"):

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ...kinds import Table
+from ...kinds.neurons import NEURONS
 from ...nef import neurons as nef_neurons
 from ..cpu.neurons import lif_constants
 
@@ -68,7 +69,7 @@ def rate(kind: str, J: torch.Tensor, p: dict, dt: float = 0.001, surrogate: bool
 
 def params(kind: str, p: dict, dt: float) -> tuple[float, ...]:
     """The kind's step constants, as the cpu engine plans them (see nspec/targets/cpu/kernels.py)."""
-    return NEURON_KERNELS[kind].constants(p, dt)
+    return NEURON_KERNELS[kind].constants(NEURONS[kind].params(p), dt)
 
 
 def step(kind: str, J, v, s1, s2, c: tuple, dt: float):
@@ -112,15 +113,15 @@ def _relu_rate_curve(J, p, dt, surrogate):
 def _lif_step(J, v, clock, s2, c, dt):
     """The cpu kernel's lif step (nspec/targets/cpu/kernels.py), vectorised: ``clock`` holds
     exp((r - dt) / tau_rc) for the refractory time r (0 once it has run out), so a step needs no
-    exponential or logarithm; c = (1 - exp(-dt/tau_rc), exp(-dt/tau_rc), exp(tau_ref/tau_rc))."""
-    full, k, ref_clock = c
+    exponential or logarithm; c = (1 - exp(-dt/tau_rc), exp(-dt/tau_rc), exp(tau_ref/tau_rc), min_voltage)."""
+    full, k, ref_clock, floor = c
     clock = clock * k
     g = torch.where(clock <= k, full, torch.where(clock < 1.0, 1.0 - clock, 0.0))  # full, part of the step, none
     x = v + (J - v) * g
     spk = x > 1.0
     clock = torch.where(spk, ref_clock * (J - x) / (J - 1.0), torch.where(clock >= 1.0, clock, 0.0))
     out = spk.to(J.dtype) * (1.0 / dt)
-    x = torch.where(spk | (x < 0.0), 0.0, x)
+    x = torch.where(spk, 0.0, torch.where(x < floor, floor, x))
     return out, x, clock, s2
 
 
@@ -131,10 +132,11 @@ def _spiking_relu_step(J, v, s1, s2, c, dt):
 
 
 def _loihi_lif_step(J, v, ref, s2, c, dt):
-    keep, steps = c
+    keep, steps, floor = c
     zero = torch.zeros_like(J)
     hold = ref > 0.0
     x = v * keep + J * (1.0 - keep)
+    x = torch.where(x < floor, floor, x)
     spk = (x > 1.0) & ~hold
     out = torch.where(spk, torch.full_like(J, 1.0 / dt), zero)
     new_v = torch.where(hold | spk, zero, x)
@@ -151,7 +153,7 @@ def _loihi_relu_step(J, v, s1, s2, c, dt):
 
 NEURON_KERNELS: Table[TorchNeuron] = Table("neuron kind", "torch")
 NEURON_KERNELS.register("lif", TorchNeuron(
-    lambda p, dt: lif_constants(p["tau_rc"], p["tau_ref"], dt), _lif_step, _lif_rate_curve))
+    lambda p, dt: (*lif_constants(p["tau_rc"], p["tau_ref"], dt), p["min_voltage"]), _lif_step, _lif_rate_curve))
 NEURON_KERNELS.register("lif_rate", TorchNeuron(
     lambda p, dt: (p["tau_rc"], p["tau_ref"]),
     lambda J, v, s1, s2, c, dt: (_lif_rate(J, *c), v, s1, s2), _lif_rate_curve))
@@ -159,14 +161,15 @@ NEURON_KERNELS.register("relu", TorchNeuron(
     lambda p, dt: (), lambda J, v, s1, s2, c, dt: (torch.relu(J), v, s1, s2), _relu_rate_curve))
 NEURON_KERNELS.register("spiking_relu", TorchNeuron(lambda p, dt: (), _spiking_relu_step, _relu_rate_curve))
 NEURON_KERNELS.register("loihi_lif", TorchNeuron(
-    lambda p, dt: (1.0 - nef_neurons.loihi_decay(p["tau_rc"], dt) / 4095.0, float(round(p["tau_ref"] / dt))),
+    lambda p, dt: (1.0 - nef_neurons.loihi_decay(p["tau_rc"], dt) / 4095.0, float(round(p["tau_ref"] / dt)),
+                   p["min_voltage"]),
     _loihi_lif_step, _loihi_lif_rate_curve))
 NEURON_KERNELS.register("loihi_spiking_relu", TorchNeuron(lambda p, dt: (), _loihi_relu_step, _loihi_relu_rate_curve))
 
 
 def _adaptive_lif_step(J, v, ref, n, c, dt):
-    out, v, ref, _ = _lif_step(J - n, v, ref, None, c[:3], dt)
-    return out, v, ref, n + c[3] * (c[4] * out - n)
+    out, v, ref, _ = _lif_step(J - n, v, ref, None, c[:4], dt)
+    return out, v, ref, n + c[4] * (c[5] * out - n)
 
 
 def _adaptive_lif_rate_step(J, v, n, s2, c, dt):
@@ -175,7 +178,7 @@ def _adaptive_lif_rate_step(J, v, n, s2, c, dt):
 
 
 NEURON_KERNELS.register("adaptive_lif", TorchNeuron(
-    lambda p, dt: (*lif_constants(p["tau_rc"], p["tau_ref"], dt), dt / p["tau_n"], p["inc_n"]),
+    lambda p, dt: (*lif_constants(p["tau_rc"], p["tau_ref"], dt), p["min_voltage"], dt / p["tau_n"], p["inc_n"]),
     _adaptive_lif_step, _lif_rate_curve))
 NEURON_KERNELS.register("adaptive_lif_rate", TorchNeuron(
     lambda p, dt: (p["tau_rc"], p["tau_ref"], dt / p["tau_n"], p["inc_n"]), _adaptive_lif_rate_step, _lif_rate_curve))

@@ -134,8 +134,7 @@ class Builder:
             e: Ensemble = self.ops[name]
             tau = taus.get(name)
             du = fixed.synapse_du(tau, self.dt)
-            dv, ref, cs, vmin = NEURON_KERNELS[e.neuron.kind].config(e.neuron.params(), self.dt,
-                                                                      self.fmt["refractory_max"])
+            dv, ref, cs, vmin = NEURON_KERNELS[e.neuron.kind].config(e.neuron.params(), self.dt, self.fmt)
             J = np.asarray(e.gain) + np.asarray(e.bias)
             self.max_rate[name] = neurons.rates(e.neuron.kind, J, e.neuron.params(), self.dt)
             self._group(name, "ensemble", name, e.n_neurons, du=du, dv=dv, ref=ref, vmin=vmin, spiking=True,
@@ -155,8 +154,7 @@ class Builder:
             self.spike_inputs.append(chips.SpikeInput(name=pre, conn=first, dims=host.size, n=host.size, rate=0.0,
                                                       inv_radius=0.0, offset=-1, spikes=True))
             for seg, nrn in segs:
-                dv, ref, cs, vmin = NEURON_KERNELS[nrn.neuron.kind].config(nrn.neuron.params(), self.dt,
-                                                                          self.fmt["refractory_max"])
+                dv, ref, cs, vmin = NEURON_KERNELS[nrn.neuron.kind].config(nrn.neuron.params(), self.dt, self.fmt)
                 ratio = nrn.scale / s_pre
                 conv = chip_layers.single_conv(seg)
                 bias = np.zeros(nrn.size)
