@@ -141,6 +141,7 @@ CODES: dict[str, str] = {
     "NS440": "object placed on the host instead of the chip (info)",
     "NS441": "object the chip cannot run, with strict placement",
     "NS442": "on_host names no ensemble or layer of the spec",
+    "NS443": "nothing placed on the chip (warning; with strict placement, an error)",
     "NS450": "not a cost report",
     "NS460": "model file cannot be read",
     "NS461": "unsupported operation in an imported model",

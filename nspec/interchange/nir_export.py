@@ -32,6 +32,8 @@ Output nodes, so the rest still travels.
 
 from __future__ import annotations
 
+import math
+
 import io
 import re
 from pathlib import Path
@@ -223,7 +225,9 @@ class Exporter:
 
     @staticmethod
     def neuron_meta(neuron: ir.Neuron) -> dict:
-        return {"nspec_neuron": neuron.kind, **{f"nspec_{k}": float(v) for k, v in neuron.values}}
+        # a floor of None (none) is stored as -inf, which the import reads back as null
+        return {"nspec_neuron": neuron.kind, **{f"nspec_{k}": -math.inf if v is None else float(v)
+                                                for k, v in neuron.values}}
 
     def neuron(self, o, neuron: ir.Neuron, r: np.ndarray):
         nir, kind, n = self.nir, neuron.kind, r.shape
@@ -238,6 +242,9 @@ class Exporter:
             if p.get("tau_ref", 0) > 0:
                 self.warn("NS466", o, f"'{o.name}': NIR's LIF has no refractory period; tau_ref "
                                       f"{p['tau_ref']:g} s is kept only in the node's metadata (nspec_tau_ref)")
+            if p.get("min_voltage", -math.inf) != -math.inf:
+                self.warn("NS466", o, f"'{o.name}': NIR's LIF has no voltage floor; min_voltage "
+                                      f"{p['min_voltage']:g} is kept only in the node's metadata (nspec_min_voltage)")
             return nir.LIF(tau=np.full(n, p["tau_rc"]), r=r, v_leak=np.zeros(n), v_threshold=np.ones(n),
                            v_reset=np.zeros(n))
         self.cut(o, f"NIR has no {kind} neuron")

@@ -14,7 +14,7 @@ Scale           a uniform factor folded into the next layer's weight
 IF              the neuron of the layer before it: s = r / v_threshold, reset 0;
                 loihi_spiking_relu (reset to 0, as IF) unless nspec wrote the file
 LIF             lif with tau_rc = tau, s = r / v_threshold, v_leak 0, reset 0,
-                tau_ref 0 (NIR has none) unless nspec wrote the file
+                tau_ref 0 and min_voltage null (NIR has neither) unless nspec wrote the file
 ==============  ===================================================================
 
 A node nspec wrote carries ``nspec_neuron`` (and its parameters) in its metadata, which
@@ -278,7 +278,7 @@ def _neuron(node, name: str, path: str, warnings: list) -> tuple[dict, float]:
     s = r / vth
     if "nspec_neuron" in meta:
         neuron = {"type": str(meta["nspec_neuron"])}
-        neuron.update({k[len("nspec_"):]: float(v) for k, v in meta.items()
+        neuron.update({k[len("nspec_"):]: float(v) if math.isfinite(float(v)) else None for k, v in meta.items()
                        if k.startswith("nspec_") and k not in ("nspec_neuron", "nspec_stack", "nspec_layer",
                                                                "nspec_scale", "nspec_bias", "nspec_ensemble")})
         return neuron, float(meta.get("nspec_scale", s))
@@ -288,5 +288,5 @@ def _neuron(node, name: str, path: str, warnings: list) -> tuple[dict, float]:
         return {"type": "loihi_spiking_relu"}, s
     tau = _uniform(node.tau, "time constants", name, path)
     warnings.append(Diagnostic("NS466", f"LIF node '{name}' becomes lif neurons with tau_ref 0 (NIR has no "
-                               "refractory period), integrated exactly over each step", severity=Severity.WARNING))
-    return {"type": "lif", "tau_rc": tau, "tau_ref": 0.0}, s
+                               "refractory period) and no voltage floor, integrated exactly over each step", severity=Severity.WARNING))
+    return {"type": "lif", "tau_rc": tau, "tau_ref": 0.0, "min_voltage": None}, s  # NIR's LIF has no floor

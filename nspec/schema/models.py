@@ -622,6 +622,8 @@ class LoihiOptions(Base):
     emulator_seed: Int | None = None  # the emulator's rounding streams (default: the spec's seed)
     on_host: tuple[str, ...] = ()  # ensembles, layer stacks or layers ("vision.layer0") to run on the host
     strict: bool = False  # an object the chip cannot run is an error (NS441), not moved to the host
+    # a layer stack whose first layer is on the chip gets its input values as on/off spikes, clipped to +- this
+    layer_input_range: Positive = 1.0
 
 
 class RefOptions(Base):

@@ -54,6 +54,10 @@ connections:
   - {from: accel, to: drive_motor, function: "k_a * minimum(pi * norm(x), 1)", synapse: 0.1}
   # targets behind the rover put arctan2 near its jump at +-pi, where the motor saturates anyway
   - {from: steer, to: steer_motor, function: "arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]
+targets:
+  # as the paper's rover: the first 1x1 convolution ("pixels -> spikes") runs on the host, which sends its
+  # spikes to the rest of the vision stack on the chip (without this, the chip takes the pixels as on/off spikes)
+  loihi: {on_host: [vision.layer0]}
 probes:
   vision: {of: vision, synapse: 0.05}
   drive_cmd: {of: drive_motor}

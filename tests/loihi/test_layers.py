@@ -20,7 +20,8 @@ ROVER = ROOT / "specs" / "rover"
 
 
 def small_stack(tmp_path: Path, into: str = "xy", on_host: tuple = (), seed: int = 0, padding: str = "valid") -> Path:
-    """A host image (12x24x3) into: 1x1 conv (host), 4x4/2 conv, avg_pool 2, flatten, dense 24, linear dense 2."""
+    """A host image (12x24x3) into: 1x1 conv, 4x4/2 conv, avg_pool 2, flatten, dense 24, linear dense 2 (on
+    loihi all on the chip, unless ``on_host`` names a layer: ("vision.layer0",) is the paper's rover's placement)."""
     rng = np.random.default_rng(seed)
     flat = 2 * 5 * 6 if padding == "valid" else 3 * 6 * 6  # after the pool
     w = {"layer0.kernel": rng.uniform(0.3, 1.0, (1, 1, 3, 3)),
@@ -54,22 +55,41 @@ def small_stack(tmp_path: Path, into: str = "xy", on_host: tuple = (), seed: int
 
 
 def vision_spec(tmp_path: Path) -> Path:
-    """rover_full's vision stack alone, fed by a host input of the tiled camera frame (as tests/robots does)."""
+    """rover_full's vision stack alone, fed by a host input of the tiled camera frame (as tests/robots does), with
+    rover_full's placement (its first 1x1 convolution on the host, as the paper)."""
     full = yaml.safe_load((ROVER / "rover_full.yaml").read_text())
     stack = copy.deepcopy(full["layers"]["vision"])
     shutil.copy(ROVER / stack["weights"], tmp_path / "vision.npz")
     stack["weights"] = "vision.npz"
     spec = {"nspec": 1, "name": "rover_vision", "dt": full["dt"], "seed": full["seed"],
             "inputs": {"cams": {"host": [32, 128, 3]}}, "layers": {"vision": stack},
-            "outputs": {"xy": {"dimensions": 2}}, "connections": [{"from": "vision", "to": "xy", "synapse": None}]}
+            "outputs": {"xy": {"dimensions": 2}}, "connections": [{"from": "vision", "to": "xy", "synapse": None}],
+            "targets": full["targets"]}
     path = tmp_path / "vision.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return path
 
 
-def test_the_first_spiking_layer_stays_on_the_host_and_the_rest_goes_on_chip(tmp_path):
+def test_the_whole_stack_goes_on_chip_its_input_as_on_off_spikes(tmp_path):
+    """No host layer: the host sends the image's 864 values as 1,728 on/off spikes into the 1x1 convolution,
+    a shared-weight table over (12, 24, 2 x 3) with the kernel's + and - copies."""
     log = PassLog()
     art = nspec.compile(small_stack(tmp_path), "loihi", log=log)
+    chip = chips.get(art.graph)
+    assert not [d for d in log.warnings if d.code in ("NS440", "NS443")]
+    assert {o for o in chip.partition.layers} >= {"vision:layer0", "vision:layer0:neuron", "vision:layer1"}
+    assert [g.kind for g in chip.groups] == ["layer", "layer", "layer", "readout"]
+    assert chip.groups[0].tau == 0.005 and chip.groups[1].tau is None  # the on/off spikes are filtered
+    (inp,) = chip.inputs
+    assert not inp.spikes and inp.n == 2 * 12 * 24 * 3 and inp.inv_radius == 1.0
+    (c0,) = [t for t in chip.synapses if t.post == "vision:layer0:neuron"]
+    assert isinstance(c0, chips.ConvSynapseTable) and c0.in_shape == (12, 24, 6)
+    assert np.array_equal(c0.kernel[:, :, 0::2], -c0.kernel[:, :, 1::2])
+
+
+def test_the_first_spiking_layer_named_on_host_sends_its_spikes_to_the_rest_on_chip(tmp_path):
+    log = PassLog()
+    art = nspec.compile(small_stack(tmp_path, on_host=("vision.layer0",)), "loihi", log=log)
     chip = chips.get(art.graph)
     (d,) = [d for d in log.warnings if d.code == "NS440"]
     assert d.severity == Severity.NOTE and d.path == "layers.vision.stack[0]" and d.loc.line > 0
@@ -98,19 +118,30 @@ def test_on_host_naming_a_later_layer_moves_the_layers_before_it(tmp_path):
 
 
 def test_strict_refuses_the_automatic_host_layer_and_on_host_satisfies_it(tmp_path):
-    path = small_stack(tmp_path)
+    """A first dense layer reading 3,000 values would read 6,000 on/off inputs (a core has 4,096 axons): the host
+    runs it, an automatic move that strict refuses."""
+    spec = {"nspec": 1, "name": "wide_in", "dt": 0.001, "seed": 0, "inputs": {"x": {"host": 3000}},
+            "layers": {"v": {"input": "x", "weights": "w.npz", "neuron": {"type": "loihi_spiking_relu"},
+                             "bias": False, "stack": [{"type": "dense", "units": 20}, {"type": "dense", "units": 20},
+                                                      {"type": "dense", "units": 2, "neuron": None}]}},
+            "outputs": {"y": {"dimensions": 2}}, "connections": [{"from": "v", "to": "y", "synapse": None}]}
+    np.savez(tmp_path / "w.npz", **{"layer0.kernel": np.full((3000, 20), 0.01), "layer1.kernel": np.ones((20, 20)),
+                                    "layer2.kernel": np.ones((20, 2))})
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(spec))
     with pytest.raises(NSpecError) as e:
         nspec.compile(path, "loihi", options={"strict": True})
-    assert [d.code for d in e.value.diagnostics] == ["NS441"]
-    art = nspec.compile(path, "loihi", options={"strict": True, "on_host": ("vision.layer0",)})
-    assert chips.get(art.graph).partition.layers
+    assert [(d.code, d.path) for d in e.value.diagnostics] == [("NS441", "layers.v.stack[0]")]
+    assert "6,000 on/off spike inputs" in e.value.diagnostics[0].message
+    art = nspec.compile(path, "loihi", options={"strict": True, "on_host": ("v.layer0",)})
+    assert chips.get(art.graph).partition.layers == ("v:layer1", "v:layer1:neuron", "v:layer2")
 
 
 def test_the_stack_readout_folds_into_a_chip_ensembles_weights(tmp_path):
     art = nspec.compile(small_stack(tmp_path, into="ensemble"), "loihi")
     chip = chips.get(art.graph)
     # no decode compartments, no readout of the stack: only the probe of e reads out
-    assert [g.kind for g in chip.groups] == ["ensemble", "layer", "layer", "readout"]
+    assert [g.kind for g in chip.groups] == ["ensemble", "layer", "layer", "layer", "readout"]
     (t,) = [t for t in chip.synapses if t.post == "e"]
     assert t.pre == "vision:layer4:neuron" and t.w.shape == (200, 24)
 
@@ -122,10 +153,11 @@ def test_a_convolution_delivers_what_its_expanded_table_holds(tmp_path, padding)
     sim = art.simulator()
     chip = chips.get(art.graph)
     sim.sv[:] = np.random.default_rng(1).random(sim.sv.size) < 0.3
-    sv = sim.sv.copy()
+    sim.y[:] = np.random.default_rng(2).uniform(-1, 1, sim.y.size)  # the on/off generators' values
     K.inputs_and_deliver(sim.sv, sim.y, sim.gen_dim, sim.gen_sign, sim.gen_inv_r, sim.gen_inc, sim.gen_v,
                          sim.gen_offset, sim.colptr, sim.run_row, sim.run_w, sim.run_len, sim.wacc, sim.spike_list,
                          sim.acc)
+    sv = sim.sv.copy()  # the generators wrote their spikes of this step into it
     ref = np.zeros(sim.N, np.int64)
     for t in chip.synapses:
         r, k, m, e = coo(t)
@@ -135,10 +167,10 @@ def test_a_convolution_delivers_what_its_expanded_table_holds(tmp_path, padding)
 
 @pytest.mark.parametrize("into, padding", [("xy", "valid"), ("ensemble", "valid"), ("xy", "same")])
 def test_a_small_stack_on_chip_computes_what_it_computes_on_cpu(tmp_path, into, padding):
-    """Constant image, 1 s: the chip's stack output (probe v, 50 ms) and, into an ensemble, its decoded value
-    against the cpu's, averaged over 0.3-1 s. Measured: |difference| / output scale 0.024 (xy), 0.029 (ensemble),
-    0.021 (same padding)."""
-    path = small_stack(tmp_path, into=into, padding=padding)
+    """Constant image, 1 s, the first layer on the host (the rover's placement): the chip's stack output (probe
+    v, 50 ms) and, into an ensemble, its decoded value against the cpu's, averaged over 0.3-1 s. Measured:
+    |difference| / output scale 0.024 (xy), 0.029 (ensemble), 0.021 (same padding)."""
+    path = small_stack(tmp_path, into=into, padding=padding, on_host=("vision.layer0",))
     img = np.random.default_rng(3).uniform(0, 1, 12 * 24 * 3)
     out = {}
     for target in ("cpu", "loihi"):
@@ -222,7 +254,8 @@ def test_a_table_wider_than_a_cores_axons_keeps_the_stack_on_the_host(tmp_path):
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(spec))
     log = PassLog()
     art = nspec.compile(tmp_path / "s.yaml", "loihi", log=log)
-    assert [(d.code, d.path) for d in log.warnings] == [("NS440", "layers.v")]
+    # and with it nothing is left on the chip: NS443
+    assert [(d.code, d.path) for d in log.warnings] == [("NS440", "layers.v"), ("NS443", "targets.loihi")]
     assert not chips.get(art.graph).partition.layers
 
 
@@ -259,8 +292,11 @@ def test_the_predicted_cost_names_the_layer_stack_it_cannot_predict(tmp_path):
     chip = chips.get(art.graph)
     layer_n = sum(g.n for g in chip.groups if g.kind == "layer")
     cost = predicted_cost(art.graph)
-    assert cost["not_predicted"] == [f"layer stack vision ({layer_n:,} chip compartments and "
-                                     f"{12 * 24 * 3:,} host spike inputs)"]
+    assert cost["not_predicted"] == [f"layer stack vision ({layer_n:,} chip compartments)"]  # on/off: predicted
+    art = nspec.compile(small_stack(tmp_path, on_host=("vision.layer0",)), "loihi")
+    layer_n = sum(g.n for g in chips.get(art.graph).groups if g.kind == "layer")
+    assert predicted_cost(art.graph)["not_predicted"] == [f"layer stack vision ({layer_n:,} chip compartments and "
+                                                          f"{12 * 24 * 3:,} host spike inputs)"]
     assert "not included: the spikes of layer stack vision" in energy.text(cost)
     plain = nspec.compile(nspec.loads("nspec: 1\nname: e\ninputs: {u: {function: sin(t)}}\n"
                                       "ensembles: {a: {n_neurons: 50, dimensions: 1}}\n"

@@ -103,13 +103,19 @@ def test_the_projected_ensemble_fires_as_on_the_cpu():
     assert np.corrcoef(rates["cpu"], rates["loihi"])[0, 1] > 0.95  # the same neurons active (measured 0.98)
 
 
-def test_a_layer_stack_keeps_its_first_spiking_layer_on_the_host_with_a_note():
-    """The rest of the stack runs on the chip (tests/loihi/test_layers.py); naming the stack puts it all on the host."""
+def test_a_layer_stack_runs_on_the_chip_from_its_first_layer_and_naming_its_first_layer_keeps_it_on_the_host():
+    """The whole stack runs on the chip, the camera values sent as on/off spikes (tests/loihi/test_layers.py);
+    naming its first layer keeps that layer on the host with a note; naming the stack puts it all on the host."""
     log = PassLog()
     art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", log=log)
+    assert not [d for d in log.warnings if d.code == "NS440"]
+    assert "vision:layer0:neuron" in chips.get(art.graph).partition.layers
+    log = PassLog()
+    art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", log=log,
+                        options={"on_host": ("vision.layer0",)})
     (d,) = [d for d in log.warnings if d.code == "NS440"]
     assert d.severity == Severity.NOTE and d.path == "layers.vision.stack[0]"
-    assert chips.get(art.graph).partition.layers
+    assert chips.get(art.graph).partition.layers and "vision:layer0:neuron" not in chips.get(art.graph).partition.layers
     art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", options={"on_host": ("vision",)})
     (m,) = chips.get(art.graph).partition.moved
     assert m.forced and m.what == "layers" and not chips.get(art.graph).partition.layers

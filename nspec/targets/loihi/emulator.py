@@ -75,9 +75,17 @@ def host_graph(graph: Graph, chip: chips.Chip) -> tuple[Graph, dict]:
         new.append(dataclasses.replace(c, post=sink, post_size=out, post_index=None, synapse=None))
         signals[f"{sink}.in"] = out
         io["tochip"].append((sink, out))
+    sent = set(chip.partition.host_to_chip) | projected  # the inputs of host -> chip connections
     for i in chip.inputs:
         if i.spikes:  # a host layer's neurons: read from the host's buffer, nonzero where they spiked
             io["spikes"].append((i.conn, i.offset, i.n))
+        elif i.conn not in sent:  # a chip stack's input values (signal i.conn), sent as on/off spikes
+            sink = f"{i.conn}:tochip"
+            new.append(Sink(name=sink, size=i.dims, sink="output"))
+            new.append(Connection(name=f"{sink}:send", pre=i.conn, pre_size=i.dims, post=sink, post_size=i.dims,
+                                  mid_size=i.dims, synapse=None))
+            signals[f"{sink}.in"] = i.dims
+            io["tochip"].append((sink, i.dims))
     for r in chip.readouts:
         if r.conn not in ops or not isinstance(ops[r.conn], Connection):  # a chip stack's output, as the host reads it
             last = next(o for o in graph.ops if getattr(o, "output", None) == r.conn)

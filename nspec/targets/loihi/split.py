@@ -45,8 +45,7 @@ from .layers import MAX_EXPANDED, chip_refusal, expanded_size, fan_in, segments,
 from .passes.loihi_neurons import NEURON_KERNELS
 from .synapses import SYNAPSE_KERNELS
 
-FIRST_SPIKES = ("it turns the stack's input (host values) into spikes, and the chip takes a host layer's spikes as "
-                "its input (pixels to spikes on the host, as the paper's rover)")
+FIRST_SPIKES = "it turns the stack's input (host values) into spikes, and the chip takes that layer's spikes"
 
 
 def _ms(tau) -> str:
@@ -118,6 +117,7 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
             readers.setdefault(s, []).append(o)
     chip_ops: list[str] = []
     moved: list[OnHost] = []
+    writers = {s: o for o in graph.ops for s in o.writes}
     for stack, layer_ops in stacks(graph).items():
         path = _stack_path(stack, layer_ops)
 
@@ -147,14 +147,17 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
                    if r}
         spiking = [i for i in sorted(by_layer) if any(isinstance(o, LayerNeuron) and o.neuron.spiking
                                                       for o in by_layer[i])]
-        last = max(forced | set(refused) | set(spiking[:1]), default=-1)
-        boundary = next((i for i in spiking if i >= last), None)
+        first_why = None if forced or refused else _first_layer_refusal(layer_ops, writers, max_fan_in)
+        if first_why and spiking:
+            refused[spiking[0]] = first_why
+        last = max(forced | set(refused), default=-1)
+        boundary = -2 if last < 0 else next((i for i in spiking if i >= last), None)  # -2: the chip takes all
         chip_list = [o for o in layer_ops if boundary is not None and o.layer > boundary]
         segs, readout = segments(chip_list)
         if not segs:
-            why = refused.get(last) or ("named in targets: loihi: on_host" if last in forced else FIRST_SPIKES)
-            whole(f"no spiking layer is left for the chip after {stack}.layer{last} ({why})", not refused and
-                  last in forced)
+            why = refused.get(last) or ("named in targets: loihi: on_host" if last in forced else "")
+            whole(f"no spiking layer is left for the chip after {stack}.layer{last} ({why})" if last >= 0 else
+                  "it has no spiking layer for the chip", not refused and last in forced)
             continue
         big = next((seg for seg in [s for s, _ in segs] + [readout] if seg and single_conv(seg) is None
                     and expanded_size(seg) > MAX_EXPANDED), None)
@@ -181,8 +184,6 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
                 reason = "named in targets: loihi: on_host"
             elif i in refused:
                 reason = refused[i]
-            elif i == spiking[0] and i >= last:
-                reason = FIRST_SPIKES
             elif i < last:
                 reason = (f"{stack}.layer{last} after it runs on the host; the chip runs the layers after the last "
                           "host layer")
@@ -191,6 +192,23 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
             o = by_layer[i][0]
             moved.append(OnHost(name=name, path=(o.path or name), what="layer", reason=reason, forced=i in forced))
     return chip_ops, moved
+
+
+def _first_layer_refusal(layer_ops: list[LayerOp], writers: dict, max_fan_in: int | None) -> str | None:
+    """Why the chip cannot take a stack's input itself (the host then runs its first spiking layer and sends
+    that layer's spikes), or None: the host sends the input's values as on/off spikes (:func:`onoff_input`)."""
+    first = layer_ops[0]
+    src = writers.get(first.input)
+    if isinstance(src, LayerOp):
+        return (f"its input is the output of layer stack '{src.stack}', which reaches the chip only as the spikes "
+                "of a host layer")
+    seg, _ = segments(layer_ops)
+    ops = seg[0][0] if seg else []
+    if ops and single_conv(ops) is None and max_fan_in and 2 * fan_in(ops) > max_fan_in:
+        n = fan_in(ops)
+        return (f"{FIRST_SPIKES}: its table would read the stack's {n:,} input values as {2 * n:,} on/off spike "
+                f"inputs, over the {max_fan_in:,} input axons of a core")
+    return None
 
 
 def chip_stacks(graph: Graph, layers: tuple[str, ...] | list[str]) -> set[str]:

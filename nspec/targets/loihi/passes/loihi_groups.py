@@ -55,6 +55,10 @@ from .loihi_neurons import NEURON_KERNELS
 # the chip filter of a projected input's on/off spikes (the host filtered the connections before projecting;
 # unfiltered, the spikes drive the arm's 1000 neurons to ~9x their rates)
 PROJECTED_SYNAPSE = 0.005
+# the chip filter of the on/off spikes that carry a stack's input values into its first layer (on the cpu the
+# layer sees its input unfiltered): unfiltered, each step's input is one of -r, 0, +r a value, and the mean
+# outputs of layers_lif.yaml as loihi_lif are 6-25% off the cpu's (3 ms: 3%, 5 ms: 0.4%, at one input)
+ONOFF_LAYER_SYNAPSE = 0.005
 DECODE_RATE = 0.75  # decode neurons fire at most DECODE_RATE / dt: the best of 0.3-1.0 on the channel,
 # and within 8% of the best on three other models (tests/loihi/test_decode_rate.py)
 
@@ -87,6 +91,12 @@ def _encoders(post: Ensemble, c: Connection) -> np.ndarray:
     return E if c.post_index is None else E[:, list(c.post_index)]
 
 
+def _onoff(W: np.ndarray, axis: int) -> np.ndarray:
+    """W with each column (entry along ``axis``) i replaced by the pair +W_i (on), -W_i (off)."""
+    return np.repeat(W, 2, axis=axis) * np.resize([1.0, -1.0], W.shape[axis] * 2).reshape(
+        [-1 if a == axis else 1 for a in range(W.ndim)])
+
+
 class Builder:
     """Collects groups, inputs, float tables and readouts in chip order."""
 
@@ -106,6 +116,8 @@ class Builder:
         self.pes = {o.connection: o for o in graph.of_type(PES)}
         self.graph = graph
         self.spike_inputs: list[chips.SpikeInput] = []
+        self.stack_inputs: list[chips.SpikeInput] = []  # on/off inputs of stacks whose first layer is on chip
+        self.rho = min(float(self.prof["io"]["input_rate"]), 0.5 / self.dt)
         self.stack_out: dict[str, tuple[str, np.ndarray, np.ndarray | None]] = {}  # stack -> (group, M per Hz, c)
         self.extra_bias: dict[str, np.ndarray] = {}  # ensemble -> current from folded readout biases
 
@@ -149,21 +161,32 @@ class Builder:
         for stack, chip_ops in by_stack.items():
             segs, readout = chip_layers.segments(chip_ops)
             first = segs[0][0][0].input if segs[0][0] else segs[0][1].input
-            host: LayerNeuron = writer[first]  # the host's last layer: its spikes are the chip's input
-            pre, pre_kind, s_pre = f"in:{first}", "input", host.scale
-            self.spike_inputs.append(chips.SpikeInput(name=pre, conn=first, dims=host.size, n=host.size, rate=0.0,
-                                                      inv_radius=0.0, offset=-1, spikes=True))
-            for seg, nrn in segs:
+            pre, pre_kind = f"in:{first}", "input"
+            host: LayerNeuron | None = writer.get(first)  # the host's last layer: its spikes are the chip's input
+            if host is not None:
+                s_pre = host.scale
+                self.spike_inputs.append(chips.SpikeInput(name=pre, conn=first, dims=host.size, n=host.size,
+                                                          rate=0.0, inv_radius=0.0, offset=-1, spikes=True))
+            else:  # the stack's input values as on/off spikes: x = r (a_on - a_off) / (2 rho), "s_pre" = 2 rho / r
+                r = float(self.opts.layer_input_range)
+                s_pre = 2.0 * self.rho / r
+                d = int(self.graph.signal_sizes()[first])
+                self.stack_inputs.append(chips.SpikeInput(name=pre, conn=first, dims=d, n=2 * d, rate=self.rho,
+                                                          inv_radius=1.0 / r, offset=-1))
+            for k, (seg, nrn) in enumerate(segs):
                 dv, ref, cs, vmin = NEURON_KERNELS[nrn.neuron.kind].config(nrn.neuron.params(), self.dt, self.fmt)
                 ratio = nrn.scale / s_pre
+                onoff = k == 0 and host is None  # columns (value i, on/off): +-M[:, i]
                 conv = chip_layers.single_conv(seg)
                 bias = np.zeros(nrn.size)
                 if conv is not None:
                     if conv.bias is not None:
                         bias = nrn.scale * np.tile(np.asarray(conv.bias, float), nrn.size // conv.out_shape[2])
+                    kern, (H, W_, C) = ratio * np.asarray(conv.kernel, float), conv.in_shape
                     self.tables.append(chips.FloatConvTable(
                         name=f"{conv.name}:conv", conn=conv.name, pre=pre, pre_kind=pre_kind, post=nrn.name,
-                        kernel=chips.frozen(ratio * np.asarray(conv.kernel, float)), in_shape=tuple(conv.in_shape),
+                        kernel=chips.frozen(_onoff(kern, axis=2) if onoff else kern),
+                        in_shape=(H, W_, 2 * C) if onoff else tuple(conv.in_shape),
                         out_shape=tuple(conv.out_shape), strides=tuple(conv.strides), pads=tuple(conv.pads)))
                 else:
                     M, c = chip_layers.compose(seg)
@@ -171,9 +194,11 @@ class Builder:
                         bias = nrn.scale * c
                     self.tables.append(chips.FloatTable(name=f"{seg[0].name}:table", conn=seg[0].name, pre=pre,
                                                         pre_kind=pre_kind, post=nrn.name,
-                                                        W=chips.frozen(ratio * M, float)))
-                self._group(nrn.name, "layer", nrn.name, nrn.size, du=fixed.NO_FILTER_DU, dv=dv, ref=ref, vmin=vmin,
-                            spiking=True, cs=cs, bias=bias)
+                                                        W=chips.frozen(_onoff(ratio * M, axis=1) if onoff
+                                                                       else ratio * M, float)))
+                tau = ONOFF_LAYER_SYNAPSE if onoff else None  # on/off spikes filtered: module docstring
+                self._group(nrn.name, "layer", nrn.name, nrn.size, du=fixed.synapse_du(tau, self.dt), dv=dv, ref=ref,
+                            vmin=vmin, spiking=True, cs=cs, bias=bias, tau=tau)
                 pre, pre_kind, s_pre = nrn.name, "group", nrn.scale
             if readout:
                 M, c = chip_layers.compose(readout)
@@ -198,7 +223,7 @@ class Builder:
                                                offset=None if c is None else chips.frozen(c, float)))
 
     def host_inputs(self) -> None:
-        rho = min(float(self.prof["io"]["input_rate"]), 0.5 / self.dt)
+        rho = self.rho
         done = set()
         for name in self.split.host_to_chip:
             c: Connection = self.ops[name]
@@ -343,7 +368,7 @@ class Builder:
                        if g.name in self.extra_bias else g for g in self.groups]
         src = sum(g.n for g in self.groups)
         inputs = []
-        for i in self.inputs + self.spike_inputs:  # on/off generators first, then host spikes
+        for i in self.inputs + self.stack_inputs + self.spike_inputs:  # on/off generators first, then host spikes
             inputs.append(dataclasses.replace(i, offset=src))
             src += i.n
         return dataclasses.replace(chip, groups=tuple(self.groups), inputs=tuple(inputs), tables=tuple(self.tables),

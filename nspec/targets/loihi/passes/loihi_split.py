@@ -8,7 +8,8 @@ of :mod:`..split`: every ensemble the chip can run on the chip unless
 and runs on the host is an info diagnostic NS440 in ``ctx.notes`` (at its spec
 line, with the reason); with ``ctx.options.strict`` an automatic move is an
 error, NS441. A name in ``on_host`` that is no ensemble, layer stack or layer
-(``stack.layerI``) of the spec is NS442. Runs before the capability pass, which
+(``stack.layerI``) of the spec is NS442. A partition with nothing on the chip is a warning NS443 (an error
+with ``strict``). Runs before the capability pass, which
 checks what the host runs against the host's tables (``Capabilities.placement``).
 """
 
@@ -59,10 +60,30 @@ def run(graph: Graph, ctx) -> Graph:
         else:
             ctx.notes.append(Diagnostic("NS440", f"{m.path}: {_what(m)} runs on the host: {m.reason}", where, m.path,
                                         severity=Severity.NOTE))
+    _nothing_on_chip(graph, split, ctx, out)
     if out.diagnostics:
         raise NSpecError(out.diagnostics, ctx.source)
     return chips.put(graph, chips.Chip(dt=graph.dt, passes=(), profile=prof.name,
                                        profile_data=chips.profile_json(prof), partition=split), "loihi_split")
+
+
+def _nothing_on_chip(graph: Graph, split: chips.Partition, ctx, out: Collector) -> None:
+    """NS443 when the partition leaves the chip empty: a warning, an error with strict (unless NS441s already
+    refuse the compile)."""
+    if split.chip or split.layers or out.has_errors:
+        return
+    moved = [m.name for m in split.moved if m.what != "projection"]
+    msg = ("nothing of the spec runs on the chip: " + (f"{', '.join(moved[:4])}{' and others' if len(moved) > 4 else ''}"
+                                                        " run on the host (the NS440 notes say why)" if moved else
+                                                        "it has no ensemble or layer stack the chip could run"))
+    where = ctx.locate(("targets", "loihi")) if ctx.locate else None
+    notes = ["the loihi target then runs the whole spec on its host (the cpu engine); compile for cpu, or change "
+             "what the notes name so the chip can run it"]
+    if ctx.options.strict:
+        out.add("NS443", msg, where, "targets.loihi", notes)
+    else:
+        ctx.notes.append(Diagnostic("NS443", msg, where, "targets.loihi", severity=Severity.WARNING,
+                                    notes=tuple(notes)))
 
 
 def _what(m: chips.OnHost) -> str:
