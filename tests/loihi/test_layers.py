@@ -302,3 +302,53 @@ def test_the_predicted_cost_names_the_layer_stack_it_cannot_predict(tmp_path):
                                       "ensembles: {a: {n_neurons: 50, dimensions: 1}}\n"
                                       "connections: [{from: u, to: a}]\n", path="e.yaml"), "loihi")
     assert "not_predicted" not in predicted_cost(plain.graph)
+
+
+LAYERS_LIF = ROOT / "specs" / "examples" / "layers_lif.yaml"
+MIXED = np.random.default_rng(0).uniform(-1, 1, (12, 6))  # constant mixed-sign host inputs, within layer_input_range
+
+
+def lif_stack(kind: str, extra: str = ""):
+    """specs/examples/layers_lif.yaml (dense 20, dense 10, linear 3, fed by 6 host values) with neuron ``kind``."""
+    return nspec.loads(LAYERS_LIF.read_text().replace("type: lif,", f"type: {kind},") + extra, path=str(LAYERS_LIF))
+
+
+@pytest.mark.parametrize("kind, bound", [("loihi_lif", 0.05), ("lif", 0.06)])
+def test_a_dense_lif_stack_runs_on_chip_cores_with_the_cpus_mean_outputs(kind, bound):
+    """Every layer on the chip (lif maps to loihi_lif there, as in ensembles; the host sends the 6 inputs as 12
+    on/off spike inputs): mean outputs over 0.2-1 s for 12 constant inputs, each within ``bound`` of the outputs'
+    scale (the largest |output| on cpu). Measured (max over the inputs): loihi_lif 0.019, where before the
+    chip's floor v >= 0 held on every target (and with the first layer on the host) one input was 0.175 off;
+    lif 0.040 (the chip's rates snap to 1000/k Hz). With inputs in [-1.5, 1.5] (layer_input_range 1.5) the
+    noise of the on/off inputs moves loihi_lif's worst input to 0.067."""
+    log = PassLog()
+    arts = {t: nspec.compile(lif_stack(kind), t, log=log if t == "loihi" else None) for t in ("cpu", "loihi")}
+    chip = chips.get(arts["loihi"].graph)
+    assert chip.placement.n_cores >= 1 and [g.kind for g in chip.groups] == ["layer", "layer", "readout"]
+    assert {g.source: g.n for g in chip.groups if g.kind == "layer"} == {"net:layer0:neuron": 20,
+                                                                         "net:layer1:neuron": 10}
+    assert {o.neuron.kind for o in arts["loihi"].graph.ops if o.name in chip.partition.layers
+            and hasattr(o, "neuron")} == {"loihi_lif"}
+    assert not [d for d in log.warnings if d.code in ("NS440", "NS443")]
+    out = {t: np.array([a.simulator().run(1.0, inputs={"u": u})["net"][200:].mean(axis=0) for u in MIXED])
+           for t, a in arts.items()}
+    scale = np.abs(out["cpu"]).max()
+    assert scale > 10
+    err = np.abs(out["loihi"] - out["cpu"]).max(axis=1) / scale
+    assert err.max() < bound, err
+
+
+def test_a_compile_with_nothing_on_the_chip_warns_and_strict_refuses_it(tmp_path):
+    """lif_rate neurons have no compartment: the stack runs on the host (NS440) and the chip is empty (NS443, a
+    warning); strict refuses the automatic move (NS441); a stack named in on_host under strict: NS443, an error."""
+    log = PassLog()
+    art = nspec.compile(lif_stack("lif_rate"), "loihi", log=log)
+    assert [(d.code, d.severity) for d in log.warnings] == [("NS440", Severity.NOTE), ("NS443", Severity.WARNING)]
+    assert chips.get(art.graph).placement.n_cores == 0 and chips.get(art.graph).groups == ()
+    with pytest.raises(NSpecError) as e:
+        nspec.compile(lif_stack("lif_rate"), "loihi", options={"strict": True})
+    assert e.value.codes == ["NS441"]
+    with pytest.raises(NSpecError) as e:
+        nspec.compile(lif_stack("lif", "targets: {loihi: {on_host: [net], strict: true}}\n"), "loihi")
+    assert e.value.codes == ["NS443"] and e.value.diagnostics[0].path == "targets.loihi"
+    assert e.value.diagnostics[0].loc is not None  # the spec's targets.loihi line
