@@ -107,9 +107,7 @@ PosInt = Annotated[int, BeforeValidator(_integer), Field(gt=0), _schema("integer
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0), _schema("number", exclusiveMinimum=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0), _schema("number", minimum=0)]
 # a neuron's voltage floor: a finite number below the threshold 1, or null (no floor)
-Floor = Annotated[Optional[Annotated[float, BeforeValidator(_number), Field(lt=1)]],
-                  WithJsonSchema({"anyOf": [{"type": "number", "exclusiveMaximum": 1}, {"type": "null"},
-                                            {"type": "string", "description": "an expression over params"}]})]
+Floor = Optional[Annotated[float, BeforeValidator(_number), Field(lt=1), _schema("number", exclusiveMaximum=1)]]
 
 
 def _rectangular(rows: list[list[float]]) -> list[list[float]]:

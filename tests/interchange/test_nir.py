@@ -134,14 +134,17 @@ def test_export_refuses_to_replace_a_file_it_did_not_write(tmp_path):
 
 
 def test_an_imported_graph_runs_on_cpu_torch_and_loihi(tmp_path):
-    """The layer example through NIR and back runs on every target: torch (float64) gives cpu's spikes;
-    loihi runs the stack's layers on its host side today (the chip takes layer stacks with issue #15)."""
+    """The layer example through NIR and back runs on every target: torch (float64) gives cpu's spikes; loihi,
+    the stack named on the host, too (its host side is the cpu engine); by default the chip runs the stack
+    (spiking_relu as loihi_spiking_relu: tests/loihi/test_layers.py holds it to the cpu)."""
     pytest.importorskip("torch")
     assert main(["export", str(EXAMPLES / "layers.yaml"), "-o", str(tmp_path / "m.nir")]) == 0
     assert main(["import", str(tmp_path / "m.nir"), "-o", str(tmp_path / "back.yaml")]) == 0
     frame = np.random.default_rng(2).uniform(0, 1, (8, 8, 3))
+    on_chip = nspec.compile(str(tmp_path / "back.yaml"), "loihi").graph.meta_dict()["loihi.chip"]
+    assert "net:layer0:neuron" in on_chip.partition.layers
     outs = {}
-    for target, options in (("cpu", None), ("torch", {"dtype": "float64"}), ("loihi", None)):
+    for target, options in (("cpu", None), ("torch", {"dtype": "float64"}), ("loihi", {"on_host": ("net",)})):
         sim = nspec.compile(str(tmp_path / "back.yaml"), target, options=options).simulator()
         for _ in range(30):
             sim.step({"x": frame})

@@ -169,6 +169,7 @@ def test_snntorch_to_nspec(tmp_path, seed):
     assert main(["import", str(tmp_path / "snn.nir"), "-o", str(tmp_path / "snn.yaml"), "--dt", str(DT)]) == 0
     stack = nspec.load(tmp_path / "snn.yaml").spec.layers["net"]
     assert stack.neuron.type == "lif" and stack.scale_firing_rates == pytest.approx(100, rel=1e-5)
+    assert stack.neuron.min_voltage is None  # NIR's LIF has no voltage floor
     x = np.random.default_rng(seed).uniform(0, 2, 6)
     ours = run_nspec(str(tmp_path / "snn.yaml"), x, "x")
     theirs = run_snntorch(net, x)
