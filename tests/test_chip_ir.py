@@ -166,3 +166,39 @@ def test_a_tampered_chip_in_an_artifact_is_ns302(built, tmp_path, type_name, key
     with pytest.raises(NSpecError) as e:
         open_artifact(tmp_path / "a").simulator()
     assert e.value.codes == ["NS302"]
+
+
+def _reachable(hint, seen: set) -> None:
+    """Every chip IR class a value under ``hint`` may be decoded as (the serializer decodes by hint)."""
+    import dataclasses
+    import typing
+
+    if dataclasses.is_dataclass(hint) and hint not in seen:
+        seen.add(hint)
+        for h in typing.get_type_hints(hint).values():
+            _reachable(h, seen)
+    for a in typing.get_args(hint):
+        _reachable(a, seen)
+
+
+def test_every_chip_object_is_one_the_chip_may_hold_and_decode():
+    """A class the passes put in the chip but its fields' hints leave out fails to reopen (as ConvSynapseTable
+    and FloatConvTable once did: NS302 for every artifact with a convolution on the chip)."""
+    seen: set = set()
+    _reachable(chips.Chip, seen)
+    assert set(chips.TYPES) <= seen, {t.__name__ for t in set(chips.TYPES) - seen}
+
+
+def test_a_convolution_on_the_chip_round_trips_through_an_artifact(tmp_path):
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "loihi"))
+    from test_layers import small_stack
+
+    art = compile_spec(small_stack(tmp_path), "loihi")
+    chip = chips.get(art.graph)
+    assert {type(t).__name__ for t in chip.synapses} == {"SynapseTable", "ConvSynapseTable"}
+    art.save(tmp_path / "a")
+    back = nspec.open(tmp_path / "a")
+    assert format_graph(back.graph) == format_graph(art.graph)
+    img = {"img": np.random.default_rng(0).uniform(0, 1, 12 * 24 * 3)}
+    a, b = art.simulator().run(0.05, inputs=img), back.simulator().run(0.05, inputs=img)
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a) and np.abs(a["v"]).max() > 0
