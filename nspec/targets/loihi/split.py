@@ -18,13 +18,16 @@ error, NS441). The chip cannot run, so these go to the host:
   computes it (filters, sums, projects) and sends the projected vector to the
   ensemble, which stays on the chip; otherwise the ensemble goes to the host;
 - layers of a stack (:mod:`.layers`): the chip runs a stack's layers after
-  its last host layer. On the host: the first spiking layer and those before
-  it (they turn the stack's input, host values, into spikes: the chip's input
-  is the spikes of a host layer, like the paper's rover with its first 1x1
-  convolution off the chip), layers named in ``on_host`` and those before
-  them, layers of a kind the chip lacks (conv1d, neurons other than
-  loihi_spiking_relu and loihi_lif) and those before them, up to the next
-  spiking layer. The whole stack runs on the host when it is named, when no
+  its last host layer, from its first layer where none is on the host (the
+  host then sends the stack's input values as on/off spikes); lif and
+  spiking_relu layers run as loihi_lif and loihi_spiking_relu (pass
+  loihi_neurons). On the host: layers named in ``on_host`` and those before
+  them (``vision.layer0``: the paper's rover with its first 1x1 convolution
+  off the chip, whose spikes are then the chip's input), layers of a kind the
+  chip lacks (conv1d, rate neurons, a voltage floor other than 0 or none) and
+  those before them, up to the next spiking layer; the first spiking layer
+  where the first table would read more on/off inputs than a core's axons or
+  the stack's input is another stack's output. The whole stack runs on the host when it is named, when no
   spiking layer is left for the chip, when a segment between two layers is too
   large to expand, or when its output feeds anything but connections and
   probes, a learned connection, neuron currents or a function.

@@ -14,7 +14,10 @@ profile and partition (pass ``loihi_split``). Ensures: the chip's ``groups``
   neuron constants, no input filter: a layer computes from this step's input),
   fed by the table of the linear ops before it (a shared-weight convolution, or
   their composed matrix) from the layer before or from the spikes of the host
-  layer before the chip's part (an input of n spike sources); the stack's
+  layer before the chip's part (an input of n spike sources), or, where the chip
+  runs the stack from its first layer, from 2 n on/off generators of the stack's
+  n input values (rate rho (1 +- x / r), r = layer_input_range; the table's
+  columns +-W r / (2 rho); the first layer filters them with ONOFF_LAYER_SYNAPSE); the stack's
   linear readout folded into each connection to a chip ensemble (full weights,
   or a relay's decode neurons), and, where the host reads the stack's output, a
   readout group of its d values (no filter; the readout's bias added on the host);
@@ -57,7 +60,7 @@ from .loihi_neurons import NEURON_KERNELS
 PROJECTED_SYNAPSE = 0.005
 # the chip filter of the on/off spikes that carry a stack's input values into its first layer (on the cpu the
 # layer sees its input unfiltered): unfiltered, each step's input is one of -r, 0, +r a value, and the mean
-# outputs of layers_lif.yaml as loihi_lif are 6-25% off the cpu's (3 ms: 3%, 5 ms: 0.4%, at one input)
+# outputs of layers_lif.yaml as loihi_lif were 25% off the cpu's at one input (3 ms: 3%, 5 ms: 0.4%)
 ONOFF_LAYER_SYNAPSE = 0.005
 DECODE_RATE = 0.75  # decode neurons fire at most DECODE_RATE / dt: the best of 0.3-1.0 on the channel,
 # and within 8% of the best on three other models (tests/loihi/test_decode_rate.py)
