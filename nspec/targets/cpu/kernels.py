@@ -97,10 +97,11 @@ def step_neurons(kind, J, out, pos, v, s1, s2, p0, p1, p2, p3, p4, p5, dt, spike
             g = p0 if c <= p1 else (1.0 - c if c < 1.0 else 0.0)  # full, part of the step, none
             Ji = J[i]
             x = v[i] + (Ji - v[i]) * g
+            x = p3 if x < p3 else x  # p3: the floor min_voltage (below 1: it never makes a spike)
             fire = x > 1.0
             out[i] = inv if fire else 0.0
             s1[i] = p2 * (Ji - x) / (Ji - 1.0) if fire else (c if c >= 1.0 else 0.0)
-            v[i] = 0.0 if fire else (p3 if x < p3 else x)  # p3: the floor min_voltage
+            v[i] = 0.0 if fire else x
         for i in range(n):
             spikes[ns] = pos + i  # the list keeps a spare last slot
             ns += out[i] != 0.0
