@@ -11,8 +11,9 @@ IDEAL = ("lif", "lif_rate", "relu", "spiking_relu")
 
 def test_kinds_and_defaults():
     assert N.KINDS[:6] == ("lif", "lif_rate", "relu", "spiking_relu", "loihi_lif", "loihi_spiking_relu")
-    for k in ("lif", "lif_rate", "loihi_lif"):
-        assert NEURONS[k].params() == {"tau_rc": 0.02, "tau_ref": 0.002}
+    for k in ("lif", "loihi_lif"):
+        assert NEURONS[k].params() == {"tau_rc": 0.02, "tau_ref": 0.002, "min_voltage": 0.0}
+    assert NEURONS["lif_rate"].params() == {"tau_rc": 0.02, "tau_ref": 0.002}
     for k in ("relu", "spiking_relu", "loihi_spiking_relu"):
         assert NEURONS[k].params() == {}
     with pytest.raises(ValueError, match="unknown neuron kind"):
