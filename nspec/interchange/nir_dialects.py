@@ -153,16 +153,13 @@ def note(path: str, d: Dialect, dt: float, why: str, run_dt: float | None, has_s
         parts.append(f"weights after spiking nodes times dt = {dt:g} ({d.writer} applies a weight to a spike of "
                      "value 1, nspec and NIR to a delta of area 1)")
     parts.append("reset to 0")
-    if d.floor is None:
-        parts.append("the file's neurons have no voltage floor; nspec's lif holds v >= 0")
+    parts.append("no voltage floor (min_voltage: null), as the file's neurons" if d.floor is None
+                 else f"the voltage floor min_voltage {d.floor:g}")
     return Diagnostic("NS467", "; ".join(parts), loc=SourceLoc(str(path), 1, 1), severity=Severity.NOTE,
                       notes=(f"force another reading with --dialect {{{', '.join(DIALECTS)}}}",))
 
 
 def floor_params(d: Dialect) -> dict:
-    """The neuron parameters that give an imported LIF the dialect's voltage floor.
-
-    nspec's lif holds v >= 0 and has no parameter for another floor yet; when one lands
-    (a ``min_voltage``), this is the one place to set it (``d.floor``, None for none), and
-    the note above stops saying that the floor differs."""
-    return {}
+    """The neuron parameters that give an imported LIF the dialect's voltage floor (``min_voltage``: None for
+    none, as NIR's LIF has none; nspec's own files keep its lif's default floor, 0)."""
+    return {} if d.floor == 0.0 else {"min_voltage": d.floor}

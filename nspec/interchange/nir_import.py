@@ -14,7 +14,7 @@ Scale           a uniform factor folded into the next layer's weight
 IF              the neuron of the layer before it: s = r / v_threshold, reset 0;
                 loihi_spiking_relu (reset to 0, as IF) unless nspec wrote the file
 LIF             lif with tau_rc = tau, s = r / v_threshold, v_leak 0, reset 0,
-                tau_ref 0 (NIR has none) unless nspec wrote the file
+                tau_ref 0 and min_voltage null (NIR has neither) unless nspec wrote the file
 ==============  ===================================================================
 
 A node nspec wrote carries ``nspec_neuron`` (and its parameters) in its metadata, which

@@ -189,6 +189,13 @@ def _neuron_node(w: Walk, name: str, node) -> None:
     w.factor, w.spikes, w.after_neuron, w.last = w.scales[0], True, True, None
 
 
+def _meta_value(v, at: str, key: str) -> float | None:
+    """A neuron parameter nspec wrote into a node's metadata: a finite number, or -inf for a floor of none."""
+    if key == "nspec_min_voltage" and isinstance(v, (int, float, np.floating)) and v == -math.inf:
+        return None
+    return F.real(v, at, key)
+
+
 def neuron_entry(w: Walk, name: str, node) -> tuple[dict, float]:
     """(the spec's neuron, its scale s = r / v_threshold) for an IF or LIF node."""
     kind = type(node).__name__
@@ -207,7 +214,7 @@ def neuron_entry(w: Walk, name: str, node) -> tuple[dict, float]:
         if not isinstance(meta["nspec_neuron"], str) or not meta["nspec_neuron"].isidentifier():
             raise F.bad(at, "nspec_neuron", meta["nspec_neuron"], "the name of an nspec neuron kind")
         neuron = {"type": meta["nspec_neuron"]}
-        neuron.update({k[len("nspec_"):]: F.real(v, at, k) for k, v in meta.items()
+        neuron.update({k[len("nspec_"):]: _meta_value(v, at, k) for k, v in meta.items()
                        if k.startswith("nspec_") and k not in ("nspec_neuron", "nspec_stack", "nspec_layer",
                                                                "nspec_scale", "nspec_bias", "nspec_ensemble")})
         return neuron, F.real(meta.get("nspec_scale", s), at, "nspec_scale", 0, strict=True)

@@ -106,6 +106,8 @@ Int = Annotated[int, BeforeValidator(_integer), _schema("integer")]
 PosInt = Annotated[int, BeforeValidator(_integer), Field(gt=0), _schema("integer", exclusiveMinimum=0)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0), _schema("number", exclusiveMinimum=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0), _schema("number", minimum=0)]
+# a neuron's voltage floor: a finite number below the threshold 1, or null (no floor)
+Floor = Optional[Annotated[float, BeforeValidator(_number), Field(lt=1), _schema("number", exclusiveMaximum=1)]]
 
 
 def _rectangular(rows: list[list[float]]) -> list[list[float]]:
@@ -228,7 +230,7 @@ def _single_key(options: tuple[str, ...], scalar_tag: str | None = None, list_ta
 
 def _neuron_model(kind) -> type[Base]:
     """The spec model of a neuron kind: ``type`` and its parameters with their defaults and bounds."""
-    bound = {"positive": Positive, "nonnegative": NonNegative}
+    bound = {"positive": Positive, "nonnegative": NonNegative, "floor": Floor}
     fields = {q.name: (bound[q.low], Field(q.default, description=q.doc)) for q in kind.parameters}
     name = "".join(w.capitalize() for w in kind.name.split("_")) + "Neuron"
     return create_model(name, __base__=Base, __doc__=kind.summary, type=(Literal[kind.name], ...), **fields)
@@ -660,6 +662,8 @@ class LoihiOptions(Base):
     emulator_seed: Int | None = None  # the emulator's rounding streams (default: the spec's seed)
     on_host: tuple[str, ...] = ()  # ensembles, layer stacks or layers ("vision.layer0") to run on the host
     strict: bool = False  # an object the chip cannot run is an error (NS441), not moved to the host
+    # a layer stack whose first layer is on the chip gets its input values as on/off spikes, clipped to +- this
+    layer_input_range: Positive = 1.0
 
 
 class RefOptions(Base):

@@ -18,13 +18,16 @@ error, NS441). The chip cannot run, so these go to the host:
   computes it (filters, sums, projects) and sends the projected vector to the
   ensemble, which stays on the chip; otherwise the ensemble goes to the host;
 - layers of a stack (:mod:`.layers`): the chip runs a stack's layers after
-  its last host layer. On the host: the first spiking layer and those before
-  it (they turn the stack's input, host values, into spikes: the chip's input
-  is the spikes of a host layer, like the paper's rover with its first 1x1
-  convolution off the chip), layers named in ``on_host`` and those before
-  them, layers of a kind the chip lacks (conv1d, neurons other than
-  loihi_spiking_relu and loihi_lif) and those before them, up to the next
-  spiking layer. The whole stack runs on the host when it is named, when no
+  its last host layer, from its first layer where none is on the host (the
+  host then sends the stack's input values as on/off spikes); lif and
+  spiking_relu layers run as loihi_lif and loihi_spiking_relu (pass
+  loihi_neurons). On the host: layers named in ``on_host`` and those before
+  them (``vision.layer0``: the paper's rover with its first 1x1 convolution
+  off the chip, whose spikes are then the chip's input), layers of a kind the
+  chip lacks (conv1d, rate neurons, a voltage floor other than 0 or none) and
+  those before them, up to the next spiking layer; the first spiking layer
+  where the first table would read more on/off inputs than a core's axons or
+  the stack's input is another stack's output. The whole stack runs on the host when it is named, when no
   spiking layer is left for the chip, when a segment between two layers is too
   large to expand, or when its output feeds anything but connections and
   probes, a learned connection, neuron currents or a function.
@@ -45,8 +48,7 @@ from .layers import MAX_EXPANDED, chip_refusal, expanded_size, fan_in, segments,
 from .passes.loihi_neurons import NEURON_KERNELS
 from .synapses import SYNAPSE_KERNELS
 
-FIRST_SPIKES = ("it turns the stack's input (host values) into spikes, and the chip takes a host layer's spikes as "
-                "its input (pixels to spikes on the host, as the paper's rover)")
+FIRST_SPIKES = "it turns the stack's input (host values) into spikes, and the chip takes that layer's spikes"
 
 
 def _ms(tau) -> str:
@@ -118,6 +120,7 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
             readers.setdefault(s, []).append(o)
     chip_ops: list[str] = []
     moved: list[OnHost] = []
+    writers = {s: o for o in graph.ops for s in o.writes}
     for stack, layer_ops in stacks(graph).items():
         path = _stack_path(stack, layer_ops)
 
@@ -148,14 +151,17 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
         refused = {**probed_off_chip(graph, stack, by_layer), **refused}
         spiking = [i for i in sorted(by_layer) if any(isinstance(o, LayerNeuron) and o.neuron.spiking
                                                       for o in by_layer[i])]
-        last = max(forced | set(refused) | set(spiking[:1]), default=-1)
-        boundary = next((i for i in spiking if i >= last), None)
+        first_why = None if forced or refused else _first_layer_refusal(layer_ops, writers, max_fan_in)
+        if first_why and spiking:
+            refused[spiking[0]] = first_why
+        last = max(forced | set(refused), default=-1)
+        boundary = -2 if last < 0 else next((i for i in spiking if i >= last), None)  # -2: the chip takes all
         chip_list = [o for o in layer_ops if boundary is not None and o.layer > boundary]
         segs, readout = segments(chip_list)
         if not segs:
-            why = refused.get(last) or ("named in targets: loihi: on_host" if last in forced else FIRST_SPIKES)
-            whole(f"no spiking layer is left for the chip after {stack}.layer{last} ({why})", not refused and
-                  last in forced)
+            why = refused.get(last) or ("named in targets: loihi: on_host" if last in forced else "")
+            whole(f"no spiking layer is left for the chip after {stack}.layer{last} ({why})" if last >= 0 else
+                  "it has no spiking layer for the chip", not refused and last in forced)
             continue
         big = next((seg for seg in [s for s, _ in segs] + [readout] if seg and single_conv(seg) is None
                     and expanded_size(seg) > MAX_EXPANDED), None)
@@ -182,8 +188,6 @@ def stack_placement(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int
                 reason = "named in targets: loihi: on_host"
             elif i in refused:
                 reason = refused[i]
-            elif i == spiking[0] and i >= last:
-                reason = FIRST_SPIKES
             elif i < last:
                 reason = (f"{stack}.layer{last} after it runs on the host; the chip runs the layers after the last "
                           "host layer")
@@ -207,6 +211,23 @@ def probed_off_chip(graph: Graph, stack: str, by_layer: dict[int, list[LayerOp]]
             out[i] = (f"a probe of {stack}.layer{i} reads {what}; on the chip a layer holds only its neurons' "
                       "spikes, the rest lives in synapse tables")
     return out
+
+
+def _first_layer_refusal(layer_ops: list[LayerOp], writers: dict, max_fan_in: int | None) -> str | None:
+    """Why the chip cannot take a stack's input itself (the host then runs its first spiking layer and sends
+    that layer's spikes), or None: the host sends the input's values as on/off spikes (:func:`onoff_input`)."""
+    first = layer_ops[0]
+    src = writers.get(first.input)
+    if isinstance(src, LayerOp):
+        return (f"its input is the output of layer stack '{src.stack}', which reaches the chip only as the spikes "
+                "of a host layer")
+    seg, _ = segments(layer_ops)
+    ops = seg[0][0] if seg else []
+    if ops and single_conv(ops) is None and max_fan_in and 2 * fan_in(ops) > max_fan_in:
+        n = fan_in(ops)
+        return (f"{FIRST_SPIKES}: its table would read the stack's {n:,} input values as {2 * n:,} on/off spike "
+                f"inputs, over the {max_fan_in:,} input axons of a core")
+    return None
 
 
 def chip_stacks(graph: Graph, layers: tuple[str, ...] | list[str]) -> set[str]:
@@ -238,6 +259,8 @@ def assign(graph: Graph, on_host: tuple[str, ...] = (), max_fan_in: int | None =
     for name, e in ens.items():
         if e.neuron.kind not in NEURON_KERNELS:
             move(name, f"its {e.neuron.kind} neurons: " + (NEURON_KERNELS.refusal(e.neuron.kind) or ""))
+        elif NEURON_KERNELS[e.neuron.kind].refusal(e.neuron.params()):
+            move(name, NEURON_KERNELS[e.neuron.kind].refusal(e.neuron.params()))
     for p in graph.of_type(Probe):
         owner = p.target.split(".")[0]
         if owner in ens and p.target.endswith(".in"):
