@@ -61,11 +61,29 @@ def cmd_import(args: argparse.Namespace) -> int:
                                     input_ref=args.input, weights=args.weights, root=args.root)
     else:
         spec, weights = write_spec(imp, args.output, args.layers, neuron, scale,
-                                   weights=args.weights, root=args.root)
+                                   weights=args.weights, root=args.root, targets=input_range(args))
     what = (f"{len(imp.low.stacks)} layer stacks" if hasattr(imp, "low")
             else f"layers.{args.layers}: {len(imp.layers)} layers")
     print(f"wrote {spec} ({what}) and {weights}")
     return 0
+
+
+def input_range(args: argparse.Namespace) -> dict | None:
+    """With --calibrate, the loihi target's ``layer_input_range`` from the samples' largest |x| (when over the
+    default 1): the chip takes a stack's input as on/off spikes of values clipped to that range."""
+    if args.calibrate is None:
+        return None
+    import numpy as np
+
+    try:
+        with np.load(args.calibrate, allow_pickle=False) as f:
+            x = np.asarray(f[args.calibrate_key], float)
+    except (OSError, KeyError, ValueError) as e:
+        raise UsageError(f"--calibrate {args.calibrate}: cannot read its array '{args.calibrate_key}' ({e})") from None
+    if x.size == 0 or not np.all(np.isfinite(x)):
+        raise UsageError(f"--calibrate {args.calibrate}: '{args.calibrate_key}' is empty or not finite")
+    r = float(np.max(np.abs(x)))
+    return {"loihi": {"layer_input_range": r}} if r > 1 else None
 
 
 def calibrate_form(args: argparse.Namespace) -> dict:

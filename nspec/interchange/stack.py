@@ -112,8 +112,9 @@ def _name(text: str) -> str:
 
 
 def write_spec(imp: ImportedStack, spec_path: str, name: str, neuron: dict, scale: float,
-               weights: str | None = None, root=None) -> tuple[Path, Path]:
-    """A new spec: a host input of the model's input shape, the stack, and a probe of its output."""
+               weights: str | None = None, root=None, targets: dict | None = None) -> tuple[Path, Path]:
+    """A new spec: a host input of the model's input shape, the stack, a probe of its output, and ``targets``
+    (per-target options) when given."""
     from ..schema import loads
 
     spec_path = Path(spec_path)
@@ -121,7 +122,7 @@ def write_spec(imp: ImportedStack, spec_path: str, name: str, neuron: dict, scal
     data = {"nspec": 1, "name": _name(spec_path.stem), "dt": imp.dt or 0.001, "seed": 0,
             "inputs": {"x": {"host": list(imp.input_shape)}},
             "layers": {name: imp.block("x", weights, neuron, scale)},
-            "probes": {name: {"of": name}}}
+            "probes": {name: {"of": name}}, **({"targets": targets} if targets else {})}
     text = f"{MARK} from {Path(imp.source).name}\n" + spec_text(data)
     def check(new_text, path):
         return loads(new_text, path=path, root=root)

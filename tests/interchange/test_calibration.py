@@ -130,7 +130,9 @@ def test_w115_is_quiet_on_the_calibrated_stack(tmp_path, digits):
     spec = imported(tmp_path, "--neuron", "loihi_spiking_relu", "--calibrate", str(tmp_path / "digits.npz"))
     spec.write_text(spec.read_text().replace("    stack:\n", "    lint: {data: {file: digits.npz, key: test_x}, "
                                              "labels: test_y}\n    stack:\n"))
-    assert [d.code for d in lint_spec(nspec.load(spec), Settings())] == []
+    # W113, the chip-cost note, speaks for the loihi options the import wrote (the samples' input range)
+    assert [d.code for d in lint_spec(nspec.load(spec), Settings())] == ["W113"]
+    assert "layer_input_range: 16" in spec.read_text()
 
 
 @pytest.mark.slow
