@@ -93,11 +93,7 @@ def chip_lockstep(emu, steps: int, inputs: dict | None = None) -> str | None:
 
 # -- compiling and running -------------------------------------------------------------------------------------------
 OPTIONS = {"torch": {"dtype": "float64"}}
-KNOWN = {  # differences today that other changes of issue 27 remove: (code in the message, why); skipped, counted
-    "conv-artifact": ("ConvSynapseTable", "a loihi artifact holding a convolution table cannot be saved and opened "
-                      "yet (issue 27: chip-IR serialisation of convolutions)"),
-    "loihi_lif-floor": ("loihi_lif", "cpu's loihi_lif has no v >= 0 floor, the chip's has (issue 27: min_voltage)"),
-}
+KNOWN: dict[str, tuple[str, str]] = {}  # differences a change has yet to remove: (code in the message, why); skipped
 
 
 def generate(seed: int) -> str:
@@ -266,12 +262,9 @@ def loihi_vs_cpu(arts: dict, inputs: dict) -> list[Pair]:
                     clip = max(clip, float(np.max(np.abs(emu.y[s]), initial=0.0)) * inv_r[sink.removesuffix(":tochip")])
         lp = {k: np.asarray(v) for k, v in emu.data.items()}
     cp = arts["cpu"].simulator().run(steps * lg.dt, inputs=inputs or None)
-    cpu_kinds = {e.name: e.neuron.kind for e in cg.of_type(type(lg.by_name()[rows[0][2]]))}
     out = []
     for probe, r, ens, why in rows:
         name = f"loihi~cpu:{probe}"
-        if why is None and cpu_kinds.get(ens) == "loihi_lif":
-            why = "known:loihi_lif-floor"
         if why is not None:
             out.append(Pair(name, f"skipped:{why if why.startswith('known') else 'scope:' + why}"))
             continue
