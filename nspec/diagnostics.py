@@ -106,6 +106,7 @@ CODES: dict[str, str] = {
     "NS255": "unknown synapse kind",
     "NS256": "invalid synapse parameters",
     "NS257": "synapse kind not allowed here",
+    "NS260": "camera frame rate out of range",
     # NS3xx: lowering and passes
     "NS300": "internal IR verification failure",
     "NS301": "decoder solve failed",

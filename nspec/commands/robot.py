@@ -106,7 +106,7 @@ def _record(robot, mjcf_path, dt: float, name: str, seed: int, frames: int, ever
                     s.ctrl[act](s.world.data, value)
                 s.world.step()
                 s.task.update(s.world)
-            x[i] = reader(s.world).reshape(x.shape[1:])
+            x[i] = reader.fresh(s.world).reshape(x.shape[1:])
             y[i] = s.task.truth(s.world) * VISION_SCALE
             t[i] = s.world.time
             rover_xy[i] = s.task.xy(s.world)

@@ -88,15 +88,34 @@ class BodyReader:
 
 @dataclass(frozen=True)
 class CameraReader:
+    """The tiled camera images; with ``fps``, rendered only when a new frame is due and held between.
+
+    Frame k is rendered at the first network step n with n dt fps >= k (n = round(time / dt)),
+    so the render times depend only on the step index, dt and fps; without fps, every step."""
+
     cameras: tuple[int, ...]
     size: tuple[int, int]
+    fps: float | None = None
 
     def __call__(self, world) -> np.ndarray:
+        if self.fps is None:
+            return self.fresh(world)
+        k = frame_index(world.time, world.dt, self.fps)
+        return world.held((self.cameras, self.size), k, lambda: self.fresh(world))
+
+    def fresh(self, world) -> np.ndarray:
+        """The images rendered now, whatever the frame rate: flat float32 in [0, 1]."""
         return world.render(self.cameras, self.size).astype(np.float32).ravel() / 255.0
 
     def image(self, world) -> np.ndarray:
-        """The tiled uint8 image, (h, w * n, 3)."""
+        """The tiled uint8 image, (h, w * n, 3), rendered now."""
         return world.render(self.cameras, self.size)
+
+
+def frame_index(time: float, dt: float, fps: float) -> int:
+    """The camera frame showing at network step round(time / dt): floor(n dt fps), to 1e-9."""
+    n = int(round(time / dt))
+    return int(np.floor(n * dt * fps + 1e-9))
 
 
 @dataclass(frozen=True)
@@ -196,7 +215,7 @@ class _Binder:
         ids = [self.lookup("camera", c, p) for c, p in self.names_of(s.cameras, path + ("cameras",))]
         if any(i < 0 for i in ids):
             return None
-        return CameraReader(tuple(ids), tuple(s.size))
+        return CameraReader(tuple(ids), tuple(s.size), s.fps)
 
     def actuator(self, name: str, a: m.Actuator, path: tuple) -> ActuatorWriter | None:
         ids = [self.lookup("actuator", n, p) for n, p in self.names_of(a.actuator, path + ("actuator",))]

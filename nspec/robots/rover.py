@@ -6,7 +6,17 @@ target at (x*, y*) in that frame and the steering hinge at q, the control law is
     u_accel = k_a min(||(x*, y*)||, 1)        u_steer = k_p (arctan2(-x*, y*) - q)
 
 both saturated to the actuators' [-1, 1] (the "saturating gains" of the ideal
-law). ``rover_target`` warps the target whenever the rover's centre comes
+law): the paper's law (``law: paper``). It has no answer for a target inside the
+rover's smallest turning circle: turning at full lock keeps such a target inside,
+and the rover orbits it. ``law: turning_circle`` gates the steering angle with
+
+    h = tanh((d / rho - 1) / w),   d = ||(|x*|, y*) - (c_x, c_y)||
+
+the target's distance d from the centre (c_x, c_y) of the full-lock circle on its
+side (radius rho), so that u_steer = k_p (h arctan2(-x*, y*) - q): towards the target
+outside the circle (h -> 1), straight on its edge, away from it inside (h -> -1),
+until the target has left the circle; then the rover turns back and reaches it. u_accel
+is the paper's. Both are smooth functions of (q, x*, y*) (specs/rover/README.md). ``rover_target`` warps the target whenever the rover's centre comes
 within ``reach_distance`` of it, to a spot ``min_distance`` to ``max_distance``
 from the rover in a uniformly random direction (optionally redrawn until it lies
 within ``arena`` of the origin), and records targets reached, the time to each,
@@ -15,7 +25,7 @@ and the path length.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import mujoco
 import numpy as np
@@ -26,11 +36,39 @@ from .plugins import Params
 Positive = Annotated[float, Field(gt=0)]
 
 
-def ideal_law(x: float, y: float, q: float, k_a: float, k_p: float) -> tuple[float, float]:
-    """(u_steer, u_accel) from the target (x, y) in the rover frame and the steering angle q, saturated."""
+# the full-lock turning circle of specs/rover/rover.xml, measured: centre (x, y) in the rover frame, radius (m)
+TURNING_CIRCLE = (0.41, -0.14, 0.43)
+
+
+def circle_gate(x: float, y: float, circle: tuple[float, float, float], width: float) -> float:
+    """h = tanh((d / rho - 1) / width): -1 deep inside the turning circle on the target's side, 1 far outside."""
+    cx, cy, rho = circle
+    return float(np.tanh((np.hypot(abs(x) - cx, y - cy) / rho - 1.0) / width))
+
+
+def ideal_law(x: float, y: float, q: float, k_a: float, k_p: float,
+              circle: tuple[float, float, float] | None = None, width: float = 0.1) -> tuple[float, float]:
+    """(u_steer, u_accel) from the target (x, y) in the rover frame and the steering angle q, saturated.
+
+    With ``circle`` (the turning_circle law) the steering angle is gated by :func:`circle_gate`."""
     u_accel = k_a * min(float(np.hypot(x, y)), 1.0)
-    u_steer = k_p * (float(np.arctan2(-x, y)) - q)
+    gate = 1.0 if circle is None else circle_gate(x, y, circle, width)
+    u_steer = k_p * (gate * float(np.arctan2(-x, y)) - q)
     return float(np.clip(u_steer, -1, 1)), float(np.clip(u_accel, -1, 1))
+
+
+class LawParams(Params):
+    """The law's gains and which law: the paper's, or the turning_circle extension."""
+
+    k_a: float = 1.0
+    k_p: float = 10.0
+    law: Literal["paper", "turning_circle"] = "paper"
+    circle: tuple[float, float, Positive] = TURNING_CIRCLE  # turning_circle: centre x, y and radius (m)
+    width: Positive = 0.1  # turning_circle: the gate's width, in units of the radius
+
+    def command(self, x: float, y: float, q: float) -> tuple[float, float]:
+        return ideal_law(x, y, q, self.k_a, self.k_p, self.circle if self.law == "turning_circle" else None,
+                         self.width)
 
 
 class _Rover:
@@ -69,9 +107,8 @@ def _names(p: RoverNames):
 class IdealRover:
     """The control law from ground truth: the reference, and the driver while recording data."""
 
-    class Params(RoverNames):
-        k_a: float = 1.0
-        k_p: float = 10.0
+    class Params(RoverNames, LawParams):
+        pass
 
     names = staticmethod(_names)
 
@@ -81,7 +118,7 @@ class IdealRover:
 
     def control(self, world, task=None) -> dict[str, float]:
         x, y = self.rover.target_rel(world)
-        steer, accel = ideal_law(x, y, self.rover.steering(world), self.p.k_a, self.p.k_p)
+        steer, accel = self.p.command(x, y, self.rover.steering(world))
         return {self.p.steer_actuator: steer, self.p.drive_actuator: accel}
 
 
@@ -90,15 +127,13 @@ class RoverTarget:
 
     METRICS = ("targets_reached", "mean_time_to_target", "path_length", "final_distance", "first_target_closed")
 
-    class Params(RoverNames):
+    class Params(RoverNames, LawParams):  # the law's parameters: the reference drawn beside the commands
         reach_distance: Positive = 0.2
         min_distance: Positive = 1.0
         max_distance: Positive = 2.5
         arena: Positive | None = None  # keep targets within this radius of the origin
         max_targets: Annotated[int, Field(ge=1)] | None = None  # the trial ends after this many
         seed: int | None = None  # of the target sequence; the spec's seed by default
-        k_a: float = 1.0  # gains of the ideal law drawn beside the controller's commands
-        k_p: float = 10.0
 
         @model_validator(mode="after")
         def _order(self):
@@ -165,7 +200,7 @@ class RoverTarget:
 
     def reference(self, world) -> dict[str, float]:
         x, y = self.target_rel(world)
-        steer, accel = ideal_law(x, y, self.rover.steering(world), self.p.k_a, self.p.k_p)
+        steer, accel = self.p.command(x, y, self.rover.steering(world))
         return {self.p.steer_actuator: steer, self.p.drive_actuator: accel}
 
     def record(self, world) -> dict[str, np.ndarray]:

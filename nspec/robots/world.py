@@ -29,6 +29,7 @@ class World:
         self.substeps = substeps
         self.max_speed = max_speed
         self._cameras: Cameras | None = None
+        self._held: dict = {}  # camera frames held between renders: key -> (frame index, value)
         mujoco.mj_forward(model, self.data)
 
     @property
@@ -39,6 +40,7 @@ class World:
         return mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, int(i)) or f"body {i}"
 
     def reset(self) -> None:
+        self._held.clear()
         mujoco.mj_resetData(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
 
@@ -78,6 +80,13 @@ class World:
         if self._cameras is None:
             self._cameras = Cameras(self.model)
         return self._cameras.render(self.data, cameras, size)
+
+    def held(self, key, frame: int, render):
+        """The value held under ``key`` for this frame index; ``render()`` when the frame is new."""
+        hit = self._held.get(key)
+        if hit is None or hit[0] != frame:
+            hit = self._held[key] = (frame, render())
+        return hit[1]
 
     def close(self) -> None:
         if self._cameras is not None:

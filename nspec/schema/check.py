@@ -194,6 +194,7 @@ class Checker:
                 h, w = sensor.size
                 f.shapes[name] = (h, w * len(sensor.cameras), 3)
                 f.sizes[name] = math.prod(f.shapes[name])
+                self.check_fps(name, sensor.fps)
         for name, act in (robot.actuators if robot else {}).items():
             f.in_sizes[name] = len(act.actuator) if isinstance(act.actuator, list) else 1
         for name, ens in self.spec.ensembles.items():
@@ -210,6 +211,14 @@ class Checker:
                 f.sizes[name] = 1 if node.type == "sum" else node.dimensions
         for name, out in self.spec.outputs.items():
             f.in_sizes[name] = out.dimensions
+
+    def check_fps(self, name: str, fps: float | None) -> None:
+        """NS260 where a camera's frame rate is not in (0, 1/dt]: it renders at most once a step."""
+        dt = self.spec.dt
+        if fps is not None and not (0 < fps <= (1 + 1e-9) / dt):
+            self.err("NS260", f"fps {fps:g} is outside (0, 1/dt] = (0, {1 / dt:g}] Hz",
+                     ("robot", "sensors", name, "fps"), "a camera renders at most once a network step; "
+                     "real cameras run at 30-100 Hz")
 
     # -- function values -------------------------------------------------------
     def represented_points(self, ens: m.Ensemble) -> np.ndarray:

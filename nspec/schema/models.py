@@ -557,6 +557,9 @@ class BodySensor(Base):
 class CameraSensor(Base):
     cameras: Annotated[list[str], Field(min_length=1)]
     size: tuple[PosInt, PosInt] = (32, 32)  # height, width of each camera
+    # frames a second: rendered at network steps n where floor(n dt fps) changes, held between;
+    # None renders every step. In (0, 1/dt] (NS260, checked against the spec's dt)
+    fps: Number | None = None
 
 
 Sensor = Annotated[

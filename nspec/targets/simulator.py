@@ -153,9 +153,11 @@ class HostInputs:
 
     def check_finite(self, checked: dict[str, np.ndarray]) -> None:
         """NS411 at the first input holding a NaN or inf."""
-        for name, a in checked.items():  # one product a value: an inf or NaN makes it non-finite
+        # one sum a value: an inf or NaN makes it non-finite (an overflow is looked at again). Not a BLAS
+        # dot: with OpenBLAS's threads on a loaded machine one dot of a camera image took 0.5-10 ms
+        for name, a in checked.items():
             f = np.asarray(a, dtype=float).ravel()
-            if not math.isfinite(f.dot(f)) and not np.isfinite(f).all():
+            if not math.isfinite(np.add.reduce(f)) and not np.isfinite(f).all():
                 self._fail("NS411", name, "holds NaN or inf", ("host values must be finite",))
 
     def _reshape(self, name: str, value) -> np.ndarray:

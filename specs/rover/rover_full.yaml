@@ -16,14 +16,15 @@ nspec: 1
 name: rover_full
 dt: 0.001
 seed: 0
-params: {k_a: 1.0, k_p: 10.0}
+params: {k_a: 1.0, k_p: 10.0, c_x: 0.41, c_y: -0.14, rho: 0.43, w: 0.1}  # the law's (rover.py's TURNING_CIRCLE)
 robot:
   mjcf: rover.xml
   substeps: 2
-  task: {type: rover_target, reach_distance: 0.2, min_distance: 1.0, max_distance: 2.5}
+  task: {type: rover_target, reach_distance: 0.2, min_distance: 1.0, max_distance: 2.5, law: turning_circle}
   sensors:
     steer_q: {joint: steering_wheel, quantity: qpos}
-    cams: {cameras: [front, left, back, right], size: [32, 32]}
+    # 50 frames a second (README.md: why), held between renders
+    cams: {cameras: [front, left, back, right], size: [32, 32], fps: 50}
   actuators:
     steer_motor: {actuator: steer}
     drive_motor: {actuator: drive}
@@ -52,8 +53,10 @@ connections:
   # the same filter as the vision input: a Loihi block has one input filter (NS401 otherwise)
   - {from: steer_q, to: "steer[0]", synapse: 0.05}
   - {from: accel, to: drive_motor, function: "k_a * minimum(pi * norm(x), 1)", synapse: 0.1}
-  # targets behind the rover put arctan2 near its jump at +-pi, where the motor saturates anyway
-  - {from: steer, to: steer_motor, function: "arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]
+  # the turning_circle law: the angle to the target, gated by the target's distance from the centre of
+  # the full-lock circle on its side (towards it outside, away inside: README.md); targets behind
+  # the rover put arctan2 near its jump at +-pi, where the motor saturates anyway
+  - {from: steer, to: steer_motor, function: "tanh((sqrt(square(abs(x[1]) - c_x) + square(x[2] - c_y)) / rho - 1) / w) * arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]
 probes:
   vision: {of: vision, synapse: 0.05}
   drive_cmd: {of: drive_motor}

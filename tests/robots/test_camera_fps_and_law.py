@@ -1,0 +1,115 @@
+"""Cameras with a frame rate (held between renders) and the rover's turning_circle law."""
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+import nspec  # noqa: E402
+from nspec import expr  # noqa: E402
+from nspec.robots import loop  # noqa: E402
+from nspec.robots.binding import frame_index  # noqa: E402
+from nspec.robots.rover import TURNING_CIRCLE, IdealRover, circle_gate, ideal_law  # noqa: E402
+
+from .test_robots import ROVER, SPEC, write  # noqa: E402
+
+pytestmark = pytest.mark.mujoco
+
+
+# --------------------------------------------------------------------------- fps
+
+
+def _codes(path):
+    from nspec import robots
+
+    loaded = nspec.load(path)
+    return [(d.code, d.loc.line if d.loc else None, d.path) for d in robots.check(loaded)]
+
+
+@pytest.mark.parametrize("fps", ["0", "-30", "1000.5", "2000"])
+def test_fps_outside_0_to_1_over_dt_is_ns260_at_its_line(tmp_path, fps):
+    path = write(tmp_path, SPEC.replace("size: [8, 8]}", f"size: [8, 8], fps: {fps}}}"))
+    with pytest.raises(nspec.NSpecError) as e:
+        nspec.load(path)
+    (d,) = e.value.diagnostics
+    assert d.code == "NS260" and d.loc.line == 9 and d.path == "robot.sensors.view.fps"
+    assert "(0, 1000] Hz" in d.message
+
+
+@pytest.mark.parametrize("fps", ["30", "1000"])
+def test_fps_inside_the_range_is_valid(tmp_path, fps):
+    path = write(tmp_path, SPEC.replace("size: [8, 8]}", f"size: [8, 8], fps: {fps}}}"))
+    assert nspec.load(path).spec.robot.sensors["view"].fps == float(fps)
+
+
+def test_frames_render_at_the_steps_the_rate_gives_and_hold_between(tmp_path):
+    """30 Hz at dt = 1 ms: frame k is rendered at the first step n with n dt 30 >= k (0, 34, 67, 100, ...),
+    30 renders in steps 0-999; between renders the reader returns the held frame itself."""
+    path = write(tmp_path, SPEC.replace("size: [8, 8]}", "size: [8, 8], fps: 30}"))
+    ls = nspec.load(path)
+    s = loop.setup(ls.spec.robot, tmp_path / "tiny.xml", ls.spec.dt)
+    reader, world = s.bindings.sensors["view"], s.world
+    renders = []
+    real = world.render
+    world.render = lambda cams, size: (renders.append(int(round(world.time / world.dt))), real(cams, size))[1]
+    values = []
+    for _ in range(1000):
+        values.append(reader(world))
+        world.step()
+    assert len(renders) == 30 and renders[:4] == [0, 34, 67, 100] and renders[-1] == 967
+    assert all(values[n] is values[n - 1] for n in range(1, 1000) if n not in renders)
+    assert [frame_index(n * 0.001, 0.001, 30.0) for n in (33, 34, 66, 67)] == [0, 1, 1, 2]
+    s.reset()  # a reset forgets the held frame: step 0 renders again
+    again = reader(world)
+    assert renders[-1] == 0 and again is not values[-1]
+    world.close()
+
+
+def test_fresh_renders_whatever_the_rate(tmp_path):
+    path = write(tmp_path, SPEC.replace("size: [8, 8]}", "size: [8, 8], fps: 30}"))
+    ls = nspec.load(path)
+    s = loop.setup(ls.spec.robot, tmp_path / "tiny.xml", ls.spec.dt)
+    reader = s.bindings.sensors["view"]
+    assert reader.fresh(s.world) is not reader.fresh(s.world)
+    np.testing.assert_array_equal(reader.fresh(s.world), reader(s.world))
+    s.world.close()
+
+
+# --------------------------------------------------------------------------- the law
+
+
+def _spec_steer(spec: str):
+    """The steer function a rover spec decodes, as a callable of (q, x, y) rows."""
+    loaded = nspec.load(ROVER / spec)
+    conn = next(c for c in loaded.spec.connections if c.to == "steer_motor")
+    params = {k: float(v) for k, v in loaded.spec.params.items()}
+    f = expr.parse(conn.function, {"x"} | set(params))
+    return lambda pts: f({"x": pts, **params})
+
+
+def test_specs_decode_the_law_rover_ideal_runs():
+    """rover_nef and rover_full decode the turning_circle law of rover.py (rover_ideal's), with its circle;
+    rover_nef_paper the paper's."""
+    rng = np.random.default_rng(3)
+    pts = np.c_[rng.uniform(-0.29, 0.29, 400), rng.uniform(-1.4, 1.4, (400, 2))]
+    for spec, law in (("rover_nef.yaml", TURNING_CIRCLE), ("rover_full.yaml", TURNING_CIRCLE),
+                      ("rover_nef_paper.yaml", None)):
+        got = _spec_steer(spec)(pts).ravel()
+        gate = [1.0 if law is None else circle_gate(x, y, law, 0.1) for _, x, y in pts]
+        want = np.asarray(gate) * np.arctan2(-pts[:, 1], pts[:, 2]) - pts[:, 0]
+        np.testing.assert_allclose(got, want, atol=1e-12, err_msg=spec)
+        steer, _ = ideal_law(pts[0, 1], pts[0, 2], pts[0, 0], 1.0, 1.0, law)
+        assert steer == pytest.approx(np.clip(want[0], -1, 1))
+
+
+def test_turning_circle_steers_away_inside_the_circle_and_towards_outside():
+    cx, cy, rho = TURNING_CIRCLE
+    p = IdealRover.Params(law="turning_circle")
+    inside, edge, outside = (cx, cy + 0.1), (cx, cy + rho), (0.6, 1.2)  # right of the rover
+    assert p.command(*inside, 0.0)[0] == 1.0  # full left: away from the target on the right
+    assert p.command(*edge, 0.0)[0] == pytest.approx(0.0, abs=1e-12)  # straight on the circle's edge
+    assert p.command(*outside, 0.0)[0] == -1.0  # full right: towards it
+    left = (-inside[0], inside[1])
+    assert p.command(*left, 0.0)[0] == -1.0  # mirror image
+    assert IdealRover.Params().command(*inside, 0.0)[0] == -1.0  # the paper's law turns into it (and orbits)
+    assert p.command(*inside, 0.0)[1] == IdealRover.Params().command(*inside, 0.0)[1]  # u_accel is the paper's
