@@ -122,6 +122,24 @@ SECTIONS = {s.name: s for s in [
 ]}
 
 
+# --------------------------------------------------------------------------- the rover over task seeds 0-9
+# One section per (spec, target) group, so that each can be run (and scheduled) alone; the
+# rover-task-seeds table (specs/rover/README.md) reads them all.
+TASK_SEEDS = tuple(range(10))
+ROVER_SEED_RUNS = {  # section -> (spec, target, torch dtype, estimated wall s a run on the idle machine)
+    "rover_seeds_ideal": (("rover_ideal", "cpu", None, 30), ("rover_ideal_paper", "cpu", None, 30)),
+    "rover_seeds_nef": (("rover_nef", "cpu", None, 50), ("rover_nef_paper", "cpu", None, 50),
+                        ("rover_nef", "loihi", None, 60)),
+    "rover_seeds_nef_torch": (("rover_nef", "torch", None, 170),),
+    "rover_seeds_full_cpu": (("rover_full", "cpu", None, 150),),
+    "rover_seeds_full_loihi": (("rover_full", "loihi", None, 150),),
+    "rover_seeds_full_torch": (("rover_full", "torch", None, 400),),
+}
+for _name, _runs in ROVER_SEED_RUNS.items():
+    SECTIONS[_name] = Section(_name, "60 s over task seeds 0-9: " + ", ".join(
+        f"{spec} on {target}" for spec, target, _, _ in _runs), tuple(
+            _rover(spec, target, dtype, seed=seed, estimate=est) for seed in TASK_SEEDS for spec, target, dtype, est in _runs))
+
 # --------------------------------------------------------------------------- running
 
 def _git(*args: str) -> str:
@@ -529,6 +547,54 @@ BLOCKS = {"rover-targets": rover_targets, "rover-wall": rover_wall, "rover-seeds
           "rover-vision": rover_vision, "arm-summary": arm_summary, "arm-table": arm_table,
           "arm-latency": arm_latency, "arm-curve": arm_curve, "arm-control-step": arm_control_step, "nef-table": nef_table,
           "nef-headline": nef_headline, "loihi-table": loihi_table}
+
+def _seed_runs(spec: str, target: str) -> tuple[str, dict[int, dict], list[float]]:
+    """(section, seed -> metrics, wall times) of one rover_seeds_* group."""
+    section = next(n for n, runs in ROVER_SEED_RUNS.items() if any(r[:2] == (spec, target) for r in runs))
+    got, walls = {}, []
+    for seed in TASK_SEEDS:
+        m = _metrics(f"{spec}_{target}_seed{seed}", section)
+        if m is not None:
+            got[seed] = m
+            walls.append(_record(section, f"{spec}_{target}_seed{seed}")["wall_s"])
+    return section, got, walls
+
+
+def _longest(m: dict) -> float:
+    """The longest time spent on one target, the last (unreached) one's time so far included."""
+    placed = m["targets"][-1][0] if m.get("targets") else 0.0
+    return max([*m["time_to_target"], m["simulated_s"] - placed])
+
+
+def rover_task_seeds() -> str:
+    """specs/rover/README: targets reached over task seeds 0-9, per spec and target, against rover_ideal."""
+    _, ideal, _ = _seed_runs("rover_ideal", "cpu")
+    ideal_mean = sum(m["targets_reached"] for m in ideal.values()) / len(ideal) if ideal else None
+    rows = ["| spec | target | seeds | targets in 60 s: mean [min, max] | of rover_ideal's mean | worst seed, "
+            "of rover_ideal's there | longest on one target | vision RMSE, mean | wall a run, median [max] |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    sections = []
+    for runs in ROVER_SEED_RUNS.values():
+        for spec, target, _, _ in runs:
+            section, got, walls = _seed_runs(spec, target)
+            sections.append(section)
+            if not got:
+                rows.append(f"| `{spec}` | {target} | 0 | {NOT_RUN} | | | | | |")
+                continue
+            n = [m["targets_reached"] for m in got.values()]
+            share = f"{100 * sum(n) / len(n) / ideal_mean:.0f}%" if ideal_mean and spec != "rover_ideal" else ""
+            worst = [(m["targets_reached"] / ideal[s]["targets_reached"], s) for s, m in got.items() if s in ideal]
+            worst_cell = f"{100 * min(worst)[0]:.0f}% (seed {min(worst)[1]})" if worst and share else ""
+            rmse = [m["vision_rmse"] for m in got.values() if m.get("vision_rmse") is not None]
+            walls.sort()
+            rows.append(f"| `{spec}` | {target} | {len(n)} | {sum(n) / len(n):.1f} [{min(n)}, {max(n)}] | {share} | "
+                        f"{worst_cell} | {max(_longest(m) for m in got.values()):.1f} s | "
+                        f"{f'{sum(rmse) / len(rmse):.3f}' if rmse else ''} | "
+                        f"{walls[len(walls) // 2]:.0f} s [{walls[-1]:.0f} s] |")
+    return "\n".join(rows) + "\n\n" + _provenance(list(dict.fromkeys(sections)))
+
+
+BLOCKS["rover-task-seeds"] = rover_task_seeds
 DOCS = ["README.md", "specs/rover/README.md", "specs/arm/README.md", "bench/README.md"]
 MARKER = re.compile(r"(<!-- reproduce:([a-z-]+) -->\n)(.*?)(<!-- /reproduce -->)", re.S)
 

@@ -12,10 +12,11 @@ and the rover orbits it. ``law: turning_circle`` gates the steering angle with
 
     h = tanh((d / rho - 1) / w),   d = ||(|x*|, y*) - (c_x, c_y)||
 
-the target's distance d from the centre (c_x, c_y) of the full-lock circle on its
-side (radius rho), so that u_steer = k_p (h arctan2(-x*, y*) - q): towards the target
-outside the circle (h -> 1), straight on its edge, away from it inside (h -> -1),
-until the target has left the circle; then the rover turns back and reaches it. u_accel
+with d the target's distance from the centre (c_x, c_y) of the full-lock turn on its
+side, so that u_steer = k_p (h arctan2(-x*, y*) - q): towards the target when d > rho
+(h -> 1), straight at d = rho, away from it when d < rho (h -> -1), where full lock
+would orbit it (rho: the full-lock radius less the reach distance, and a margin);
+once the target is out of that circle the rover turns back and reaches it. u_accel
 is the paper's. Both are smooth functions of (q, x*, y*) (specs/rover/README.md). ``rover_target`` warps the target whenever the rover's centre comes
 within ``reach_distance`` of it, to a spot ``min_distance`` to ``max_distance``
 from the rover in a uniformly random direction (optionally redrawn until it lies
@@ -36,8 +37,10 @@ from .plugins import Params
 Positive = Annotated[float, Field(gt=0)]
 
 
-# the full-lock turning circle of specs/rover/rover.xml, measured: centre (x, y) in the rover frame, radius (m)
-TURNING_CIRCLE = (0.41, -0.14, 0.43)
+# specs/rover/rover.xml turns at full lock about (+-0.41, -0.14) in the rover frame, radius 0.43 m (measured).
+# Turning about it keeps a target's distance d from that centre: with reach 0.2 m, a target with
+# d < 0.43 - 0.2 = 0.23 m is never reached (the orbit); the gate's circle is that one, 0.25 m with a margin
+TURNING_CIRCLE = (0.41, -0.14, 0.25)
 
 
 def circle_gate(x: float, y: float, circle: tuple[float, float, float], width: float) -> float:
@@ -63,7 +66,7 @@ class LawParams(Params):
     k_a: float = 1.0
     k_p: float = 10.0
     law: Literal["paper", "turning_circle"] = "paper"
-    circle: tuple[float, float, Positive] = TURNING_CIRCLE  # turning_circle: centre x, y and radius (m)
+    circle: tuple[float, float, Positive] = TURNING_CIRCLE  # turning_circle: centre x, y and rho (m)
     width: Positive = 0.1  # turning_circle: the gate's width, in units of the radius
 
     def command(self, x: float, y: float, q: float) -> tuple[float, float]:

@@ -13,7 +13,7 @@ nspec: 1
 name: rover_nef
 dt: 0.001
 seed: 0
-params: {k_a: 1.0, k_p: 10.0, c_x: 0.41, c_y: -0.14, rho: 0.43, w: 0.1}  # the law's (rover.py's TURNING_CIRCLE)
+params: {k_a: 1.0, k_p: 10.0, c_x: 0.41, c_y: -0.14, rho: 0.25, w: 0.1}  # the law's (rover.py's TURNING_CIRCLE)
 robot:
   mjcf: rover.xml
   substeps: 2
