@@ -7,17 +7,21 @@ target at (x*, y*) in that frame and the steering hinge at q, the control law is
 
 both saturated to the actuators' [-1, 1] (the "saturating gains" of the ideal
 law): the paper's law (``law: paper``). It has no answer for a target inside the
-rover's smallest turning circle: turning at full lock keeps such a target inside,
-and the rover orbits it. ``law: turning_circle`` gates the steering angle with
+rover's smallest turning circle: turning at full lock keeps a target's distance d from
+the turn's centre, so one with d below the full-lock radius less the reach distance is
+never reached, and the rover orbits it. ``law: turning_circle`` gates the steering angle
+with
 
-    h = tanh((d / rho - 1) / w),   d = ||(|x*|, y*) - (c_x, c_y)||
+    h = (1 + tanh((d / rho - 1) / w)) / 2,   d = ||(|x*|, y*) - (c_x, c_y)||
 
-with d the target's distance from the centre (c_x, c_y) of the full-lock turn on its
-side, so that u_steer = k_p (h arctan2(-x*, y*) - q): towards the target when d > rho
-(h -> 1), straight at d = rho, away from it when d < rho (h -> -1), where full lock
-would orbit it (rho: the full-lock radius less the reach distance, and a margin);
-once the target is out of that circle the rover turns back and reaches it. u_accel
-is the paper's. Both are smooth functions of (q, x*, y*) (specs/rover/README.md). ``rover_target`` warps the target whenever the rover's centre comes
+d measured from the centre (c_x, c_y) of the full-lock turn on the target's side:
+u_steer = k_p (h arctan2(-x*, y*) - q). Far from that centre h -> 1 (the paper's law);
+near it h -> 0 and the rover drives straight on, which carries the target backwards,
+out of the orbit circle, after which the rover turns back and reaches it. As k_p
+saturates the motor, the rover goes straight only where h |arctan2| k_p < 1. u_accel
+is the paper's. Both are smooth functions of (q, x*, y*) (specs/rover/README.md).
+
+``rover_target`` warps the target whenever the rover's centre comes
 within ``reach_distance`` of it, to a spot ``min_distance`` to ``max_distance``
 from the rover in a uniformly random direction (optionally redrawn until it lies
 within ``arena`` of the origin), and records targets reached, the time to each,
@@ -37,20 +41,22 @@ from .plugins import Params
 Positive = Annotated[float, Field(gt=0)]
 
 
-# specs/rover/rover.xml turns at full lock about (+-0.41, -0.14) in the rover frame, radius 0.43 m (measured).
-# Turning about it keeps a target's distance d from that centre: with reach 0.2 m, a target with
-# d < 0.43 - 0.2 = 0.23 m is never reached (the orbit); the gate's circle is that one, 0.25 m with a margin
-TURNING_CIRCLE = (0.41, -0.14, 0.25)
+# specs/rover/rover.xml turns at full lock about (+-0.41, -0.14) in the rover frame, radius 0.43 m
+# (measured). With reach 0.2 m, a target with d < 0.43 - 0.2 = 0.23 m from that centre is orbited;
+# rho = 0.55, w = 0.5 put the edge of the straight zone (h |arctan2| k_p = 1 at |arctan2| = 1.5,
+# k_p = 10) at d = 0.22 m, with a transition 0.28 m wide that 4096 neurons decode
+TURNING_CIRCLE = (0.41, -0.14, 0.55)
+GATE_WIDTH = 0.5
 
 
 def circle_gate(x: float, y: float, circle: tuple[float, float, float], width: float) -> float:
-    """h = tanh((d / rho - 1) / width): -1 deep inside the turning circle on the target's side, 1 far outside."""
+    """h = (1 + tanh((d / rho - 1) / width)) / 2: 0 at the full-lock centre on the target's side, 1 far away."""
     cx, cy, rho = circle
-    return float(np.tanh((np.hypot(abs(x) - cx, y - cy) / rho - 1.0) / width))
+    return float(0.5 * (1.0 + np.tanh((np.hypot(abs(x) - cx, y - cy) / rho - 1.0) / width)))
 
 
 def ideal_law(x: float, y: float, q: float, k_a: float, k_p: float,
-              circle: tuple[float, float, float] | None = None, width: float = 0.1) -> tuple[float, float]:
+              circle: tuple[float, float, float] | None = None, width: float = GATE_WIDTH) -> tuple[float, float]:
     """(u_steer, u_accel) from the target (x, y) in the rover frame and the steering angle q, saturated.
 
     With ``circle`` (the turning_circle law) the steering angle is gated by :func:`circle_gate`."""
@@ -67,7 +73,7 @@ class LawParams(Params):
     k_p: float = 10.0
     law: Literal["paper", "turning_circle"] = "paper"
     circle: tuple[float, float, Positive] = TURNING_CIRCLE  # turning_circle: centre x, y and rho (m)
-    width: Positive = 0.1  # turning_circle: the gate's width, in units of the radius
+    width: Positive = GATE_WIDTH  # turning_circle: the gate's width, in units of rho
 
     def command(self, x: float, y: float, q: float) -> tuple[float, float]:
         return ideal_law(x, y, q, self.k_a, self.k_p, self.circle if self.law == "turning_circle" else None,

@@ -13,7 +13,7 @@ nspec: 1
 name: rover_nef
 dt: 0.001
 seed: 0
-params: {k_a: 1.0, k_p: 10.0, c_x: 0.41, c_y: -0.14, rho: 0.25, w: 0.1}  # the law's (rover.py's TURNING_CIRCLE)
+params: {k_a: 1.0, k_p: 10.0, c_x: 0.41, c_y: -0.14, rho: 0.55, w: 0.5}  # the law's (rover.py's TURNING_CIRCLE)
 robot:
   mjcf: rover.xml
   substeps: 2
@@ -29,14 +29,15 @@ ensembles:
   steer: {n_neurons: 4096, dimensions: 3, radius: 1.414, max_rates: {uniform: [175, 220]}}
 connections:
   - {from: "target_pos[0:2]", to: accel, transform: 0.3183, synapse: 0.05}
-  - {from: "target_pos[0:2]", to: "steer[1:3]", synapse: 0.05}
+  - {from: "target_pos[0:2]", to: "steer[1:3]", transform: 2, synapse: 0.05}
   # the same filter as the target input: a Loihi block has one input filter (NS401 otherwise)
   - {from: steer_q, to: "steer[0]", synapse: 0.05}
   - {from: accel, to: drive_motor, function: "k_a * minimum(pi * norm(x), 1)", synapse: 0.1}
-  # the turning_circle law: the angle to the target, gated by the target's distance from the centre of
-  # the full-lock circle on its side (towards it outside, away inside: README.md); targets behind
+  # the turning_circle law: the angle to the target, gated by its distance from the centre of the
+  # full-lock turn on its side (straight on near it, README.md); steer holds (x, y) * 2 in
+  # metres (its near field spread over the radius, so that the gate decodes); targets behind
   # the rover put arctan2 near its jump at +-pi, where the motor saturates anyway
-  - {from: steer, to: steer_motor, function: "tanh((sqrt(square(abs(x[1]) - c_x) + square(x[2] - c_y)) / rho - 1) / w) * arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]
+  - {from: steer, to: steer_motor, function: "(1 + tanh((sqrt(square(abs(x[1]) / 2 - c_x) + square(x[2] / 2 - c_y)) / rho - 1) / w)) / 2 * arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]
 probes:
   drive_cmd: {of: drive_motor}
   steer_cmd: {of: steer_motor}

@@ -9,7 +9,7 @@ import nspec  # noqa: E402
 from nspec import expr  # noqa: E402
 from nspec.robots import loop  # noqa: E402
 from nspec.robots.binding import frame_index  # noqa: E402
-from nspec.robots.rover import TURNING_CIRCLE, IdealRover, circle_gate, ideal_law  # noqa: E402
+from nspec.robots.rover import GATE_WIDTH, TURNING_CIRCLE, IdealRover, circle_gate, ideal_law  # noqa: E402
 
 from .test_robots import ROVER, SPEC, write  # noqa: E402
 
@@ -88,28 +88,32 @@ def _spec_steer(spec: str):
 
 
 def test_specs_decode_the_law_rover_ideal_runs():
-    """rover_nef and rover_full decode the turning_circle law of rover.py (rover_ideal's), with its circle;
-    rover_nef_paper the paper's."""
+    """rover_nef and rover_full decode rover.py's turning_circle law (rover_ideal's) from (q, 2x, 2y),
+    rover_nef_paper the paper's from (q, x, y)."""
     rng = np.random.default_rng(3)
-    pts = np.c_[rng.uniform(-0.29, 0.29, 400), rng.uniform(-1.4, 1.4, (400, 2))]
-    for spec, law in (("rover_nef.yaml", TURNING_CIRCLE), ("rover_full.yaml", TURNING_CIRCLE),
-                      ("rover_nef_paper.yaml", None)):
-        got = _spec_steer(spec)(pts).ravel()
-        gate = [1.0 if law is None else circle_gate(x, y, law, 0.1) for _, x, y in pts]
+    pts = np.c_[rng.uniform(-0.29, 0.29, 400), rng.uniform(-1.4, 1.4, (400, 2))]  # (q, x, y), metres
+    for spec, law, scale in (("rover_nef.yaml", TURNING_CIRCLE, 2.0), ("rover_full.yaml", TURNING_CIRCLE, 2.0),
+                             ("rover_nef_paper.yaml", None, 1.0)):
+        got = _spec_steer(spec)(pts * [1.0, scale, scale]).ravel()
+        gate = [1.0 if law is None else circle_gate(x, y, law, GATE_WIDTH) for _, x, y in pts]
         want = np.asarray(gate) * np.arctan2(-pts[:, 1], pts[:, 2]) - pts[:, 0]
         np.testing.assert_allclose(got, want, atol=1e-12, err_msg=spec)
-        steer, _ = ideal_law(pts[0, 1], pts[0, 2], pts[0, 0], 1.0, 1.0, law)
-        assert steer == pytest.approx(np.clip(want[0], -1, 1))
+        for q, x, y in pts[:20]:
+            steer, _ = ideal_law(x, y, q, 1.0, 1.0, law)
+            assert steer == pytest.approx(np.clip((1.0 if law is None else circle_gate(x, y, law, GATE_WIDTH))
+                                                  * np.arctan2(-x, y) - q, -1, 1))
 
 
-def test_turning_circle_steers_away_inside_the_circle_and_towards_outside():
-    cx, cy, rho = TURNING_CIRCLE
-    p = IdealRover.Params(law="turning_circle")
-    inside, edge, outside = (cx, cy + 0.1), (cx, cy + rho), (0.6, 1.2)  # right of the rover
-    assert p.command(*inside, 0.0)[0] == 1.0  # full left: away from the target on the right
-    assert p.command(*edge, 0.0)[0] == pytest.approx(0.0, abs=1e-12)  # straight on the circle's edge
-    assert p.command(*outside, 0.0)[0] == -1.0  # full right: towards it
-    left = (-inside[0], inside[1])
-    assert p.command(*left, 0.0)[0] == -1.0  # mirror image
-    assert IdealRover.Params().command(*inside, 0.0)[0] == -1.0  # the paper's law turns into it (and orbits)
-    assert p.command(*inside, 0.0)[1] == IdealRover.Params().command(*inside, 0.0)[1]  # u_accel is the paper's
+def test_turning_circle_drives_straight_where_full_lock_would_orbit():
+    """Full lock about (0.41, -0.14) (radius 0.43 m) never brings a target within d < 0.23 m of that centre
+    within the 0.2 m reach: there the law drives straight on; beyond, it is the paper's (saturated) law."""
+    cx, cy, _ = TURNING_CIRCLE
+    p, paper = IdealRover.Params(law="turning_circle"), IdealRover.Params()
+    for dx, dy in ((0.0, 0.0), (-0.1, 0.0), (0.1, 0.0), (0.0, 0.1), (0.0, -0.1)):  # inside the orbit circle
+        steer = p.command(cx + dx, cy + dy, 0.0)[0]
+        assert abs(steer) < 0.9 and paper.command(cx + dx, cy + dy, 0.0)[0] == -1.0  # the paper's: full lock
+    for x, y in ((0.6, 1.2), (1.5, -0.5), (-0.3, 0.8), (0.0, -1.5), (cx + 0.6, cy)):  # targets it reaches
+        assert np.sign(p.command(x, y, 0.0)[0]) == np.sign(paper.command(x, y, 0.0)[0])
+        assert abs(p.command(x, y, 0.0)[0]) >= 0.5
+    assert p.command(-cx, cy, 0.0)[0] == pytest.approx(-p.command(cx, cy, 0.0)[0])  # mirror image
+    assert p.command(cx, cy, 0.0)[1] == paper.command(cx, cy, 0.0)[1]  # u_accel is the paper's
