@@ -138,7 +138,7 @@ ROVER_SEED_RUNS = {  # section -> (spec, target, torch dtype, estimated wall s a
 for _name, _runs in ROVER_SEED_RUNS.items():
     SECTIONS[_name] = Section(_name, "60 s over task seeds 0-9: " + ", ".join(
         f"{spec} on {target}" for spec, target, _, _ in _runs), tuple(
-            _rover(spec, target, dtype, seed=seed, estimate=est) for seed in TASK_SEEDS for spec, target, dtype, est in _runs))
+            _rover(spec, target, dtype, seed=seed, estimate=est) for spec, target, dtype, est in _runs for seed in TASK_SEEDS))
 
 # --------------------------------------------------------------------------- running
 

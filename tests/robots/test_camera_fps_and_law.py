@@ -9,6 +9,7 @@ import nspec  # noqa: E402
 from nspec import expr  # noqa: E402
 from nspec.robots import loop  # noqa: E402
 from nspec.robots.binding import frame_index  # noqa: E402
+from nspec.robots.world import World  # noqa: E402
 from nspec.robots.rover import GATE_WIDTH, TURNING_CIRCLE, IdealRover, circle_gate, ideal_law  # noqa: E402
 
 from .test_robots import ROVER, SPEC, write  # noqa: E402
@@ -117,3 +118,23 @@ def test_turning_circle_drives_straight_where_full_lock_would_orbit():
         assert abs(p.command(x, y, 0.0)[0]) >= 0.5
     assert p.command(-cx, cy, 0.0)[0] == pytest.approx(-p.command(cx, cy, 0.0)[0])  # mirror image
     assert p.command(cx, cy, 0.0)[1] == paper.command(cx, cy, 0.0)[1]  # u_accel is the paper's
+
+
+def test_full_lock_turning_circle_is_the_laws():
+    """rover.xml at full lock (steer ctrl -1) and full drive turns about (0.41, -0.14) in the rover frame,
+    radius 0.43 m (a circle fitted to 5 s of the chassis path after 3 s to settle): the law's circle."""
+    world = World(mujoco.MjModel.from_xml_path(str(ROVER / "rover.xml")), 0.001, substeps=2)
+    m, d = world.model, world.data
+    body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis")
+    path = []
+    for n in range(8000):
+        d.ctrl[:] = (-1.0, 1.0)  # steer, drive
+        world.step()
+        if n >= 3000 and n % 10 == 0:
+            path.append(d.xpos[body][:2].copy())
+    xy = np.asarray(path)
+    c = np.linalg.lstsq(np.c_[2 * xy, np.ones(len(xy))], (xy ** 2).sum(1), rcond=None)[0]
+    radius = float(np.sqrt(c[2] + c[0] ** 2 + c[1] ** 2))
+    centre = (d.xmat[body].reshape(3, 3).T @ (np.r_[c[:2], 0.0] - d.xpos[body]))[:2]
+    assert radius == pytest.approx(0.43, abs=0.015)
+    assert centre == pytest.approx(TURNING_CIRCLE[:2], abs=0.02)  # to the right (steer -1), behind the centre
