@@ -569,8 +569,7 @@ def _longest(m: dict) -> float:
 def rover_task_seeds() -> str:
     """specs/rover/README: targets reached over task seeds 0-9, per spec and target, against rover_ideal."""
     _, ideal, _ = _seed_runs("rover_ideal", "cpu")
-    ideal_mean = sum(m["targets_reached"] for m in ideal.values()) / len(ideal) if ideal else None
-    rows = ["| spec | target | seeds | targets in 60 s: mean [min, max] | of rover_ideal's mean | worst seed, "
+    rows = ["| spec | target | seeds | targets in 60 s: mean [min, max] | of rover_ideal's, same seeds | worst seed, "
             "of rover_ideal's there | longest on one target | vision RMSE, mean | wall a run, median [max] |",
             "|---|---|---|---|---|---|---|---|---|"]
     sections = []
@@ -582,15 +581,18 @@ def rover_task_seeds() -> str:
                 rows.append(f"| `{spec}` | {target} | 0 | {NOT_RUN} | | | | | |")
                 continue
             n = [m["targets_reached"] for m in got.values()]
-            share = f"{100 * sum(n) / len(n) / ideal_mean:.0f}%" if ideal_mean and spec != "rover_ideal" else ""
+            both = [s for s in got if s in ideal]  # the share: against rover_ideal on the same seeds
+            share = (f"{100 * sum(got[s]['targets_reached'] for s in both) / sum(ideal[s]['targets_reached'] for s in both):.0f}%"
+                     if both and spec != "rover_ideal" else "")
             worst = [(m["targets_reached"] / ideal[s]["targets_reached"], s) for s, m in got.items() if s in ideal]
             worst_cell = f"{100 * min(worst)[0]:.0f}% (seed {min(worst)[1]})" if worst and share else ""
             rmse = [m["vision_rmse"] for m in got.values() if m.get("vision_rmse") is not None]
             walls.sort()
+            mid = (walls[(len(walls) - 1) // 2] + walls[len(walls) // 2]) / 2
             rows.append(f"| `{spec}` | {target} | {len(n)} | {sum(n) / len(n):.1f} [{min(n)}, {max(n)}] | {share} | "
                         f"{worst_cell} | {max(_longest(m) for m in got.values()):.1f} s | "
                         f"{f'{sum(rmse) / len(rmse):.3f}' if rmse else ''} | "
-                        f"{walls[len(walls) // 2]:.0f} s [{walls[-1]:.0f} s] |")
+                        f"{mid:.0f} s [{walls[-1]:.0f} s] |")
     return "\n".join(rows) + "\n\n" + _provenance(list(dict.fromkeys(sections)))
 
 
