@@ -16,14 +16,15 @@ nspec: 1
 name: rover_full
 dt: 0.001
 seed: 0
-params: {k_a: 1.0, k_p: 10.0}
+params: {k_a: 1.0, k_p: 10.0, c_x: 0.41, c_y: -0.14, rho: 0.55, w: 0.5}  # the law's (rover.py's TURNING_CIRCLE)
 robot:
   mjcf: rover.xml
   substeps: 2
-  task: {type: rover_target, reach_distance: 0.2, min_distance: 1.0, max_distance: 2.5}
+  task: {type: rover_target, reach_distance: 0.2, min_distance: 1.0, max_distance: 2.5, law: turning_circle}
   sensors:
     steer_q: {joint: steering_wheel, quantity: qpos}
-    cams: {cameras: [front, left, back, right], size: [32, 32]}
+    # 50 frames a second (README.md: why), held between renders
+    cams: {cameras: [front, left, back, right], size: [32, 32], fps: 50}
   actuators:
     steer_motor: {actuator: steer}
     drive_motor: {actuator: drive}
@@ -48,12 +49,15 @@ ensembles:
 connections:
   # accel sees (x, y) / pi as the vision net gives it; steer sees (q, x, y) in metres, as in rover_nef
   - {from: vision, to: accel, synapse: 0.05}
-  - {from: vision, to: "steer[1:3]", transform: pi, synapse: 0.05}
+  - {from: vision, to: "steer[1:3]", transform: 2 * pi, synapse: 0.05}
   # the same filter as the vision input: a Loihi block has one input filter (NS401 otherwise)
   - {from: steer_q, to: "steer[0]", synapse: 0.05}
   - {from: accel, to: drive_motor, function: "k_a * minimum(pi * norm(x), 1)", synapse: 0.1}
-  # targets behind the rover put arctan2 near its jump at +-pi, where the motor saturates anyway
-  - {from: steer, to: steer_motor, function: "arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]
+  # the turning_circle law: the angle to the target, gated by its distance from the centre of the
+  # full-lock turn on its side (straight on near it, README.md); steer holds (x, y) * 2 in
+  # metres (its near field spread over the radius, so that the gate decodes); targets behind
+  # the rover put arctan2 near its jump at +-pi, where the motor saturates anyway
+  - {from: steer, to: steer_motor, function: "(1 + tanh((sqrt(square(abs(x[1]) / 2 - c_x) + square(x[2] / 2 - c_y)) / rho - 1) / w)) / 2 * arctan2(-x[1], x[2]) - x[0]", transform: k_p, synapse: 0.025}  # nspec: ignore[W101]
 targets:
   # as the paper's rover: the first 1x1 convolution ("pixels -> spikes") runs on the host, which sends its
   # spikes to the rest of the vision stack on the chip (without this, the chip takes the pixels as on/off spikes)
