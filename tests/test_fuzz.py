@@ -68,7 +68,9 @@ def test_valid_specs_compile_and_run_finite(pool, spec):
     assert out.status == "ok", explain(case, out)
 
 
-def test_the_sandbox_sees_writes_outside_the_case_folder(tmp_path):
+def test_the_sandbox_sees_writes_outside_the_case_folder(tmp_path, monkeypatch):
+    for name in ("NSPEC_CACHE_DIR", "NSPEC_MAX_STEPS", "NSPEC_MAX_MEMORY"):  # a sandbox sets them: restored after
+        monkeypatch.delenv(name, raising=False)
     box = F.Sandbox(tmp_path)
     assert box.escaped() == ""
     (tmp_path / "x.png").write_text("stray")

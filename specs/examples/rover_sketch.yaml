@@ -54,4 +54,5 @@ probes:
 targets:
   cpu: {dtype: float32}
   torch: {dtype: float32, device: cpu, batch: 4}
-  loihi: {profile: loihi1, allocator: first_fit, chip_connections: decode_neurons}
+  loihi: {profile: loihi1, allocator: first_fit, chip_connections: decode_neurons,
+          on_host: [vision.layer0]}   # as the paper: the 1x1 "pixels -> spikes" conv on the host

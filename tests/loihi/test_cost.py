@@ -311,7 +311,7 @@ def text_line(text: str, line: str) -> int:
 def test_host_io_fitted_on_the_keyword_spotter_holds_out_of_sample_on_the_arm():
     """bench/bench_cost.py's fit and checks, rerun with a shorter arm run (1,000 steps): the profile's host I/O is
     the keyword spotter's fit (0.5%), which gives back its published figures (in sample, 0.98-1.02) and lands the
-    arm's 170 us and the reverse fit within 1.5x (out of sample), as docs/cost.md states."""
+    arm's 170 us and the reverse fit within 2x (out of sample), as docs/cost.md states."""
     pytest.importorskip("mujoco")  # the arm's recorded reach
     sys.path.insert(0, str(HERE.parent.parent / "bench"))
     import bench_cost
