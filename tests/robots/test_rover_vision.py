@@ -86,7 +86,9 @@ def test_trained_vision_net_rate_mode_rmse_on_fresh_frames(fresh_frames):
     with torch.no_grad():
         pred = model(torch.as_tensor(x.reshape(len(x), -1))).numpy()
     rmse = float(np.sqrt(np.mean((pred - y) ** 2)))
-    assert rmse <= 0.058, f"rate-mode vision RMSE {rmse:.4f} in units of (x, y)/pi (measured 0.046)"
+    # frames the turning_circle law drives (it passes close targets more often than the paper's law, whose
+    # frames gave 0.046): measured 0.062
+    assert rmse <= 0.075, f"rate-mode vision RMSE {rmse:.4f} in units of (x, y)/pi (measured 0.062)"
 
 
 def spiking_rmse(tmp_path, x, y) -> float:
