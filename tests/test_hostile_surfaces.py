@@ -391,7 +391,8 @@ def test_python_api_complex_host_values_are_ns411(sim, value):
 
 
 @pytest.mark.parametrize("duration", [float("nan"), -1, 1e12, float("inf"), "1", True])
-def test_python_api_run_durations_are_ns406_with_the_step_budget(sim, duration):
+def test_python_api_run_durations_are_ns406_with_the_step_budget(sim, duration, monkeypatch):
+    monkeypatch.delenv("NSPEC_MAX_STEPS", raising=False)  # the default budget (a fuzz pool's worker sets its own)
     with pytest.raises(NSpecError) as e:
         sim.run(duration)
     assert e.value.codes == ["NS406"]

@@ -17,13 +17,15 @@ def test_reader_table_is_generated_from_the_cross_checks():
 
 
 def test_every_row_is_a_measurement_within_tolerance():
-    """Each row names a tool and direction a test records, and what it holds passed the tests' 5%."""
+    """Each row names a tool and direction a test records, and what it holds passed the tests' 5% (the recurrent
+    net's spike counts their 7%: tests/interchange/test_snntorch.py)."""
     data = json.loads(RESULTS.read_text())
     assert {k.split("|")[0] for k in data} <= set(TOOLS)
     assert {"snntorch|from|dense", "snntorch|from|conv", "snntorch|from|recurrent", "snntorch|to|dense",
             "snntorch|to|conv", "norse|from|dense", "norse|to|dense"} <= set(data)
-    for row in data.values():
-        assert all(v is None or 0 <= v < 0.05 for v in row.values())
+    for key, row in data.items():
+        tol = {"counts": 0.07} if key == "snntorch|from|recurrent" else {}
+        assert all(v is None or 0 <= v < tol.get(name, 0.05) for name, v in row.items()), key
 
 
 def test_render_is_deterministic():

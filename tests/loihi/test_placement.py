@@ -107,7 +107,8 @@ def test_a_layer_stack_runs_on_the_chip_from_its_first_layer_and_naming_its_firs
     """The whole stack runs on the chip, the camera values sent as on/off spikes (tests/loihi/test_layers.py);
     naming its first layer keeps that layer on the host with a note; naming the stack puts it all on the host."""
     log = PassLog()
-    art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", log=log)
+    # on_host (): the spec names vision.layer0, as the paper places it; without it the chip takes the whole stack
+    art = nspec.compile(ROOT / "specs" / "examples" / "rover_sketch.yaml", "loihi", log=log, options={"on_host": ()})
     assert not [d for d in log.warnings if d.code == "NS440"]
     assert "vision:layer0:neuron" in chips.get(art.graph).partition.layers
     log = PassLog()
