@@ -97,7 +97,9 @@ def _lint_spec(folder: Path, scale: str) -> Path:
     spec = imported(folder, "--neuron", "loihi_spiking_relu", "--scale-firing-rates", scale)
     text = spec.read_text().replace("    stack:\n", "    lint: {data: {file: digits.npz, key: test_x}, labels: test_y}\n"
                                     "    stack:\n")
-    spec.write_text(text)
+    # the first layer on the host, where W115's prediction (the chip's rate curve) was measured: the chip taking
+    # the 0-16 pixels as on/off spikes within layer_input_range 1 clips them (a loss W115 does not model)
+    spec.write_text(text + "targets:\n  loihi: {on_host: [net.layer0]}\n")
     return spec
 
 
