@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import fuzzing
-from fuzzing import SECRET, Draw, Outcome, _guard
+from fuzzing import SECRET, Draw, Outcome, _guard, _paths
 
 KINDS = ("onnx", "keras", "nir")
 HOSTILE = (0, -1, 2 ** 62, 10 ** 6, 1.5, float("nan"), float("inf"), 1e300, "abc", "", None, True, [], [0, 0],
@@ -257,17 +257,6 @@ def keras_bytes(config, arrays: dict, extra=None) -> bytes:
         z.writestr("config.json", config if isinstance(config, str) else json.dumps(config))
         z.writestr("model.weights.h5", buf.getvalue())
     return out.getvalue()
-
-
-def _paths(v, path=()):
-    out = [path] if path else []
-    if isinstance(v, dict):
-        for k, x in v.items():
-            out += _paths(x, path + (k,))
-    elif isinstance(v, list):
-        for i, x in enumerate(v):
-            out += _paths(x, path + (i,))
-    return out
 
 
 def _set_path(root, path, value) -> None:
